@@ -1,0 +1,6 @@
+"""``python -m rsr_ros`` runs the ``rsr`` command line."""
+import sys
+
+from rsr_ros.cli import main
+
+sys.exit(main())
