@@ -14,14 +14,12 @@ import yaml
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from rsr_ros.errors import ConfigError
+
 #: Corridor nodes keep this distance (m) from the corridor's end walls.
 CORRIDOR_MARGIN = 0.3
 #: Points this close (m) are the same waypoint.
 SAME_POINT = 1e-6
-
-
-class ConfigError(ValueError):
-    """A config file is missing a key or has a value of the wrong type or range."""
 
 
 def config_dir() -> str:
