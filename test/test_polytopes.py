@@ -1,0 +1,150 @@
+"""Polytopes (6)–(7), Proposition 1, Theorem 1 and the vectorised choice τ (synthetic data).
+
+The synthetic problem has exactly the real structure: a finite set of strategies with
+cost vectors R[k], C*(p) = min_k R[k]·p, and each candidate's strategy optimal at p_i.
+"""
+import json
+import pathlib
+
+import numpy as np
+import pytest
+
+from rsr_ros import polytopes as pt
+from rsr_ros.errors import UsageError
+
+BUNDLE = pathlib.Path(__file__).resolve().parents[1] / 'strategies' / 'service_robot' / 'bundle.json'
+
+
+def synthetic(n=3, K=12, N=4, seed=0):
+    """(R, C, ell, candidates, oracle) for a random finite strategy set."""
+    rng = np.random.default_rng(seed)
+    R = rng.uniform(1.0, 20.0, size=(K, n))
+    ell = R.min(axis=0)
+
+    def oracle(p):
+        return R[int(np.argmin(R @ np.asarray(p)))]
+
+    cand = rng.dirichlet(np.ones(n), size=N)
+    C = np.array([oracle(p) for p in cand])
+    return R, C, ell, cand, oracle
+
+
+def optimum(R, p):
+    return float(np.min(R @ p))
+
+
+def test_halfspaces_shape_and_rows():
+    _, C, ell, _, _ = synthetic()
+    polys = pt.halfspaces(C, ell, 2.5)
+    N, n = C.shape
+    assert len(polys) == N
+    for i, (H, b) in enumerate(polys):
+        assert H.shape == (N + 1, n) and b.shape == (N + 1,)
+        assert np.allclose(H[i], 0.0)                     # k = i: the zero row
+        assert np.allclose(H[-1], C[i] - ell)
+        assert np.allclose(H[2], C[i] - C[2])
+        assert b[-1] == 2.5 and np.all(b[:-1] == 0)
+
+
+@pytest.mark.parametrize('seed', range(5))
+def test_candidates_in_own_polytope_at_prop1_epsilon(seed):
+    _, C, ell, cand, _ = synthetic(n=4, N=6, seed=seed)
+    eps = pt.proposition1_epsilon(C, ell, cand)
+    polys = pt.check_epsilon(C, ell, cand, eps)
+    for i, (H, b) in enumerate(polys):
+        assert pt.contains(H, b, cand[i])
+        assert i in pt.region_of(polys, cand[i])
+        assert not pt.is_empty(H, b)
+
+
+def test_too_small_epsilon_names_polytope_and_minimum():
+    _, C, ell, cand, _ = synthetic(n=3, N=5, seed=3)
+    eps = pt.proposition1_epsilon(C, ell, cand)
+    worst = int(np.argmax(np.einsum('ij,ij->i', C - ell, cand)))
+    with pytest.raises(UsageError) as exc:
+        pt.check_epsilon(C, ell, cand, 0.5 * eps)
+    msg = str(exc.value)
+    assert f'S_{worst + 1}' in msg and f'{eps:.6g}' in msg
+
+
+def test_is_empty_detects_empty_polytope():
+    # a strategy that is never dominating: row 1 is row 0 + 1 everywhere
+    C = np.array([[1.0, 2.0, 3.0], [2.0, 3.0, 4.0]])
+    ell = C[0]
+    polys = pt.halfspaces(C, ell, 10.0)
+    assert not pt.is_empty(*polys[0])
+    assert pt.is_empty(*polys[1])
+
+
+def test_theorem1_bounds_on_random_points_in_union():
+    R, C, ell, cand, _ = synthetic(n=3, K=15, N=5, seed=7)
+    eps = 1.2 * pt.proposition1_epsilon(C, ell, cand)
+    polys = pt.check_epsilon(C, ell, cand, eps)
+    rng = np.random.default_rng(1)
+    checked = 0
+    for p in rng.dirichlet(np.ones(3), size=3000):
+        regions = pt.region_of(polys, p)
+        if not regions:
+            continue
+        exact = optimum(R, p)
+        for i in regions:
+            lo, up = pt.bounds(C, i, p, eps)
+            assert lo - 1e-9 <= exact <= up + 1e-9
+        checked += 1
+    assert checked >= 200
+
+
+def test_dominating_ties_and_allowed():
+    C = np.array([[1.0, 1.0], [1.0, 1.0], [0.0, 3.0]])
+    assert pt.dominating(C, [0.5, 0.5]) == 0
+    assert pt.dominating(C, [1.0, 0.0]) == 2
+    assert pt.dominating(C, [1.0, 0.0], allowed=[0, 1]) == 0
+    assert pt.dominating(C, [0.5, 0.5], allowed=np.array([False, True, True])) == 1
+
+
+@pytest.mark.parametrize('bad', [[0.5, 0.5], [0.5, 0.6, -0.1], [np.nan, 0.5, 0.5],
+                                 [0.2, 0.2, 0.2], 'abc'])
+def test_as_distribution_rejects(bad):
+    with pytest.raises(UsageError, match='p='):
+        pt.as_distribution(bad, 3)
+
+
+def test_chooser_matches_loop_and_paper_fallback():
+    _, C, ell, cand, _ = synthetic(n=6, K=30, N=20, seed=4)
+    eps = pt.proposition1_epsilon(C, ell, cand)
+    polys = pt.halfspaces(C, ell, eps)
+    stacked, structured = pt.Chooser(polys), pt.Chooser.from_costs(C, ell, eps)
+    rng = np.random.default_rng(5)
+    inside = outside = 0
+    for p in np.vstack([cand, rng.dirichlet(np.ones(6), size=500)]):
+        regions = pt.region_of(polys, p)
+        expect = regions[0] if regions else None
+        assert stacked.first(p) == expect == structured.first(p)
+        assert stacked.choose(p) == (expect if regions else C.shape[0] - 1)
+        assert np.array_equal(stacked.members(p), structured.members(p))
+        inside += bool(regions)
+        outside += not regions
+    assert inside and outside
+    allowed = np.ones(C.shape[0], dtype=bool)
+    allowed[0] = False
+    assert stacked.first(cand[0], allowed) != 0
+
+
+def test_bundle_polytopes_match_recomputation():
+    if not BUNDLE.exists():
+        pytest.skip('no strategies/service_robot/bundle.json yet')
+    try:
+        from rsr_ros.bundle import load
+        data = load(BUNDLE)
+        get = data.get if isinstance(data, dict) else (lambda k: getattr(data, k))
+    except ImportError:
+        data = json.loads(BUNDLE.read_text())
+        get = data.get
+    C, ell = np.asarray(get('costs'), float), np.asarray(get('vertex_optimum'), float)
+    eps, cand = float(get('epsilon')), np.asarray(get('candidates'), float)
+    for (H, b), poly in zip(pt.halfspaces(C, ell, eps), get('polytopes')):
+        Hb = poly if isinstance(poly, (tuple, list)) else (poly['H'], poly['b'])
+        assert np.allclose(H, np.asarray(Hb[0], float), atol=1e-9)
+        assert np.allclose(b, np.asarray(Hb[1], float), atol=1e-9)
+    for i, (H, b) in enumerate(pt.halfspaces(C, ell, eps)):
+        assert pt.contains(H, b, cand[i], tol=1e-6)
