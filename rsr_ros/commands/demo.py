@@ -1,0 +1,45 @@
+"""``rsr demo``: the main job. Synthesize the bundle if stale and print its summary,
+then run the closed loop (sim, belief, switcher, recorder) when it is available.
+"""
+from __future__ import annotations
+
+import argparse
+
+from rsr_ros import bundle as bundles
+from rsr_ros import domains
+from rsr_ros.console import console, print_bundle_summary
+
+
+def register(sub) -> None:
+    p = sub.add_parser('demo', help='the main job: bundle, then the closed-loop run',
+                       description=__doc__.splitlines()[0])
+    p.add_argument('--domain', default='service_robot')
+    p.add_argument('--rounds', type=int, default=30, help='rounds of the closed loop')
+    p.add_argument('--seed', type=int, default=1)
+    p.add_argument('--compare', action='store_true',
+                   help='also run a fixed uninformed strategy and re-synthesis each round')
+    p.add_argument('--no-loop', action='store_true', help='only the bundle summary')
+    p.add_argument('--runs-dir', default='runs')
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from rsr_ros.synthesis import build_bundle, is_stale
+    domain = domains.get(args.domain)
+    path = bundles.default_path(args.domain)
+    reason = is_stale(domain, path)
+    if reason:
+        console.print(f'{path}: {reason}; synthesizing')
+        with console.status('synthesizing'):
+            bundles.save(path, build_bundle(domain))
+    print_bundle_summary(bundles.load(path))
+    if args.no_loop:
+        return 0
+    try:
+        from rsr_ros.closed_loop import run_demo
+    except ModuleNotFoundError as exc:
+        if exc.name != 'rsr_ros.closed_loop':
+            raise
+        console.print('closed loop not available in this build')
+        return 0
+    return run_demo(args)
