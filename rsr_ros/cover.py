@@ -29,7 +29,7 @@ BARY_TOL = 1e-9
 
 
 def _envelope_lp(rows: np.ndarray, ell: np.ndarray) -> tuple[float, np.ndarray]:
-    """max over p ∈ P of min_k rows[k]·p − ℓ·p, as max t s.t. t <= (rows[k] − ℓ)·p."""
+    """Max over p ∈ P of min_k rows[k]·p − ℓ·p, as max t s.t. t <= (rows[k] − ℓ)·p."""
     K, n = rows.shape
     c = np.zeros(n + 1)
     c[-1] = -1.0                                          # minimise −t

@@ -13,8 +13,6 @@ from rsr_ros.errors import UsageError
 
 #: Slack allowed on each row of H_i p <= b_i when testing membership (cost units).
 MEMBERSHIP_TOL = 1e-9
-#: Slack for "is p a probability vector": entries >= -SIMPLEX_TOL, |Σp − 1| <= SIMPLEX_TOL.
-SIMPLEX_TOL = 1e-6
 
 
 def _matrix(C, ell=None):
@@ -29,22 +27,6 @@ def _matrix(C, ell=None):
     if ell.shape != (C.shape[1],) or not np.all(np.isfinite(ell)):
         raise UsageError(f'vertex optimum ℓ must be {C.shape[1]} finite numbers, got {ell}')
     return C, ell
-
-
-def as_distribution(p, n: int | None = None, name: str = 'p') -> np.ndarray:
-    """``p`` as a float vector in the simplex, or UsageError naming the bad value."""
-    try:
-        arr = np.asarray(p, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise UsageError(f'{name}={p!r} is not a vector of numbers') from None
-    if n is not None and arr.size != n:
-        raise UsageError(f'{name}={arr.tolist()} has {arr.size} entries, expected {n}')
-    if not np.all(np.isfinite(arr)):
-        raise UsageError(f'{name}={arr.tolist()} has a non-finite entry')
-    if arr.min() < -SIMPLEX_TOL or abs(arr.sum() - 1.0) > SIMPLEX_TOL:
-        raise UsageError(f'{name}={arr.tolist()} is not a probability distribution '
-                         f'(entries >= 0 summing to 1)')
-    return arr
 
 
 def halfspaces(C, ell, eps: float) -> list[tuple[np.ndarray, np.ndarray]]:
@@ -90,7 +72,7 @@ def check_epsilon(C, ell, candidates, eps: float) -> list[tuple[np.ndarray, np.n
     if not np.isfinite(eps) or eps < need - MEMBERSHIP_TOL:
         gaps = np.einsum('ij,ij->i', C - ell, P)
         bad = [f'S_{i + 1}' for i in np.flatnonzero(gaps > eps + MEMBERSHIP_TOL)]
-        raise UsageError(f'epsilon={eps} is below Proposition 1\'s minimum {need:.6g}: '
+        raise UsageError(f"epsilon={eps} is below Proposition 1's minimum {need:.6g}: "
                          f'{", ".join(bad) or "some S_i"} would not contain its candidate '
                          f'and may be empty')
     polys = halfspaces(C, ell, eps)
@@ -102,7 +84,7 @@ def check_epsilon(C, ell, candidates, eps: float) -> list[tuple[np.ndarray, np.n
 
 
 def contains(H, b, p, tol: float = MEMBERSHIP_TOL) -> bool:
-    """p ∈ S = {H p <= b}, each row with slack ``tol``."""
+    """Test p ∈ S = {H p <= b}, each row with slack ``tol``."""
     return bool(np.all(np.asarray(H) @ np.asarray(p, dtype=float) <= np.asarray(b) + tol))
 
 
@@ -149,8 +131,10 @@ class Chooser:
 
     @classmethod
     def from_costs(cls, C, ell, eps: float, tol: float = MEMBERSHIP_TOL) -> 'Chooser':
-        """Chooser for the paper's polytopes without forming them: p ∈ S_i iff
-        C[i]p <= min_k C[k]p + tol and (C[i] − ℓ)p <= ε + tol."""
+        """Chooser for the paper's polytopes without forming them.
+
+        p ∈ S_i iff C[i]p <= min_k C[k]p + tol and (C[i] − ℓ)p <= ε + tol, by (6)–(7).
+        """
         C, ell = _matrix(C, ell)
         self = cls.__new__(cls)
         self.N, self.n = C.shape

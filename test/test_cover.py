@@ -2,8 +2,12 @@
 import numpy as np
 import pytest
 
+import test_polytopes as tp
+
 from rsr_ros import cover, polytopes as pt
-from test_polytopes import optimum, synthetic
+
+optimum, synthetic = tp.optimum, tp.synthetic
+synthetic_cli = tp.synthetic_cli                         # the fixture, shared
 
 GAP_TOL = 1e-7
 
@@ -112,3 +116,21 @@ def test_triangulation_with_corners_only_is_paper_bound():
     tb = cover.TriangulationBound(np.eye(3), ell)
     for p in samples(3, m=200):
         assert np.isclose(tb.lower(p), ell @ p)
+
+
+def test_cover_command(synthetic_cli, capsys):
+    import json
+    from rsr_ros.cli import main
+    path, R, C, ell, cand, eps = synthetic_cli
+    assert main(['cover', '--bundle', path, '--expand', '--json']) == 0
+    out = json.loads(capsys.readouterr().out)
+    gap, _ = cover.coverage_gap(C, ell)
+    assert np.isclose(out['gap'], gap) and out['covered'] == (gap <= eps + cover.COVER_TOL)
+    assert np.isclose(out['epsilon_min'], cover.coverage_gap(R, ell)[0], atol=1e-6)
+    want = 'covered' if eps >= out['epsilon_min'] else 'no new strategy'
+    assert out['expansion']['reason'] == want
+    assert main(['cover', '--bundle', path, '--epsilon', str(out['epsilon_min']),
+                 '--expand']) == 0
+    text = capsys.readouterr().out
+    assert 'stopped: covered' in text and 'ε_min' in text
+    assert main(['cover', '--bundle', path, '--epsilon', '-1']) == 2

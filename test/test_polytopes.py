@@ -12,7 +12,8 @@ import pytest
 from rsr_ros import polytopes as pt
 from rsr_ros.errors import UsageError
 
-BUNDLE = pathlib.Path(__file__).resolve().parents[1] / 'strategies' / 'service_robot' / 'bundle.json'
+BUNDLE = (pathlib.Path(__file__).resolve().parents[1] / 'strategies' / 'service_robot'
+          / 'bundle.json')
 
 
 def synthetic(n=3, K=12, N=4, seed=0):
@@ -102,13 +103,6 @@ def test_dominating_ties_and_allowed():
     assert pt.dominating(C, [0.5, 0.5], allowed=np.array([False, True, True])) == 1
 
 
-@pytest.mark.parametrize('bad', [[0.5, 0.5], [0.5, 0.6, -0.1], [np.nan, 0.5, 0.5],
-                                 [0.2, 0.2, 0.2], 'abc'])
-def test_as_distribution_rejects(bad):
-    with pytest.raises(UsageError, match='p='):
-        pt.as_distribution(bad, 3)
-
-
 def test_chooser_matches_loop_and_paper_fallback():
     _, C, ell, cand, _ = synthetic(n=6, K=30, N=20, seed=4)
     eps = pt.proposition1_epsilon(C, ell, cand)
@@ -148,3 +142,97 @@ def test_bundle_polytopes_match_recomputation():
         assert np.allclose(b, np.asarray(Hb[1], float), atol=1e-9)
     for i, (H, b) in enumerate(pt.halfspaces(C, ell, eps)):
         assert pt.contains(H, b, cand[i], tol=1e-6)
+
+
+# -- the commands, on a synthetic bundle and a synthetic domain ------------------------
+def write_bundle(tmp_path, C, ell, cand, eps, labels=('R1', 'R4', 'R8')):
+    from rsr_ros.bundle import save
+    one = {'index': 0, 'p': [], 'memory': 1, 'initial_memory': 0, 'action': [[[0]]],
+           'next_memory': [[[0]]], 'winning': [0]}
+    data = {'schema_version': 1, 'domain': 'synthetic', 'labels': list(labels),
+            'candidates': np.asarray(cand).tolist(), 'costs': np.asarray(C).tolist(),
+            'vertex_optimum': np.asarray(ell).tolist(), 'epsilon': float(eps),
+            'assumption2': True,
+            'polytopes': [{'H': H.tolist(), 'b': b.tolist()}
+                          for H, b in pt.halfspaces(C, ell, eps)],
+            'strategies': [dict(one, index=i, p=list(map(float, p)))
+                           for i, p in enumerate(cand)],
+            'game': {'num_states': 1, 'num_inputs': 1, 'num_outputs': 1,
+                     'guarantees': [[0]], 'initial': [0]}}
+    path = tmp_path / 'bundle.json'
+    save(str(path), data)
+    return str(path)
+
+
+class FakeDomain:
+    """C*(p) = min_k R[k]·p, the oracle returns the minimising row."""
+
+    def __init__(self, R):
+        self.R = R
+
+    def optimal_costs(self, p):
+        return self.R[int(np.argmin(self.R @ p))]
+
+    def optimum(self, p):
+        return float(np.min(self.R @ p))
+
+
+@pytest.fixture
+def synthetic_cli(tmp_path, monkeypatch):
+    from rsr_ros import domains
+    R, C, ell, cand, _ = synthetic(n=3, K=15, N=3, seed=11)
+    eps = pt.proposition1_epsilon(C, ell, cand)
+    monkeypatch.setattr(domains, 'get', lambda name, config=None: FakeDomain(R))
+    return write_bundle(tmp_path, C, ell, cand, eps), R, C, ell, cand, eps
+
+
+def test_table_command_json(synthetic_cli, capsys):
+    from rsr_ros.cli import main
+    path, R, C, ell, cand, eps = synthetic_cli
+    extra = ','.join(f'{x:.17g}' for x in cand[1])
+    assert main(['table', '--bundle', path, '--p', extra, '--json']) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert len(out['rows']) == 4
+    for r in out['rows']:
+        p = np.array(r['p'])
+        assert np.isclose(r['optimum'], optimum(R, p))
+        assert r['paper_lower'] - 1e-9 <= r['triangulation_lower'] <= r['optimum'] + 1e-9
+        if r['in_union']:
+            assert r['lower'] <= r['optimum'] <= r['upper']
+            assert r['strategy'] - 1 == min(pt.region_of(pt.halfspaces(C, ell, eps), p))
+        else:
+            assert r['lower'] is None and r['dominating'] - 1 == pt.dominating(C, p)
+    assert out['rows'][-1]['in_union']                   # the candidate itself
+
+
+def test_table_command_text_and_bad_p(synthetic_cli, capsys):
+    from rsr_ros.cli import main
+    path = synthetic_cli[0]
+    assert main(['table', '--bundle', path]) == 0
+    text = capsys.readouterr().out
+    assert 'L. bound' in text and '[0.6, 0.3, 0.1]' in text
+    for bad in ('0.5,0.5', '0.5,0.6,-0.1', 'nan,0.5,0.5', 'x,y,z'):
+        assert main(['table', '--bundle', path, '--p', bad]) == 2
+        assert '--p' in capsys.readouterr().err
+
+
+def test_partition_command_writes_png(synthetic_cli, tmp_path, capsys):
+    from rsr_ros.cli import main
+    out = tmp_path / 'partition.png'
+    assert main(['partition', '--bundle', synthetic_cli[0], '--out', str(out)]) == 0
+    assert out.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    assert 'wrote' in capsys.readouterr().out
+
+
+def test_polygon_vertices_satisfy_constraints():
+    from rsr_ros.partition_plot import polygon
+    _, C, ell, cand, _ = synthetic(n=3, N=4, seed=1)
+    eps = pt.proposition1_epsilon(C, ell, cand)
+    for H, b in pt.halfspaces(C, ell, eps):
+        V = polygon(H, b)
+        assert len(V) >= 3
+        assert np.all(V >= -1e-9) and np.allclose(V.sum(axis=1), 1.0)
+        assert all(pt.contains(H, b, v, tol=1e-7) for v in V)
+    assert len(polygon(np.array([[1.0, 0, 0]]), np.array([-1.0]))) == 0      # empty
+    seg = polygon(np.array([[1.0, 0, 0]]), np.array([0.0]))                  # edge q1 = 0
+    assert len(seg) == 2 and np.allclose(seg[:, 0], 0.0)
