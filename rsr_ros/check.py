@@ -18,7 +18,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import breadth_first_order, connected_components
 
-from rsr_ros.game import NO_ACTION, GR1, Game, Strategy
+from rsr_ros.game import Game, GR1, NO_ACTION, Strategy
 
 
 @dataclass
@@ -199,7 +199,7 @@ def strategy_loop(game: Game, spec: GR1, strategy: Strategy):
 
 
 def check_strategy(game: Game, spec: GR1, strategy: Strategy, claimed: np.ndarray) -> LoopResult:
-    """ok iff from every claimed state (with the initial memory) every play satisfies φ."""
+    """Succeed iff from every claimed state (with the initial memory) every play satisfies φ."""
     node_state, src, dst, bad, node_memory = strategy_loop(game, spec, strategy)
     init = (node_memory == strategy.initial_memory) & np.asarray(claimed, dtype=bool)[node_state]
     return check_loop(spec, node_state, src, dst, bad, init, state_names=game.state_names)

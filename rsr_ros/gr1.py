@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rsr_ros.errors import Unrealizable
-from rsr_ros.game import NO_ACTION, GR1, Game, Strategy
+from rsr_ros.game import Game, GR1, NO_ACTION, Strategy
 
 
 def cpre(game: Game, spec: GR1, X: np.ndarray) -> np.ndarray:
