@@ -136,3 +136,24 @@ def test_strategy_loop_and_check_strategy_counterexample_names_states():
     assert not res.ok and res.counterexample.cycle == []
     assert format_lasso(game, np.tile(np.arange(3), 2), res.counterexample) == \
         'hub (no legal output)'
+
+
+def test_good_equals_solver_on_env_only_game():
+    """A loop graph is a game where the environment picks the edge: good == the solver's Z."""
+    from rsr_ros.gr1 import winning_region
+    rng = np.random.default_rng(9)
+    for _ in range(150):
+        N = int(rng.integers(1, 12))
+        k = int(rng.integers(0, 3 * N))
+        src, dst = rng.integers(0, N, k), rng.integers(0, N, k)
+        bad = rng.random(N) < 0.1
+        succ = [sorted(set(dst[src == u].tolist())) or ([u] if bad[u] else []) for u in range(N)]
+        D = max(1, max(len(s) for s in succ))
+        delta = np.array([[[s[e] if e < len(s) else 0] for e in range(D)] for s in succ])
+        env_safe = np.array([[e < len(s) for e in range(D)] for s in succ])
+        spec = GR1(env_safe=env_safe, sys_safe=np.broadcast_to(~bad[:, None, None], (N, D, 1)),
+                   assumptions=tuple(rng.random(N) < 0.5 for _ in range(int(rng.integers(0, 3)))),
+                   guarantees=tuple(rng.random(N) < 0.3 for _ in range(int(rng.integers(1, 3)))))
+        res = check_loop(spec, np.arange(N), src, dst, bad, np.ones(N, bool))
+        game = Game(delta=delta, init=np.zeros(N, bool))
+        assert np.array_equal(res.good, winning_region(game, spec))
