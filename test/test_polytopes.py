@@ -236,3 +236,15 @@ def test_polygon_vertices_satisfy_constraints():
     assert len(polygon(np.array([[1.0, 0, 0]]), np.array([-1.0]))) == 0      # empty
     seg = polygon(np.array([[1.0, 0, 0]]), np.array([0.0]))                  # edge q1 = 0
     assert len(seg) == 2 and np.allclose(seg[:, 0], 0.0)
+
+
+def test_table_without_domain_module_is_usage_error(synthetic_cli, monkeypatch, capsys):
+    from rsr_ros import domains
+    from rsr_ros.cli import main
+
+    def missing(name, config=None):
+        raise ModuleNotFoundError('no module', name='rsr_ros.domains.synthetic')
+    monkeypatch.setattr(domains, 'get', missing)
+    assert main(['table', '--bundle', synthetic_cli[0]]) == 2
+    assert '--no-exact' in capsys.readouterr().err
+    assert main(['table', '--bundle', synthetic_cli[0], '--no-exact']) == 0

@@ -41,7 +41,11 @@ def load_linear_bundle(args):
 def domain_oracle(args):
     """(C*(p), optimal cost vector at p) functions by exact re-synthesis in the domain."""
     from rsr_ros import domains
-    dom = domains.get(args.domain, getattr(args, 'config', None))
+    try:
+        dom = domains.get(args.domain, getattr(args, 'config', None))
+    except ModuleNotFoundError as exc:
+        raise UsageError(f'domain {args.domain!r} is not available for re-synthesis '
+                         f'({exc.name}); use --no-exact') from None
     if hasattr(dom, 'optimal_costs'):
         costs = dom.optimal_costs
     else:
