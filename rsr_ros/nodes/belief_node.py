@@ -1,0 +1,200 @@
+"""belief_node: observations of the human in, the runtime information p out (thin adapter).
+
+Subscribes ``human_observation`` (std_msgs/String, "ROOM:seen" / "ROOM:not_seen"); a "seen"
+ends the round.  Publishes ``belief`` (the habit prior p of the next round) and
+``belief_posterior`` (this round's posterior) as std_msgs/Float64MultiArray with one
+dimension labelled "R1|R4|R8" (rsr_ros.belief.encode_layout), RELIABLE + TRANSIENT_LOCAL,
+depth 1.  All filtering lives in rsr_ros.belief; formats and QoS are in docs/belief.md.
+"""
+from __future__ import annotations
+
+import sys
+
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout, String
+
+from rsr_ros import belief
+from rsr_ros.errors import ConfigError
+
+#: Minimum seconds between two warnings about malformed observations.
+WARN_THROTTLE_S = 5.0
+#: Observations shown in a warning are cut to this many characters.
+SHOWN_CHARS = 60
+
+#: Late joiners (the switcher) get the last belief: RELIABLE + TRANSIENT_LOCAL, depth 1.
+BELIEF_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: Observations are events; none may be lost (a "seen" ends a round).
+OBSERVATION_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE)
+
+
+def _unit_range(low: float = 0.0) -> list[FloatingPointRange]:
+    return [FloatingPointRange(from_value=low, to_value=1.0, step=0.0)]
+
+
+#: name → (default, descriptor).  Cross-parameter rules are checked in _validate.
+PARAMETERS = {
+    'rooms': (list(belief.ROOMS), ParameterDescriptor(
+        description='candidate rooms, in the order of the published vectors')),
+    'p_detect': (belief.P_DETECT, ParameterDescriptor(
+        description='P(seen | human in the room looked into); > p_false_alarm',
+        floating_point_range=_unit_range())),
+    'p_false_alarm': (belief.P_FALSE_ALARM, ParameterDescriptor(
+        description='P(seen | human not in the room looked into); < p_detect',
+        floating_point_range=_unit_range())),
+    'forgetting': (belief.FORGETTING, ParameterDescriptor(
+        description='habit forgetting factor lambda in (0, 1] per round; 1 = never forget',
+        floating_point_range=_unit_range())),
+    'pseudo_count': (belief.PSEUDO_COUNT, ParameterDescriptor(
+        description='habit pseudo-count alpha > 0 added to every room (keeps p > 0)')),
+    'publish_rate': (1.0, ParameterDescriptor(
+        description='Hz; periodic republishing of both beliefs (0 = on change only)')),
+}
+
+
+def check_parameters(values: dict) -> None:
+    """Raise ConfigError naming the parameter if ``values`` (all of PARAMETERS) disagree."""
+    belief.BeliefFilter(values['rooms'], values['p_detect'], values['p_false_alarm'],
+                        values['forgetting'], values['pseudo_count'])
+    rate = values['publish_rate']
+    if not rate >= 0.0 or rate == float('inf'):
+        raise ConfigError(f'publish_rate must be a finite number >= 0 Hz, got {rate!r}')
+
+
+def to_msg(labels, values) -> Float64MultiArray:
+    """A labelled Float64MultiArray: one dimension, label "R1|R4|R8", size = stride = n."""
+    n = len(labels)
+    dim = MultiArrayDimension(label=belief.encode_layout(labels), size=n, stride=n)
+    return Float64MultiArray(layout=MultiArrayLayout(dim=[dim], data_offset=0),
+                             data=[float(v) for v in values])
+
+
+class BeliefNode(Node):
+    """Runs a rsr_ros.belief.BeliefFilter on observations; publishes p and the posterior."""
+
+    def __init__(self, **kwargs):
+        super().__init__('belief_node', **kwargs)
+        for name, (default, descriptor) in PARAMETERS.items():
+            self.declare_parameter(name, default, descriptor)
+        values = self._values()
+        check_parameters(values)
+        self.filter = self._make_filter(values)
+        #: Observations ignored because they were malformed or inconsistent.
+        self.ignored = 0
+        self._timer = None
+        self.add_on_set_parameters_callback(self._validate)
+        self.add_post_set_parameters_callback(self._apply)
+        self._belief_pub = self.create_publisher(Float64MultiArray, 'belief', BELIEF_QOS)
+        self._posterior_pub = self.create_publisher(
+            Float64MultiArray, 'belief_posterior', BELIEF_QOS)
+        self.create_subscription(String, 'human_observation', self._on_observation,
+                                 OBSERVATION_QOS)
+        self._set_timer(values['publish_rate'])
+        self.publish()
+        self.get_logger().info(
+            f'belief_node ready: rooms {belief.encode_layout(self.filter.labels)}, '
+            f'p = {self._fmt(self.filter.p)}')
+
+    # -- parameters ---------------------------------------------------------------------
+    def _values(self, overrides=()) -> dict:
+        values = {name: self.get_parameter(name).value for name in PARAMETERS}
+        values.update({p.name: p.value for p in overrides if p.name in PARAMETERS})
+        values['rooms'] = list(values['rooms'])
+        return values
+
+    @staticmethod
+    def _make_filter(values) -> belief.BeliefFilter:
+        return belief.BeliefFilter(values['rooms'], values['p_detect'],
+                                   values['p_false_alarm'], values['forgetting'],
+                                   values['pseudo_count'])
+
+    def _validate(self, parameters) -> SetParametersResult:
+        """On-set callback: accept only a consistent set; the reason names the parameter."""
+        try:
+            check_parameters(self._values(parameters))
+        except ConfigError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        return SetParametersResult(successful=True)
+
+    def _apply(self, parameters) -> None:
+        """Post-set callback: new rooms restart the filter; other changes keep its state."""
+        names = {p.name for p in parameters}
+        if not names & PARAMETERS.keys():
+            return
+        values = self._values()
+        if 'rooms' in names and tuple(values['rooms']) != self.filter.labels:
+            self.filter = self._make_filter(values)
+            self.get_logger().info(f'rooms changed to {values["rooms"]}: belief restarted')
+        else:
+            self.filter.set_sensor_model(values['p_detect'], values['p_false_alarm'])
+            self.filter.set_habit_model(values['forgetting'], values['pseudo_count'])
+        if 'publish_rate' in names:
+            self._set_timer(values['publish_rate'])
+        self.publish()
+
+    def _set_timer(self, rate: float) -> None:
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+            self._timer = None
+        if rate > 0.0:
+            # The node clock: with use_sim_time the period is in simulated seconds.
+            self._timer = self.create_timer(1.0 / rate, self.publish)
+
+    # -- data flow ----------------------------------------------------------------------
+    def _on_observation(self, msg: String) -> None:
+        try:
+            room, seen = belief.parse_observation(msg.data)
+            self.filter.observe(room, seen)
+        except belief.BeliefError as exc:
+            self.ignored += 1
+            self.get_logger().warning(
+                f'ignoring observation {msg.data[:SHOWN_CHARS]!r}: {exc}',
+                throttle_duration_sec=WARN_THROTTLE_S)
+            return
+        if seen:  # the human is found: the round ends, p (habit) changes
+            self.filter.end_round(room)
+            self.get_logger().info(
+                f'human found in {room} (round {self.filter.rounds}): '
+                f'p = {self._fmt(self.filter.p)}')
+            self.publish()
+        else:
+            self._posterior_pub.publish(to_msg(self.filter.labels, self.filter.posterior))
+
+    def publish(self) -> None:
+        """Publish p on ``belief`` and the round posterior on ``belief_posterior``."""
+        labels = self.filter.labels
+        self._belief_pub.publish(to_msg(labels, self.filter.p))
+        self._posterior_pub.publish(to_msg(labels, self.filter.posterior))
+
+    def _fmt(self, values) -> str:
+        return ', '.join(f'{r}={v:.3f}' for r, v in zip(self.filter.labels, values))
+
+
+def main(args=None) -> int:
+    """Entry point ``belief_node``: spin until SIGINT or shutdown; 2 on bad parameters."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = BeliefNode()
+        rclpy.spin(node)
+    except (ConfigError, ParameterException) as exc:
+        print(f'belief_node: invalid parameters: {exc}', file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())
