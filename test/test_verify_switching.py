@@ -172,7 +172,8 @@ def test_rsr_verify_passes_and_shows_the_naive_contrast(monkeypatch, tmp_path, c
     assert rc == 0, out.err
     assert 'switched loop' in out.out and 'product states' in out.out
     assert 'naive switcher' in out.out and 'counterexample (expected)' in out.out
-    assert '(hub[ρ1] -> kitchen[ρ2])^ω' in out.out and '[hub -> kitchen]' in out.out
+    flat = ' '.join(out.out.split())                          # rich wraps long lines
+    assert '(hub[ρ1] -> kitchen[ρ2])^ω' in flat and '[hub -> kitchen]' in flat
     assert 'satisfy φ' in out.out
 
 
