@@ -4,7 +4,8 @@
 time by the fixed ``time_step`` (bullet sub-steps it ``physics_substeps`` times).  Everything
 random (the human's rooms, detections, encoder noise) draws from generators spawned from
 ``seed``, so a seed fixes the whole run.  Rounds (paper §V-A): a round ends when the robot,
-having seen the human, arrives back at the dock; the human then relocates for the next one.
+having reported the human seen, arrives back at the dock; the human then relocates.
+Observations are made once per arrival at a room's look pose (navigation goal reached).
 """
 from __future__ import annotations
 
@@ -142,7 +143,9 @@ class Simulation:
             seen = self.sensor.detect(visible)
             self.observations.append(Observation(self.time, room, seen, visible,
                                                  self.human.room, self.round))
-            if seen and room == self.human.room:
+            # A report "seen" ends the round (as in belief_node), even a false alarm; the
+            # observation keeps the truth (visible, human_room) for evaluation.
+            if seen:
                 self.found = True
         elif name == 'dock' and self.found:
             self.new_round()

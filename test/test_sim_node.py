@@ -1,0 +1,175 @@
+"""sim_node over ROS: /clock advances, odom/battery stream, a goal moves the robot, SIGINT."""
+import os
+import select
+import signal
+import subprocess
+import sys
+import time
+
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+import pytest
+import rclpy
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import BatteryState
+from std_msgs.msg import String
+
+from rsr_ros import belief
+from rsr_ros.nodes.sim_node import (CLOCK_QOS, OBSERVATION_QOS, SimNode, STATE_QOS,
+                                    STREAM_QOS)
+
+REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+PARAMS_FILE = os.path.join(REPO, 'config', 'sim_node.yaml')
+#: Seconds to wait for discovery or for a message.
+WAIT_S = 20.0
+#: The node must exit this soon after SIGINT.
+SIGINT_EXIT_S = 2.0
+#: Odometry within this distance (m) of the goal waypoint counts as arrived.
+ARRIVED_M = 0.12
+
+
+@pytest.fixture
+def ros():
+    context = rclpy.Context()
+    rclpy.init(context=context)
+    executor = SingleThreadedExecutor(context=context)
+    nodes = []
+
+    def add(node):
+        nodes.append(node)
+        executor.add_node(node)
+        return node
+
+    def spin_until(condition, what):
+        deadline = time.monotonic() + WAIT_S
+        while not condition():
+            assert time.monotonic() < deadline, f'timed out waiting for {what}'
+            executor.spin_once(timeout_sec=0.02)
+
+    yield context, add, spin_until
+    for node in nodes:
+        executor.remove_node(node)
+        node.destroy_node()
+    executor.shutdown()
+    rclpy.try_shutdown(context=context)
+
+
+def probe(context, add):
+    node = add(rclpy.create_node('sim_probe', context=context,
+                                 parameter_overrides=[Parameter('use_sim_time', value=True)]))
+    got = {k: [] for k in ('clock', 'odom', 'battery', 'human_observation', 'human_truth')}
+    node.create_subscription(Clock, '/clock', got['clock'].append, CLOCK_QOS)
+    node.create_subscription(Odometry, 'odom', got['odom'].append, STREAM_QOS)
+    node.create_subscription(BatteryState, 'battery', got['battery'].append, STREAM_QOS)
+    node.create_subscription(String, 'human_observation', got['human_observation'].append,
+                             OBSERVATION_QOS)
+    node.create_subscription(String, 'human_truth', got['human_truth'].append, STATE_QOS)
+    goal = node.create_publisher(PoseStamped, 'goal', STATE_QOS)
+    return node, got, goal
+
+
+def seconds(t):
+    return t.sec + 1e-9 * t.nanosec
+
+
+def test_streams_and_goal(ros):
+    context, add, spin_until = ros
+    sim = add(SimNode(context=context, parameter_overrides=[
+        Parameter('seed', value=3), Parameter('missed_detection', value=0.0),
+        Parameter('false_alarm', value=0.0)]))
+    sim.sim.human.place('R4')
+    node, got, goal_pub = probe(context, add)
+    spin_until(lambda: len(got['clock']) > 3 and got['odom'] and got['battery'],
+               'clock, odom and battery')
+    times = [seconds(m.clock) for m in got['clock']]
+    assert times == sorted(times) and times[-1] > times[0]
+    odom, bat = got['odom'][-1], got['battery'][-1]
+    assert odom.header.frame_id == 'map' and odom.child_frame_id == 'base_link'
+    assert 0.0 < bat.percentage <= 1.0 and bat.present
+    spin_until(lambda: got['human_truth'] and got['human_truth'][-1].data == 'R4', 'truth R4')
+    # the probe's clock follows /clock (use_sim_time)
+    spin_until(lambda: node.get_clock().now().nanoseconds > 0, 'sim time on the probe')
+    spin_until(lambda: goal_pub.get_subscription_count() > 0, 'discovery of goal')
+    look = sim.sim.fp.positions[sim.sim.fp.node('R4_look')]
+    goal = PoseStamped()
+    goal.header.frame_id = 'map'
+    goal.pose.position.x, goal.pose.position.y = float(look[0]) + 0.05, float(look[1])
+    goal_pub.publish(goal)
+
+    def at_goal():
+        if not got['odom']:
+            return False
+        q = got['odom'][-1].pose.pose.position
+        return (q.x - look[0]) ** 2 + (q.y - look[1]) ** 2 < ARRIVED_M ** 2
+
+    spin_until(at_goal, 'odometry at R4_look')
+    spin_until(lambda: got['human_observation'], 'an observation at R4_look')
+    assert belief.parse_observation(got['human_observation'][0].data) == ('R4', True)
+    drained = [m.percentage for m in got['battery']]
+    assert min(drained) < 1.0 and \
+        got['battery'][-1].power_supply_status != BatteryState.POWER_SUPPLY_STATUS_CHARGING
+
+
+def test_parameters_validated(ros):
+    context, add, _ = ros
+    sim = add(SimNode(context=context, parameter_overrides=[
+        Parameter('real_time_factor', value=5.0)]))
+    bad = sim.set_parameters([Parameter('real_time_factor', value=-1.0)])[0]
+    assert not bad.successful and 'real_time_factor' in bad.reason
+    bad = sim.set_parameters([Parameter('false_alarm', value=1.5)])[0]
+    assert not bad.successful
+    assert not sim.set_parameters([Parameter('seed', value=4)])[0].successful  # read-only
+    assert sim.set_parameters([Parameter('missed_detection', value=0.3)])[0].successful
+    assert sim.sim.sensor.missed == 0.3
+
+
+def test_real_time_factor_limits_speed(ros):
+    context, add, spin_until = ros
+    start = time.monotonic()
+    sim = add(SimNode(context=context, parameter_overrides=[
+        Parameter('real_time_factor', value=10.0)]))
+    spin_until(lambda: time.monotonic() - start > 0.5, 'half a second')
+    wall = time.monotonic() - start
+    # an upper bound only (a loaded machine may run slower, never faster)
+    assert 0.0 < sim.sim.time <= 10.0 * wall + 2 * sim.sim.dt
+
+
+def _read_until(proc, text, timeout):
+    deadline, seen = time.monotonic() + timeout, ''
+    while text not in seen:
+        left = deadline - time.monotonic()
+        assert left > 0 and proc.poll() is None, f'no {text!r} from sim_node: {seen!r}'
+        if select.select([proc.stdout], [], [], left)[0]:
+            seen += os.read(proc.stdout.fileno(), 4096).decode(errors='replace')
+    return seen
+
+
+def test_process_publishes_clock_and_stops_on_sigint(ros):
+    context, add, spin_until = ros
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'rsr_ros.nodes.sim_node', '--ros-args',
+         '--params-file', PARAMS_FILE, '-p', 'real_time_factor:=20.0'],
+        stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=dict(os.environ))
+    try:
+        _read_until(proc, 'sim_node ready', WAIT_S)
+        _, got, _ = probe(context, add)
+        spin_until(lambda: len(got['clock']) > 2 and got['human_truth'], 'clock from process')
+        proc.send_signal(signal.SIGINT)
+        start = time.monotonic()
+        code = proc.wait(timeout=SIGINT_EXIT_S + 3.0)
+        assert time.monotonic() - start < SIGINT_EXIT_S
+        assert code == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+
+
+def test_bad_parameter_exits_2():
+    out = subprocess.run(
+        [sys.executable, '-m', 'rsr_ros.nodes.sim_node', '--ros-args',
+         '-p', 'publish_rate:=-1.0'], capture_output=True, text=True, timeout=30,
+        env=dict(os.environ))
+    assert out.returncode == 2 and 'publish_rate' in out.stderr
