@@ -1,0 +1,356 @@
+"""The service-robot knowledge game (paper §V-A): find the human in R1, R4 or R8, forever.
+
+A state is (waypoint, battery level, K = candidate rooms found empty this round, phase,
+last reveal); only states reachable from the round start (dock, B, ∅, SEARCH, none) are
+kept.  Inputs (environment): the reveal ``none`` / ``here`` / ``not_here``.  Outputs
+(agent): ``move0..move{D-1}`` = drive to the k-th neighbour of the current waypoint
+(``FloorPlan.neighbours`` order), ``charge`` (dock only), ``stay`` (only at a reveal).
+Spec: G(battery > 0) ∧ GF(found) under G(the human is in a candidate room, fixed within a
+round).  See docs/service_robot.md.
+"""
+from __future__ import annotations
+
+import hashlib
+import math
+import os
+from collections import deque
+from functools import cached_property
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import dijkstra
+
+from rsr_ros import costs as costs_mod
+from rsr_ros.domains.floorplan import FloorPlan, config_dir, load_yaml, need
+from rsr_ros.errors import ConfigError, UsageError
+from rsr_ros.game import GR1, Game, Strategy
+from rsr_ros.optimal import optimal_strategy
+from rsr_ros.simplex import validate_distribution
+
+#: Slack for float rounding in ceil/floor of battery levels (levels, not percent).
+LEVEL_TOL = 1e-9
+SEARCH, FOUND, RETURN = 'SEARCH', 'FOUND', 'RETURN'
+PHASES = (SEARCH, FOUND, RETURN)
+INPUTS = ('none', 'here', 'not_here')
+NONE, HERE, NOT_HERE = range(3)
+
+
+class Battery:
+    """The config's battery model, discretised to levels of ``resolution`` percent."""
+
+    def __init__(self, cfg: dict, nav_speed: float, where: str = 'battery'):
+        """Read and validate ``cfg`` (the config's ``battery`` mapping)."""
+        self.capacity = need(cfg, 'capacity', float, where)
+        self.drain_per_metre = need(cfg, 'drain_per_metre', float, where)
+        self.drain_per_second = need(cfg, 'drain_per_second', float, where)
+        self.charge_per_second = need(cfg, 'charge_per_second', float, where)
+        self.resolution = need(cfg, 'resolution', float, where)
+        self.charge_step = need(cfg, 'charge_step', float, where)
+        self.nav_speed = nav_speed
+        for key in ('capacity', 'resolution', 'charge_step', 'charge_per_second'):
+            if getattr(self, key) <= 0:
+                raise ConfigError(f'config key {where}.{key} must be > 0, '
+                                  f'got {getattr(self, key)}')
+        levels = self.capacity / self.resolution
+        if abs(levels - round(levels)) > LEVEL_TOL * max(1.0, levels):
+            raise ConfigError(f'config key {where}.resolution {self.resolution} must divide '
+                              f'capacity {self.capacity}')
+        self.B = int(round(levels))
+        self.charge_levels = math.floor(self.charge_step * self.charge_per_second
+                                        / self.resolution + LEVEL_TOL)
+        if self.charge_levels < 1:
+            raise ConfigError(f'config key {where}.charge_step {self.charge_step} s charges less '
+                              f'than one level of {self.resolution} %')
+
+    def edge_levels(self, d: float) -> int:
+        """Levels an edge of d metres costs: rounded up, so the game never over-reports."""
+        percent = d * self.drain_per_metre + d / self.nav_speed * self.drain_per_second
+        return max(1, math.ceil(percent / self.resolution - LEVEL_TOL)) if d > 0 else 0
+
+
+class ServiceRobot:
+    """The domain object: game, spec, cost arrays and cost-optimal synthesis for p."""
+
+    name = 'service_robot'
+    spec_text = ('G(battery > 0) ∧ GF(found) under G(human in one candidate room, '
+                 'fixed within a round)')
+
+    def __init__(self, cfg: dict, config_path: str | None = None):
+        """Build the game from a parsed config (``config_path`` only names it)."""
+        where = os.path.basename(config_path) if config_path else 'config'
+        self.config_path = config_path
+        self.floorplan = FloorPlan(need(cfg, 'floorplan', dict, where), 'floorplan')
+        robot = need(cfg, 'robot', dict, where)
+        self.nav_speed = need(robot, 'nav_speed', float, 'robot')
+        if self.nav_speed <= 0:
+            raise ConfigError(f'config key robot.nav_speed must be > 0, got {self.nav_speed}')
+        self.battery = Battery(need(cfg, 'battery', dict, where), self.nav_speed)
+        human = need(cfg, 'human', dict, where)
+        self.labels = list(need(human, 'candidate_rooms', list, 'human'))
+        for r in self.labels:
+            if r not in self.floorplan.rooms:
+                raise ConfigError(f'config key human.candidate_rooms: unknown room {r!r}')
+        if len(set(self.labels)) != len(self.labels) or not self.labels:
+            raise ConfigError(f'config key human.candidate_rooms must be distinct rooms, '
+                              f'got {self.labels}')
+        cand = np.asarray(need(cfg, 'candidates', list, where), dtype=float)
+        if cand.ndim != 2 or cand.shape[1] != len(self.labels):
+            raise ConfigError(f'config key candidates must be N x {len(self.labels)}')
+        for i, p in enumerate(cand):
+            try:
+                validate_distribution(p, len(self.labels), f'candidates[{i}]')
+            except UsageError as exc:
+                raise ConfigError(f'config key {exc}') from None
+        self.candidates = cand
+        fp = self.floorplan
+        self.dock = fp.node('dock')
+        self.look = [fp.node(f'{r}_look') for r in self.labels]
+        self.nbrs = [fp.neighbours(i) for i in range(len(fp.node_names))]
+        self.degree = max(len(n) for n in self.nbrs)
+        self.check_premise()
+        self._build()
+
+    @classmethod
+    def from_config(cls, path: str | None = None) -> 'ServiceRobot':
+        """Build from a YAML file (default: the packaged config/service_robot.yaml)."""
+        path = path or os.path.join(config_dir(), 'service_robot.yaml')
+        return cls(load_yaml(path), path)
+
+    # -- battery premise (§V-A) ---------------------------------------------------------
+    def level_distance(self) -> np.ndarray:
+        """All-pairs minimum battery levels over the waypoint graph."""
+        fp = self.floorplan
+        src, dst, w = [], [], []
+        for a, b in fp.edges:
+            lv = self.battery.edge_levels(fp.edge_length(a, b))
+            src += [a, b]
+            dst += [b, a]
+            w += [lv, lv]
+        n = len(fp.node_names)
+        return dijkstra(csr_matrix((w, (src, dst)), shape=(n, n)))
+
+    def check_premise(self) -> None:
+        """One candidate per charge: dock → r → dock fits, dock → a → b → dock does not."""
+        L, d, B = self.level_distance(), self.dock, self.battery.B
+        for r, x in zip(self.labels, self.look):
+            need_lv = L[d, x] + L[x, d]
+            if need_lv > B - 1:
+                raise ConfigError(
+                    f'battery premise violated for {r}: dock → {r} → dock needs {need_lv:.0f} '
+                    f'levels of {self.battery.resolution} % but a full battery allows {B - 1} '
+                    f'(battery > 0); lower battery.resolution or the drain')
+        for a, xa in zip(self.labels, self.look):
+            for b, xb in zip(self.labels, self.look):
+                if a != b and L[d, xa] + L[xa, xb] + L[xb, d] <= B - 1:
+                    raise ConfigError(
+                        f'battery premise violated for {a}, {b}: dock → {a} → {b} → dock fits '
+                        f'on one charge ({L[d, xa] + L[xa, xb] + L[xb, d]:.0f} of {B} levels); '
+                        'the battery must force a recharge between candidate rooms')
+
+    # -- the game -----------------------------------------------------------------------
+    def _canon(self, node, b, K, phase, reveal):
+        if phase == RETURN and node == self.dock and b == self.battery.B:
+            return (self.dock, b, frozenset(), SEARCH, 'none')   # the round restarts
+        return (node, b, K if phase == SEARCH else frozenset(), phase, reveal)
+
+    def _reveal_room(self, key) -> int:
+        node, _, K, phase, reveal = key
+        if phase != SEARCH or reveal != 'none':
+            return -1
+        for j, x in enumerate(self.look):
+            if node == x and self.labels[j] not in K:
+                return j
+        return -1
+
+    def _successors(self, key):
+        """[(e, a, successor key, cost)] for the allowed (input, output) pairs of a state."""
+        node, b, K, phase, reveal = key
+        bat, fp, D = self.battery, self.floorplan, self.degree
+        j = self._reveal_room(key)
+        if j >= 0:
+            out = [(HERE, D + 1, (node, b, K, FOUND, 'here'), 0.0)]
+            if len(self.labels) - len(K) > 1:   # the last unsearched room must reveal `here`
+                out.append((NOT_HERE, D + 1, (node, b, K | {self.labels[j]}, SEARCH,
+                                              'not_here'), 0.0))
+            return out
+        out = []
+        nxt_phase = SEARCH if phase == SEARCH else RETURN
+        for k, nb in enumerate(self.nbrs[node]):
+            d = fp.edge_length(node, nb)
+            b2 = b - bat.edge_levels(d)
+            if b2 >= 1:                                          # G(battery > 0)
+                out.append((NONE, k, self._canon(nb, b2, K, nxt_phase, 'none'),
+                            d / self.nav_speed))
+        if node == self.dock:
+            b2 = min(b + bat.charge_levels, bat.B)
+            out.append((NONE, D, self._canon(node, b2, K, phase, 'none'), bat.charge_step))
+        return out
+
+    def _build(self) -> None:
+        B, D = self.battery.B, self.degree
+        start = (self.dock, B, frozenset(), SEARCH, 'none')
+        keys, index, edges = [start], {start: 0}, []
+        queue = deque([start])
+        while queue:
+            key = queue.popleft()
+            s = index[key]
+            for e, a, nk, c in self._successors(key):
+                if nk not in index:
+                    index[nk] = len(keys)
+                    keys.append(nk)
+                    queue.append(nk)
+                edges.append((s, e, a, index[nk], c))
+        S, E, A = len(keys), len(INPUTS), D + 2
+        tr = np.array(edges, dtype=float)
+        s_i, e_i, a_i, t_i = (tr[:, k].astype(np.int64) for k in range(4))
+        delta = np.repeat(np.arange(S, dtype=np.int32), E * A).reshape(S, E, A)
+        delta[s_i, e_i, a_i] = t_i
+        sys_safe = np.zeros((S, E, A), dtype=bool)
+        sys_safe[s_i, e_i, a_i] = True
+        # the environment's inputs do not depend on whether the agent has a legal output
+        reveal = np.array([self._reveal_room(k) >= 0 for k in keys])
+        last = np.array([len(k[2]) == len(self.labels) - 1 for k in keys])
+        env_safe = np.stack([~reveal, reveal, reveal & ~last], axis=1)
+        self.cost = np.zeros((S, E, A))
+        self.cost[s_i, e_i, a_i] = tr[:, 4]
+        self._keys, self._index = keys, index
+        self.round_start = 0
+        self.found = np.array([k[3] == FOUND for k in keys])
+        self.reveal_room = np.array([self._reveal_room(k) for k in keys])
+        names = tuple(self._state_name(k) for k in keys)
+        outputs = tuple(f'move{k}' for k in range(D)) + ('charge', 'stay')
+        init = np.zeros(S, dtype=bool)
+        init[0] = True
+        self.game = Game(delta, init, names, INPUTS, outputs)
+        self.spec = GR1(env_safe=env_safe, sys_safe=sys_safe, guarantees=(self.found,),
+                        guarantee_names=('found',))
+        self.spec.validate(self.game)
+
+    def _state_name(self, key) -> str:
+        node, b, K, phase, reveal = key
+        searched = ','.join(r for r in self.labels if r in K)
+        return f'{self.floorplan.node_names[node]}/b{b}/K{{{searched}}}/{phase}/{reveal}'
+
+    @cached_property
+    def win(self) -> np.ndarray:
+        """GR(1) winning region (``rsr_ros.gr1``), computed on first use and cached."""
+        from rsr_ros.gr1 import winning_region
+        return winning_region(self.game, self.spec)
+
+    # -- state encoding -----------------------------------------------------------------
+    def encode(self, node: int, battery_level: int, searched: frozenset[str], phase: str,
+               reveal: str) -> int | None:
+        """Return the state's index, None if it is not a state of the (reachable) game."""
+        key = (int(node), int(battery_level), frozenset(searched), phase, reveal)
+        return self._index.get(key)
+
+    def decode(self, s: int) -> dict:
+        node, b, K, phase, reveal = self._keys[int(s)]
+        return {'node': self.floorplan.node_names[node], 'node_index': node,
+                'battery_level': b, 'searched': frozenset(K), 'phase': phase,
+                'reveal': reveal}
+
+    def battery_level(self, percent: float) -> int:
+        """The game level of a real battery reading: floor, so the game is conservative."""
+        lv = math.floor(float(percent) / self.battery.resolution + LEVEL_TOL)
+        return int(min(max(lv, 0), self.battery.B))
+
+    def fingerprint(self) -> str:
+        """sha256 over δ, both safety relations and the goal sets (with their shapes)."""
+        h = hashlib.sha256()
+        for arr in (self.game.delta, self.spec.env_safe, self.spec.sys_safe,
+                    *self.spec.guarantees):
+            h.update(str(arr.shape).encode())
+            h.update(np.ascontiguousarray(arr).tobytes())
+        return h.hexdigest()
+
+    # -- cost-optimal synthesis (§III, problem (2)) -------------------------------------
+    def env_probabilities(self, p) -> np.ndarray:
+        """P(input | state): the reveal at room r given K is q(r) / q(U), U = unsearched.
+
+        When q(U) = 0 (a boundary p and a K it cannot produce) U is uniform instead, so
+        the strategy still plans for every room; such states have probability 0.
+        """
+        q = self._validate(p)
+        S = self.game.num_states
+        P = np.zeros((S, len(INPUTS)))
+        P[:, NONE] = 1.0
+        for s in np.flatnonzero(self.reveal_room >= 0):
+            K = self._keys[s][2]
+            U = [j for j, r in enumerate(self.labels) if r not in K]
+            mass = q[U].sum()
+            ph = q[self.reveal_room[s]] / mass if mass > 0 else 1.0 / len(U)
+            if len(U) == 1:
+                ph = 1.0
+            P[s] = (0.0, ph, 1.0 - ph)
+        return P
+
+    def _validate(self, p) -> np.ndarray:
+        return validate_distribution(p, len(self.labels), 'p')
+
+    def _optimise(self, p):
+        q = self._validate(p)
+        strategy, V = optimal_strategy(self.game, self.spec, self.win, self.cost,
+                                       self.env_probabilities(q), self.found)
+        strategy.meta.update({'p': q.tolist(), 'value': float(V[self.round_start])})
+        return strategy, V
+
+    def synthesize(self, p) -> Strategy:
+        """The cost-optimal winning strategy for p (memoryless, lowest output on ties)."""
+        return self._optimise(p)[0]
+
+    def optimum(self, p) -> float:
+        """C*(p) by exact re-synthesis: the optimal expected time from the round start."""
+        return float(self._optimise(p)[1][self.round_start])
+
+    def env_inputs(self, j: int) -> np.ndarray:
+        """The environment with the human in candidate room j: input per state."""
+        e = np.full(self.game.num_states, NONE)
+        e[self.reveal_room >= 0] = NOT_HERE
+        e[self.reveal_room == j] = HERE
+        return e
+
+    def costs(self, strategy: Strategy) -> np.ndarray:
+        """C(ρ, e_j), j = 1..n: executed time from the round start until the human is found."""
+        return costs_mod.vertex_costs(self.game, self.spec, strategy, self.cost,
+                                      self.round_start,
+                                      [self.env_inputs(j) for j in range(len(self.labels))],
+                                      self.found)
+
+    def optimal_costs(self, p) -> np.ndarray:
+        """C(ρ*_p, e_j) for the optimal strategy for p."""
+        return self.costs(self.synthesize(p))
+
+    def vertex_optimum(self) -> np.ndarray:
+        """ℓ_j = C*(e_j)."""
+        return np.array([self.optimum(np.eye(len(self.labels))[j])
+                         for j in range(len(self.labels))])
+
+    # -- behaviour ----------------------------------------------------------------------
+    def _worst_play(self, strategy: Strategy):
+        """The play in which every reveal but the last says `not_here`."""
+        last = len(self.labels) - 1
+        env = np.full(self.game.num_states, NONE)
+        for s in np.flatnonzero(self.reveal_room >= 0):
+            env[s] = HERE if len(self._keys[s][2]) == last else NOT_HERE
+        return costs_mod.play_cost(self.game, self.spec, strategy, self.cost,
+                                   self.round_start, env, self.found)[1]
+
+    def visit_order(self, strategy: Strategy) -> list[str]:
+        """Candidate rooms in the order the strategy searches them."""
+        return [self.labels[self.reveal_room[s]] for s, *_ in self._worst_play(strategy)
+                if self.reveal_room[s] >= 0]
+
+    def describe(self, strategy: Strategy) -> str:
+        """E.g. ``R4 → dock (charge 12 s) → R8 → dock (charge 22 s) → R1``."""
+        parts, charge, at_dock = [], 0.0, False
+        for s, e, a, _ in self._worst_play(strategy):
+            if self.reveal_room[s] >= 0:
+                if at_dock:
+                    parts.append(f'dock (charge {charge:g} s)' if charge else 'dock')
+                parts.append(self.labels[self.reveal_room[s]])
+                charge, at_dock = 0.0, False
+            elif parts and self._keys[s][0] == self.dock:
+                at_dock = True
+                charge += self.battery.charge_step if a == self.degree else 0.0
+        return ' → '.join(parts)
