@@ -101,7 +101,8 @@ def switched_loop(game: Game, spec: GR1, strategies: Sequence[Strategy],
         who = np.flatnonzero(tables.winning[:, g]) if tables.winning[:, g].any() else range(N)
         V0 = tables.full if rule == 'theta' else 0
         starts += [encode(int(i), int(mem0[i]), int(g), V0) for i in who]
-    frontier = np.unique(np.array(starts, dtype=np.int64))
+    starts = np.unique(np.array(starts, dtype=np.int64))
+    frontier = starts
     dense = total <= DENSE_SEEN_LIMIT
     seen = np.zeros(total if dense else 0, dtype=bool)
     seen_sorted = np.zeros(0, dtype=np.int64)
@@ -109,7 +110,8 @@ def switched_loop(game: Game, spec: GR1, strategies: Sequence[Strategy],
         seen[frontier] = True
     else:
         seen_sorted = frontier.copy()
-    all_codes, srcs, dsts, bads = [frontier], [], [], []
+    empty = np.zeros(0, dtype=np.int64)
+    all_codes, srcs, dsts, bads = [frontier], [empty], [empty], [empty]
     e_all = np.arange(E)
     regions = np.arange(-1, N)
     while frontier.size:
@@ -147,7 +149,7 @@ def switched_loop(game: Game, spec: GR1, strategies: Sequence[Strategy],
     bad = np.zeros(len(codes), dtype=bool)
     bad[np.searchsorted(codes, np.concatenate(bads))] = True
     init_mask = np.zeros(len(codes), dtype=bool)
-    init_mask[np.searchsorted(codes, np.unique(np.array(starts, dtype=np.int64)))] = True
+    init_mask[np.searchsorted(codes, starts)] = True
     g, V, i, m = decode(codes)
     result = check_loop(spec, g, src, dst, bad, init_mask, state_names=game.state_names)
     return SwitchedLoop(rule, g, V, i, m, src, dst, bad, init_mask, result)
