@@ -1,0 +1,1 @@
+"""MCAP logs as rosbag2 writes them: definitions (msgdefs), writer, reader (with recovery)."""

@@ -1,0 +1,20 @@
+# Recorder node (rsr_ros/nodes/recorder_node.py): every loop topic -> one rosbag2-compatible MCAP.
+#   recorder_node --ros-args --params-file config/recorder_node.yaml [-p output:=runs/x.mcap]
+recorder:
+  ros__parameters:
+    output: runs/run.mcap          # a .mcap path, or a directory (gets run.mcap + metadata.yaml)
+    topics:                        # absolute names; types and QoS are discovered from the graph
+      - /clock
+      - /odom
+      - /battery
+      - /human_observation
+      - /belief
+      - /goal
+      - /goal_room
+      - /active_strategy
+      - /bounds
+      - /switch_event
+    chunk_size: 786432             # bytes of uncompressed records per chunk (rosbag2's default)
+    compression: zstd              # zstd | lz4 | none
+    flush_period: 1.0              # s between chunk flushes: the most a SIGKILL can lose
+    discovery_period: 0.2          # s between graph polls for newly published topics

@@ -1,0 +1,333 @@
+"""Read MCAP logs, including ones a killed recorder never finalised.
+
+An intact file (footer and summary readable) is read through its chunk indexes.  Otherwise —
+the recorder was SIGKILLed, the disk filled, the file was cut — the reader walks the records
+from the start and yields every message of every *complete* chunk (the chunk record is whole
+and, where it carries one, its CRC matches), then stops and says where and why
+(:attr:`McapLog.stopped_at`, :attr:`McapLog.problem`).  A file that is not MCAP at all raises
+:class:`LogError` naming the file and the byte offset.  Messages come in file order, which for
+the recorder is receive order (rosbag2's default read order).
+
+``python -m rsr_ros.logs.reader FILE`` prints a ``ros2 bag info``-like summary.
+"""
+from __future__ import annotations
+
+import argparse
+from collections import namedtuple
+from datetime import datetime, timezone
+import io
+import json
+import os
+import struct
+import sys
+from typing import Iterable, Iterator
+
+from mcap.opcode import Opcode
+from mcap.reader import SeekingReader
+from mcap.records import Channel, Chunk, Footer, Header, Message, Schema
+from mcap.stream_reader import breakup_chunk, StreamReader
+from rsr_ros.errors import UsageError
+import yaml
+
+MAGIC = b'\x89MCAP0\r\n'
+#: Smallest finalised file: magic, header record (≥ 9 + 8 bytes), footer record, magic.
+_FOOTER_RECORD = 1 + 8 + 20
+_KNOWN_OPCODES = {int(op) for op in Opcode}
+
+RawMessage = namedtuple('RawMessage', 'topic schema log_time_ns publish_time_ns data')
+RawMessage.__doc__ = 'One logged message: topic, schema (type) name, times in ns, CDR bytes.'
+DecodedMessage = namedtuple('DecodedMessage', 'topic schema log_time_ns publish_time_ns message')
+DecodedMessage.__doc__ = 'One logged message decoded by mcap_ros2 from the embedded schema.'
+
+
+class LogError(UsageError):
+    """A log file is missing, empty, not MCAP, or unreadable; names the file and offset."""
+
+
+def resolve_log_path(path: str) -> str:
+    """Return the ``.mcap`` file of ``path``: itself, or the one inside a bag directory."""
+    if not os.path.exists(path):
+        raise LogError(f'{path}: no such log file')
+    if not os.path.isdir(path):
+        return path
+    meta = os.path.join(path, 'metadata.yaml')
+    if os.path.isfile(meta):
+        try:
+            with open(meta, encoding='utf-8') as handle:
+                info = yaml.safe_load(handle)['rosbag2_bagfile_information']
+            return os.path.join(path, info['relative_file_paths'][0])
+        except (OSError, yaml.YAMLError, KeyError, IndexError, TypeError):
+            pass
+    files = sorted(f for f in os.listdir(path) if f.endswith('.mcap'))
+    if len(files) != 1:
+        raise LogError(f'{path}: directory holds {len(files)} .mcap files, expected one')
+    return os.path.join(path, files[0])
+
+
+class McapLog:
+    """An MCAP log opened for reading; see the module docstring for recovery semantics.
+
+    Attributes: ``path``, ``size``, ``profile``, ``library``, ``intact`` (summary and footer
+    readable), ``recovered`` (messages came from a linear scan because the file was not
+    intact), ``intact_messages`` (messages yielded so far, all from complete chunks),
+    ``stopped_at`` / ``problem`` (byte offset and reason a scan stopped before a footer).
+    """
+
+    def __init__(self, path: str):
+        self.path = resolve_log_path(path)
+        try:
+            self.size = os.path.getsize(self.path)
+            with open(self.path, 'rb') as handle:
+                start = handle.read(len(MAGIC))
+        except OSError as exc:
+            raise LogError(f'{self.path}: cannot read: {exc.strerror}') from None
+        if self.size == 0:
+            raise LogError(f'{self.path}: empty file (0 bytes) is not an MCAP log')
+        if start != MAGIC:
+            raise LogError(f'{self.path}: not an MCAP file (bad magic at byte 0)')
+        self.profile, self.library = self._read_header()
+        self._summary = self._read_summary()
+        self.intact = self._summary is not None
+        self.recovered = False
+        self.intact_messages = 0
+        self.stopped_at: int | None = None
+        self.problem: str | None = None
+
+    # -- opening -----------------------------------------------------------------------------
+    def _read_header(self) -> tuple[str, str]:
+        with open(self.path, 'rb') as handle:
+            handle.seek(len(MAGIC))
+            head = handle.read(9)
+            if len(head) < 9 or head[0] != Opcode.HEADER:
+                return '', ''
+            length = struct.unpack('<Q', head[1:])[0]
+            if len(MAGIC) + 9 + length > self.size:
+                return '', ''
+            record = _parse_record(head + handle.read(length))
+        return (record.profile, record.library) if isinstance(record, Header) else ('', '')
+
+    def _read_summary(self):
+        if self.size < 2 * len(MAGIC) + _FOOTER_RECORD:
+            return None
+        try:
+            with open(self.path, 'rb') as handle:
+                handle.seek(-len(MAGIC), io.SEEK_END)
+                if handle.read(len(MAGIC)) != MAGIC:
+                    return None
+                handle.seek(0)
+                summary = SeekingReader(handle).get_summary()
+        except Exception:  # noqa: BLE001 - any failure here means "use the linear scan"
+            return None
+        if summary is None or summary.statistics is None:
+            return None
+        return summary
+
+    # -- messages ----------------------------------------------------------------------------
+    def _records(self, topics: set | None) -> Iterator[tuple[Schema | None, Channel, Message]]:
+        done = 0
+        if self.intact:
+            try:
+                with open(self.path, 'rb') as handle:
+                    reader = SeekingReader(handle, validate_crcs=True)
+                    for schema, channel, message in reader.iter_messages(
+                            topics=topics, log_time_order=False):
+                        done += 1
+                        self.intact_messages += 1
+                        yield schema, channel, message
+                return
+            except Exception:  # noqa: BLE001 - a damaged chunk: rescan, skip what was yielded
+                self.intact = False
+        self.recovered = True
+        for index, item in enumerate(self._scan(topics)):
+            if index >= done:
+                self.intact_messages += 1
+                yield item
+
+    def _scan(self, topics: set | None):
+        schemas: dict[int, Schema] = {}
+        channels: dict[int, Channel] = {}
+        with open(self.path, 'rb') as handle:
+            pos = len(MAGIC)
+            handle.seek(pos)
+            while True:
+                head = handle.read(9)
+                if not head:
+                    return self._stop(pos, 'file ends without a footer (recorder did not '
+                                           'finalise it)')
+                if len(head) < 9:
+                    return self._stop(pos, 'truncated record header')
+                opcode, length = struct.unpack('<BQ', head)
+                name = Opcode(opcode).name if opcode in _KNOWN_OPCODES else f'opcode {opcode}'
+                if pos + 9 + length > self.size:
+                    return self._stop(pos, f'truncated {name} record ({self.size - pos} of '
+                                           f'{9 + length} bytes present)')
+                body = handle.read(length)
+                if opcode not in _KNOWN_OPCODES:
+                    pos += 9 + length
+                    continue
+                try:
+                    record = _parse_record(head + body)
+                    inner = breakup_chunk(record, validate_crc=True) \
+                        if isinstance(record, Chunk) else [record]
+                except Exception as exc:  # noqa: BLE001 - corrupt bytes: stop, report offset
+                    return self._stop(pos, f'corrupt {name} record ({exc or type(exc).__name__})')
+                for item in inner:
+                    if isinstance(item, Schema):
+                        schemas[item.id] = item
+                    elif isinstance(item, Channel):
+                        channels[item.id] = item
+                    elif isinstance(item, Message) and item.channel_id in channels:
+                        channel = channels[item.channel_id]
+                        if topics is None or channel.topic in topics:
+                            yield schemas.get(channel.schema_id), channel, item
+                    elif isinstance(item, Footer):
+                        return None
+                pos += 9 + length
+
+    def _stop(self, offset: int, reason: str) -> None:
+        self.stopped_at, self.problem = offset, reason
+
+    def messages(self, topics: Iterable[str] | None = None) -> Iterator[RawMessage]:
+        """Every message (of ``topics``, if given) as :class:`RawMessage`."""
+        wanted = None if topics is None else set(topics)
+        for schema, channel, message in self._records(wanted):
+            yield RawMessage(channel.topic, schema.name if schema else '', message.log_time,
+                             message.publish_time, message.data)
+
+    def decoded(self, topics: Iterable[str] | None = None) -> Iterator[DecodedMessage]:
+        """Every message decoded with ``mcap_ros2`` from the schema stored in the file."""
+        from mcap_ros2.decoder import DecoderFactory
+        factory = DecoderFactory()
+        wanted = None if topics is None else set(topics)
+        for schema, channel, message in self._records(wanted):
+            decoder = factory.decoder_for(channel.message_encoding, schema)
+            if decoder is None:
+                raise LogError(f'{self.path}: topic {channel.topic} has no ros2msg/cdr schema '
+                               f'to decode with')
+            try:
+                value = decoder(message.data)
+            except Exception as exc:  # noqa: BLE001 - bad bytes or schema
+                raise LogError(f'{self.path}: cannot decode a {schema.name} message on '
+                               f'{channel.topic} logged at {message.log_time} ns: {exc}') from None
+            yield DecodedMessage(channel.topic, schema.name, message.log_time,
+                                 message.publish_time, value)
+
+    # -- summary -----------------------------------------------------------------------------
+    def summary(self) -> dict:
+        """``ros2 bag info`` facts: topics with types and counts, start, end, duration."""
+        topics: dict[str, dict] = {}
+        if self.intact:
+            stats = self._summary.statistics
+            for cid, channel in sorted(self._summary.channels.items()):
+                schema = self._summary.schemas.get(channel.schema_id)
+                topics[channel.topic] = _topic_info(
+                    channel, schema, stats.channel_message_counts.get(cid, 0))
+            count, start, end = stats.message_count, stats.message_start_time, \
+                stats.message_end_time
+            compression = sorted({c.compression or 'none'
+                                  for c in self._summary.chunk_indexes})
+            chunks = stats.chunk_count
+        else:
+            count, start, end = 0, None, None
+            for schema, channel, message in self._records(None):
+                entry = topics.setdefault(channel.topic, _topic_info(channel, schema, 0))
+                entry['count'] += 1
+                count += 1
+                start = message.log_time if start is None else min(start, message.log_time)
+                end = message.log_time if end is None else max(end, message.log_time)
+            start, end = (start or 0), (end or 0)
+            compression, chunks = [], None
+        return {
+            'path': self.path, 'size_bytes': self.size, 'profile': self.profile,
+            'library': self.library, 'intact': self.intact, 'recovered': self.recovered,
+            'stopped_at': self.stopped_at, 'problem': self.problem,
+            'message_count': count, 'start_ns': start, 'end_ns': end,
+            'duration_s': (end - start) / 1e9 if count else 0.0,
+            'start': _iso(start) if count else None, 'end': _iso(end) if count else None,
+            'chunk_count': chunks, 'compression': compression,
+            'topics': sorted(topics.values(), key=lambda t: t['topic']),
+        }
+
+
+def _parse_record(data: bytes):
+    """One whole record (opcode, length, body) parsed by the mcap library."""
+    stream = StreamReader(io.BytesIO(data), skip_magic=True, emit_chunks=True).records
+    return next(iter(stream))
+
+
+def _topic_info(channel: Channel, schema: Schema | None, count: int) -> dict:
+    try:
+        qos = yaml.safe_load(channel.metadata.get('offered_qos_profiles', '') or '[]') or []
+    except yaml.YAMLError:
+        qos = []
+    return {'topic': channel.topic, 'type': schema.name if schema else '', 'count': count,
+            'serialization_format': channel.message_encoding, 'offered_qos_profiles': qos}
+
+
+def _iso(ns: int) -> str:
+    return datetime.fromtimestamp(ns / 1e9, tz=timezone.utc).isoformat(timespec='milliseconds')
+
+
+def open_log(path: str) -> McapLog:
+    """Open a log for reading (raises :class:`LogError` for a missing/empty/non-MCAP file)."""
+    return McapLog(path)
+
+
+def read_messages(path: str, topics: Iterable[str] | None = None) -> Iterator[RawMessage]:
+    """Yield (topic, schema name, log_time_ns, publish_time_ns, data) for each message."""
+    return McapLog(path).messages(topics)
+
+
+def read_decoded(path: str, topics: Iterable[str] | None = None) -> Iterator[DecodedMessage]:
+    """Like :func:`read_messages` with the message decoded from the embedded definition."""
+    return McapLog(path).decoded(topics)
+
+
+def summary(path: str) -> dict:
+    """Topics, counts, start/end and duration of a log, like ``ros2 bag info``."""
+    return McapLog(path).summary()
+
+
+def format_summary(info: dict) -> str:
+    """Human-readable ``ros2 bag info``-style text of :func:`summary`'s dict."""
+    lines = [f"Files:             {info['path']}",
+             f"Bag size:          {info['size_bytes']} B",
+             f"Profile:           {info['profile']}  ({info['library']})",
+             f"Duration:          {info['duration_s']:.3f}s",
+             f"Start:             {info['start']} ({info['start_ns']})",
+             f"End:               {info['end']} ({info['end_ns']})",
+             f"Messages:          {info['message_count']}",
+             f"Chunk compression: {', '.join(info['compression']) or '-'}"]
+    for i, topic in enumerate(info['topics']):
+        lines.append(('Topic information: ' if i == 0 else ' ' * 19)
+                     + f"Topic: {topic['topic']} | Type: {topic['type']} | "
+                       f"Count: {topic['count']} | "
+                       f"Serialization Format: {topic['serialization_format']}")
+    if info['recovered'] and info['stopped_at'] is not None:
+        lines.append(f"Recovered:         not finalised; read up to byte {info['stopped_at']}: "
+                     f"{info['problem']}")
+    return '\n'.join(lines)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m rsr_ros.logs.reader FILE [--json]``: print the summary; one-line errors."""
+    parser = argparse.ArgumentParser(prog='rsr_ros.logs.reader',
+                                     description=__doc__.split('\n')[0])
+    parser.add_argument('path', help='run.mcap or a bag directory')
+    parser.add_argument('--json', action='store_true', help='print the summary as JSON')
+    args = parser.parse_args(argv)
+    try:
+        info = summary(args.path)
+    except UsageError as exc:
+        print(f'rsr_ros.logs.reader: error: {exc}', file=sys.stderr)
+        return exc.exit_code
+    print(json.dumps(info, indent=2) if args.json else format_summary(info))
+    if info['recovered']:
+        print(f"rsr_ros.logs.reader: warning: {info['path']} was not finalised; recovered "
+              f"{info['message_count']} messages up to byte {info['stopped_at']}",
+              file=sys.stderr)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

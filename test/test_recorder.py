@@ -1,0 +1,152 @@
+"""Recorder node as a subprocess: SIGINT/SIGTERM finalise, SIGKILL leaves flushed chunks."""
+from pathlib import Path
+import signal
+import subprocess
+import sys
+import time
+
+from nav_msgs.msg import Odometry
+import pytest
+import rclpy
+import rclpy.context
+import rclpy.executors
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rosbags.highlevel import AnyReader
+from rsr_ros.logs import reader
+from rsr_ros.logs.writer import McapWriter
+from rsr_ros.nodes import recorder_node
+from std_msgs.msg import String
+
+DISCOVERY_TIMEOUT = 15.0   # s; the 2-core machine is shared
+EXIT_TIMEOUT = 2.0         # s; the recorder must finalise and exit within this
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+@pytest.fixture
+def ros():
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    node = rclpy.create_node('test_publisher', context=context)
+    executor = rclpy.executors.SingleThreadedExecutor(context=context)
+    executor.add_node(node)
+    yield node, executor
+    node.destroy_node()
+    rclpy.try_shutdown(context=context)
+
+
+def start_recorder(output, *params):
+    args = [sys.executable, '-m', 'rsr_ros.nodes.recorder_node', '--ros-args',
+            '-p', f'output:={output}', '-p', 'discovery_period:=0.1']
+    for param in params:
+        args += ['-p', param]
+    return subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+
+
+def wait_for_subscribers(executor, publishers, proc):
+    deadline = time.monotonic() + DISCOVERY_TIMEOUT
+    while any(p.get_subscription_count() == 0 for p in publishers):
+        assert proc.poll() is None, proc.communicate()[0]
+        assert time.monotonic() < deadline, 'recorder never subscribed'
+        executor.spin_once(timeout_sec=0.05)
+
+
+def publish_odom(executor, pub, first, count):
+    for i in range(first, first + count):
+        msg = Odometry()
+        msg.pose.pose.position.x = float(i)
+        pub.publish(msg)
+        executor.spin_once(timeout_sec=0.01)
+
+
+def stop(proc, sig):
+    start = time.monotonic()
+    proc.send_signal(sig)
+    try:
+        out, _ = proc.communicate(timeout=10)
+    finally:
+        proc.kill()
+    return proc.returncode, time.monotonic() - start, out
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_signal_finalises_a_file_rosbags_opens(tmp_path, ros, sig):
+    node, executor = ros
+    goal = node.create_publisher(String, '/goal_room', LATCHED)
+    goal.publish(String(data='R4'))            # latched before the recorder exists
+    odom = node.create_publisher(Odometry, '/odom', 10)
+    out = tmp_path / 'run.mcap'
+    proc = start_recorder(out)
+    wait_for_subscribers(executor, [goal, odom], proc)
+    publish_odom(executor, odom, 0, 30)
+    time.sleep(0.5)                            # let the last messages arrive
+    code, took, text = stop(proc, sig)
+    assert code == 0, text
+    assert took < EXIT_TIMEOUT, text
+    assert 'Traceback' not in text
+
+    with AnyReader([out]) as bag:
+        rows = [(c.topic, bag.deserialize(raw, c.msgtype)) for c, _, raw in bag.messages()]
+        qos = {c.topic: c.ext.offered_qos_profiles for c in bag.connections}
+    xs = [m.pose.pose.position.x for t, m in rows if t == '/odom']
+    assert xs == [float(i) for i in range(30)]
+    assert [m.data for t, m in rows if t == '/goal_room'] == ['R4']
+    assert qos['/goal_room'][0].durability.name == 'TRANSIENT_LOCAL'
+    info = reader.summary(str(out))
+    assert info['intact'] and info['message_count'] == 31 and info['profile'] == 'ros2'
+
+
+def test_sigkill_keeps_everything_before_the_last_flush(tmp_path, ros):
+    node, executor = ros
+    odom = node.create_publisher(Odometry, '/odom', 10)
+    out = tmp_path / 'run.mcap'
+    proc = start_recorder(out, 'flush_period:=0.2')
+    wait_for_subscribers(executor, [odom], proc)
+    publish_odom(executor, odom, 0, 25)
+    time.sleep(1.0)                            # several flush periods: all 25 are flushed
+    publish_odom(executor, odom, 25, 5)        # may or may not be flushed at the kill
+    proc.kill()
+    proc.communicate(timeout=10)
+
+    log = reader.open_log(str(out))
+    xs = [m.message.pose.pose.position.x for m in log.decoded()]
+    assert log.recovered and not log.intact
+    assert len(xs) >= 25 and log.intact_messages == len(xs)
+    assert xs == [float(i) for i in range(len(xs))]
+    assert reader.main([str(out)]) == 0
+
+
+def test_missing_output_is_a_one_line_error():
+    run = subprocess.run([sys.executable, '-m', 'rsr_ros.nodes.recorder_node'],
+                         capture_output=True, text=True, timeout=30)
+    assert run.returncode == 2
+    assert "parameter 'output' is required" in run.stderr
+    assert 'Traceback' not in run.stderr + run.stdout
+
+
+def test_qos_adaptation_matches_rosbag2():
+    reliable = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    best = QoSProfile(depth=5, reliability=ReliabilityPolicy.BEST_EFFORT,
+                      durability=DurabilityPolicy.VOLATILE)
+    both = recorder_node.request_qos([reliable, reliable])
+    assert (both.reliability, both.durability) == (ReliabilityPolicy.RELIABLE,
+                                                   DurabilityPolicy.TRANSIENT_LOCAL)
+    mixed = recorder_node.request_qos([reliable, best])
+    assert (mixed.reliability, mixed.durability) == (ReliabilityPolicy.BEST_EFFORT,
+                                                     DurabilityPolicy.VOLATILE)
+    offered = recorder_node.offered_qos(reliable)
+    assert offered['reliability'] == 'reliable' and offered['durability'] == 'transient_local'
+    assert offered['deadline'] == {'sec': 0, 'nsec': 0}  # rmw's 'default' (unset) deadline
+    assert recorder_node.check_parameter('compression', 'gzip')
+    assert recorder_node.check_parameter('topics', ['odom'])
+    assert recorder_node.check_parameter('flush_period', 0.5) is None
+
+
+def test_write_ros_message_convenience(tmp_path):
+    path = tmp_path / 'x.mcap'
+    with McapWriter(str(path)) as writer:
+        recorder_node.write_ros_message(writer, '/goal_room', String(data='R8'), 5)
+    assert [m.message.data for m in reader.read_decoded(str(path))] == ['R8']
+    assert recorder_node.type_name_of(Odometry) == 'nav_msgs/msg/Odometry'
+    assert Path(path).stat().st_size > 0
