@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from rsr_ros.errors import VerificationError
-from rsr_ros.game import GR1, Game, play
+from rsr_ros.game import Game, GR1, play
 
 
 def play_cost(game: Game, spec: GR1, strategy, cost: np.ndarray, start: int,

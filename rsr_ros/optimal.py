@@ -26,7 +26,7 @@ import numpy as np
 from scipy.sparse import csr_matrix, identity
 from scipy.sparse.linalg import spsolve
 
-from rsr_ros.game import GR1, Game, NO_ACTION, Strategy
+from rsr_ros.game import Game, GR1, NO_ACTION, Strategy
 
 #: Outputs whose Q-value is within this relative distance of the minimum count as ties
 #: (broken by the lowest output index).  Far below the smallest cycle cost of any domain.

@@ -4,12 +4,12 @@ import math
 
 import numpy as np
 import pytest
+from test_service_robot import edge_levels, packaged_config, robot, TEST_RESOLUTION  # noqa: F401
 
 from rsr_ros.check import check_strategy
-from rsr_ros.game import GR1, Game, NO_ACTION
+from rsr_ros.game import Game, GR1, NO_ACTION
 from rsr_ros.gr1 import winning_region
 from rsr_ros.optimal import optimal_strategy
-from test_service_robot import TEST_RESOLUTION, edge_levels, packaged_config, robot  # noqa: F401
 
 #: Brute-force and synthesized optima agree to this relative tolerance (seconds).
 OPT_TOL = 1e-9

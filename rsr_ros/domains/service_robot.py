@@ -10,20 +10,20 @@ round).  See docs/service_robot.md.
 """
 from __future__ import annotations
 
+from collections import deque
+from functools import cached_property
 import hashlib
 import math
 import os
-from collections import deque
-from functools import cached_property
 
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from rsr_ros import costs as costs_mod
-from rsr_ros.domains.floorplan import FloorPlan, config_dir, load_yaml, need
+from rsr_ros.domains.floorplan import config_dir, FloorPlan, load_yaml, need
 from rsr_ros.errors import ConfigError, UsageError
-from rsr_ros.game import GR1, Game, Strategy
+from rsr_ros.game import Game, GR1, Strategy
 from rsr_ros.optimal import optimal_strategy
 from rsr_ros.simplex import validate_distribution
 
