@@ -36,7 +36,7 @@ battery:
   drain_per_metre: 7.0           # percent per metre driven
   drain_per_second: 0.02         # percent per second, idle electronics
   charge_per_second: 4.0         # percent per second while docked
-  resolution: 2.0                # percent per battery level of the game abstraction
+  resolution: 1.0                # percent per battery level of the game abstraction
   charge_step: 2.0               # seconds per charging action of the game
 
 human:
