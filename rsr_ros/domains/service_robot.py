@@ -22,7 +22,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from rsr_ros import costs as costs_mod
 from rsr_ros.domains.floorplan import config_dir, FloorPlan, load_yaml, need
-from rsr_ros.errors import ConfigError, UsageError
+from rsr_ros.errors import ConfigError, Unrealizable, UsageError
 from rsr_ros.game import Game, GR1, Strategy
 from rsr_ros.optimal import optimal_strategy
 from rsr_ros.simplex import validate_distribution
@@ -233,9 +233,16 @@ class ServiceRobot:
 
     @cached_property
     def win(self) -> np.ndarray:
-        """GR(1) winning region (``rsr_ros.gr1``), computed on first use and cached."""
+        """GR(1) winning region (``rsr_ros.gr1``), computed on first use and cached.
+
+        Raises Unrealizable naming the round start if the environment wins from it.
+        """
         from rsr_ros.gr1 import winning_region
-        return winning_region(self.game, self.spec)
+        win = winning_region(self.game, self.spec)
+        if not win[self.round_start]:
+            raise Unrealizable(f'unrealizable: the environment wins from the initial state '
+                               f'{self._state_name(self._keys[self.round_start])}')
+        return win
 
     # -- state encoding -----------------------------------------------------------------
     def encode(self, node: int, battery_level: int, searched: frozenset[str], phase: str,

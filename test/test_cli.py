@@ -1,0 +1,130 @@
+"""The `rsr` command line: synth reproduces the committed bundle, optimum, and bad input."""
+import json
+
+import numpy as np
+import pytest
+
+from conftest import REPO
+from rsr_ros import bundle as bundles
+from rsr_ros import cli, domains
+from rsr_ros.game import GR1
+
+BUNDLE = REPO / 'strategies' / 'service_robot' / 'bundle.json'
+CONFIG = REPO / 'config' / 'service_robot.yaml'
+
+
+def run(capsys, *argv):
+    rc = cli.main(list(argv))
+    out, err = capsys.readouterr()
+    return rc, out, err
+
+
+def test_synth_reproduces_the_committed_bundle(tmp_path, capsys):
+    out = tmp_path / 'bundle.json'
+    rc, text, _ = run(capsys, 'synth', '--domain', 'service_robot', '--out', str(out))
+    assert rc == 0
+    assert 'schema_version=1' in text and 'ℓ = C*(e_j)' in text
+    new, old = bundles.load(str(out)), bundles.load(str(BUNDLE))
+    volatile = {'generated_by'}
+    for key in set(old) | set(new):
+        if key in volatile:
+            continue
+        a, b = old.get(key), new.get(key)
+        if key == 'strategies':
+            for sa, sb in zip(a, b):
+                sa, sb = dict(sa), dict(sb)
+                sa.pop('synthesis_seconds'), sb.pop('synthesis_seconds')
+                assert sa == sb
+        else:
+            assert a == b, f'bundle key {key} differs from a fresh `rsr synth`'
+
+
+def test_synth_if_stale_skips_a_current_bundle(capsys):
+    rc, text, _ = run(capsys, 'synth', '--domain', 'service_robot', '--if-stale',
+                      '--out', str(BUNDLE))
+    assert rc == 0 and 'up to date' in text
+
+
+def test_optimum_json_reports_p_optimum_and_executed_costs(capsys):
+    rc, text, _ = run(capsys, 'optimum', '--domain', 'service_robot', '--p', '0.6,0.3,0.1',
+                      '--json')
+    assert rc == 0
+    res = json.loads(text)
+    assert res['p'] == [0.6, 0.3, 0.1]
+    assert res['optimum'] == pytest.approx(np.dot(res['costs'], res['p']))
+    assert res['optimum'] == pytest.approx(domains.get('service_robot').optimum(res['p']))
+    assert res['visit_order'][0] == 'R1'
+
+
+@pytest.mark.parametrize('argv, needle', [
+    (['optimum', '--p', '0.5,0.6,0.1'], 'sums to 1.2'),
+    (['optimum', '--p', '0.5,nan,0.5'], 'NaN'),
+    (['optimum', '--p', '1.2,-0.2,0'], 'negative'),
+    (['optimum', '--p', '0.5,0.5'], 'expected 3'),
+    (['optimum', '--p', 'a,b,c'], 'not a comma-separated list'),
+    (['optimum', '--domain', 'nowhere', '--p', '1'], "unknown domain 'nowhere'"),
+])
+def test_bad_input_is_one_line_and_exit_2(capsys, argv, needle):
+    rc, _, err = run(capsys, *argv)
+    assert rc == 2
+    assert needle in err and len(err.strip().splitlines()) == 1
+
+
+def config_variant(tmp_path, old, new):
+    text = CONFIG.read_text()
+    assert old in text
+    path = tmp_path / 'variant.yaml'
+    path.write_text(text.replace(old, new))
+    return str(path)
+
+
+@pytest.mark.parametrize('old, new, needle', [
+    ('  drain_per_metre: 7.0', '  drain_per_metre_typo: 7.0', 'battery.drain_per_metre is missing'),
+    ('  capacity: 100.0 ', '  capacity: full ', 'battery.capacity must be float'),
+    ('  dock: [7.0, 3.0]', '  dock: [7.0]', 'floorplan.dock must be [x, y]'),
+])
+def test_config_key_missing_or_mistyped_names_it(tmp_path, capsys, old, new, needle):
+    rc, _, err = run(capsys, 'synth', '--config', config_variant(tmp_path, old, new),
+                     '--out', str(tmp_path / 'b.json'))
+    assert rc == 2
+    assert needle in err and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / 'b.json').exists()
+
+
+@pytest.mark.parametrize('mutate, needle', [
+    (lambda b: b.pop('costs'), "missing top-level key 'costs'"),
+    (lambda b: b.update(schema_version=7), 'schema_version'),
+    (lambda b: b['candidates'].__setitem__(0, [0.9, 0.9, 0.9]), 'candidates[0]'),
+    (lambda b: b['strategies'][1]['winning'].append(10 ** 7), 'strategies[1].winning'),
+    (lambda b: b['polytopes'][2].update(H=[[1.0]]), 'polytopes[2].H'),
+])
+def test_malformed_bundle_names_the_field(tmp_path, capsys, mutate, needle):
+    data = json.loads(BUNDLE.read_text())
+    mutate(data)
+    path = tmp_path / 'bad.json'
+    path.write_text(json.dumps(data))
+    with pytest.raises(bundles.BundleError, match=needle.replace('[', r'\[')):
+        bundles.load(str(path))
+    rc, _, err = run(capsys, 'verify', '--domain', 'service_robot', '--bundle', str(path),
+                     '--no-demo')
+    assert rc == 2 and needle in err and len(err.strip().splitlines()) == 1
+
+
+def test_not_json_bundle(tmp_path, capsys):
+    path = tmp_path / 'bad.json'
+    path.write_text('{"schema_version": 1,')
+    rc, _, err = run(capsys, 'verify', '--bundle', str(path), '--no-demo')
+    assert rc == 2 and 'not valid JSON' in err
+
+
+def test_unrealizable_spec_names_the_initial_state_and_exits_1(capsys, monkeypatch):
+    """A mission the environment wins (here: the goal set emptied) is reported, exit 1."""
+    real = domains.get('service_robot')
+    dom = type(real).from_config(str(CONFIG))
+    no_goal = np.zeros_like(dom.spec.guarantees[0])
+    dom.spec = GR1(env_safe=dom.spec.env_safe, sys_safe=dom.spec.sys_safe,
+                   guarantees=(no_goal,), guarantee_names=('found',))
+    monkeypatch.setattr(domains, 'get', lambda name, config=None: dom)
+    rc, _, err = run(capsys, 'synth', '--out', '/nonexistent/never-written.json')
+    assert rc == 1
+    assert 'unrealizable' in err and 'dock' in err and len(err.strip().splitlines()) == 1
