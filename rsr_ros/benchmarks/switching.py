@@ -63,7 +63,31 @@ def _bundle_case(steps: int) -> dict | None:
     res = _time_steps(sw, b.num_states, len(b['labels']), steps, np.random.default_rng(7))
     res.update(N=sw.N, dim_p=len(b['labels']), guarantees=sw.n, states=b.num_states,
                target_us=TARGET_US['bundle_sized'])
+    res['vs_resynthesis'] = _step_vs_resynthesis(sw, b, repeats=3 if steps < 10000 else 10)
     return res
+
+
+def _step_vs_resynthesis(sw: Switcher, b, repeats: int) -> dict:
+    """One θ/τ step and one exact re-synthesis at the same p, side by side (the paper's point)."""
+    from rsr_ros import domains
+    robot = domains.get(b['domain'])
+    robot.win  # the winning region is computed once per domain, not per p
+    p = np.array([0.6, 0.3, 0.1])
+    g = robot.round_start
+    sw.reset(g, p)
+    step, resynth = [], []
+    for _ in range(repeats):
+        for _ in range(100):
+            t0 = time.perf_counter_ns()
+            sw.step(g, 0, 0, g, p)
+            step.append((time.perf_counter_ns() - t0) / 1e3)
+        t0 = time.perf_counter_ns()
+        robot.synthesize(p)
+        resynth.append((time.perf_counter_ns() - t0) / 1e3)
+    step_us, resynth_us = float(np.median(step)), float(np.median(resynth))
+    return {'p': p.tolist(), 'step_median_us': round(step_us, 2),
+            'resynthesis_median_us': round(resynth_us, 1),
+            'ratio_resynthesis_over_step': round(resynth_us / step_us, 1)}
 
 
 def run(quick: bool = False) -> dict:
