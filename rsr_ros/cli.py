@@ -16,7 +16,7 @@ from rsr_ros.errors import RsrError
 
 #: Subcommand modules under rsr_ros.commands, in help order.
 COMMANDS = ('synth', 'optimum', 'table', 'partition', 'verify', 'cover', 'demo',
-            'replay', 'uam', 'bench')
+            'replay', 'info', 'uam', 'bench')
 
 
 class _Parser(argparse.ArgumentParser):
@@ -25,7 +25,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = _Parser(prog='rsr', description=__doc__.splitlines()[0])
+    parser = _Parser(prog='rsr', description='Near-optimal reactive synthesis with runtime '
+                     'information: synthesize, verify, run and replay switched GR(1) strategies.')
     sub = parser.add_subparsers(dest='command', required=True, parser_class=_Parser)
     for name in COMMANDS:
         try:
