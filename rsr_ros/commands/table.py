@@ -70,16 +70,27 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
+def refined_triangulation(tri: TriangulationBound, optimum) -> TriangulationBound:
+    """Add the simplex's edge midpoints, with exact C* there, to a triangulation bound."""
+    n = tri.n
+    mids = [(np.eye(n)[a] + np.eye(n)[c]) / 2 for a in range(n) for c in range(a + 1, n)]
+    return TriangulationBound(np.vstack([tri.vertices, mids]),
+                              np.concatenate([tri.values, [optimum(m) for m in mids]]))
+
+
 def rows(b, points, optimum=None) -> list[dict]:
     """One dict per query point: τ's strategy, bounds (None outside ∪S_i), C*(p)."""
     C, ell, eps, P = b.C, b.ell, float(b['epsilon']), b.P
     chooser = Chooser(b.polytope_arrays())
     tri = TriangulationBound.from_candidates(C, ell, P)
+    fine = refined_triangulation(tri, optimum) if optimum is not None else None
     out = []
     for p in points:
         i = chooser.first(p)
         r = {'p': [float(x) for x in p], 'in_union': i is not None,
              'triangulation_lower': tri.lower(p), 'paper_lower': float(ell @ p)}
+        if fine is not None:
+            r['triangulation_midpoints_lower'] = fine.lower(p)
         if i is None:
             d = dominating(C, p)
             r.update(strategy=None, lower=None, upper=None, dominating=d + 1,
@@ -91,10 +102,11 @@ def rows(b, points, optimum=None) -> list[dict]:
             r['optimum'] = exact = float(optimum(p))
             lo = r['lower'] if r['lower'] is not None else -np.inf
             up = r['upper'] if r['upper'] is not None else r['dominating_cost']
-            if not (max(lo, r['triangulation_lower']) - BOUND_CHECK_TOL <= exact
+            tri_lo = max(r['triangulation_lower'], r.get('triangulation_midpoints_lower', -np.inf))
+            if not (max(lo, tri_lo) - BOUND_CHECK_TOL <= exact
                     <= up + BOUND_CHECK_TOL):
                 raise VerificationError(f'bounds violated at p={r["p"]}: C*(p)={exact:.6g} '
-                                        f'not in [{max(lo, r["triangulation_lower"]):.6g}, '
+                                        f'not in [{max(lo, tri_lo):.6g}, '
                                         f'{up:.6g}]')
         out.append(r)
     return out
@@ -115,7 +127,8 @@ def run(args) -> int:
         return 0
     from rich.table import Table
     t = Table(title=f'Theorem 1 bounds, ε = {float(b["epsilon"]):.3g}, p over {b["labels"]}')
-    for col in ('p', 'strategy', 'L. bound', 'U. bound', 'C*(p)', 'triangulation L.'):
+    for col in ('p', 'strategy', 'L. bound', 'U. bound', 'C*(p)', 'ℓ·p', 'triangulation L.',
+                '+ midpoints'):
         t.add_column(col, justify='right')
     for r in table:
         exact = f'{r["optimum"]:.2f}' if 'optimum' in r else 'n/a'
@@ -123,7 +136,9 @@ def run(args) -> int:
             cells = ('—', '—', '—')
         else:
             cells = (f'ρ_{r["strategy"]}', f'{r["lower"]:.2f}', f'{r["upper"]:.2f}')
-        t.add_row(fmt_vec(r['p'], 1), *cells, exact, f'{r["triangulation_lower"]:.2f}')
+        fine = r.get('triangulation_midpoints_lower')
+        t.add_row(fmt_vec(r['p'], 1), *cells, exact, f'{r["paper_lower"]:.2f}',
+                  f'{r["triangulation_lower"]:.2f}', 'n/a' if fine is None else f'{fine:.2f}')
     console.print(t)
     for r in table:
         if r['strategy'] is None:
