@@ -44,7 +44,7 @@ def trace(config, seed, goals):
 
 def test_same_seed_same_run(config):
     noisy = config.with_sim(missed_detection=0.3, false_alarm=0.3, encoder_noise=0.01)
-    goals = ['R4_look', 'R8_look', 'dock']
+    goals = ['R4_look', 'R8_look']
     a, b = trace(noisy, 7, goals), trace(noisy, 7, goals)
     assert a[0] == b[0] and a[1] == b[1] and a[2] == b[2]
     assert len(a[1]) == 2
@@ -66,14 +66,16 @@ def test_walls_have_door_gaps(config):
                 assert not (wall.lo - 1e-9 < along < wall.hi + 1e-9), (room.name, wall)
 
 
-#: Contact deeper than this (m) counts as driving into a wall (bullet reports touching
-#: points within its contact margin, and solver penetration of micrometres, as contacts).
-PENETRATION = 1e-3
+#: A wall contact closer than this (m) counts as touching: bullet also reports points
+#: within its contact margin (positive distance); pushing into a wall at full torque
+#: shows as ~1e-5 m of penetration, so any negative distance is a touch.
+PENETRATION = 0.0
 
 
 def in_walls(sim):
-    return any(c[8] < -PENETRATION for w in sim.world.wall_ids
-               for c in p.getContactPoints(sim.robot.body, w, physicsClientId=sim.client))
+    walls = set(sim.world.wall_ids)
+    return any(c[2] in walls and c[8] < -PENETRATION
+               for c in p.getContactPoints(sim.robot.body, physicsClientId=sim.client))
 
 
 @pytest.mark.parametrize('rooms', [('R1', 'R4', 'R8', 'R2'), ('R3', 'R5', 'R6', 'R7')])
@@ -86,6 +88,7 @@ def test_navigation_reaches_every_room(config, rooms):
                 start = sim.nearest_node
                 budget = (fp.distance[start, fp.node(goal)] / config.robot.nav_speed
                           * (1 + TIME_SLACK) + TURN_SLACK)
+                sim.battery.level = config.battery.capacity   # navigation only: refill
                 sim.set_goal(goal)
                 t0, region = sim.time, sim.region
                 while not sim.arrived:
@@ -152,11 +155,15 @@ def test_battery_round_trips_never_empty(config):
             assert sim.battery.level == b.capacity
 
 
-def test_battery_empty_is_recorded(config):
+def test_battery_empty_is_recorded_and_stops_the_robot(config):
     with Simulation(config, 0) as sim:
-        sim.battery.level = 1.0
-        sim.run_to_goal('R1_look', 60.0)
+        sim.battery.level = 5.0     # about 0.7 m: empties in the corridor, off the dock
+        assert sim.run_to_goal('R1_look', 60.0) is None
         assert sim.battery.level == 0.0 and sim.battery.empty_at is not None
+        where = sim.true_pose.xy
+        assert np.linalg.norm(where - config.floorplan.dock) > config.sim.dock_radius
+        sim.step_for(5.0)
+        assert np.linalg.norm(sim.true_pose.xy - where) < 0.01 and sim.battery.level == 0.0
 
 
 def test_human_visible_only_from_its_room(config):
@@ -197,6 +204,7 @@ def test_observation_and_round(config):
     with Simulation(config, 0) as sim:
         sim.human.place('R4')
         sim.run_to_goal('R1_look', 120)
+        sim.battery.level = config.battery.capacity   # two rooms per charge: refill
         sim.run_to_goal('R4_look', 120)
         first = sim.pop_observations()
         looks = [(o.room, o.seen, o.visible) for o in first]

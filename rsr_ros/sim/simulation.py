@@ -25,6 +25,8 @@ from rsr_ros.sim.world import World
 
 #: Gravity (m/s²).
 GRAVITY = 9.81
+#: Physics steps run before t = 0 so the robot rests on its wheels and casters.
+SETTLE_STEPS = 10
 
 
 @dataclass(frozen=True)
@@ -60,7 +62,6 @@ class Simulation:
         start_xy = self.fp.positions[self.fp.node(start)]
         self.robot = Robot(self.client, self.config.urdf_path, self.config.robot, start_xy,
                            start_yaw)
-        self.odometry = Odometry(self.robot, sp.encoder_noise, rng_odom)
         self.battery = Battery(self.config.battery)
         self.navigator = Navigator(self.fp, self.config.robot.max_speed)
         self.human = Human(self.client, self.config.candidate_rooms, self.config.spots,
@@ -74,8 +75,7 @@ class Simulation:
         self.found = False          # human seen in this round
         self.observations: list[Observation] = []
         self._unread = 0
-        self._last_xy, _ = self.robot.true_pose()
-        for _ in range(10):         # let the body settle on its wheels
+        for _ in range(SETTLE_STEPS):   # before t = 0: let the body settle on its wheels
             p.stepSimulation(**c)
         self._last_xy, _ = self.robot.true_pose()
         self.odometry = Odometry(self.robot, sp.encoder_noise, rng_odom)
@@ -110,6 +110,8 @@ class Simulation:
         pose = self.pose
         was_arrived = self.navigator.arrived
         v, w = self.navigator.control(pose.xy, pose.yaw)
+        if self.battery.empty_at is not None:
+            v, w = 0.0, 0.0         # an empty battery stops the motors for good
         self.robot.command(v, w)
         p.stepSimulation(physicsClientId=self.client)
         self.steps += 1
