@@ -1,5 +1,6 @@
 """Benchmark of the headless simulator: real-time factor (simulated s per wall s, target ≥ 50×)
-of a navigation episode dock → R1 → dock → R4 → dock → R8 → dock (quick: dock → R4 → dock).
+of a navigation episode dock → R1 → dock → R4 → dock → R8 → dock, charging to full on the
+dock after each room (quick: dock → R4 → dock).
 """
 from __future__ import annotations
 
@@ -20,15 +21,19 @@ REPEATS = 3
 
 
 def episode(config: SimConfig, goals, seed: int = 0) -> dict:
-    """Run the goals in order; wall time counts stepping only (not world construction)."""
+    """Run the goals in order, charging to full on each return to the dock; wall time counts
+    stepping only (not world construction)."""
     with Simulation(config, seed) as sim:
         wall = 0.0
         for goal in goals:
             t0 = time.perf_counter()
             took = sim.run_to_goal(goal, LEG_TIMEOUT_S)
-            wall += time.perf_counter() - t0
             if took is None:
                 raise RuntimeError(f'benchmark episode stuck on the way to {goal}')
+            if goal == 'dock':      # charge to full before the next room (one per charge)
+                while sim.battery.level < sim.battery.params.capacity:
+                    sim.step()
+            wall += time.perf_counter() - t0
         return {'sim_s': sim.time, 'wall_s': wall, 'steps': sim.steps,
                 'rtf': sim.time / wall, 'step_us': 1e6 * wall / sim.steps}
 
