@@ -1,0 +1,1 @@
+"""The closed loop: in-process engine, round analysis, multi-process launcher (no rclpy)."""

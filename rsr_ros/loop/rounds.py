@@ -1,0 +1,151 @@
+"""Rounds, time to find, Theorem-1 bounds and mission violations from a loop's records.
+
+Shared by the in-process engine and the report built from an MCAP, so both count the same
+way.  A round starts at t = 0 and at every game step into the round-start state (docked,
+full battery, paper §V-A); the human is found at the first ``seen`` observation after it.
+The time to find is the measured C(ρ, e_j): round start → arrival at the look pose.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+#: Liveness: a round must find the human within this factor of the active strategy's
+#: worst-case C(ρ_i, e_j) plus LIVENESS_SLACK_S.  The simulated robot drives 0.92–1.06 × the
+#: floor plan's travel times (docs/sim.md), so 1.25 × + 10 s only trips on a real stall.
+LIVENESS_FACTOR = 1.25
+LIVENESS_SLACK_S = 10.0
+
+
+@dataclass
+class Round:
+    """One round of the mission: when it started, who was where, how long the search took."""
+
+    index: int
+    start: float                    # sim s
+    active: int                     # 0-based strategy playing the round
+    p: list | None                  # belief at round start (what τ used)
+    human: str | None = None        # true room (sim truth)
+    found_room: str | None = None
+    found_at: float | None = None
+    time_to_find: float | None = None
+    predicted: float | None = None  # C(ρ_active, e_human) from the cost table
+    expected: float | None = None   # C(ρ_active, p) = C[i]·p
+    bounds: list | None = None      # Theorem 1: [C[i]·p − ε, C[i]·p] ∋ C*(p), if p ∈ S_i
+    optimum: float | None = None    # exact C*(p) by re-synthesis (when asked for)
+    switched: bool = False          # the strategy changed at this round's start
+    liveness_bound: float | None = None
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+@dataclass
+class Violations:
+    """Mission violations: must all be 0 (G battery > 0, inside the plan, GF found)."""
+
+    battery_empty: int = 0
+    outside_floorplan: int = 0
+    liveness: int = 0
+    details: list = field(default_factory=list)
+
+    @property
+    def total(self) -> int:
+        return self.battery_empty + self.outside_floorplan + self.liveness
+
+    def as_dict(self) -> dict:
+        d = asdict(self)
+        d['total'] = self.total
+        return d
+
+
+def split_rounds(decisions, observations, truths, round_start: int, costs, labels,
+                 members=None, epsilon=None, row_of=None) -> list[Round]:
+    """Rounds from decision dicts (runtime ``Decision.as_dict()``), observations
+    ``(t, room, seen)`` and human truths ``(t, room)`` (each in time order).
+
+    ``costs`` is C[i, j] (strategy i, room j) of the strategies the decisions name; with
+    ``members(p) -> bool[N]`` and ``epsilon`` the Theorem-1 interval is filled in.
+    ``row_of(round, active)`` picks the cost row of a round (default: ``active``).
+    """
+    starts = []     # (time, active, p, switched) per round
+    stepped = False
+    for d in decisions:
+        entry = (d['time'], d['active'], d['p'], d['switched'])
+        if d['kind'] == 'start' and starts and not stepped:
+            starts[-1] = entry      # a restart before the first step: the round starts here
+        elif d['kind'] == 'start' and starts:
+            # a restart inside the current round (first belief, re-synthesis): the round
+            # keeps its start time and is played by the restarted strategy
+            starts[-1] = (starts[-1][0], d['active'], d['p'], starts[-1][3] or d['switched'])
+        elif d['kind'] == 'start' or d['g_next'] == round_start:
+            starts.append(entry)
+        stepped = stepped or d['kind'] == 'step'
+    C = np.asarray(costs, dtype=float)
+    rounds = []
+    for k, (t0, active, p, switched) in enumerate(starts):
+        if k > 0:       # the strategy that plays this round differs from the last round's
+            switched = int(active) != int(starts[k - 1][1])
+        r = Round(k, float(t0), int(active), None if p is None else list(p), switched=switched)
+        t1 = starts[k + 1][0] if k + 1 < len(starts) else float('inf')
+        r.human = _at(truths, t0)
+        seen = [(t, room) for t, room, s in observations if s and t0 <= t < t1]
+        if seen:
+            r.found_at, r.found_room = float(seen[0][0]), seen[0][1]
+            r.time_to_find = r.found_at - r.start
+        i = int(active) if row_of is None else int(row_of(k, active))
+        if i < C.shape[0]:
+            row = C[i]
+            r.liveness_bound = LIVENESS_FACTOR * float(row.max()) + LIVENESS_SLACK_S
+            if r.human in labels:
+                r.predicted = float(row[list(labels).index(r.human)])
+            if p is not None:
+                r.expected = float(row @ np.asarray(p, float))
+                if epsilon is not None and members is not None and members(p)[i]:
+                    r.bounds = [r.expected - float(epsilon), r.expected]
+        rounds.append(r)
+    return rounds
+
+
+def _at(series, t):
+    """The value of a (time, value) series in force at time t (last one at or before)."""
+    value = None
+    for ts, v in series:
+        if ts <= t + 1e-9:
+            value = v
+        else:
+            break
+    return value
+
+
+def violations(rounds, battery, poses, region_of, end_time: float) -> Violations:
+    """Count violations: battery readings at 0, poses outside the floor plan, rounds that
+    did not find the human within their liveness bound (an unfinished last round counts only
+    if its bound has already passed at ``end_time``)."""
+    v = Violations()
+    empty = [t for t, percent in battery if percent <= 0.0]
+    if empty:
+        v.battery_empty = 1
+        v.details.append(f'battery empty at t = {empty[0]:.2f} s')
+    for t, x, y in poses:
+        if region_of((x, y)) is None:
+            v.outside_floorplan += 1
+            if v.outside_floorplan == 1:
+                v.details.append(f'pose ({x:.2f}, {y:.2f}) outside the floor plan at '
+                                 f't = {t:.2f} s')
+    for r in rounds:
+        if r.liveness_bound is None:
+            continue
+        took = r.time_to_find if r.time_to_find is not None else end_time - r.start
+        if took > r.liveness_bound:
+            v.liveness += 1
+            what = 'found after' if r.time_to_find is not None else 'not found in'
+            v.details.append(f'round {r.index}: {what} {took:.1f} s > bound '
+                             f'{r.liveness_bound:.1f} s')
+    return v
+
+
+def completed(rounds) -> list[Round]:
+    """The rounds in which the human was found."""
+    return [r for r in rounds if r.time_to_find is not None]

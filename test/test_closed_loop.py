@@ -1,0 +1,65 @@
+"""The closed loop: in-process engine (determinism, battery, policies) and the ROS launcher."""
+import numpy as np
+import pytest
+
+from rsr_ros.loop import engine as eng
+from rsr_ros.loop.rounds import completed
+
+
+@pytest.fixture(scope='module')
+def five_rounds():
+    return eng.Engine('switching', seed=3, rounds=5).run()
+
+
+def test_same_seed_identical_record_sequence():
+    a = eng.Engine('switching', seed=7, rounds=2).run()
+    b = eng.Engine('switching', seed=7, rounds=2).run()
+    assert len(a.inputs) > 1000 and len(a.decisions) > 20
+    assert a.inputs == b.inputs
+    assert a.decisions == b.decisions
+    assert a.humans == b.humans
+    c = eng.Engine('switching', seed=8, rounds=2).run()
+    assert c.inputs != a.inputs
+
+
+def test_battery_never_empties_over_five_rounds(five_rounds):
+    r = five_rounds
+    assert len(completed(r.rounds)) == 5
+    levels = [i[2] for i in r.inputs if i[0] == 'battery']
+    assert min(levels) > 0.0
+    assert r.violations.total == 0, r.violations.details
+    # the loop really drove: every round found the human in its true room
+    for rnd in completed(r.rounds):
+        assert rnd.found_room == rnd.human
+        assert rnd.time_to_find == pytest.approx(rnd.predicted, rel=0.25, abs=10.0)
+
+
+def test_rounds_follow_theorem_one(five_rounds):
+    rounds = completed(five_rounds.rounds)
+    with_bounds = [r for r in rounds if r.bounds is not None]
+    assert with_bounds, 'no round played inside its own polytope'
+    dom = eng.Engine('switching').domain
+    for r in with_bounds:
+        lo, hi = r.bounds
+        assert lo - 1e-6 <= dom.optimum(r.p) <= hi + 1e-6
+        assert hi == pytest.approx(r.expected)
+    assert all(r.switched == (r.active != prev.active)
+               for prev, r in zip(rounds, rounds[1:]))
+
+
+def test_policies_meet_the_same_humans():
+    out = eng.compare(seed=5, rounds=2)
+    assert set(out) == set(eng.POLICIES)
+    humans = {tuple(r.humans[:2]) for r in out.values()}
+    assert len(humans) == 1
+    assert all(r.violations.total == 0 for r in out.values())
+    assert all(len(r.times_to_find) == 2 for r in out.values())
+    fixed = out['fixed']
+    assert len(set(fixed.strategies)) == 1      # one strategy all run long
+    assert np.isfinite(out['resynth'].mean_time_to_find)
+
+
+def test_bad_policy_is_a_usage_error():
+    from rsr_ros.errors import UsageError
+    with pytest.raises(UsageError, match='policy'):
+        eng.Engine('greedy')
