@@ -64,6 +64,7 @@ class LoopResult:
     rounds: list
     violations: rounds_mod.Violations
     inputs: list = field(default_factory=list)        # (kind, t, *args) as fed to the runtime
+    trace: list = field(default_factory=list)         # (input index, decisions it caused)
     decisions: list = field(default_factory=list)     # Decision.as_dict(), in order
     observations: list = field(default_factory=list)  # (t, room, seen)
     humans: list = field(default_factory=list)        # true room per round
@@ -158,12 +159,13 @@ class Engine:
         costs = [np.asarray(self.bundle.C)] if self.policy == 'switching' else []
         descr = ([s.get('describe', '') for s in self.bundle['strategies']]
                  if self.policy == 'switching' else [])
-        decisions = []
+        decisions = [rt.start]      # seq 0: the runtime's own start record
 
         def feed(kind, t, *args):
             res.inputs.append((kind, round(t, 9), *args))
             update = rt.feed(kind, t, *args)
             decisions.extend(update.decisions)
+            res.trace.append((len(res.inputs) - 1, len(update.decisions)))
             return update
 
         def restart(p):        # re-synthesis (or the fixed strategy) at a round start
@@ -183,7 +185,6 @@ class Engine:
                 feed('belief', t, [float(v) for v in filt.p], list(filt.labels))
                 res.beliefs.append((t, filt.p.tolist()))
             else:
-                decisions.clear()
                 restart(filt.p)
             found, goal, next_publish = 0, None, t + self.period
             next_belief = t + (self.belief_period or 0.0)

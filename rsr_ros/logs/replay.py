@@ -1,0 +1,268 @@
+"""Replay a closed-loop MCAP: re-run the mission runtime on the recorded inputs and check
+that every recorded decision is reproduced exactly; or re-publish the log with its timing.
+
+**Inputs** (what switcher_node consumes) are read in log order (= the recorder's receive
+order): ``/odom`` → pose, ``/battery`` → percent, ``/human_observation`` → look, ``/belief`` →
+p, each at its log time (sim time: the recorder runs with ``use_sim_time``).
+**Decisions** are compared with ``/decision`` records (:func:`decision_record`, one JSON per
+runtime decision, published by switcher_node) field by field — kind, g, e, a, g', the strategy
+before/after, switched, the reason, the goal waypoint and the exact p used.  Logs without
+``/decision`` are checked against the ``/goal`` and ``/active_strategy`` sequences instead.
+
+Why log order reproduces the switcher's own order: a step depends on the inputs only through
+*which* waypoint/level/observation satisfied it (not when), and on p; p changes only after a
+"seen" (belief_node's end of round), while the step that p first affects leaves the found
+room seconds of sim time later (docs/demo.md).  A divergence is therefore a real one: exit 1
+naming the recorded message (topic, index, log time).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+import json
+import math
+
+from rsr_ros.logs.reader import LogError, open_log
+
+#: Topic of the decision records.
+DECISION_TOPIC = '/decision'
+#: Input topics of the switcher, in the runtime's ``feed`` kinds.
+INPUT_TOPICS = {'/odom': 'pose', '/battery': 'battery', '/human_observation': 'observation',
+                '/belief': 'belief'}
+#: Output topics checked when no /decision record exists.
+OUTPUT_TOPICS = ('/goal', '/active_strategy')
+#: /active_strategy carries the paper's 1-based strategy number ρ_i.
+ACTIVE_BASE = 1
+#: Goal positions are compared to this many metres (the runtime publishes waypoint
+#: coordinates, float64 end to end: equal in practice to the last bit).
+GOAL_TOL = 1e-9
+#: Fields of a decision record that must be reproduced exactly.
+EXACT_FIELDS = ('kind', 'g', 'e', 'a', 'g_next', 'previous', 'active', 'switched', 'reason',
+                'p')
+
+
+def decision_record(decision, seq: int, stamp: float | None = None) -> str:
+    """The JSON text of ``/decision`` for one runtime ``Decision`` (std_msgs/String.data):
+    ``seq`` (0-based count of decisions), ``stamp`` (sim s, the decision's time), and the
+    decision's fields (``Decision.as_dict``: kind, g, e, a, g_next, state names, previous,
+    active (0-based) and from/to (1-based), switched, reason, goal {node, name, room, x, y},
+    p (the belief used, or null))."""
+    d = decision.as_dict() if hasattr(decision, 'as_dict') else dict(decision)
+    d['seq'] = int(seq)
+    d['stamp'] = float(d['time'] if stamp is None else stamp)
+    return json.dumps(d, sort_keys=True, allow_nan=False)
+
+
+@dataclass
+class Divergence:
+    """The first recorded message the replay does not reproduce."""
+
+    topic: str
+    index: int              # 0-based index among that topic's messages
+    log_time: float         # s
+    field: str
+    recorded: object
+    replayed: object
+
+    def __str__(self) -> str:
+        return (f'{self.topic} message #{self.index} at t = {self.log_time:.3f} s: {self.field} '
+                f'recorded {self.recorded!r}, replayed {self.replayed!r}')
+
+
+@dataclass
+class ReplayResult:
+    """What a replay found; ``ok`` when nothing diverged."""
+
+    path: str
+    mode: str                       # 'decision' or 'outputs'
+    inputs: int = 0
+    decisions: list = field(default_factory=list)   # replayed Decision.as_dict()
+    checked: int = 0                # recorded messages compared
+    divergence: Divergence | None = None
+    rejected: list = field(default_factory=list)    # (topic, index, reason)
+    recovered: bool = False
+    problem: str | None = None      # why reading stopped early (truncated/corrupt)
+    stopped_at: int | None = None
+    messages: dict = field(default_factory=dict)    # topic → list of (t, decoded)
+
+    @property
+    def ok(self) -> bool:
+        return self.divergence is None
+
+
+def _secs(ns: int) -> float:
+    return ns * 1e-9
+
+
+def read_run(path: str) -> tuple[dict, object]:
+    """Decode every message of a loop log: ({topic: [(t, msg)]}, the McapLog)."""
+    log = open_log(path)
+    messages: dict = {}
+    try:
+        for m in log.decoded():
+            messages.setdefault(m.topic, []).append((_secs(m.log_time_ns), m.message))
+    except LogError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - an undecodable message: report, keep the rest
+        log.problem = log.problem or f'undecodable message ({exc})'
+    return messages, log
+
+
+def input_events(messages: dict) -> list:
+    """The runtime inputs of a log, in log order: (t, topic, index, kind, args)."""
+    from rsr_ros import belief
+    events = []
+    for topic, kind in INPUT_TOPICS.items():
+        for index, (t, msg) in enumerate(messages.get(topic, ())):
+            if kind == 'pose':
+                args = (msg.pose.pose.position.x, msg.pose.pose.position.y)
+            elif kind == 'battery':
+                args = (float(msg.percentage) * 100.0,)
+            elif kind == 'observation':
+                try:
+                    args = belief.parse_observation(msg.data)
+                except ValueError:
+                    args = (str(msg.data), None)
+            else:
+                try:
+                    args = (belief.decode_belief(msg),)
+                except ValueError:
+                    args = (list(msg.data),)
+            events.append((t, _order(topic), index, topic, kind, args))
+    events.sort(key=lambda e: e[:3])
+    return [(t, topic, index, kind, args) for t, _, index, topic, kind, args in events]
+
+
+def _order(topic: str) -> int:
+    # messages with the same log time: keep the recorder's file order per topic, and take
+    # the topics in sim_node's publishing order (observation before odom/battery), then belief
+    return {'/human_observation': 0, '/odom': 1, '/battery': 2, '/belief': 3}[topic]
+
+
+def replay(path: str, runtime=None) -> ReplayResult:
+    """Re-run ``runtime`` (default: a fresh MissionRuntime from the packaged domain and
+    bundle) on the log's inputs and compare with its recorded decisions."""
+    if runtime is None:
+        from rsr_ros.runtime import MissionRuntime
+        runtime = MissionRuntime.from_files()
+    messages, log = read_run(path)
+    res = ReplayResult(log.path, 'decision' if DECISION_TOPIC in messages else 'outputs',
+                       messages=messages)
+    produced = [runtime.start.as_dict()]
+    for t, topic, index, kind, args in input_events(messages):
+        update = runtime.feed(kind, t, *args)
+        res.inputs += 1
+        if update.rejected:
+            res.rejected.append((topic, index, update.rejected))
+        produced += [d.as_dict() for d in update.decisions]
+    res.decisions = produced
+    res.recovered, res.problem, res.stopped_at = log.recovered, log.problem, log.stopped_at
+    if res.mode == 'decision':
+        _compare_decisions(res, messages[DECISION_TOPIC], produced)
+    else:
+        _compare_outputs(res, messages, produced, runtime)
+    return res
+
+
+def _compare_decisions(res: ReplayResult, recorded: list, produced: list) -> None:
+    # the runtime's own start record before any input is decision #0 in both
+    by_seq = {}
+    for index, (t, msg) in enumerate(recorded):
+        try:
+            rec = json.loads(msg.data)
+        except ValueError as exc:
+            res.divergence = Divergence(DECISION_TOPIC, index, t, 'json', msg.data[:60],
+                                        str(exc))
+            return
+        by_seq[index] = (t, rec)
+    for index, (t, rec) in by_seq.items():
+        seq = rec.get('seq', index)
+        if not isinstance(seq, int) or not 0 <= seq < len(produced):
+            res.divergence = Divergence(DECISION_TOPIC, index, t, 'seq', seq,
+                                        f'{len(produced)} decisions')
+            return
+        mine = produced[seq]
+        for name in EXACT_FIELDS:
+            if rec.get(name) != mine.get(name):
+                res.divergence = Divergence(DECISION_TOPIC, index, t, name, rec.get(name),
+                                            mine.get(name))
+                return
+        if (rec.get('goal') or {}).get('node') != mine['goal']['node']:
+            res.divergence = Divergence(DECISION_TOPIC, index, t, 'goal',
+                                        (rec.get('goal') or {}).get('name'),
+                                        mine['goal']['name'])
+            return
+        res.checked += 1
+    _compare_outputs(res, res.messages, produced, None, decisions_checked=True)
+
+
+def _changes(values: list) -> list:
+    out = []
+    for v in values:
+        if not out or out[-1] != v:
+            out.append(v)
+    return out
+
+
+def _compare_outputs(res: ReplayResult, messages: dict, produced: list, runtime,
+                     decisions_checked: bool = False) -> None:
+    """/goal and /active_strategy: the recorded sequence of values equals the changes of
+    the replayed decisions' goal / active strategy (a prefix, when the run was cut)."""
+    goals = _changes([(d['goal']['x'], d['goal']['y']) for d in produced])
+    active = _changes([d['active'] + ACTIVE_BASE for d in produced])
+    checks = (('/goal', goals, lambda m: (m.pose.position.x, m.pose.position.y),
+               lambda a, b: math.dist(a, b) <= GOAL_TOL),
+              ('/active_strategy', active, lambda m: int(m.data), lambda a, b: a == b))
+    for topic, want, value, same in checks:
+        got = [(t, value(m)) for t, m in messages.get(topic, ())]
+        # latched topics may be re-sent (late subscription); compare the changes
+        k = -1
+        for index, (t, v) in enumerate(got):
+            if k >= 0 and same(v, want[k]):
+                continue
+            k += 1
+            if k >= len(want) or not same(v, want[k]):
+                res.divergence = Divergence(topic, index, t, 'data', v,
+                                            want[k] if k < len(want) else 'no further change')
+                return
+            res.checked += 1
+
+
+@dataclass
+class PlayItem:
+    """One message to re-publish: when (s after the first), topic, type, QoS, CDR bytes."""
+
+    delay: float
+    topic: str
+    type_name: str
+    qos: list
+    data: bytes
+
+
+def play_schedule(path: str, rate: float = 1.0, topics=None) -> tuple[list, object]:
+    """The messages of a log with their re-publishing delays (log time / rate), and the log
+    (``recovered``/``problem`` say whether it was cut).  No rclpy here: the node publishes."""
+    if not (rate > 0 and math.isfinite(rate)):
+        from rsr_ros.errors import UsageError
+        raise UsageError(f'--rate must be a finite number > 0, got {rate!r}')
+    log = open_log(path)
+    qos = _channel_qos(log)
+    items, t0 = [], None
+    for m in log.messages(topics):
+        t0 = m.log_time_ns if t0 is None else t0
+        items.append(PlayItem((m.log_time_ns - t0) * 1e-9 / rate, m.topic,
+                              m.schema, qos.get(m.topic, []), m.data))
+    return items, log
+
+
+def _channel_qos(log) -> dict:
+    """offered_qos_profiles per topic from the channel metadata (rosbag2's YAML)."""
+    import yaml
+    out = {}
+    summary = getattr(log, '_summary', None)
+    channels = getattr(summary, 'channels', None) or {}
+    for ch in channels.values():
+        try:
+            out[ch.topic] = yaml.safe_load(ch.metadata.get('offered_qos_profiles', '')) or []
+        except yaml.YAMLError:
+            out[ch.topic] = []
+    return out
