@@ -1,5 +1,5 @@
 """``rsr demo``: the main job. Synthesize the bundle if stale and print its summary,
-then run the closed loop (sim, belief, switcher, recorder) when it is available.
+then run the closed loop (sim, belief, switcher, recorder) and the three-way comparison.
 """
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ import argparse
 from rsr_ros import bundle as bundles
 from rsr_ros import domains
 from rsr_ros.console import console, print_bundle_summary
+from rsr_ros.errors import UsageError
 
 
 def register(sub) -> None:
@@ -16,10 +17,16 @@ def register(sub) -> None:
     p.add_argument('--domain', default='service_robot')
     p.add_argument('--rounds', type=int, default=30, help='rounds of the closed loop')
     p.add_argument('--seed', type=int, default=1)
-    p.add_argument('--compare', action='store_true',
-                   help='also run a fixed uninformed strategy and re-synthesis each round')
+    p.add_argument('--only', choices=('loop', 'compare'),
+                   help='only the closed loop, or only the in-process three-way comparison '
+                        '(default: both)')
+    p.add_argument('--in-process', action='store_true',
+                   help='run the loop in one process (no ROS) instead of four ROS nodes')
+    p.add_argument('--rtf', type=float, default=None,
+                   help='sim_node real_time_factor (default 20)')
     p.add_argument('--no-loop', action='store_true', help='only the bundle summary')
     p.add_argument('--runs-dir', default='runs')
+    p.add_argument('--run-id', default=None, help='folder name under --runs-dir')
     p.set_defaults(func=run)
 
 
@@ -35,11 +42,7 @@ def run(args: argparse.Namespace) -> int:
     print_bundle_summary(bundles.load(path))
     if args.no_loop:
         return 0
-    try:
-        from rsr_ros.closed_loop import run_demo
-    except ModuleNotFoundError as exc:
-        if exc.name != 'rsr_ros.closed_loop':
-            raise
-        console.print('closed loop not available in this build')
-        return 0
+    if args.rounds < 1:
+        raise UsageError(f'--rounds must be >= 1, got {args.rounds}')
+    from rsr_ros.closed_loop import run_demo
     return run_demo(args)

@@ -1,0 +1,185 @@
+"""The multi-process ROS loop: sim_node, recorder, belief_node, switcher_node as processes.
+
+Localhost discovery and a ``ROS_DOMAIN_ID`` of its own (from the pid, 1..100).  Order:
+sim_node (its /clock then runs), the recorder (``use_sim_time``: everything it logs has a
+sim-time stamp, so latched messages must arrive after the first /clock), then belief_node
+and switcher_node (``use_sim_time``).  Progress is read from the recorder's own file: it
+closes a chunk every ``flush_period``, and :class:`LogTail` counts the ``seen`` observations
+in the complete chunks.  After N of them: SIGINT the sim (no new inputs), let the pipeline
+drain, SIGINT belief and switcher, then the recorder (it finalises the file); every process
+must exit with 0.  No rclpy here.
+"""
+from __future__ import annotations
+
+import os
+import signal
+import struct
+import subprocess
+import sys
+import time
+
+from rsr_ros.errors import UsageError
+
+#: Simulated seconds per wall second.  At 20× a waypoint passes within the runtime's
+#: arrival tolerance for ≥ 2 s sim = 100 ms wall (40 odometry messages), and a belief hop
+#: (≈ 10 ms wall = 0.2 s sim) is far shorter than the ≥ 5 s sim between a sighting and the
+#: step that first uses the new p: latency cannot change a decision (docs/demo.md).
+REAL_TIME_FACTOR = 20.0
+#: Topics the recorder logs in the demo.
+TOPICS = ['/clock', '/odom', '/battery', '/human_observation', '/human_truth', '/belief',
+          '/goal', '/goal_room', '/active_strategy', '/bounds', '/switch_event', '/decision']
+#: Wall seconds to wait for a process to be ready / to exit after SIGINT.
+READY_TIMEOUT_S = 60.0
+EXIT_TIMEOUT_S = 15.0
+DRAIN_S = 1.0
+
+
+def domain_id() -> int:
+    return 1 + os.getpid() % 100
+
+
+def node_command(node: str, params_file: str | None, params: dict) -> list[str]:
+    cmd = [sys.executable, '-m', f'rsr_ros.nodes.{node}', '--ros-args']
+    if params_file:
+        cmd += ['--params-file', params_file]
+    for k, v in params.items():
+        cmd += ['-p', f'{k}:={_param(v)}']
+    return cmd
+
+
+def _param(v) -> str:
+    if isinstance(v, bool):
+        return 'true' if v else 'false'
+    if isinstance(v, (list, tuple)):
+        return '[' + ','.join(str(x) for x in v) + ']'
+    return str(v)
+
+
+class LogTail:
+    """Count ``seen`` observations in the complete chunks of a growing MCAP."""
+
+    def __init__(self, path: str):
+        self.path, self.offset, self.channels = path, 8, {}
+        self.seen, self.messages, self.topics = 0, 0, set()
+
+    def poll(self) -> None:
+        from mcap.records import Channel, Chunk
+        from mcap.stream_reader import breakup_chunk
+        from rsr_ros.logs.reader import _parse_record
+        if not os.path.exists(self.path):
+            return
+        with open(self.path, 'rb') as handle:
+            handle.seek(self.offset)
+            data = handle.read()
+        pos = 0
+        while pos + 9 <= len(data):
+            _, length = struct.unpack('<BQ', data[pos:pos + 9])
+            if pos + 9 + length > len(data):
+                break
+            try:
+                record = _parse_record(data[pos:pos + 9 + length])
+                items = breakup_chunk(record) if isinstance(record, Chunk) else [record]
+            except Exception:  # noqa: BLE001 - incomplete tail: read again next time
+                break
+            for item in items:
+                if isinstance(item, Channel):
+                    self.channels[item.id] = item.topic
+                elif hasattr(item, 'channel_id') and hasattr(item, 'log_time'):
+                    topic = self.channels.get(item.channel_id)
+                    self.messages += 1
+                    self.topics.add(topic)
+                    if topic == '/human_observation' and item.data.rstrip(b'\0').endswith(
+                            b':seen'):
+                        self.seen += 1
+            pos += 9 + length
+        self.offset += pos
+
+
+def run(folder: str, rounds: int, seed: int, rtf: float = REAL_TIME_FACTOR,
+        config_dir: str | None = None, timeout_s: float | None = None,
+        progress=None) -> dict:
+    """Run the loop until ``rounds`` sightings; returns {mcap, wall_time, exit codes}."""
+    from rsr_ros.domains.floorplan import config_dir as default_dir
+    cfg = config_dir or default_dir()
+    os.makedirs(folder, exist_ok=True)
+    mcap = os.path.join(folder, 'run.mcap')
+    if os.path.exists(mcap):
+        os.remove(mcap)
+    env = {**os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+           'ROS_DOMAIN_ID': str(domain_id()), 'PYTHONUNBUFFERED': '1'}
+    specs = [
+        ('sim_node', {'seed': seed, 'real_time_factor': float(rtf),
+                      'missed_detection': 0.0, 'false_alarm': 0.0}),
+        ('recorder_node', {'output': mcap, 'use_sim_time': True, 'topics': TOPICS,
+                           'flush_period': 0.5}),
+        ('belief_node', {'use_sim_time': True}),
+        ('switcher_node', {'use_sim_time': True}),
+    ]
+    procs, logs = {}, {}
+    wall0 = time.monotonic()
+    tail = LogTail(mcap)
+    try:
+        for node, params in specs:
+            yaml_file = os.path.join(cfg, f'{node}.yaml')
+            cmd = node_command(node, yaml_file if os.path.exists(yaml_file) else None, params)
+            logs[node] = open(os.path.join(folder, f'{node}.log'), 'w', encoding='utf-8')
+            procs[node] = subprocess.Popen(cmd, env=env, stdout=logs[node],
+                                           stderr=subprocess.STDOUT)
+            if node == 'recorder_node':     # wait until it logs /clock (it has sim time)
+                _wait(lambda: (tail.poll(), '/clock' in tail.topics)[1], procs,
+                      'recorder writing /clock')
+        _wait(lambda: (tail.poll(), '/goal' in tail.topics)[1], procs, 'the first /goal')
+        limit = timeout_s or READY_TIMEOUT_S + rounds * 600.0 / rtf
+        while tail.seen < rounds:
+            _alive(procs)
+            if time.monotonic() - wall0 > limit:
+                raise UsageError(f'loop: only {tail.seen} of {rounds} rounds after '
+                                 f'{limit:.0f} s wall (see {folder}/*.log)')
+            time.sleep(0.5)
+            tail.poll()
+            if progress:
+                progress(tail.seen, rounds)
+        codes = _stop(procs)
+    finally:
+        for p in procs.values():
+            if p.poll() is None:
+                p.kill()
+                p.wait()
+        for f in logs.values():
+            f.close()
+    bad = {n: c for n, c in codes.items() if c != 0}
+    if bad:
+        raise UsageError(f'loop: processes did not exit cleanly: {bad} (see {folder}/*.log)')
+    return {'mcap': mcap, 'wall_time': time.monotonic() - wall0, 'exit_codes': codes,
+            'real_time_factor': rtf, 'domain_id': int(env['ROS_DOMAIN_ID'])}
+
+
+def _alive(procs) -> None:
+    for node, p in procs.items():
+        if p.poll() is not None:
+            raise UsageError(f'loop: {node} exited with {p.returncode} before the run ended')
+
+
+def _wait(ready, procs, what: str) -> None:
+    t0 = time.monotonic()
+    while not ready():
+        _alive(procs)
+        if time.monotonic() - t0 > READY_TIMEOUT_S:
+            raise UsageError(f'loop: timed out after {READY_TIMEOUT_S:.0f} s waiting for {what}')
+        time.sleep(0.2)
+
+
+def _stop(procs) -> dict:
+    """SIGINT in data-flow order; the exit code of each process."""
+    codes = {}
+    for group in (['sim_node'], ['belief_node', 'switcher_node'], ['recorder_node']):
+        for node in group:
+            procs[node].send_signal(signal.SIGINT)
+        for node in group:
+            try:
+                codes[node] = procs[node].wait(EXIT_TIMEOUT_S)
+            except subprocess.TimeoutExpired:
+                procs[node].kill()
+                codes[node] = procs[node].wait()
+        time.sleep(DRAIN_S if group[0] == 'sim_node' else 0.0)
+    return codes

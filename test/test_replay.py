@@ -1,0 +1,144 @@
+"""Replay of loop logs: reproduces, tampering is caught and named, bad MCAPs are clear."""
+import json
+from pathlib import Path
+
+import pytest
+
+from rsr_ros.cli import main as rsr
+from rsr_ros.logs import replay
+from rsr_ros.logs.reader import LogError
+from rsr_ros.logs.writer import McapWriter
+from rsr_ros.loop.engine import Engine
+from rsr_ros.loop.record import encoder, write_run
+
+
+@pytest.fixture(scope='module')
+def run_log(tmp_path_factory):
+    result = Engine('switching', seed=2, rounds=2).run()
+    path = tmp_path_factory.mktemp('replay') / 'run.mcap'
+    write_run(result, str(path))
+    return path, result
+
+
+def test_log_opens_with_rosbags_and_mcap_ros2(run_log):
+    from mcap_ros2.reader import read_ros2_messages
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import get_typestore, Stores
+    path, result = run_log
+    with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
+        n = sum(1 for c, _, raw in reader.messages() if reader.deserialize(raw, c.msgtype))
+        topics = {c.topic for c in reader.connections}
+    assert n > 1000 and {'/odom', '/decision', '/goal', '/belief'} <= topics
+    assert sum(1 for m in read_ros2_messages(str(path)) if m.ros_msg is not None) == n
+    records = [json.loads(m.ros_msg.data) for m in read_ros2_messages(str(path), ['/decision'])]
+    assert [r['seq'] for r in records] == list(range(len(result.decisions)))
+
+
+def test_replay_reproduces_every_decision(run_log):
+    path, result = run_log
+    res = replay.replay(str(path))
+    assert res.ok, res.divergence
+    assert res.mode == 'decision' and not res.rejected
+
+    def key(d):
+        return tuple(d[f] for f in replay.EXACT_FIELDS) + (d['goal'],)
+    assert [key(d) for d in res.decisions] == [key(d) for d in result.decisions]
+    # log times are whole nanoseconds: decision times agree to that
+    pairs = zip(res.decisions, result.decisions)
+    assert all(abs(a['time'] - b['time']) < 1e-8 for a, b in pairs)
+    assert res.checked >= len(result.decisions)
+    assert rsr(['replay', str(path), '--no-plot']) == 0
+
+
+def _rewrite(src, dst, change):
+    """Copy a log, letting change(topic, index, data) alter a message's CDR bytes."""
+    from rsr_ros.logs.reader import open_log
+    log = open_log(str(src))
+    with McapWriter(str(dst)) as w:
+        counts = {}
+        for m in log.messages():
+            w.add_topic(m.topic, m.schema)
+            k = counts[m.topic] = counts.get(m.topic, -1) + 1
+            w.write(m.topic, change(m.topic, k, m.data), m.log_time_ns)
+
+
+def test_tampered_decision_exits_one_naming_message(run_log, tmp_path, capsys):
+    path, result = run_log
+    target = next(i for i, d in enumerate(result.decisions) if d['kind'] == 'step'
+                  and d['a'] != result.decisions[i - 1]['a'])
+
+    def change(topic, k, data):
+        if topic == '/decision' and k == target:
+            rec = json.loads(replay_text(data))
+            rec['a'] = (rec['a'] + 1) % 5
+            return encoder('std_msgs/msg/String')({'data': json.dumps(rec)})
+        return data
+    bad = tmp_path / 'bad.mcap'
+    _rewrite(path, bad, change)
+    res = replay.replay(str(bad))
+    assert not res.ok
+    assert (res.divergence.topic, res.divergence.index, res.divergence.field) == \
+        ('/decision', target, 'a')
+    assert rsr(['replay', str(bad), '--no-plot']) == 1
+    out = capsys.readouterr().out
+    assert f'/decision message #{target} at t = ' in out
+
+
+def test_tampered_observation_changes_the_replay(run_log, tmp_path):
+    path, _ = run_log
+
+    def change(topic, k, data):      # the first look sees nobody where the log saw someone
+        if topic == '/human_observation':
+            text = replay_text(data)
+            if text.endswith(':seen'):
+                return encoder('std_msgs/msg/String')({'data': text.replace(':seen',
+                                                                            ':not_seen')})
+        return data
+    bad = tmp_path / 'obs.mcap'
+    _rewrite(path, bad, change)
+    res = replay.replay(str(bad))
+    assert not res.ok and res.divergence.topic == '/decision'
+
+
+def replay_text(cdr: bytes) -> str:
+    from mcap_ros2._dynamic import generate_dynamic
+    from rsr_ros.logs import msgdefs
+    dec = generate_dynamic('std_msgs/msg/String', msgdefs.full_definition('std_msgs/msg/String'))
+    return dec['std_msgs/msg/String'](cdr).data
+
+
+def test_truncated_log_replays_the_intact_part(run_log, tmp_path, capsys):
+    path, _ = run_log
+    data = Path(path).read_bytes()
+    cut = tmp_path / 'cut.mcap'
+    cut.write_bytes(data[:len(data) // 2])
+    res = replay.replay(str(cut))
+    assert res.recovered and res.problem
+    assert res.ok, res.divergence        # a prefix of the decisions, all reproduced
+    assert 0 < len(res.messages['/decision']) < len(replay.replay(str(path)).messages[
+        '/decision'])
+    assert rsr(['replay', str(cut), '--no-plot']) == 0
+    assert 'not intact' in capsys.readouterr().out
+
+
+def test_bad_files_give_a_clear_error(tmp_path, capsys):
+    junk = tmp_path / 'junk.mcap'
+    junk.write_bytes(b'this is not an mcap file at all')
+    with pytest.raises(LogError, match='not an MCAP file'):
+        replay.replay(str(junk))
+    assert rsr(['replay', str(junk)]) == 2
+    assert 'not an MCAP file' in capsys.readouterr().err
+    empty = tmp_path / 'empty.mcap'
+    empty.write_bytes(b'')
+    assert rsr(['replay', str(empty)]) == 2
+    assert rsr(['replay', str(tmp_path / 'missing.mcap')]) == 2
+
+
+def test_play_schedule_keeps_timing(run_log):
+    path, _ = run_log
+    items, log = replay.play_schedule(str(path), rate=10.0)
+    assert log.intact and items[0].delay == 0.0
+    assert all(a.delay <= b.delay for a, b in zip(items, items[1:]))
+    assert items[-1].delay == pytest.approx(log.summary()['duration_s'] / 10.0, rel=1e-3)
+    latched = {i.topic: i.qos for i in items}['/goal']
+    assert latched[0]['durability'] == 'transient_local'
