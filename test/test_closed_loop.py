@@ -1,4 +1,7 @@
 """The closed loop: in-process engine (determinism, battery, policies) and the ROS launcher."""
+import importlib.util
+from pathlib import Path
+
 import numpy as np
 import pytest
 
@@ -63,3 +66,25 @@ def test_bad_policy_is_a_usage_error():
     from rsr_ros.errors import UsageError
     with pytest.raises(UsageError, match='policy'):
         eng.Engine('greedy')
+
+
+@pytest.mark.skipif(importlib.util.find_spec('rsr_ros.nodes.switcher_node') is None,
+                    reason='rsr_ros/nodes/switcher_node.py is not in this tree yet')
+def test_ros_multi_process_loop(tmp_path):
+    """Four processes, two rounds: clean exits, an MCAP every reader decodes, replay exact."""
+    from mcap_ros2.reader import read_ros2_messages
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import get_typestore, Stores
+
+    from rsr_ros import report
+    from rsr_ros.loop import launcher
+    info = launcher.run(str(tmp_path), rounds=2, seed=4, timeout_s=80.0)
+    assert set(info['exit_codes'].values()) == {0}
+    path = info['mcap']
+    with AnyReader([Path(path)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as r:
+        n = sum(1 for c, _, raw in r.messages() if r.deserialize(raw, c.msgtype) is not None)
+    assert n > 100
+    assert sum(1 for m in read_ros2_messages(path) if m.ros_msg is not None) == n
+    summary = report.analyse(path, optimum=False)
+    assert summary['replay']['ok'], summary['replay']['divergence']
+    assert summary['rounds'] == 2 and summary['violations']['total'] == 0
