@@ -1,0 +1,404 @@
+"""The urban-air-mobility hub of paper §V-B as an explicit GR(1) game, with its cost.
+
+Three vertiports A, B, C; each minute one landing request arrives at A, B or C, or none
+(env input, probabilities p = [q_A, q_B, q_C, q_none]); the agent then grants one waiting
+aircraft a landing or holds.  State: per vertiport the queue length n_i and a_i, the minutes
+since its liveness goal was last met (capped), plus which of the last D-1 minutes started
+a landing.  φ = G(requests < R) → G(landing < M) ∧ ⋀_i GF F_i with F_i = {a_i = 0}
+("V_i has no waiting aircraft or was just granted").  Cost (eq. cost_UAM):
+C(ρ, p) = max_i delay(V_i, ρ)·q_i with delay the mean waiting time in the stationary
+closed loop; see docs/uam.md.  Strategies: ``rsr_ros.uam_policies``.
+"""
+from __future__ import annotations
+
+import hashlib
+import os
+
+import numpy as np
+from scipy.sparse import csr_matrix
+from scipy.sparse.csgraph import breadth_first_order
+
+from rsr_ros.domains.floorplan import config_dir, load_yaml, need
+from rsr_ros.errors import ConfigError
+from rsr_ros.game import Game, GR1, NO_ACTION, Strategy
+from rsr_ros.simplex import SUM_TOL
+
+LABELS = ('A', 'B', 'C', 'none')
+VERTIPORTS = LABELS[:3]
+NONE = 3                       # env input: no request this minute
+HOLD = 3                       # agent output: grant nobody
+OUTPUT_NAMES = ('land A', 'land B', 'land C', 'hold')
+
+
+class Hub:
+    """The hub's parameters (config ``hub``): R, M, landing duration D, age cap K."""
+
+    def __init__(self, cfg: dict, where: str = 'hub'):
+        self.R = need(cfg, 'max_requests', int, where)
+        self.M = need(cfg, 'max_landings', int, where)
+        self.D = need(cfg, 'landing_minutes', int, where)
+        self.K = need(cfg, 'age_cap', int, where)
+        for key, v, lo in (('max_requests', self.R, 1), ('max_landings', self.M, 1),
+                           ('landing_minutes', self.D, 1), ('age_cap', self.K, 1)):
+            if v < lo or v > 12:
+                raise ConfigError(f'config key {where}.{key} must be in {lo}..12, got {v}')
+
+    def as_dict(self) -> dict:
+        return {'max_requests': self.R, 'max_landings': self.M,
+                'landing_minutes': self.D, 'age_cap': self.K}
+
+
+def _probability(value, where: str) -> np.ndarray:
+    arr = np.asarray(value, dtype=float) if isinstance(value, list) else None
+    if (arr is None or arr.shape != (4,) or np.any(arr < 0)
+            or abs(arr.sum() - 1) > SUM_TOL):
+        raise ConfigError(f'config key {where} must be [q_A, q_B, q_C, q_none] '
+                          f'summing to 1, got {value!r}')
+    return arr
+
+
+def build_game(hub: Hub):
+    """The reachable game: (Game, GR1, fields) with fields n [S,3], a [S,3], hist [S]."""
+    R, M, D, K = hub.R, hub.M, hub.D, hub.K
+    H = 1 << (D - 1)                                   # landing-start history bitmasks
+    grid = np.indices((R + 1,) * 3 + (K + 1,) * 3 + (H,)).reshape(7, -1).T
+    n, a, hist = grid[:, :3], grid[:, 3:6], grid[:, 6]
+    valid = (n.sum(1) <= R) & np.all((n > 0) | (a == 0), axis=1)
+    radix = np.array([(R + 1) ** 2 * (K + 1) ** 3 * H, (R + 1) * (K + 1) ** 3 * H,
+                      (K + 1) ** 3 * H, (K + 1) ** 2 * H, (K + 1) * H, H, 1])
+    busy = np.array([bin(h).count('1') for h in range(H)])[hist]
+    G = len(grid)
+    succ = np.zeros((G, 4, 4), dtype=np.int64)
+    env_ok = np.zeros((G, 4), dtype=bool)
+    sys_ok = np.zeros((G, 4, 4), dtype=bool)
+    eye = np.eye(3, dtype=np.int64)
+    for e in range(4):
+        ok_e = n.sum(1) < R if e < 3 else np.ones(G, dtype=bool)
+        env_ok[:, e] = ok_e
+        n1 = n + (eye[e] * ok_e[:, None] if e < 3 else 0)   # an unsafe request is dropped
+        for g in range(4):
+            ok_g = (n1[:, g] >= 1) & (busy < M) if g < 3 else np.ones(G, dtype=bool)
+            sys_ok[:, e, g] = ok_g
+            granted = (eye[g] * ok_g[:, None]) if g < 3 else np.zeros_like(n1)
+            n2 = n1 - granted                                   # an unsafe grant holds
+            a2 = np.where((granted == 1) | (n2 == 0), 0, np.minimum(a + 1, K))
+            started = ok_g.astype(np.int64) if g < 3 else np.zeros(G, dtype=np.int64)
+            h2 = ((hist << 1) | started) & (H - 1) if D > 1 else hist
+            succ[:, e, g] = np.c_[n2, a2, h2] @ radix
+    init = int(np.zeros(7, dtype=np.int64) @ radix)
+    graph = csr_matrix((np.ones(succ.size), (np.repeat(np.arange(G), 16), succ.reshape(-1))),
+                       shape=(G, G))
+    order = np.sort(breadth_first_order(graph, init, directed=True, return_predecessors=False))
+    assert valid[order].all(), 'internal: an invalid hub state is reachable'
+    index = np.full(G, -1, dtype=np.int64)
+    index[order] = np.arange(len(order))
+    delta = index[succ[order]]
+    fields = {'n': n[order], 'a': a[order], 'hist': hist[order], 'busy': busy[order]}
+    names = tuple(f'n={tuple(fields["n"][k].tolist())} a={tuple(fields["a"][k].tolist())} '
+                  f'pads={int(fields["hist"][k]):0{max(D - 1, 1)}b}' for k in range(len(order)))
+    game = Game(delta=delta, init=index[order] == index[init], state_names=names,
+                input_names=tuple(f'request {x}' if x != 'none' else 'no request'
+                                  for x in LABELS),
+                output_names=OUTPUT_NAMES)
+    guarantees = tuple(fields['a'][:, i] == 0 for i in range(3))
+    spec = GR1(env_safe=env_ok[order], sys_safe=sys_ok[order], guarantees=guarantees,
+               guarantee_names=tuple(f'GF served_{v}' for v in VERTIPORTS))
+    return game, spec, fields
+
+
+# -- the closed loop as a Markov chain ---------------------------------------------------
+def effective_input(spec: GR1) -> np.ndarray:
+    """The input the game sees, int [S, E]; a request at a full hub is turned away (none)."""
+    E = spec.env_safe.shape[1]
+    return np.where(spec.env_safe, np.arange(E)[None, :], NONE)
+
+
+def stationary(game: Game, spec: GR1, strategy: Strategy, p) -> tuple[np.ndarray, np.ndarray]:
+    """Stationary distribution of the closed loop under i.i.d. inputs p.
+
+    Returns (pi over the reached (memory, state) nodes, their state indices).  Nodes are
+    those reached from the initial node with positive probability; the chain on them has
+    one recurrent class (every work-conserving or winning strategy empties the hub).
+    """
+    p = np.asarray(p, dtype=float)
+    S, E = spec.env_safe.shape
+    Mm = strategy.num_memory
+    eff = effective_input(spec)                                         # [S, E]
+    m_i = np.repeat(np.arange(Mm), S * E)
+    s_i = np.tile(np.repeat(np.arange(S), E), Mm)
+    e_i = np.tile(eff.reshape(-1), Mm)
+    w = np.tile(np.broadcast_to(p, (S, E)).reshape(-1), Mm)
+    act = strategy.action[m_i, s_i, e_i]
+    if np.any(act[w > 0] == NO_ACTION):
+        raise ValueError('strategy undefined on an input of positive probability')
+    act = np.where(act == NO_ACTION, HOLD, act)
+    dst = strategy.memory[m_i, s_i, e_i].astype(np.int64) * S + game.delta[s_i, e_i, act]
+    src = m_i * S + s_i
+    keep = w > 0
+    N = Mm * S
+    P = csr_matrix((w[keep], (src[keep], dst[keep])), shape=(N, N))
+    start = strategy.initial_memory * S + int(np.flatnonzero(game.init)[0])
+    nodes = np.sort(breadth_first_order(P, start, directed=True, return_predecessors=False))
+    Q = P[nodes][:, nodes].tocsc()
+    return _solve_stationary(Q), nodes % S
+
+
+#: Stationary distributions are accepted when π Q = π holds to this tolerance.
+STATIONARY_TOL = 1e-9
+
+
+def _solve_stationary(Q) -> np.ndarray:
+    """π with π Q = π, Σπ = 1, for a row-stochastic sparse Q with one recurrent class."""
+    from scipy.sparse import identity, vstack
+    from scipy.sparse.linalg import spsolve
+    k = Q.shape[0]
+    if k == 1:
+        return np.ones(1)
+    balance = (Q.T - identity(k, format='csc')).tocsr()[:k - 1]
+    A = vstack([balance, np.ones((1, k))]).tocsc()          # one balance row → Σπ = 1
+    b = np.zeros(k)
+    b[-1] = 1.0
+    pi = spsolve(A, b, permc_spec='MMD_AT_PLUS_A')
+    pi = np.maximum(pi, 0.0)
+    pi /= pi.sum()
+    if np.abs(Q.T @ pi - pi).max() > STATIONARY_TOL:
+        raise ValueError('internal: stationary solve did not converge')
+    return pi
+
+
+def performance(game: Game, spec: GR1, fields: dict, R: int, strategy: Strategy, p) -> dict:
+    """Mean queue lengths L_i, acceptance rate, delays (Little's law) and the cost."""
+    p = np.asarray(p, dtype=float)
+    pi, states = stationary(game, spec, strategy, p)
+    L = pi @ fields['n'][states]                            # mean aircraft waiting per V_i
+    accept = float(pi @ (fields['n'][states].sum(1) < R))   # P(a request finds room)
+    # Little (discrete time): L_i = λ_i · W_i with λ_i = q_i · accept, so q_i·W_i = L_i/accept
+    weighted = L / accept
+    with np.errstate(divide='ignore', invalid='ignore'):
+        delay = np.where(p[:3] > 0, weighted / np.where(p[:3] > 0, p[:3], 1), 0.0)
+    return {'cost': float(weighted.max()), 'weighted_delay': weighted.tolist(),
+            'delay': delay.tolist(), 'queue': L.tolist(), 'accept': accept,
+            'landing_rate': float(accept * p[:3].sum())}
+
+
+def lower_bound(game: Game, spec: GR1, fields: dict, R: int, p) -> float:
+    """A lower bound on C(ρ, p) over every strategy: the LP over occupation measures.
+
+    Minimises max_i L_i / accept over all stationary randomised policies of the MDP
+    (safety only, liveness dropped) with the Charnes–Cooper substitution y = x / accept,
+    which makes the ratio objective linear.  For this unichain average-cost MDP such
+    policies are as good as history-dependent ones, so no strategy does better.
+    """
+    from scipy.optimize import linprog
+    from scipy.sparse import coo_matrix, vstack
+    p = np.asarray(p, dtype=float)
+    S, E = spec.env_safe.shape
+    q_eff = np.where(spec.env_safe, p[None, :], 0.0)
+    q_eff[:, NONE] += np.where(spec.env_safe, 0.0, p[None, :]).sum(1)   # turned away
+    s_i, e_i, a_i = np.nonzero(spec.sys_safe & (q_eff > 0)[:, :, None])
+    V = len(s_i)
+    dst = game.delta[s_i, e_i, a_i]
+    de = np.flatnonzero(q_eff.reshape(-1) > 0)             # decision nodes (s, e)
+    row_of = np.full(S * E, -1)
+    row_of[de] = np.arange(len(de))
+    # balance per decision node (s', e'): Σ_a y(s',e',a) - q(e'|s') Σ_{→s'} y = 0
+    out_rows = row_of[s_i * E + e_i]
+    in_s, in_e = np.repeat(dst, E), np.tile(np.arange(E), V)
+    in_w = q_eff[in_s, in_e]
+    ok = in_w > 0
+    rows = np.concatenate([out_rows, row_of[in_s * E + in_e][ok]])
+    cols = np.concatenate([np.arange(V), np.repeat(np.arange(V), E)[ok]])
+    vals = np.concatenate([np.ones(V), -in_w[ok]])
+    A_eq = coo_matrix((vals, (rows, cols)), shape=(len(de), V + 1))
+    accept = (fields['n'][s_i].sum(1) < R).astype(float)
+    norm = coo_matrix(np.r_[accept, 0.0][None, :])
+    b_eq = np.r_[np.zeros(len(de)), 1.0]
+    A_ub = coo_matrix(np.c_[fields['n'][s_i].T.astype(float), -np.ones(3)])  # L_i - t ≤ 0
+    c = np.zeros(V + 1)
+    c[-1] = 1.0
+    res = linprog(c, A_ub=A_ub, b_ub=np.zeros(3), A_eq=vstack([A_eq, norm]), b_eq=b_eq,
+                  bounds=(0, None), method='highs-ipm')
+    if res.status != 0:
+        raise ValueError(f'internal: lower-bound LP failed ({res.message})')
+    return float(res.fun)
+
+
+# -- the documented strategy family -------------------------------------------------------
+SCORES = ('count', 'age')
+
+
+def priority_table(spec: GR1, fields: dict, weights, patience: int, score: str) -> np.ndarray:
+    """Action table int [S, E]: grant the waiting vertiport of highest priority if a pad is free.
+
+    Vertiports whose goal has been unmet for ≥ ``patience`` minutes come first (longest
+    wait first); otherwise the highest w_i·n_i ('count') or w_i·(a_i + 1) ('age'); ties
+    go to the longer wait, then A before B before C.  Work-conserving and memoryless.
+    """
+    w = np.asarray(weights, dtype=float)
+    arrive = np.eye(3, 4, dtype=np.int64).T                 # [E, 3]: the request's vertiport
+    n = fields['n'][:, None, :] + arrive[None] * spec.env_safe[:, :, None]
+    age = np.broadcast_to(fields['a'][:, None, :], n.shape)
+    sc = np.rint(w * (n if score == 'count' else age + 1) * 1000).astype(np.int64)
+    key = np.where(age >= patience, 10 ** 9 + age * 10 ** 6 + sc, sc * 100 + age)
+    key = np.where(n >= 1, key, -1)
+    best = key.argmax(axis=2)
+    S, E = spec.env_safe.shape
+    free = spec.sys_safe[np.arange(S)[:, None], np.arange(E)[None, :], best]
+    table = np.where((key.max(axis=2) >= 0) & free, best, HOLD)
+    return np.where(spec.env_safe, table, NO_ACTION).astype(np.int32)
+
+
+def fifo_table(spec: GR1, fields: dict) -> np.ndarray:
+    """First come, first served (by head waiting time), p-independent."""
+    return priority_table(spec, fields, (1, 1, 1), patience=10 ** 6, score='age')
+
+
+class Search:
+    """The family searched for 'optimal': weights on a simplex grid × patience × score."""
+
+    def __init__(self, weight_step: float, patience: list[int], scores: list[str],
+                 cost_grid: float):
+        self.weight_step, self.patience, self.scores = weight_step, patience, scores
+        self.cost_grid = cost_grid
+        k = int(round(1 / weight_step))
+        self.weights = [(i / k, j / k, (k - i - j) / k)
+                        for i in range(k + 1) for j in range(k + 1 - i)]
+
+    @classmethod
+    def from_config(cls, cfg: dict, where: str, hub: Hub) -> 'Search':
+        step = need(cfg, 'weight_step', float, where)
+        if not 0 < step <= 1 or abs(1 / step - round(1 / step)) > 1e-9:
+            raise ConfigError(f'config key {where}.weight_step must be 1/k for an integer k, '
+                              f'got {step}')
+        patience = need(cfg, 'patience', list, where)
+        if not patience or not all(isinstance(k, int) and 1 <= k <= hub.K for k in patience):
+            raise ConfigError(f'config key {where}.patience must list integers in '
+                              f'1..age_cap ({hub.K}), got {patience!r}')
+        scores = need(cfg, 'scores', list, where)
+        if not scores or any(s not in SCORES for s in scores):
+            raise ConfigError(f'config key {where}.scores must be a non-empty subset of '
+                              f'{list(SCORES)}, got {scores!r}')
+        grid = need(cfg, 'cost_grid', float, where)
+        if not 0 < grid <= 0.5:
+            raise ConfigError(f'config key {where}.cost_grid must be in (0, 0.5], got {grid}')
+        return cls(step, patience, scores, grid)
+
+
+def config_path_default() -> str:
+    return os.path.join(config_dir(), 'uam.yaml')
+
+
+class UAM:
+    """The UAM domain object used by ``rsr synth --domain uam`` and ``rsr uam``."""
+
+    name = 'uam'
+    labels = list(LABELS)
+
+    def __init__(self, cfg: dict, config_path: str | None = None):
+        where = os.path.basename(config_path) if config_path else 'uam'
+        self.config_path = config_path
+        self.hub = Hub(need(cfg, 'hub', dict, where), f'{where}.hub')
+        cands = need(cfg, 'candidates', list, where)
+        if not cands:
+            raise ConfigError(f'config key {where}.candidates is empty')
+        self.candidates = np.array([_probability(c, f'{where}.candidates[{i}]')
+                                    for i, c in enumerate(cands)])
+        self.search = Search.from_config(need(cfg, 'search', dict, where), f'{where}.search',
+                                         self.hub)
+        self.experiment_cfg = need(cfg, 'experiment', dict, where)
+        self.game, self.spec, self.fields = build_game(self.hub)
+        self.spec_text = (f'G(requests < {self.hub.R}) -> G(landing < {self.hub.M}) & '
+                          + ' & '.join(f'GF(queue_{v} empty | {v} granted)'
+                                       for v in VERTIPORTS))
+        self._win = None
+        self._family = None
+
+    @classmethod
+    def from_config(cls, path: str | None = None) -> 'UAM':
+        path = path or config_path_default()
+        return cls(load_yaml(path), path)
+
+    @property
+    def win(self) -> np.ndarray:
+        """The GR(1) winning region (the fixpoint of rsr_ros.gr1)."""
+        if self._win is None:
+            from rsr_ros.gr1 import winning_region
+            self._win = winning_region(self.game, self.spec)
+        return self._win
+
+    def fingerprint(self) -> str:
+        h = hashlib.sha256()
+        for arr in (self.game.delta, self.game.init, self.spec.env_safe, self.spec.sys_safe,
+                    *self.spec.guarantees):
+            h.update(np.ascontiguousarray(arr).tobytes())
+        return h.hexdigest()
+
+    # -- costs ------------------------------------------------------------------------
+    def performance(self, strategy: Strategy, p) -> dict:
+        return performance(self.game, self.spec, self.fields, self.hub.R, strategy, p)
+
+    def evaluate(self, strategy: Strategy, p) -> float:
+        """C(ρ, p) = max_i delay(V_i, ρ)·q_i (eq. cost_UAM), exactly, by the Markov chain."""
+        return self.performance(strategy, p)['cost']
+
+    def lower_bound(self, p) -> float:
+        return lower_bound(self.game, self.spec, self.fields, self.hub.R, p)
+
+    # -- strategies -------------------------------------------------------------------
+    def policy(self, weights, patience: int, score: str) -> Strategy:
+        table = priority_table(self.spec, self.fields, weights, patience, score)
+        return Strategy.memoryless(table, meta={
+            'kind': 'priority', 'weights': [float(x) for x in weights],
+            'patience': int(patience), 'score': score})
+
+    def family(self) -> list[Strategy]:
+        """Every distinct strategy of the search family, each verified winning once."""
+        if self._family is None:
+            from rsr_ros.check import check_strategy
+            seen, out = set(), []
+            for score in self.search.scores:
+                for k in self.search.patience:
+                    for w in self.search.weights:
+                        st = self.policy(w, k, score)
+                        key = hashlib.sha1(st.action.tobytes()).hexdigest()
+                        if key in seen:
+                            continue
+                        seen.add(key)
+                        res = check_strategy(self.game, self.spec, st, self.win)
+                        if res.ok:          # members that can starve a vertiport are dropped
+                            out.append(st)
+            self._family = out
+        return self._family
+
+    def synthesize(self, p, with_costs: bool = False):
+        """The member of the family with the least C(ρ, p) (first on ties).
+
+        With ``with_costs``: (strategy, costs of all members) for the gap report.
+        """
+        fam = self.family()
+        costs = np.array([self.evaluate(st, p) for st in fam])
+        best = fam[int(costs.argmin())]
+        out = Strategy(best.action, best.memory, best.initial_memory,
+                       meta={**best.meta, 'p': [float(x) for x in p],
+                             'cost': float(costs.min())})
+        return (out, costs) if with_costs else out
+
+    def uninformed(self) -> Strategy:
+        """The p-independent strategy standard GR(1) synthesis gives (goal counter)."""
+        from rsr_ros.gr1 import synthesize
+        st = synthesize(self.game, self.spec)
+        st.meta = {**st.meta, 'kind': 'gr1-counter'}
+        return st
+
+    def describe(self, st: Strategy) -> str:
+        m = st.meta
+        if m.get('kind') == 'priority':
+            w = ', '.join(f'{v}={x:.1f}' for v, x in zip(VERTIPORTS, m['weights']))
+            return f'priority {m["score"]} w=({w}), serve after {m["patience"]} min waiting'
+        if m.get('kind') == 'gr1-counter':
+            return 'GR(1) goal-counter strategy (round robin over A, B, C), p-independent'
+        return str(m.get('kind', 'strategy'))
+
+    def build_bundle(self, progress=None) -> dict:
+        from rsr_ros.uam_experiment import build_bundle
+        return build_bundle(self, progress=progress)
