@@ -41,6 +41,7 @@ setup(
             'switcher_node = rsr_ros.nodes.switcher_node:main',
             'sim_node = rsr_ros.nodes.sim_node:main',
             'recorder_node = rsr_ros.nodes.recorder_node:main',
+            'player_node = rsr_ros.nodes.player_node:main',
         ],
     },
 )

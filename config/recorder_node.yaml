@@ -14,6 +14,9 @@ recorder:
       - /active_strategy
       - /bounds
       - /switch_event
+      - /decision
+      - /human_truth
+      - /belief_posterior
     chunk_size: 786432             # bytes of uncompressed records per chunk (rosbag2's default)
     compression: zstd              # zstd | lz4 | none
     flush_period: 1.0              # s between chunk flushes: the most a SIGKILL can lose

@@ -5,7 +5,7 @@ import xml.etree.ElementTree as ET
 
 from conftest import REPO, install_env
 
-EXECUTABLES = ('rsr', 'belief_node', 'switcher_node', 'sim_node', 'recorder_node')
+EXECUTABLES = ('rsr', 'belief_node', 'switcher_node', 'sim_node', 'recorder_node', 'player_node')
 
 
 def test_colcon_build_installs_index_marker_and_executables(colcon_install):
