@@ -1,0 +1,255 @@
+"""switcher_node: belief and robot state in, the room goal of the active strategy out.
+
+A thin adapter around :class:`rsr_ros.runtime.MissionRuntime` (θ/τ of paper §IV-B plus
+game-state tracking): it parses ``belief`` (labelled Float64MultiArray), ``odom``,
+``battery`` and ``human_observation``, feeds the runtime, and publishes ``goal``
+(PoseStamped in ``map``), ``goal_room``, ``active_strategy`` (1-based), ``bounds``
+(Theorem 1 [lower, upper], empty outside every S_i), ``switch_event`` and ``decision``
+(JSON).  Topics, QoS and parameters are tabled in docs/ros.md.
+"""
+from __future__ import annotations
+
+import json
+import math
+import sys
+import time
+
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from sensor_msgs.msg import BatteryState
+from std_msgs.msg import Float64MultiArray, Int32, MultiArrayDimension, MultiArrayLayout
+from std_msgs.msg import String
+
+from rsr_ros import belief
+from rsr_ros.errors import ConfigError, RsrError
+from rsr_ros.runtime import ARRIVAL_TOLERANCE, BELIEF_TIMEOUT, MissionRuntime
+
+#: Minimum seconds between two warnings of one kind (belief, odom, battery, observation).
+WARN_THROTTLE_S = 5.0
+#: Seconds (node clock) between belief-timeout checks.
+TICK_PERIOD_S = 0.5
+
+#: State that late joiners need (goal, active strategy, bounds; the belief we subscribe).
+STATE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: Events (switches, decisions): RELIABLE + VOLATILE, a few queued.
+EVENT_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.VOLATILE)
+#: Robot streams (odom, battery): RELIABLE + VOLATILE, as sim_node publishes them.
+STREAM_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.VOLATILE)
+#: Observations: none may be lost (a reveal is a game input).
+OBSERVATION_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.VOLATILE)
+
+#: name → (default, descriptor).  ``use_sim_time`` is rclpy's own parameter.
+PARAMETERS = {
+    'bundle': ('', ParameterDescriptor(
+        description='strategy bundle JSON; empty = share/rsr_ros/strategies/service_robot/'
+                    'bundle.json (rsr_ros.bundle.default_path)', read_only=True)),
+    'config': ('', ParameterDescriptor(
+        description='domain config service_robot.yaml; empty = the packaged one',
+        read_only=True)),
+    'belief_timeout': (BELIEF_TIMEOUT, ParameterDescriptor(
+        description='s; a belief older than this counts as absent (0 = never)')),
+    'arrival_tolerance': (ARRIVAL_TOLERANCE, ParameterDescriptor(
+        description='m; the robot is at a waypoint within this distance (> 0)')),
+    'frame_id': ('map', ParameterDescriptor(
+        description='frame of the floor plan: goals are stamped with it, odom must use it')),
+}
+
+
+def check_parameters(values: dict) -> None:
+    """Raise ConfigError naming the parameter when a value is out of range."""
+    t, tol = values['belief_timeout'], values['arrival_tolerance']
+    if not 0.0 <= t < math.inf:
+        raise ConfigError(f'belief_timeout must be a finite number >= 0 s, got {t!r}')
+    if not 0.0 < tol < math.inf:
+        raise ConfigError(f'arrival_tolerance must be a finite number > 0 m, got {tol!r}')
+    if not values['frame_id'].strip():
+        raise ConfigError('frame_id must not be empty')
+
+
+def bounds_msg(bounds) -> Float64MultiArray:
+    """[lower, upper] labelled "lower|upper"; no data when p is in no S_i (Theorem 1 n/a)."""
+    data = [] if bounds is None else [float(b) for b in bounds]
+    dim = MultiArrayDimension(label='lower|upper', size=len(data), stride=len(data))
+    return Float64MultiArray(layout=MultiArrayLayout(dim=[dim], data_offset=0), data=data)
+
+
+class SwitcherNode(Node):
+    """Runs the mission runtime on ROS inputs; publishes goals, strategy, bounds, events."""
+
+    def __init__(self, **kwargs):
+        super().__init__('switcher_node', **kwargs)
+        for name, (default, descriptor) in PARAMETERS.items():
+            self.declare_parameter(name, default, descriptor)
+        values = self._values()
+        check_parameters(values)
+        self.frame_id = values['frame_id']
+        self.runtime = MissionRuntime.from_files(
+            values['bundle'] or None, values['config'] or None,
+            belief_timeout=values['belief_timeout'],
+            arrival_tolerance=values['arrival_tolerance'], now=self._now())
+        self._last_warn: dict[str, float] = {}
+        self._published = None
+        self.add_on_set_parameters_callback(self._validate)
+        self.add_post_set_parameters_callback(self._apply)
+        pub = self.create_publisher
+        self._goal_pub = pub(PoseStamped, 'goal', STATE_QOS)
+        self._room_pub = pub(String, 'goal_room', STATE_QOS)
+        self._active_pub = pub(Int32, 'active_strategy', STATE_QOS)
+        self._bounds_pub = pub(Float64MultiArray, 'bounds', STATE_QOS)
+        self._switch_pub = pub(String, 'switch_event', EVENT_QOS)
+        self._decision_pub = pub(String, 'decision', EVENT_QOS)
+        sub = self.create_subscription
+        sub(Float64MultiArray, 'belief', self._on_belief, STATE_QOS)
+        sub(Odometry, 'odom', self._on_odom, STREAM_QOS)
+        sub(BatteryState, 'battery', self._on_battery, STREAM_QOS)
+        sub(String, 'human_observation', self._on_observation, OBSERVATION_QOS)
+        self.create_timer(TICK_PERIOD_S, self._on_tick)
+        rt = self.runtime
+        self.get_logger().info(
+            f'switcher_node ready: {len(rt.strategies)} strategies over '
+            f'{"|".join(rt.labels)}, {rt.game.num_states} game states; {rt.start.reason}; '
+            f'goal {rt.goal.name}')
+        self._publish_state()
+
+    # -- parameters ---------------------------------------------------------------------
+    def _values(self, overrides=()) -> dict:
+        values = {name: self.get_parameter(name).value for name in PARAMETERS}
+        values.update({p.name: p.value for p in overrides if p.name in PARAMETERS})
+        return values
+
+    def _validate(self, parameters) -> SetParametersResult:
+        """On-set callback: the reason names the bad parameter."""
+        try:
+            check_parameters(self._values(parameters))
+        except ConfigError as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        except TypeError as exc:
+            return SetParametersResult(successful=False, reason=f'wrong type: {exc}')
+        return SetParametersResult(successful=True)
+
+    def _apply(self, parameters) -> None:
+        values = self._values()
+        self.runtime.belief_timeout = float(values['belief_timeout'])
+        self.runtime.arrival_tolerance = float(values['arrival_tolerance'])
+        self.frame_id = values['frame_id']
+
+    # -- inputs -----------------------------------------------------------------------
+    def _now(self) -> float:
+        return self.get_clock().now().nanoseconds * 1e-9
+
+    def _on_belief(self, msg: Float64MultiArray) -> None:
+        dims = list(msg.layout.dim)
+        try:
+            if len(dims) != 1:
+                raise belief.BeliefError(
+                    f'belief layout must have exactly one dimension, got {len(dims)}')
+            labels = belief.decode_layout(dims[0].label, dims[0].size)
+        except belief.BeliefError as exc:
+            self._warn('belief', f'ignoring belief: {exc}; keeping the last valid one')
+            return
+        self._handle('belief', self.runtime.on_belief(list(msg.data), self._now(), labels))
+
+    def _on_odom(self, msg: Odometry) -> None:
+        frame = msg.header.frame_id
+        if frame not in (self.frame_id, ''):
+            self._warn('odom', f'ignoring odom in frame {frame!r}: expected {self.frame_id!r} '
+                               '(remap a map-frame pose source onto odom)')
+            return
+        p = msg.pose.pose.position
+        self._handle('odom', self.runtime.on_pose(p.x, p.y, self._now()))
+
+    def _on_battery(self, msg: BatteryState) -> None:
+        self._handle('battery', self.runtime.on_battery(100.0 * msg.percentage, self._now()))
+
+    def _on_observation(self, msg: String) -> None:
+        try:
+            room, seen = belief.parse_observation(msg.data)
+        except belief.BeliefError as exc:
+            self._warn('observation', f'ignoring observation: {exc}')
+            return
+        self._handle('observation', self.runtime.on_observation(room, seen, self._now()))
+
+    def _on_tick(self) -> None:
+        self._handle('tick', self.runtime.tick(self._now()))
+
+    # -- outputs ----------------------------------------------------------------------
+    def _warn(self, kind: str, text: str) -> None:
+        """A warning at most every WARN_THROTTLE_S per input kind."""
+        now = time.monotonic()
+        if now - self._last_warn.get(kind, -math.inf) >= WARN_THROTTLE_S:
+            self._last_warn[kind] = now
+            self.get_logger().warning(text)
+
+    def _handle(self, kind: str, update) -> None:
+        if update.rejected:
+            self._warn(kind, f'ignoring {kind}: {update.rejected}')
+        if update.notice:
+            self.get_logger().info(update.notice)
+        for d in update.decisions:
+            record = d.as_dict()
+            self._decision_pub.publish(String(data=json.dumps(record, ensure_ascii=False)))
+            if d.switched:
+                event = {'time': d.time, 'from': d.previous + 1, 'to': d.active + 1,
+                         'reason': d.reason}
+                self._switch_pub.publish(String(data=json.dumps(event, ensure_ascii=False)))
+                self.get_logger().info(f'switch ρ{d.previous + 1} → ρ{d.active + 1} at '
+                                       f'{d.state_next}: {d.reason}')
+            else:
+                self.get_logger().debug(f'{d.state} --{d.input_name}/{d.output_name}--> '
+                                        f'{d.state_next}: {d.reason}')
+        self._publish_state()
+
+    def _publish_state(self) -> None:
+        """Publish goal, goal room, active strategy and bounds when any of them changed."""
+        rt = self.runtime
+        goal, active, bounds = rt.goal, rt.active, rt.bounds()
+        last = self._published or (None, None, ())
+        if goal != last[0]:
+            msg = PoseStamped()
+            msg.header.stamp = self.get_clock().now().to_msg()
+            msg.header.frame_id = self.frame_id
+            msg.pose.position.x, msg.pose.position.y = goal.x, goal.y
+            msg.pose.orientation.w = 1.0
+            self._goal_pub.publish(msg)
+            self._room_pub.publish(String(data=goal.room))
+            self.get_logger().info(f'goal {goal.name} ({goal.room}) at ({goal.x:.2f}, '
+                                   f'{goal.y:.2f}) m, strategy {active + 1}')
+        if active != last[1]:
+            self._active_pub.publish(Int32(data=active + 1))
+        if bounds != last[2]:
+            self._bounds_pub.publish(bounds_msg(bounds))
+        self._published = (goal, active, bounds)
+
+
+def main(args=None) -> int:
+    """Entry point ``switcher_node``: spin until SIGINT or shutdown; 2 on bad bundle/params."""
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = SwitcherNode()
+        rclpy.spin(node)
+    except (RsrError, ParameterException) as exc:
+        print(f'switcher_node: error: {exc}', file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return code
+
+
+if __name__ == '__main__':
+    sys.exit(main())
