@@ -7,6 +7,7 @@ hub:
   max_landings: 2        # M: a landing is granted only while < M aircraft are landing
   landing_minutes: 3     # a granted aircraft occupies the hub's airspace for 3 minutes
   age_cap: 6             # per vertiport, minutes since its goal was last met, capped here
+  diversion_minutes: 15  # a request finding R outstanding is diverted and charged this delay
 
 # Three representative instantiations of the runtime information p (sum to 1).
 candidates:

@@ -307,6 +307,9 @@ def simulate(domain, policy, arrivals: np.ndarray) -> dict:
         ok = spec.env_safe[g, e_raw]
         e = np.where(ok, e_raw, 3)
         diverted += int((~ok).sum())
+        r = rows[~ok]                                          # turned away: charged H
+        np.add.at(total, (t, e_raw[r]), domain.hub.H)
+        np.add.at(count, (t, e_raw[r]), 1)
         a = policy.action(t, g, e)
         legal = (a != NO_ACTION) & spec.sys_safe[g, e, np.clip(a, 0, 3)]
         unsafe += int((~legal).sum())

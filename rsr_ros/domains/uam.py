@@ -7,7 +7,7 @@ since its liveness goal was last met (capped), plus which of the last D-1 minute
 a landing.  φ = G(requests < R) → G(landing < M) ∧ ⋀_i GF F_i with F_i = {a_i = 0}
 ("V_i has no waiting aircraft or was just granted").  Cost (eq. cost_UAM):
 C(ρ, p) = max_i delay(V_i, ρ)·q_i with delay the mean waiting time in the stationary
-closed loop; see docs/uam.md.  Strategies: ``rsr_ros.uam_policies``.
+closed loop, a diverted request charged H minutes; see docs/uam.md.
 """
 from __future__ import annotations
 
@@ -31,13 +31,17 @@ OUTPUT_NAMES = ('land A', 'land B', 'land C', 'hold')
 
 
 class Hub:
-    """The hub's parameters (config ``hub``): R, M, landing duration D, age cap K."""
+    """The hub's parameters (config ``hub``): R, M, landing duration D, age cap K, diversion H."""
 
     def __init__(self, cfg: dict, where: str = 'hub'):
         self.R = need(cfg, 'max_requests', int, where)
         self.M = need(cfg, 'max_landings', int, where)
         self.D = need(cfg, 'landing_minutes', int, where)
         self.K = need(cfg, 'age_cap', int, where)
+        self.H = need(cfg, 'diversion_minutes', float, where)
+        if not 0 <= self.H <= 1000:
+            raise ConfigError(f'config key {where}.diversion_minutes must be in 0..1000, '
+                              f'got {self.H}')
         for key, v, lo in (('max_requests', self.R, 1), ('max_landings', self.M, 1),
                            ('landing_minutes', self.D, 1), ('age_cap', self.K, 1)):
             if v < lo or v > 12:
@@ -45,7 +49,7 @@ class Hub:
 
     def as_dict(self) -> dict:
         return {'max_requests': self.R, 'max_landings': self.M,
-                'landing_minutes': self.D, 'age_cap': self.K}
+                'landing_minutes': self.D, 'age_cap': self.K, 'diversion_minutes': self.H}
 
 
 def _probability(value, where: str) -> np.ndarray:
@@ -166,28 +170,34 @@ def _solve_stationary(Q) -> np.ndarray:
     return pi
 
 
-def performance(game: Game, spec: GR1, fields: dict, R: int, strategy: Strategy, p) -> dict:
-    """Mean queue lengths L_i, acceptance rate, delays (Little's law) and the cost."""
+def performance(game: Game, spec: GR1, fields: dict, hub: Hub, strategy: Strategy, p) -> dict:
+    """Mean queue lengths L_i, diversion rate, delays (Little's law) and the cost.
+
+    A request that finds R outstanding is diverted (the environment assumption forbids
+    it) and charged ``hub.H`` minutes, so that turning aircraft away never pays:
+    q_i·delay_i = L_i + q_i·P(full)·H with L_i = q_i·P(not full)·(mean wait of the
+    accepted ones) by Little's law in discrete time.
+    """
     p = np.asarray(p, dtype=float)
     pi, states = stationary(game, spec, strategy, p)
     L = pi @ fields['n'][states]                            # mean aircraft waiting per V_i
-    accept = float(pi @ (fields['n'][states].sum(1) < R))   # P(a request finds room)
-    # Little (discrete time): L_i = λ_i · W_i with λ_i = q_i · accept, so q_i·W_i = L_i/accept
-    weighted = L / accept
+    full = float(pi @ (fields['n'][states].sum(1) >= hub.R))
+    weighted = L + p[:3] * full * hub.H                     # q_i · delay(V_i), eq. cost_UAM
     with np.errstate(divide='ignore', invalid='ignore'):
         delay = np.where(p[:3] > 0, weighted / np.where(p[:3] > 0, p[:3], 1), 0.0)
     return {'cost': float(weighted.max()), 'weighted_delay': weighted.tolist(),
-            'delay': delay.tolist(), 'queue': L.tolist(), 'accept': accept,
-            'landing_rate': float(accept * p[:3].sum())}
+            'delay': delay.tolist(), 'queue': L.tolist(), 'diverted': full,
+            'landing_rate': float((1 - full) * p[:3].sum())}
 
 
-def lower_bound(game: Game, spec: GR1, fields: dict, R: int, p) -> float:
-    """A lower bound on C(ρ, p) over every strategy: the LP over occupation measures.
+def occupation_lp(game: Game, spec: GR1, fields: dict, hub: Hub, p):
+    """The least cost over all strategies, by an LP over occupation measures.
 
-    Minimises max_i L_i / accept over all stationary randomised policies of the MDP
-    (safety only, liveness dropped) with the Charnes–Cooper substitution y = x / accept,
-    which makes the ratio objective linear.  For this unichain average-cost MDP such
-    policies are as good as history-dependent ones, so no strategy does better.
+    Minimises max_i (L_i + q_i·P(full)·H) over every stationary randomised policy of the
+    MDP (safety only, liveness dropped); both terms are linear in the occupation measure
+    x(s, e, a).  For this average-cost MDP such policies are as good as history-dependent
+    ones, so the value is a lower bound on C(ρ, p) for every strategy ρ.
+    Returns (value, x [S, E, A]).
     """
     from scipy.optimize import linprog
     from scipy.sparse import coo_matrix, vstack
@@ -201,26 +211,52 @@ def lower_bound(game: Game, spec: GR1, fields: dict, R: int, p) -> float:
     de = np.flatnonzero(q_eff.reshape(-1) > 0)             # decision nodes (s, e)
     row_of = np.full(S * E, -1)
     row_of[de] = np.arange(len(de))
-    # balance per decision node (s', e'): Σ_a y(s',e',a) - q(e'|s') Σ_{→s'} y = 0
-    out_rows = row_of[s_i * E + e_i]
+    # balance per decision node (s', e'): Σ_a x(s',e',a) - q(e'|s') Σ_{→s'} x = 0
     in_s, in_e = np.repeat(dst, E), np.tile(np.arange(E), V)
     in_w = q_eff[in_s, in_e]
     ok = in_w > 0
-    rows = np.concatenate([out_rows, row_of[in_s * E + in_e][ok]])
+    rows = np.concatenate([row_of[s_i * E + e_i], row_of[in_s * E + in_e][ok]])
     cols = np.concatenate([np.arange(V), np.repeat(np.arange(V), E)[ok]])
     vals = np.concatenate([np.ones(V), -in_w[ok]])
     A_eq = coo_matrix((vals, (rows, cols)), shape=(len(de), V + 1))
-    accept = (fields['n'][s_i].sum(1) < R).astype(float)
-    norm = coo_matrix(np.r_[accept, 0.0][None, :])
+    total = coo_matrix(np.r_[np.ones(V), 0.0][None, :])
     b_eq = np.r_[np.zeros(len(de)), 1.0]
-    A_ub = coo_matrix(np.c_[fields['n'][s_i].T.astype(float), -np.ones(3)])  # L_i - t ≤ 0
+    full = (fields['n'][s_i].sum(1) >= hub.R).astype(float)
+    term = fields['n'][s_i].T + np.outer(p[:3] * hub.H, full)       # [3, V]
+    A_ub = coo_matrix(np.c_[term, -np.ones(3)])                      # term_i·x - t ≤ 0
     c = np.zeros(V + 1)
     c[-1] = 1.0
-    res = linprog(c, A_ub=A_ub, b_ub=np.zeros(3), A_eq=vstack([A_eq, norm]), b_eq=b_eq,
+    res = linprog(c, A_ub=A_ub, b_ub=np.zeros(3), A_eq=vstack([A_eq, total]), b_eq=b_eq,
                   bounds=(0, None), method='highs-ipm')
     if res.status != 0:
         raise ValueError(f'internal: lower-bound LP failed ({res.message})')
-    return float(res.fun)
+    x = np.zeros(spec.sys_safe.shape)
+    x[s_i, e_i, a_i] = res.x[:V]
+    return float(res.fun), x
+
+
+#: Occupation below this (relative to the largest) counts as "the LP never does this".
+LP_SUPPORT_TOL = 1e-9
+
+
+def lp_table(spec: GR1, fields: dict, y: np.ndarray, fallback: np.ndarray, cap: int):
+    """A deterministic strategy from the LP: its most used output, made live.
+
+    Where the LP policy never goes, play ``fallback``; wherever a vertiport has waited
+    ``cap`` minutes (its age is capped) and a pad is free, serve it (longest wait, then
+    A, B, C) — this repair is what makes the rounded LP policy winning for φ.
+    """
+    mass = y.sum(axis=2)
+    table = np.where(mass > LP_SUPPORT_TOL * max(mass.max(), 1.0), y.argmax(axis=2), fallback)
+    arrive = np.eye(3, 4, dtype=np.int64).T
+    n = fields['n'][:, None, :] + arrive[None] * spec.env_safe[:, :, None]
+    capped = (np.broadcast_to(fields['a'][:, None, :], n.shape) >= cap) & (n >= 1)
+    S, E = mass.shape
+    pick = capped.argmax(axis=2)
+    free = spec.sys_safe[np.arange(S)[:, None], np.arange(E)[None, :], pick]
+    keep = np.take_along_axis(capped, np.clip(table, 0, 2)[:, :, None], 2)[:, :, 0] & (table < 3)
+    table = np.where(capped.any(axis=2) & free & ~keep, pick, table)
+    return np.where(spec.env_safe, table, NO_ACTION).astype(np.int32)
 
 
 # -- the documented strategy family -------------------------------------------------------
@@ -312,6 +348,7 @@ class UAM:
                                        for v in VERTIPORTS))
         self._win = None
         self._family = None
+        self._lp = {}
 
     @classmethod
     def from_config(cls, path: str | None = None) -> 'UAM':
@@ -335,14 +372,21 @@ class UAM:
 
     # -- costs ------------------------------------------------------------------------
     def performance(self, strategy: Strategy, p) -> dict:
-        return performance(self.game, self.spec, self.fields, self.hub.R, strategy, p)
+        return performance(self.game, self.spec, self.fields, self.hub, strategy, p)
 
     def evaluate(self, strategy: Strategy, p) -> float:
         """C(ρ, p) = max_i delay(V_i, ρ)·q_i (eq. cost_UAM), exactly, by the Markov chain."""
         return self.performance(strategy, p)['cost']
 
+    def lp(self, p):
+        """(lower bound, occupation measure) at p, cached (the LP takes seconds)."""
+        key = tuple(np.round(np.asarray(p, dtype=float), 12))
+        if key not in self._lp:
+            self._lp[key] = occupation_lp(self.game, self.spec, self.fields, self.hub, p)
+        return self._lp[key]
+
     def lower_bound(self, p) -> float:
-        return lower_bound(self.game, self.spec, self.fields, self.hub.R, p)
+        return self.lp(p)[0]
 
     # -- strategies -------------------------------------------------------------------
     def policy(self, weights, patience: int, score: str) -> Strategy:
@@ -371,17 +415,25 @@ class UAM:
         return self._family
 
     def synthesize(self, p, with_costs: bool = False):
-        """The member of the family with the least C(ρ, p) (first on ties).
+        """The least-cost verified strategy of the documented search at p (first on ties).
 
-        With ``with_costs``: (strategy, costs of all members) for the gap report.
+        Candidates: every family member, and the rounded, repaired LP strategy built on
+        the best member (kept only if the checker accepts it).  With ``with_costs``:
+        (strategy, costs of all candidates) for the gap report.
         """
+        from rsr_ros.check import check_strategy
         fam = self.family()
-        costs = np.array([self.evaluate(st, p) for st in fam])
-        best = fam[int(costs.argmin())]
-        out = Strategy(best.action, best.memory, best.initial_memory,
-                       meta={**best.meta, 'p': [float(x) for x in p],
-                             'cost': float(costs.min())})
-        return (out, costs) if with_costs else out
+        costs = [self.evaluate(st, p) for st in fam]
+        best = fam[int(np.argmin(costs))]
+        table = lp_table(self.spec, self.fields, self.lp(p)[1], best.action[0], self.hub.K)
+        lp_st = Strategy.memoryless(table, meta={'kind': 'lp', 'base': best.meta})
+        if check_strategy(self.game, self.spec, lp_st, self.win).ok:
+            fam, costs = fam + [lp_st], costs + [self.evaluate(lp_st, p)]
+        k = int(np.argmin(costs))
+        out = Strategy(fam[k].action, fam[k].memory, fam[k].initial_memory,
+                       meta={**fam[k].meta, 'p': [float(x) for x in p],
+                             'cost': float(costs[k])})
+        return (out, np.array(costs)) if with_costs else out
 
     def uninformed(self) -> Strategy:
         """The p-independent strategy standard GR(1) synthesis gives (goal counter)."""
@@ -390,11 +442,15 @@ class UAM:
         st.meta = {**st.meta, 'kind': 'gr1-counter'}
         return st
 
-    def describe(self, st: Strategy) -> str:
-        m = st.meta
+    def describe(self, st) -> str:
+        """One line on how a strategy (or its meta dict) decides."""
+        m = st if isinstance(st, dict) else st.meta
         if m.get('kind') == 'priority':
             w = ', '.join(f'{v}={x:.1f}' for v, x in zip(VERTIPORTS, m['weights']))
             return f'priority {m["score"]} w=({w}), serve after {m["patience"]} min waiting'
+        if m.get('kind') == 'lp':
+            return (f'rounded LP occupation policy, serve after {self.hub.K} min waiting '
+                    f'(elsewhere: {self.describe(m["base"])})')
         if m.get('kind') == 'gr1-counter':
             return 'GR(1) goal-counter strategy (round robin over A, B, C), p-independent'
         return str(m.get('kind', 'strategy'))

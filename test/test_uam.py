@@ -1,0 +1,202 @@
+"""UAM domain (paper §V-B): game, cost, strategy search, θ under adversarial switching,
+estimator, experiment — on a reduced hub so that everything runs in seconds."""
+import json
+
+import numpy as np
+import pytest
+
+from rsr_ros import uam_experiment as ux
+from rsr_ros.check import check_strategy
+from rsr_ros.domains.uam import HOLD, NONE, UAM
+from rsr_ros.errors import ConfigError
+from rsr_ros.game import Strategy
+from rsr_ros.verify_switching import switched_loop
+
+#: Monte Carlo cost estimates must match the exact Markov-chain cost this closely (relative).
+MC_TOL = 0.05
+#: Exact costs computed two ways agree to this tolerance.
+EXACT_TOL = 1e-7
+
+SMALL = """
+hub: {max_requests: 2, max_landings: 1, landing_minutes: 2, age_cap: 2, diversion_minutes: 15}
+candidates:
+  - [0.2, 0.2, 0.2, 0.4]
+  - [0.45, 0.1, 0.1, 0.35]
+  - [0.1, 0.1, 0.5, 0.3]
+search: {weight_step: 0.25, patience: [1, 2], scores: [count, age], cost_grid: 0.1}
+experiment: {minutes: 90, runs: 6, seed: 7, initial: 0, change_at: 30,
+             changed: [0.05, 0.5, 0.15, 0.3], return_at: 60, forgetting: 0.9,
+             prior: [0.5, 0.5, 0.5, 0.5], window: 5}
+"""
+
+
+@pytest.fixture(scope='module')
+def small(tmp_path_factory):
+    path = tmp_path_factory.mktemp('uam') / 'uam.yaml'
+    path.write_text(SMALL)
+    return UAM.from_config(str(path))
+
+
+def power_cost(d, st, p, steps=20000):
+    """Independent exact cost: power iteration on the lazy chain, built state by state."""
+    S = d.game.num_states
+    nxt = np.zeros((S, S))
+    for s in range(S):
+        for e in range(4):
+            if p[e] == 0:
+                continue
+            e_eff = e if d.spec.env_safe[s, e] else NONE
+            nxt[s, d.game.delta[s, e_eff, st.action[0, s, e_eff]]] += p[e]
+    pi = np.zeros(S)
+    pi[np.flatnonzero(d.game.init)[0]] = 1.0
+    for _ in range(steps):                   # lazy (π + πP)/2: aperiodic, same fixpoint
+        pi = 0.5 * (pi + pi @ nxt)
+    avg = pi
+    L = avg @ d.fields['n']
+    full = avg @ (d.fields['n'].sum(1) >= d.hub.R)
+    return float((L + np.asarray(p[:3]) * full * d.hub.H).max())
+
+
+def test_game_follows_the_spec(small):
+    g, spec, f = small.game, small.spec, small.fields
+    full = f['n'].sum(1) >= small.hub.R
+    assert not spec.env_safe[full, :3].any() and spec.env_safe[:, NONE].all()
+    # a grant needs a waiting aircraft after the arrival and fewer than M landing
+    for s in range(g.num_states):
+        for e in np.flatnonzero(spec.env_safe[s]):
+            n = f['n'][s] + (np.eye(3, dtype=int)[e] if e < 3 else 0)
+            for a in range(3):
+                assert spec.sys_safe[s, e, a] == (n[a] >= 1 and f['busy'][s] < small.hub.M)
+            assert spec.sys_safe[s, e, HOLD]
+    for F, j in zip(spec.guarantees, range(3)):
+        assert np.array_equal(F, f['a'][:, j] == 0)
+    assert small.win.all(), 'realizable from every state, without env liveness assumptions'
+
+
+def test_cost_matches_independent_evaluations(small):
+    p = np.array([0.3, 0.15, 0.1, 0.45])
+    for st in (small.family()[0], small.family()[-1], small.uninformed()):
+        if st.num_memory == 1:
+            assert abs(power_cost(small, st, p) - small.evaluate(st, p)) < EXACT_TOL
+    # Monte Carlo with real FIFO aircraft (no Little's law) agrees with the exact cost
+    st = small.synthesize(p)
+    T, runs = 3000, 40
+    rng = np.random.default_rng(3)
+    arrivals = (rng.random((T, runs))[:, :, None] >= np.cumsum(p)[None, None, :3]).sum(2)
+    sim = ux.simulate(small, ux._Fixed([st], lambda _t: 0), arrivals)
+    lo = 200                                               # drop the start-up transient
+    est, _, _ = ux.weighted_delay(sim, np.tile(p, (T, 1)), lo, T - 50)
+    assert abs(est - small.evaluate(st, p)) < MC_TOL * small.evaluate(st, p)
+
+
+def test_each_candidate_optimal_at_its_own_p(small):
+    """Exhaustive over the family with an independent evaluator; LP bound below; and the
+    sharp case: at a single-vertiport p the LP bound is attained (provably optimal)."""
+    fam = small.family()
+    assert fam and all(check_strategy(small.game, small.spec, s, small.win).ok for s in fam)
+    for p in small.candidates:
+        st, costs = small.synthesize(p, with_costs=True)
+        brute = min(power_cost(small, s, p) for s in fam)
+        assert st.meta['cost'] <= brute + EXACT_TOL
+        assert abs(costs.min() - st.meta['cost']) < EXACT_TOL
+        assert small.lower_bound(p) <= st.meta['cost'] + EXACT_TOL
+        assert check_strategy(small.game, small.spec, st, small.win).ok
+    for p in ([0.5, 0, 0, 0.5], [0, 0.3, 0, 0.7]):
+        st = small.synthesize(p)
+        assert abs(st.meta['cost'] - small.lower_bound(p)) < 1e-6
+
+
+def test_theta_never_starves_under_adversarial_switching(small):
+    cands = [small.synthesize(p) for p in small.candidates]
+    uni = small.uninformed()
+    rotations = [Strategy(uni.action, uni.memory, k) for k in range(3)]   # A-, B-, C-first
+    mix = cands + rotations
+    # switching at once whenever the region changes can starve a vertiport ...
+    assert not switched_loop(small.game, small.spec, mix, [small.win] * 6, rule='naive').ok
+    # ... θ (switch only once all three goals were met) never does, for any region sequence
+    loop = switched_loop(small.game, small.spec, mix, [small.win] * 6, rule='theta')
+    assert loop.ok, loop.result.message
+    bound = [ux.wait_bound(loop.state, loop.src, loop.dst, F) for F in small.spec.guarantees]
+    # a random adversary choosing τ's region every minute stays within the proved bound
+    from rsr_ros.switching import Tables, theta_many
+    tables = Tables([small.win] * 6, small.spec.guarantees)
+    rng = np.random.default_rng(11)
+    runs, T = 200, 400
+    g = np.full(runs, int(np.flatnonzero(small.game.init)[0]))
+    V, i = np.full(runs, tables.full), rng.integers(0, 6, runs)
+    m = np.array([mix[k].initial_memory for k in i])
+    act = np.stack([np.broadcast_to(s.action, rotations[0].action.shape) for s in mix])
+    mem = np.stack([np.broadcast_to(s.memory, rotations[0].memory.shape) for s in mix])
+    unmet, worst = np.zeros((runs, 3), int), np.zeros(3, int)
+    F = np.array(small.spec.guarantees)
+    for _ in range(T):
+        e = rng.integers(0, 4, runs)                        # any allowed input sequence
+        e = np.where(small.spec.env_safe[g, e], e, NONE)
+        a, m2 = act[i, m, g, e], mem[i, m, g, e]
+        assert small.spec.sys_safe[g, e, a].all()
+        g2 = small.game.delta[g, e, a]
+        V2, i2 = theta_many(tables, V, i, g, g2, rng.integers(0, 6, runs))
+        assert np.all((i2 == i) | (V == tables.full)), 'a switch before all goals were met'
+        m = np.where(i2 == i, m2, np.array([mix[k].initial_memory for k in i2]))
+        g, V, i = g2, V2, i2
+        unmet = np.where(F[:, g].T, 0, unmet + 1)
+        worst = np.maximum(worst, unmet.max(0))
+    assert np.all(worst <= bound)
+
+
+def test_estimator_converges():
+    p = np.array([0.15, 0.35, 0.1, 0.4])
+    rng = np.random.default_rng(5)
+    est = ux.DirichletEstimator([0.5] * 4, forgetting=1.0, runs=1)
+    for e in rng.choice(4, size=20000, p=p):
+        est.update([e])
+    assert np.abs(est.mean()[0] - p).max() < 0.01
+    # with forgetting it tracks a change: 200 runs, error after 200 minutes of the new p
+    q = np.array([0.5, 0.05, 0.15, 0.3])
+    est = ux.DirichletEstimator([0.5] * 4, forgetting=0.97, runs=200)
+    for _ in range(150):
+        est.update(rng.choice(4, size=200, p=p))
+    for _ in range(200):
+        est.update(rng.choice(4, size=200, p=q))
+    assert np.abs(est.mean().mean(0) - q).max() < 0.03
+
+
+def test_experiment_is_reproducible_and_violation_free(small, tmp_path):
+    out = []
+    for k in range(2):
+        s = ux.run(small, str(tmp_path / f'f{k}.png'), str(tmp_path / f's{k}.json'),
+                   bundle_path=str(tmp_path / 'bundle.json'))
+        out.append(s)
+        assert (tmp_path / f'f{k}.png').stat().st_size > 10_000
+    assert out[0]['violations']['total'] == 0
+    assert out[0]['phases'] == out[1]['phases']
+    b = json.loads((tmp_path / 'bundle.json').read_text())
+    assert b['assumption2'] is False and len(b['costs']) == 3
+    C = np.array(b['costs'])
+    assert np.allclose(C.diagonal(), C.min(axis=0))      # ρ_i is the best candidate at p_i
+
+
+def test_committed_bundle_is_current_and_verified():
+    from rsr_ros import bundle as bundles
+    from rsr_ros.synthesis import is_stale
+    d = UAM.from_config()
+    path = bundles.default_path('uam')
+    assert is_stale(d, path) is None, 'run `rsr synth --domain uam`'
+    b = bundles.load(path)
+    C = np.array(b['costs'])
+    assert np.allclose(C.diagonal(), C.min(axis=0))
+    for i in range(len(b['strategies'])):
+        assert check_strategy(d.game, d.spec, b.strategy(i), d.game.init).ok
+        assert b['strategies'][i]['lower_bound'] <= C[i, i] + EXACT_TOL
+
+
+@pytest.mark.parametrize('edit, field', [
+    (('max_landings: 1', 'max_landings: 0'), 'hub.max_landings'),
+    (('[0.2, 0.2, 0.2, 0.4]', '[0.2, 0.2, 0.2, 0.5]'), 'candidates[0]'),
+    (('patience: [1, 2]', 'patience: [1, 9]'), 'search.patience'),
+])
+def test_config_errors_name_the_field(tmp_path, edit, field):
+    path = tmp_path / 'bad.yaml'
+    path.write_text(SMALL.replace(*edit))
+    with pytest.raises(ConfigError, match=field.replace('[', r'\[').replace(']', r'\]')):
+        UAM.from_config(str(path))
