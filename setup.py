@@ -1,6 +1,6 @@
 """ament_python package definition for rsr_ros."""
-import os
 from glob import glob
+import os
 
 from setuptools import find_packages, setup
 
@@ -12,7 +12,8 @@ def tree(folder):
     pairs = {}
     for path in glob(os.path.join(folder, '**', '*'), recursive=True):
         if os.path.isfile(path):
-            pairs.setdefault(os.path.join('share', PACKAGE, os.path.dirname(path)), []).append(path)
+            target = os.path.join('share', PACKAGE, os.path.dirname(path))
+            pairs.setdefault(target, []).append(path)
     return sorted(pairs.items())
 
 

@@ -37,7 +37,8 @@ def print_bundle_summary(b) -> None:
     if linear:
         console.print(f'ℓ = C*(e_j) = {fmt_vec(b["vertex_optimum"])} for {labels}')
         if 'epsilon' in b:
+            prop1 = b.get('proposition1_epsilon', b['epsilon'])
             console.print(f'ε = {b["epsilon"]:.4g} ({b.get("epsilon_source", "")}; '
-                          f'Proposition 1 minimum {b.get("proposition1_epsilon", b["epsilon"]):.4g})')
+                          f'Proposition 1 minimum {prop1:.4g})')
     else:
         console.print('Assumption 2 does not hold for this cost: no Theorem-1 bounds.')

@@ -80,8 +80,8 @@ def plot_partition(C, ell, candidates, eps: float, path: str, labels=None,
     """Write the picture to ``path``; return the vertex lists that were drawn."""
     import matplotlib
     matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
     from matplotlib.patches import Polygon
+    import matplotlib.pyplot as plt
 
     C = np.asarray(C, float)
     N = C.shape[0]

@@ -1,10 +1,10 @@
 """The `rsr` command line: synth reproduces the committed bundle, optimum, and bad input."""
 import json
 
+from conftest import REPO
 import numpy as np
 import pytest
 
-from conftest import REPO
 from rsr_ros import bundle as bundles
 from rsr_ros import cli, domains
 from rsr_ros.game import GR1
@@ -79,7 +79,8 @@ def config_variant(tmp_path, old, new):
 
 
 @pytest.mark.parametrize('old, new, needle', [
-    ('  drain_per_metre: 7.0', '  drain_per_metre_typo: 7.0', 'battery.drain_per_metre is missing'),
+    ('  drain_per_metre: 7.0', '  drain_per_metre_typo: 7.0',
+     'battery.drain_per_metre is missing'),
     ('  capacity: 100.0 ', '  capacity: full ', 'battery.capacity must be float'),
     ('  dock: [7.0, 3.0]', '  dock: [7.0]', 'floorplan.dock must be [x, y]'),
 ])

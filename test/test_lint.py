@@ -1,7 +1,6 @@
 """Lint the ROS way: ament_flake8 and ament_pep257 over the package and its tests."""
-import pytest
-
 from conftest import REPO
+import pytest
 
 PATHS = [str(REPO / 'rsr_ros'), str(REPO / 'test'), str(REPO / 'setup.py')]
 #: Docstring wording rules we relax (see test/flake8.ini); structure rules stay on.
@@ -18,4 +17,5 @@ def test_flake8():
 @pytest.mark.linter
 def test_pep257():
     from ament_pep257.main import main
-    assert main(argv=['--add-ignore', *PEP257_IGNORES, '--', *PATHS]) == 0, 'pep257 errors: see the output above'
+    rc = main(argv=['--add-ignore', *PEP257_IGNORES, '--', *PATHS])
+    assert rc == 0, 'pep257 errors: see the output above'

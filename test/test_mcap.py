@@ -18,13 +18,14 @@ import pytest
 from rclpy import serialization as rclpy_serialization
 from rosbags.highlevel import AnyReader
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import BatteryState
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
+import yaml
+
 from rsr_ros.errors import UsageError
 from rsr_ros.logs import msgdefs, reader
 from rsr_ros.logs.reader import LogError
 from rsr_ros.logs.writer import McapWriter, qos_profile
-from sensor_msgs.msg import BatteryState
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
-import yaml
 
 T0 = 1_700_000_000_000_000_000
 

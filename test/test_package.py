@@ -3,7 +3,7 @@ import os
 import subprocess
 import xml.etree.ElementTree as ET
 
-from conftest import REPO, install_env
+from conftest import install_env, REPO
 
 EXECUTABLES = ('rsr', 'belief_node', 'switcher_node', 'sim_node', 'recorder_node', 'player_node')
 
@@ -38,7 +38,8 @@ def test_package_xml_is_format_3_and_declares_runtime_dependencies():
 
 
 def test_requirements_are_pinned_and_setuptools_below_80():
-    lines = [ln.split('#')[0].strip() for ln in (REPO / 'requirements.txt').read_text().splitlines()]
+    text = (REPO / 'requirements.txt').read_text()
+    lines = [ln.split('#')[0].strip() for ln in text.splitlines()]
     reqs = [ln for ln in lines if ln]
     assert reqs and all('==' in r for r in reqs), 'every requirement is pinned with =='
     setuptools = next(r for r in reqs if r.startswith('setuptools'))

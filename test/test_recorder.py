@@ -12,10 +12,11 @@ import rclpy.context
 import rclpy.executors
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.highlevel import AnyReader
+from std_msgs.msg import String
+
 from rsr_ros.logs import reader
 from rsr_ros.logs.writer import McapWriter
 from rsr_ros.nodes import recorder_node
-from std_msgs.msg import String
 
 DISCOVERY_TIMEOUT = 15.0   # s; the 2-core machine is shared
 EXIT_TIMEOUT = 2.0         # s; the recorder must finalise and exit within this

@@ -102,6 +102,7 @@ def test_tampered_observation_changes_the_replay(run_log, tmp_path):
 
 def replay_text(cdr: bytes) -> str:
     from mcap_ros2._dynamic import generate_dynamic
+
     from rsr_ros.logs import msgdefs
     dec = generate_dynamic('std_msgs/msg/String', msgdefs.full_definition('std_msgs/msg/String'))
     return dec['std_msgs/msg/String'](cdr).data

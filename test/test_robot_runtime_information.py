@@ -1,10 +1,10 @@
 """Issue 3 on the real service-robot bundle: S_i, Theorem 1, coverage, expansion, ε_min."""
+from conftest import REPO
 import numpy as np
 import pytest
 from scipy.sparse import csr_matrix, identity
 from scipy.sparse.linalg import spsolve
 
-from conftest import REPO
 from rsr_ros import bundle as bundles
 from rsr_ros import cover, domains, polytopes
 

@@ -7,8 +7,7 @@ import pytest
 import yaml
 
 from rsr_ros.domains.floorplan import config_dir
-from rsr_ros.domains.service_robot import (FOUND, HERE, NONE, NOT_HERE, RETURN, SEARCH,
-                                           ServiceRobot)
+from rsr_ros.domains.service_robot import FOUND, HERE, NONE, NOT_HERE, RETURN, SEARCH, ServiceRobot
 from rsr_ros.errors import ConfigError, UsageError
 
 #: The packaged config's battery.resolution (2 %) breaks the paper's premise under the

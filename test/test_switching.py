@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 
 from rsr_ros import polytopes as pt
-from rsr_ros.switching import (naive_theta, naive_theta_many, Switcher, SwitchState, Tables,
-                               theta, theta_many)
+from rsr_ros.switching import (naive_theta, naive_theta_many, Switcher, SwitchState, Tables, theta,
+                               theta_many)
 from rsr_ros.verify_switching import demo
 
 # 5 states, 2 goals: F1 = {1}, F2 = {2, 3}; W1 = all, W2 = {0, 1, 2}

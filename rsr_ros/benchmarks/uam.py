@@ -10,9 +10,9 @@ import numpy as np
 
 
 def run(quick: bool = False) -> dict:
+    from rsr_ros import uam_experiment
     from rsr_ros.domains.uam import UAM
     from rsr_ros.gr1 import synthesize, winning_region
-    from rsr_ros import uam_experiment
     t = time.perf_counter()
     d = UAM.from_config()
     build = time.perf_counter() - t

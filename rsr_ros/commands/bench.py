@@ -9,8 +9,8 @@ from __future__ import annotations
 import importlib
 import json
 import os
-import platform
 import pkgutil
+import platform
 import time
 
 from rsr_ros.console import console
@@ -37,7 +37,8 @@ def run(args) -> int:
     names = topics() if not args.only else [t.strip() for t in args.only.split(',') if t.strip()]
     unknown = sorted(set(names) - set(topics()))
     if unknown:
-        raise UsageError(f'--only: unknown benchmark {unknown[0]!r} (known: {", ".join(topics())})')
+        known = ', '.join(topics())
+        raise UsageError(f'--only: unknown benchmark {unknown[0]!r} (known: {known})')
     results = {}
     if os.path.exists(args.out):
         with open(args.out, encoding='utf-8') as f:

@@ -1,4 +1,4 @@
-"""``rsr info``: what is in an MCAP log (topics, types, counts, duration), like ``ros2 bag info``."""
+"""``rsr info``: topics, types, counts and duration of an MCAP log, like ``ros2 bag info``."""
 from __future__ import annotations
 
 import json

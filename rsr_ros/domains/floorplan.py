@@ -6,13 +6,13 @@ read from ``config/service_robot.yaml``.
 """
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
+import os
 
 import numpy as np
-import yaml
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
+import yaml
 
 from rsr_ros.errors import ConfigError
 
@@ -115,12 +115,14 @@ class FloorPlan:
                         point(need(r, 'door', list, w), f'{w}.door'),
                         point(need(r, 'look', list, w), f'{w}.look'))
             if not room.contains(room.look):
-                raise ConfigError(f'config key {w}.look {room.look.tolist()} lies outside the room')
+                raise ConfigError(f'config key {w}.look {room.look.tolist()} '
+                                  'lies outside the room')
             if not room.contains(room.door):
                 raise ConfigError(f'config key {w}.door {room.door.tolist()} is not on the room')
             self.rooms[name] = room
         if not self.in_corridor(self.dock):
-            raise ConfigError(f'config key {where}.dock {self.dock.tolist()} is not in the corridor')
+            raise ConfigError(f'config key {where}.dock {self.dock.tolist()} '
+                              'is not in the corridor')
         self._build_graph()
 
     @classmethod

@@ -26,8 +26,9 @@ from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Chunk, Footer, Header, Message, Schema
 from mcap.stream_reader import breakup_chunk, StreamReader
-from rsr_ros.errors import UsageError
 import yaml
+
+from rsr_ros.errors import UsageError
 
 MAGIC = b'\x89MCAP0\r\n'
 #: Smallest finalised file: magic, header record (≥ 9 + 8 bytes), footer record, magic.

@@ -17,10 +17,11 @@ import os
 import threading
 
 from mcap.writer import CompressionType, LIBRARY_IDENTIFIER, Writer
+import yaml
+
 from rsr_ros import __version__
 from rsr_ros.errors import UsageError
 from rsr_ros.logs import msgdefs
-import yaml
 
 #: rosbag2's default MCAP chunk size (``McapWriterOptions::chunkSize``), bytes.
 DEFAULT_CHUNK_SIZE = 768 * 1024

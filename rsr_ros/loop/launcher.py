@@ -65,6 +65,7 @@ class LogTail:
     def poll(self) -> None:
         from mcap.records import Channel, Chunk
         from mcap.stream_reader import breakup_chunk
+
         from rsr_ros.logs.reader import _parse_record
         if not os.path.exists(self.path):
             return

@@ -28,6 +28,7 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from rclpy.signals import SignalHandlerOptions
+
 from rsr_ros.errors import ConfigError, RsrError
 from rsr_ros.logs.writer import COMPRESSIONS, DEFAULT_CHUNK_SIZE, McapWriter, qos_profile
 
