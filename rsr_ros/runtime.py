@@ -148,6 +148,7 @@ class MissionRuntime:
         self.need: tuple = ()      # the same as data: ('arrival', node), ('observation',
         #                            room), ('battery', level) or ('stuck', state)
         self.start: Decision | None = None
+        self._goals: dict = {}     # (active, g, m) -> (room goal, next waypoint)
         self.reset(domain.round_start)
         self._advance()     # no inputs yet: only fills in what the first step waits for
 
@@ -211,7 +212,11 @@ class MissionRuntime:
         return Goal(int(node), name, room, x, y)
 
     def _refresh(self) -> None:
-        """Recompute the room goal and the next waypoint from (g, m, active)."""
+        """Recompute the room goal and the next waypoint from (g, m, active) (memoised)."""
+        key = (self.active, self.g, self.memory)
+        if key in self._goals:
+            self.goal, self.next_waypoint = self._goals[key]
+            return
         strategy = self.strategies[self.active]
         s, m = self.g, self.memory
         for _ in range(self.game.num_states + 1):       # roll forward with input none
@@ -226,6 +231,7 @@ class MissionRuntime:
         a = strategy.move(self.memory, self.g, NONE)[0] if e == NONE else NO_ACTION
         nxt = self.g if a == NO_ACTION else int(self.game.delta[self.g, NONE, a])
         self.next_waypoint = self._goal(int(self.node_of[nxt]))
+        self._goals[key] = (self.goal, self.next_waypoint)
 
     def _record(self, kind, g, e, a, g_next, previous, switched, reason, p) -> Decision:
         names = self.game

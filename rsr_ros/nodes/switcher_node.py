@@ -38,8 +38,9 @@ TICK_PERIOD_S = 0.5
 #: State that late joiners need (goal, active strategy, bounds; the belief we subscribe).
 STATE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
-#: Events (switches, decisions): RELIABLE + VOLATILE, a few queued.
-EVENT_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+#: Events (switches, decisions): RELIABLE + VOLATILE; deep enough for one input's burst
+#: of steps (a battery reading can complete every charging step at once).
+EVENT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
 #: Robot streams (odom, battery): RELIABLE + VOLATILE, as sim_node publishes them.
 STREAM_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
@@ -195,6 +196,7 @@ class SwitcherNode(Node):
             self._warn(kind, f'ignoring {kind}: {update.rejected}')
         if update.notice:
             self.get_logger().info(update.notice)
+        self._publish_state()           # state first: the goal is what the robot waits for
         for d in update.decisions:
             record = d.as_dict()
             self._decision_pub.publish(String(data=json.dumps(record, ensure_ascii=False)))
@@ -207,7 +209,6 @@ class SwitcherNode(Node):
             else:
                 self.get_logger().debug(f'{d.state} --{d.input_name}/{d.output_name}--> '
                                         f'{d.state_next}: {d.reason}')
-        self._publish_state()
 
     def _publish_state(self) -> None:
         """Publish goal, goal room, active strategy and bounds when any of them changed."""
