@@ -144,11 +144,15 @@ def test_belief_and_switcher_processes_follow_the_core(colcon_install, tmp_path)
                 spin_until(lambda: steps(got['decision']) >= len(expected), 'decisions')
         spin_until(lambda: len(got['goal']) >= len(dedupe(goals)), 'goals')
         executor.spin_once(timeout_sec=0.1)
-        keys = ('kind', 'g', 'e', 'a', 'g_next', 'active', 'switched', 'reason')
+        keys = ('kind', 'g', 'e', 'a', 'g_next', 'active', 'switched')
         published = [d for d in map(json.loads, (m.data for m in got['decision']))
                      if d['kind'] == 'step']
         assert [{k: d[k] for k in keys} for d in published] == \
             [{k: d.as_dict()[k] for k in keys} for d in expected]
+        # belief_node's new p may reach the switcher before or after the observation that
+        # caused it; θ is the same either way, only τ's aside "(τ prefers ρj)" may differ
+        assert [tau_free(d['reason']) for d in published] == \
+            [tau_free(d.reason) for d in expected]
         received = [(g.pose.position.x, g.pose.position.y) for g in got['goal']]
         want = [(g.x, g.y) for g in dedupe(goals)]
         if len(received) == len(want) + 1:  # we joined before the belief reached the switcher
@@ -167,6 +171,10 @@ def test_belief_and_switcher_processes_follow_the_core(colcon_install, tmp_path)
         assert rc == 0, f'{name} exited {rc}: {read(name)}'
         assert dt < SIGINT_EXIT_S, f'{name} took {dt:.2f} s to stop'
         assert 'Traceback' not in read(name)
+
+
+def tau_free(reason: str) -> str:
+    return reason.split(' (τ prefers')[0]
 
 
 def steps(messages) -> int:

@@ -248,8 +248,9 @@ def test_params_file_and_sigint(files):
         t0 = time.monotonic()
         rc = proc.wait(timeout=10)
         assert time.monotonic() - t0 < SIGINT_EXIT_S
-        assert rc == 0
-        assert 'Traceback' not in proc.stdout.read()
+        out = ''.join(lines) + proc.stdout.read()
+        assert rc == 0, out[-3000:]
+        assert 'Traceback' not in out
     finally:
         if proc.poll() is None:
             proc.kill()
