@@ -182,6 +182,13 @@ class MissionRuntime:
                                   previous != self.active, reason, p)
         return self.start
 
+    def use_strategy(self, strategy) -> Decision:
+        """Play one given strategy from the current state (a policy without switching:
+        a fixed uninformed strategy, or one re-synthesized for the current belief)."""
+        self.strategies = [strategy]
+        self._goals.clear()        # cached goals belong to the strategies they came from
+        return self.reset(self.g)
+
     def current_p(self) -> np.ndarray | None:
         """The belief θ/τ use now: None if there is none or it is older than the timeout."""
         if self.p is None:

@@ -143,3 +143,21 @@ def test_play_schedule_keeps_timing(run_log):
     assert items[-1].delay == pytest.approx(log.summary()['duration_s'] / 10.0, rel=1e-3)
     latched = {i.topic: i.qos for i in items}['/goal']
     assert latched[0]['durability'] == 'transient_local'
+
+
+def test_inputs_are_fed_in_the_order_the_switcher_consumed_them():
+    """The recorder saw observation then belief; the switcher took the belief first."""
+    from types import SimpleNamespace
+    from rsr_ros.logs.replay import consumption_order
+    events = [(1.0, '/human_observation', 0, 'observation', ('R1', True)),
+              (1.1, '/belief', 0, 'belief', ([0.5, 0.3, 0.2],)),
+              (2.0, '/odom', 0, 'pose', (1.0, 3.0))]
+    records = [SimpleNamespace(data=json.dumps(r)) for r in (
+        {'seq': 0, 'consumed': {'observation': 0, 'belief': 0, 'pose': 0}, 'trigger': 'start'},
+        {'seq': 1, 'consumed': {'observation': 1, 'belief': 1, 'pose': 0},
+         'trigger': 'observation'})]
+    order = [e[3] for e in consumption_order(events, [(0.0, r) for r in records])]
+    assert order == ['belief', 'observation', 'pose']
+    # without the counts (an in-process log) the log order stands
+    plain = [(0.0, SimpleNamespace(data=json.dumps({'seq': 0})))]
+    assert [e[3] for e in consumption_order(events, plain)] == ['observation', 'belief', 'pose']

@@ -172,3 +172,12 @@ def test_bad_parameter_exits_2():
          '-p', 'publish_rate:=-1.0'], capture_output=True, text=True, timeout=30,
         env=dict(os.environ))
     assert out.returncode == 2 and 'publish_rate' in out.stderr
+
+
+def test_wait_for_subscribers_parses_topic_counts():
+    from rsr_ros.errors import ConfigError
+    from rsr_ros.nodes.sim_node import parse_waits
+    assert parse_waits('/odom:2, /decision:1') == [('/odom', 2), ('/decision', 1)]
+    assert parse_waits('') == []
+    with pytest.raises(ConfigError, match='wait_for_subscribers'):
+        parse_waits('/odom')

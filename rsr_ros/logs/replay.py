@@ -40,13 +40,19 @@ EXACT_FIELDS = ('kind', 'g', 'e', 'a', 'g_next', 'previous', 'active', 'switched
                 'p')
 
 
-def decision_record(decision, seq: int, stamp: float | None = None) -> str:
+def decision_record(decision, seq: int, stamp: float | None = None, consumed=None,
+                    trigger: str | None = None) -> str:
     """The JSON text of ``/decision`` for one runtime ``Decision`` (std_msgs/String.data):
     ``seq`` (0-based count of decisions), ``stamp`` (sim s, the decision's time), and the
     decision's fields (``Decision.as_dict``: kind, g, e, a, g_next, state names, previous,
     active (0-based) and from/to (1-based), switched, reason, goal {node, name, room, x, y},
-    p (the belief used, or null))."""
+    p (the belief used, or null)).  A node adds ``consumed`` (messages received so far per
+    input kind of INPUT_TOPICS) and ``trigger`` (the kind of the input being handled), so
+    that replay can feed the inputs in the order the node consumed them."""
     d = decision.as_dict() if hasattr(decision, 'as_dict') else dict(decision)
+    if consumed is not None:
+        d['consumed'] = {k: int(v) for k, v in consumed.items()}
+        d['trigger'] = trigger
     d['seq'] = int(seq)
     d['stamp'] = float(d['time'] if stamp is None else stamp)
     return json.dumps(d, sort_keys=True, allow_nan=False)
@@ -132,6 +138,43 @@ def input_events(messages: dict) -> list:
     return [(t, topic, index, kind, args) for t, _, index, topic, kind, args in events]
 
 
+def consumption_order(events: list, decisions) -> list:
+    """The input events in the order the switcher consumed them.
+
+    Each /decision record of a node says how many messages of each input it had received
+    (``consumed``) and which kind it was handling (``trigger``).  Before the inputs of a
+    record the events up to those counts are fed, the trigger's message last; inputs that
+    made no decision only update the runtime's latest values, so their order among each
+    other is immaterial.  Without the counts (in-process logs) this is the log order.
+    """
+    records = []
+    for _, msg in decisions:
+        try:
+            rec = json.loads(msg.data)
+        except ValueError:
+            return events
+        if 'consumed' not in rec:
+            return events
+        records.append(rec)
+    by_kind: dict = {}
+    for ev in events:
+        by_kind.setdefault(ev[3], []).append(ev)
+    pos = dict.fromkeys(by_kind, 0)
+    out = []
+    for rec in sorted(records, key=lambda r: r.get('seq', 0)):
+        batch = []
+        for kind, evs in by_kind.items():
+            want = min(int(rec['consumed'].get(kind, 0)), len(evs))
+            batch += evs[pos[kind]:want]
+            pos[kind] = max(pos[kind], want)
+        trigger = rec.get('trigger')
+        batch.sort(key=lambda e: (e[3] == trigger and e[2] == pos[trigger] - 1, e[0]))
+        out += batch
+    for kind, evs in by_kind.items():      # what came after the last decision
+        out += evs[pos[kind]:]
+    return out
+
+
 def _order(topic: str) -> int:
     # messages with the same log time: keep the recorder's file order per topic, and take
     # the topics in sim_node's publishing order (observation before odom/battery), then belief
@@ -148,7 +191,8 @@ def replay(path: str, runtime=None) -> ReplayResult:
     res = ReplayResult(log.path, 'decision' if DECISION_TOPIC in messages else 'outputs',
                        messages=messages)
     produced = [runtime.start.as_dict()]
-    for t, topic, index, kind, args in input_events(messages):
+    events = consumption_order(input_events(messages), messages.get(DECISION_TOPIC, ()))
+    for t, topic, index, kind, args in events:
         update = runtime.feed(kind, t, *args)
         res.inputs += 1
         if update.rejected:
@@ -195,25 +239,38 @@ def _compare_decisions(res: ReplayResult, recorded: list, produced: list) -> Non
     _compare_outputs(res, res.messages, produced, None, decisions_checked=True)
 
 
-def _changes(values: list) -> list:
+def _timed_changes(timed: list) -> list:
+    """(time, value) pairs where the value changes, each with the time it first appeared."""
     out = []
-    for v in values:
-        if not out or out[-1] != v:
-            out.append(v)
+    for t, v in timed:
+        if not out or out[-1][1] != v:
+            out.append((t, v))
     return out
 
 
 def _compare_outputs(res: ReplayResult, messages: dict, produced: list, runtime,
                      decisions_checked: bool = False) -> None:
     """/goal and /active_strategy: the recorded sequence of values equals the changes of
-    the replayed decisions' goal / active strategy (a prefix, when the run was cut)."""
-    goals = _changes([(d['goal']['x'], d['goal']['y']) for d in produced])
-    active = _changes([d['active'] + ACTIVE_BASE for d in produced])
+    the replayed decisions' goal / active strategy (a prefix, when the run was cut).
+
+    These topics are latched with depth 1, so a recorder that subscribed after start-up
+    sees only the latest value published before it joined: values the replay produced
+    before the first recorded one, while the log was still at time 0, may be skipped.
+    """
+    goals = _timed_changes([(d['time'], (d['goal']['x'], d['goal']['y'])) for d in produced])
+    active = _timed_changes([(d['time'], d['active'] + ACTIVE_BASE) for d in produced])
     checks = (('/goal', goals, lambda m: (m.pose.position.x, m.pose.position.y),
                lambda a, b: math.dist(a, b) <= GOAL_TOL),
               ('/active_strategy', active, lambda m: int(m.data), lambda a, b: a == b))
     for topic, want, value, same in checks:
         got = [(t, value(m)) for t, m in messages.get(topic, ())]
+        if got and got[0][0] == 0.0:     # joined at start-up: align on the latched value
+            skip = 0
+            while (skip + 1 < len(want) and want[skip + 1][0] == 0.0
+                   and not same(got[0][1], want[skip][1])):
+                skip += 1                # only start-up (time 0) values may go unseen
+            want = want[skip:]
+        want = [v for _, v in want]
         # latched topics may be re-sent (late subscription); compare the changes
         k = -1
         for index, (t, v) in enumerate(got):

@@ -146,8 +146,7 @@ class Engine:
         if self.policy != 'switching':
             # no belief is ever fed: θ keeps ρ1 (runtime "no belief" rule), and ρ1 is
             # replaced by the policy's strategy (fixed, or re-synthesized per round)
-            rt.strategies = [gr1.synthesize(self.domain.game, self.domain.spec)]
-            rt.reset(self.domain.round_start)
+            rt.use_strategy(gr1.synthesize(self.domain.game, self.domain.spec))
         return rt
 
     # -- the loop ----------------------------------------------------------------------------
@@ -170,10 +169,9 @@ class Engine:
 
         def restart(p):        # re-synthesis (or the fixed strategy) at a round start
             strategy = (dom.synthesize(p) if self.policy == 'resynth' else rt.strategies[0])
-            rt.strategies = [strategy]
             costs.append(dom.costs(strategy))
             descr.append(dom.describe(strategy))
-            decisions.append(rt.reset(rt.g))
+            decisions.append(rt.use_strategy(strategy))
 
         try:
             res.humans.append(sim.human_room)

@@ -28,6 +28,11 @@ REAL_TIME_FACTOR = 20.0
 #: Topics the recorder logs in the demo.
 TOPICS = ['/clock', '/odom', '/battery', '/human_observation', '/human_truth', '/belief',
           '/goal', '/goal_room', '/active_strategy', '/bounds', '/switch_event', '/decision']
+#: sim_node holds simulated time at 0 until these subscriptions exist: every input of the
+#: switcher has the switcher and the recorder on it, and the recorder has /decision, so the
+#: log holds the whole run from its first message (replay needs every input).
+WAIT_FOR_SUBSCRIBERS = ('/odom:2,/battery:2,/human_observation:3,/belief:2,/goal:2,'
+                        '/decision:1,/active_strategy:1')
 #: Wall seconds to wait for a process to be ready / to exit after SIGINT.
 READY_TIMEOUT_S = 60.0
 EXIT_TIMEOUT_S = 15.0
@@ -110,7 +115,8 @@ def run(folder: str, rounds: int, seed: int, rtf: float = REAL_TIME_FACTOR,
            'ROS_DOMAIN_ID': str(domain_id()), 'PYTHONUNBUFFERED': '1'}
     specs = [
         ('sim_node', {'seed': seed, 'real_time_factor': float(rtf),
-                      'missed_detection': 0.0, 'false_alarm': 0.0}),
+                      'missed_detection': 0.0, 'false_alarm': 0.0,
+                      'wait_for_subscribers': WAIT_FOR_SUBSCRIBERS}),
         ('recorder_node', {'output': mcap, 'use_sim_time': True, 'topics': TOPICS,
                            'flush_period': 0.5}),
         ('belief_node', {'use_sim_time': True}),

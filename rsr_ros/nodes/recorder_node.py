@@ -8,7 +8,7 @@ the recorder started).  The publishers' offered QoS goes into the channel metada
 
 Timestamps, as rosbag2: log time is the receive time on the node clock (system time, or
 /clock time with ``use_sim_time:=true``, in which case messages received before the first
-/clock are dropped); publish time is the DDS source timestamp.
+/clock are kept with log time 0); publish time is the DDS source timestamp.
 SIGINT/SIGTERM finalise the file (summary, footer) and exit; chunks are flushed every
 ``flush_period`` s so a SIGKILL loses at most that much.
 """
@@ -142,7 +142,6 @@ class RecorderNode(Node):
         self._topics = set(values['topics'])
         self._subscriptions_by_topic = {}
         self._warned = set()
-        self.dropped = 0
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(values['discovery_period'], self.discover, clock=steady)
         if values['flush_period'] > 0:
@@ -203,10 +202,11 @@ class RecorderNode(Node):
             self.get_logger().warning(text)
 
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
+        # With use_sim_time, messages that arrive while simulated time is still 0 (before
+        # the first /clock, or while the simulator holds time at 0 for its subscribers)
+        # are kept with log time 0: latched start-up state (belief, goal, the switcher's
+        # start decision) is exactly what a replay needs first.
         now = self.get_clock().now().nanoseconds
-        if now == 0:  # use_sim_time and no /clock yet: rosbag2 does not write these either
-            self.dropped += 1
-            return
         self.writer.write(topic, data, now, info.get('source_timestamp') or now,
                           info.get('publication_sequence_number'))
 

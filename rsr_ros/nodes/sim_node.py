@@ -76,7 +76,23 @@ PARAMETERS = {
     'missed_detection': (0.05, _unit('P(not seen | human in view)')),
     'false_alarm': (0.02, _unit('P(seen | human not in view)')),
     'sensing_range': (4.0, ParameterDescriptor(description='metres, > 0')),
+    'wait_for_subscribers': ('', ParameterDescriptor(
+        description='"topic:count,..." — hold simulated time at 0 (publishing only /clock) '
+                    'until each topic has that many subscribers in the graph, so a recorder '
+                    'sees the run from its first message; empty = start at once',
+        read_only=True)),
 }
+
+
+def parse_waits(text: str) -> list[tuple[str, int]]:
+    """``"/odom:2,/decision:1"`` → [('/odom', 2), ('/decision', 1)]; ConfigError if malformed."""
+    waits = []
+    for item in filter(None, (x.strip() for x in text.split(','))):
+        topic, _, count = item.rpartition(':')
+        if not topic or not count.isdigit():
+            raise ConfigError(f'wait_for_subscribers: {item!r} is not "topic:count"')
+        waits.append((topic, int(count)))
+    return waits
 
 
 def check_parameters(values: dict) -> None:
@@ -92,6 +108,7 @@ def check_parameters(values: dict) -> None:
             raise ConfigError(f'{name} must be a probability in [0, 1], got {values[name]!r}')
     if not values['sensing_range'] > 0.0:
         raise ConfigError(f'sensing_range must be > 0 m, got {values["sensing_range"]!r}')
+    parse_waits(values['wait_for_subscribers'])
 
 
 def stamp(seconds: float) -> Time:
@@ -133,9 +150,11 @@ class SimNode(Node):
         self._truth = None
         self._anchor = (time.monotonic(), self.sim.time)
         self._warned_empty = False
+        self._waits = parse_waits(values['wait_for_subscribers'])
         self._timer = self.create_timer(TICK_S, self._tick,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
-        self._publish_state()
+        if not self._waits:
+            self._publish_state()
         self.get_logger().info(
             f'sim_node ready: seed {values["seed"]}, dt {self.sim.dt} s, '
             f'real_time_factor {self.rtf or "max"}, human in {self.sim.human_room}')
@@ -181,6 +200,14 @@ class SimNode(Node):
 
     def _tick(self) -> None:
         """Step the simulation (as fast as possible, or to keep real_time_factor)."""
+        if self._waits:
+            self._waits = [(t, k) for t, k in self._waits if self.count_subscribers(t) < k]
+            self._clock_pub.publish(ClockMsg(clock=stamp(self.sim.time)))
+            if self._waits:
+                return
+            self.get_logger().info('all awaited subscribers present: starting')
+            self._anchor = (time.monotonic(), self.sim.time)
+            self._publish_state()
         now = time.monotonic()
         if self.rtf > 0.0:
             target = self._anchor[1] + self.rtf * (now - self._anchor[0])

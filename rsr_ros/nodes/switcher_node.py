@@ -28,6 +28,7 @@ from std_msgs.msg import String
 
 from rsr_ros import belief
 from rsr_ros.errors import ConfigError, RsrError
+from rsr_ros.logs.replay import decision_record, INPUT_TOPICS
 from rsr_ros.runtime import ARRIVAL_TOLERANCE, BELIEF_TIMEOUT, MissionRuntime
 
 #: Minimum seconds between two warnings of one kind (belief, odom, battery, observation).
@@ -42,6 +43,10 @@ STATE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
 #: of steps (a battery reading can complete every charging step at once).
 EVENT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.VOLATILE)
+#: Decision records: RELIABLE + TRANSIENT_LOCAL, so a recorder that joins late still gets
+#: the start record and every decision since (replay aligns them by ``seq``).
+DECISION_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: Robot streams (odom, battery): RELIABLE + VOLATILE, as sim_node publishes them.
 STREAM_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
@@ -108,7 +113,13 @@ class SwitcherNode(Node):
         self._active_pub = pub(Int32, 'active_strategy', STATE_QOS)
         self._bounds_pub = pub(Float64MultiArray, 'bounds', STATE_QOS)
         self._switch_pub = pub(String, 'switch_event', EVENT_QOS)
-        self._decision_pub = pub(String, 'decision', EVENT_QOS)
+        self._decision_pub = pub(String, 'decision', DECISION_QOS)
+        self._seq = 0
+        # messages received per input (replay.INPUT_TOPICS kinds), valid or not: each
+        # decision record carries them, so a replay feeds the log's inputs in the order
+        # this node consumed them, whatever order the recorder received them in
+        self._consumed = dict.fromkeys(INPUT_TOPICS.values(), 0)
+        self._trigger = 'start'
         sub = self.create_subscription
         sub(Float64MultiArray, 'belief', self._on_belief, STATE_QOS)
         sub(Odometry, 'odom', self._on_odom, STREAM_QOS)
@@ -120,6 +131,7 @@ class SwitcherNode(Node):
             f'switcher_node ready: {len(rt.strategies)} strategies over '
             f'{"|".join(rt.labels)}, {rt.game.num_states} game states; {rt.start.reason}; '
             f'goal {rt.goal.name}')
+        self._publish_decision(rt.start)
         self._publish_state()
 
     # -- parameters ---------------------------------------------------------------------
@@ -149,6 +161,7 @@ class SwitcherNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _on_belief(self, msg: Float64MultiArray) -> None:
+        self._count('belief')
         dims = list(msg.layout.dim)
         try:
             if len(dims) != 1:
@@ -161,6 +174,7 @@ class SwitcherNode(Node):
         self._handle('belief', self.runtime.on_belief(list(msg.data), self._now(), labels))
 
     def _on_odom(self, msg: Odometry) -> None:
+        self._count('pose')
         frame = msg.header.frame_id
         if frame not in (self.frame_id, ''):
             self._warn('odom', f'ignoring odom in frame {frame!r}: expected {self.frame_id!r} '
@@ -170,9 +184,11 @@ class SwitcherNode(Node):
         self._handle('odom', self.runtime.on_pose(p.x, p.y, self._now()))
 
     def _on_battery(self, msg: BatteryState) -> None:
+        self._count('battery')
         self._handle('battery', self.runtime.on_battery(100.0 * msg.percentage, self._now()))
 
     def _on_observation(self, msg: String) -> None:
+        self._count('observation')
         try:
             room, seen = belief.parse_observation(msg.data)
         except belief.BeliefError as exc:
@@ -181,7 +197,12 @@ class SwitcherNode(Node):
         self._handle('observation', self.runtime.on_observation(room, seen, self._now()))
 
     def _on_tick(self) -> None:
+        self._trigger = 'tick'
         self._handle('tick', self.runtime.tick(self._now()))
+
+    def _count(self, kind: str) -> None:
+        self._consumed[kind] += 1
+        self._trigger = kind
 
     # -- outputs ----------------------------------------------------------------------
     def _warn(self, kind: str, text: str) -> None:
@@ -191,6 +212,12 @@ class SwitcherNode(Node):
             self._last_warn[kind] = now
             self.get_logger().warning(text)
 
+    def _publish_decision(self, d) -> None:
+        """``/decision``: the runtime's record of one decision, numbered for replay."""
+        self._decision_pub.publish(String(data=decision_record(
+            d, self._seq, consumed=self._consumed, trigger=self._trigger)))
+        self._seq += 1
+
     def _handle(self, kind: str, update) -> None:
         if update.rejected:
             self._warn(kind, f'ignoring {kind}: {update.rejected}')
@@ -198,8 +225,7 @@ class SwitcherNode(Node):
             self.get_logger().info(update.notice)
         self._publish_state()           # state first: the goal is what the robot waits for
         for d in update.decisions:
-            record = d.as_dict()
-            self._decision_pub.publish(String(data=json.dumps(record, ensure_ascii=False)))
+            self._publish_decision(d)
             if d.switched:
                 event = {'time': d.time, 'from': d.previous + 1, 'to': d.active + 1,
                          'reason': d.reason}
