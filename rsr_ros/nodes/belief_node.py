@@ -11,27 +11,18 @@ from __future__ import annotations
 import sys
 
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
-import rclpy
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout, String
 
 from rsr_ros import belief
 from rsr_ros.errors import ConfigError
+from rsr_ros.nodes.common import OBSERVATION_QOS, spin_main
+from rsr_ros.nodes.common import STATE_QOS as BELIEF_QOS
 
 #: Minimum seconds between two warnings about malformed observations.
 WARN_THROTTLE_S = 5.0
 #: Observations shown in a warning are cut to this many characters.
 SHOWN_CHARS = 60
-
-#: Late joiners (the switcher) get the last belief: RELIABLE + TRANSIENT_LOCAL, depth 1.
-BELIEF_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
-#: Observations are events; none may be lost (a "seen" ends a round).
-OBSERVATION_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
 
 
 def _unit_range(low: float = 0.0) -> list[FloatingPointRange]:
@@ -178,22 +169,7 @@ class BeliefNode(Node):
 
 def main(args=None) -> int:
     """Entry point ``belief_node``: spin until SIGINT or shutdown; 2 on bad parameters."""
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = BeliefNode()
-        rclpy.spin(node)
-    except (ConfigError, ParameterException) as exc:
-        print(f'belief_node: invalid parameters: {exc}', file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return spin_main('belief_node', BeliefNode, args)
 
 
 if __name__ == '__main__':

@@ -31,6 +31,7 @@ from rclpy.signals import SignalHandlerOptions
 
 from rsr_ros.errors import ConfigError, RsrError
 from rsr_ros.logs.writer import COMPRESSIONS, DEFAULT_CHUNK_SIZE, McapWriter, qos_profile
+from rsr_ros.nodes.common import shutdown
 
 #: The closed loop's topics (README topic table).
 DEFAULT_TOPICS = ['/clock', '/odom', '/battery', '/human_observation', '/belief', '/goal',
@@ -242,7 +243,7 @@ def main(args=None) -> int:
             node.destroy_node()
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-        rclpy.try_shutdown()
+        shutdown()
     return code
 
 

@@ -16,18 +16,15 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import BatteryState
 from std_msgs.msg import String
 
 from rsr_ros import belief
 from rsr_ros.errors import ConfigError, UsageError
+from rsr_ros.nodes.common import CLOCK_QOS, OBSERVATION_QOS, spin_main, STATE_QOS, STREAM_QOS
 from rsr_ros.sim.config import parse_schedule, SimConfig
 from rsr_ros.sim.simulation import Simulation
 
@@ -38,19 +35,6 @@ TICK_S = 0.01
 BATCH_WALL_S = 0.02
 #: At real_time_factor > 0, at most this many steps per callback (no catch-up spiral).
 MAX_STEPS_PER_TICK = 500
-
-#: State for late joiners: RELIABLE + TRANSIENT_LOCAL, depth 1 (DESIGN.md).
-STATE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
-#: Streams (odom, battery): RELIABLE + VOLATILE.
-STREAM_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
-#: Observation events: none may be lost (a "seen" ends a round in belief_node).
-OBSERVATION_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
-#: /clock: RELIABLE depth 1 (compatible with rclpy's best-effort time source).
-CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
 
 
 def _unit(description: str, read_only: bool = False) -> ParameterDescriptor:
@@ -276,22 +260,7 @@ class SimNode(Node):
 
 def main(args=None) -> int:
     """Entry point ``sim_node``: spin until SIGINT or shutdown; 2 on bad parameters."""
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = SimNode()
-        rclpy.spin(node)
-    except (ConfigError, ParameterException) as exc:
-        print(f'sim_node: invalid parameters: {exc}', file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return spin_main('sim_node', SimNode, args)
 
 
 if __name__ == '__main__':

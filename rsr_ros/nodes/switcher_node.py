@@ -17,18 +17,15 @@ import time
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-import rclpy
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import BatteryState
-from std_msgs.msg import Float64MultiArray, Int32, MultiArrayDimension, MultiArrayLayout
-from std_msgs.msg import String
+from std_msgs.msg import Float64MultiArray, Int32, MultiArrayDimension, MultiArrayLayout, String
 
 from rsr_ros import belief
-from rsr_ros.errors import ConfigError, RsrError
+from rsr_ros.errors import ConfigError
 from rsr_ros.logs.replay import decision_record, INPUT_TOPICS
+from rsr_ros.nodes.common import (DECISION_QOS, EVENT_QOS, OBSERVATION_QOS, spin_main, STATE_QOS,
+                                  STREAM_QOS)
 from rsr_ros.runtime import ARRIVAL_TOLERANCE, BELIEF_TIMEOUT, MissionRuntime
 
 #: Minimum seconds between two warnings of one kind (belief, odom, battery, observation).
@@ -36,23 +33,6 @@ WARN_THROTTLE_S = 5.0
 #: Seconds (node clock) between belief-timeout checks.
 TICK_PERIOD_S = 0.5
 
-#: State that late joiners need (goal, active strategy, bounds; the belief we subscribe).
-STATE_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
-#: Events (switches, decisions): RELIABLE + VOLATILE; deep enough for one input's burst
-#: of steps (a battery reading can complete every charging step at once).
-EVENT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                       durability=DurabilityPolicy.VOLATILE)
-#: Decision records: RELIABLE + TRANSIENT_LOCAL, so a recorder that joins late still gets
-#: the start record and every decision since (replay aligns them by ``seq``).
-DECISION_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-#: Robot streams (odom, battery): RELIABLE + VOLATILE, as sim_node publishes them.
-STREAM_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
-#: Observations: none may be lost (a reveal is a game input).
-OBSERVATION_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
 
 #: name → (default, descriptor).  ``use_sim_time`` is rclpy's own parameter.
 PARAMETERS = {
@@ -260,22 +240,7 @@ class SwitcherNode(Node):
 
 def main(args=None) -> int:
     """Entry point ``switcher_node``: spin until SIGINT or shutdown; 2 on bad bundle/params."""
-    rclpy.init(args=args)
-    node = None
-    code = 0
-    try:
-        node = SwitcherNode()
-        rclpy.spin(node)
-    except (RsrError, ParameterException) as exc:
-        print(f'switcher_node: error: {exc}', file=sys.stderr)
-        code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return code
+    return spin_main('switcher_node', SwitcherNode, args)
 
 
 if __name__ == '__main__':

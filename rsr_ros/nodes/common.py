@@ -1,0 +1,71 @@
+"""What every rsr_ros node's ``main`` does: init, spin, clean shutdown, one-line errors."""
+from __future__ import annotations
+
+import sys
+
+import rclpy
+from rclpy._rclpy_pybind11 import RCLError
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from rsr_ros.errors import RsrError
+
+
+def _reliable(depth: int, latched: bool = False) -> QoSProfile:
+    durability = DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE
+    return QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE, durability=durability)
+
+
+#: State that late joiners need (goal, belief, active strategy, bounds, the human's room):
+#: RELIABLE + TRANSIENT_LOCAL, depth 1 (DESIGN.md).
+STATE_QOS = _reliable(1, latched=True)
+#: Robot streams (odom, battery): RELIABLE + VOLATILE.
+STREAM_QOS = _reliable(10)
+#: Observation events: none may be lost (a "seen" ends a round; a reveal is a game input).
+OBSERVATION_QOS = _reliable(50)
+#: Switch events: deep enough for one input's burst of steps.
+EVENT_QOS = _reliable(100)
+#: Decision records: latched as well, so a recorder that joins late still gets the start
+#: record and every decision since (replay aligns them by ``seq``).
+DECISION_QOS = _reliable(100, latched=True)
+#: /clock: RELIABLE depth 1 (compatible with rclpy's best-effort time source).
+CLOCK_QOS = _reliable(1)
+
+
+def shutdown() -> None:
+    """``rclpy.try_shutdown()``, tolerating the SIGINT handler's concurrent shutdown.
+
+    rclpy's signal handler shuts the default context down from another thread; between
+    try_shutdown's ``ok()`` check and its own ``shutdown()`` that can already have
+    happened, which rcl reports as an error although the context is down, as wanted.
+    """
+    try:
+        rclpy.try_shutdown()
+    except RCLError:
+        if rclpy.ok():
+            raise
+
+
+def spin_main(name: str, factory, args=None) -> int:
+    """Run the node ``factory()`` until SIGINT or external shutdown.
+
+    Returns 0 on a clean stop, 2 (with one line on stderr, no traceback) when the node
+    cannot start: an invalid parameter, bundle or config.
+    """
+    rclpy.init(args=args)
+    node = None
+    code = 0
+    try:
+        node = factory()
+        rclpy.spin(node)
+    except (RsrError, ParameterException) as exc:
+        print(f'{name}: error: {exc}', file=sys.stderr)
+        code = 2
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        shutdown()
+    return code
