@@ -46,12 +46,13 @@ def decision_record(decision, seq: int, stamp: float | None = None, consumed=Non
     ``seq`` (0-based count of decisions), ``stamp`` (sim s, the decision's time), and the
     decision's fields (``Decision.as_dict``: kind, g, e, a, g_next, state names, previous,
     active (0-based) and from/to (1-based), switched, reason, goal {node, name, room, x, y},
-    p (the belief used, or null)).  A node adds ``consumed`` (messages received so far per
-    input kind of INPUT_TOPICS) and ``trigger`` (the kind of the input being handled), so
-    that replay can feed the inputs in the order the node consumed them."""
+    p (the belief used, or null)).  A node adds ``consumed`` (per input kind of
+    INPUT_TOPICS, the :func:`message_key` of the last message it received) and ``trigger``
+    (the kind of the input being handled), so that replay can feed the inputs in the
+    order the node consumed them."""
     d = decision.as_dict() if hasattr(decision, 'as_dict') else dict(decision)
     if consumed is not None:
-        d['consumed'] = {k: int(v) for k, v in consumed.items()}
+        d['consumed'] = dict(consumed)
         d['trigger'] = trigger
     d['seq'] = int(seq)
     d['stamp'] = float(d['time'] if stamp is None else stamp)
@@ -138,14 +139,34 @@ def input_events(messages: dict) -> list:
     return [(t, topic, index, kind, args) for t, _, index, topic, kind, args in events]
 
 
-def consumption_order(events: list, decisions) -> list:
+#: A belief reaches the recorder and the switcher at slightly different simulated times;
+#: the one a decision used is the latest with its values logged up to this much after it.
+BELIEF_SLACK_S = 0.5
+
+
+def message_key(kind: str, msg, count: int):
+    """What identifies an input message in both the node and the log (JSON-able).
+
+    Odometry and battery readings by their header stamp (ns; the recorder may miss a
+    reading of a fast stream, so counts would not do), observations by their count (a
+    reliable low-rate event stream), beliefs by their values.
+    """
+    if kind in ('pose', 'battery'):
+        return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+    if kind == 'observation':
+        return int(count)
+    return [float(v) for v in msg.data]
+
+
+def consumption_order(events: list, decisions, messages: dict | None = None) -> list:
     """The input events in the order the switcher consumed them.
 
-    Each /decision record of a node says how many messages of each input it had received
-    (``consumed``) and which kind it was handling (``trigger``).  Before the inputs of a
-    record the events up to those counts are fed, the trigger's message last; inputs that
-    made no decision only update the runtime's latest values, so their order among each
-    other is immaterial.  Without the counts (in-process logs) this is the log order.
+    Each /decision record of a node says which message of each input kind it had seen
+    last (``consumed``: :func:`message_key`) and which kind it was handling
+    (``trigger``).  Before the record the events up to those messages are fed, the
+    trigger's message last; inputs that made no decision only update the runtime's latest
+    values, so their order among each other is immaterial.  Without the keys (in-process
+    logs) this is the log order.
     """
     records = []
     for _, msg in decisions:
@@ -156,19 +177,36 @@ def consumption_order(events: list, decisions) -> list:
         if 'consumed' not in rec:
             return events
         records.append(rec)
+    topic_of = {kind: topic for topic, kind in INPUT_TOPICS.items()}
     by_kind: dict = {}
     for ev in events:
         by_kind.setdefault(ev[3], []).append(ev)
+
+    def key(ev):
+        if messages is None:        # keys are counts when only the events are known
+            return ev[2] + 1
+        return message_key(ev[3], messages[topic_of[ev[3]]][ev[2]][1], ev[2] + 1)
+
     pos = dict.fromkeys(by_kind, 0)
     out = []
     for rec in sorted(records, key=lambda r: r.get('seq', 0)):
-        batch = []
+        batch, last = [], None
         for kind, evs in by_kind.items():
-            want = min(int(rec['consumed'].get(kind, 0)), len(evs))
-            batch += evs[pos[kind]:want]
-            pos[kind] = max(pos[kind], want)
-        trigger = rec.get('trigger')
-        batch.sort(key=lambda e: (e[3] == trigger and e[2] == pos[trigger] - 1, e[0]))
+            want = rec['consumed'].get(kind)
+            if want in (None, 0):
+                continue
+            match = [j for j in range(pos[kind], len(evs)) if key(evs[j]) == want]
+            if not match:
+                continue            # not in the log (yet): the comparison will tell
+            j = match[0]
+            if kind == 'belief':    # equal values repeat (periodic republish): the latest
+                before = [m for m in match if evs[m][0] <= rec.get('stamp', 0.0) + BELIEF_SLACK_S]
+                j = before[-1] if before else j
+            batch += evs[pos[kind]:j + 1]
+            pos[kind] = j + 1
+            if kind == rec.get('trigger'):
+                last = evs[j]
+        batch.sort(key=lambda e: (e is last, e[0]))
         out += batch
     for kind, evs in by_kind.items():      # what came after the last decision
         out += evs[pos[kind]:]
@@ -191,7 +229,8 @@ def replay(path: str, runtime=None) -> ReplayResult:
     res = ReplayResult(log.path, 'decision' if DECISION_TOPIC in messages else 'outputs',
                        messages=messages)
     produced = [runtime.start.as_dict()]
-    events = consumption_order(input_events(messages), messages.get(DECISION_TOPIC, ()))
+    events = consumption_order(input_events(messages), messages.get(DECISION_TOPIC, ()),
+                               messages)
     for t, topic, index, kind, args in events:
         update = runtime.feed(kind, t, *args)
         res.inputs += 1
@@ -253,9 +292,9 @@ def _compare_outputs(res: ReplayResult, messages: dict, produced: list, runtime,
     """/goal and /active_strategy: the recorded sequence of values equals the changes of
     the replayed decisions' goal / active strategy (a prefix, when the run was cut).
 
-    These topics are latched with depth 1, so a recorder that subscribed after start-up
+    These topics are latched with depth 1, so a recorder that subscribed during start-up
     sees only the latest value published before it joined: values the replay produced
-    before the first recorded one, while the log was still at time 0, may be skipped.
+    before the first recorded one, at simulated time 0, may be skipped (no later one).
     """
     goals = _timed_changes([(d['time'], (d['goal']['x'], d['goal']['y'])) for d in produced])
     active = _timed_changes([(d['time'], d['active'] + ACTIVE_BASE) for d in produced])
@@ -264,7 +303,7 @@ def _compare_outputs(res: ReplayResult, messages: dict, produced: list, runtime,
               ('/active_strategy', active, lambda m: int(m.data), lambda a, b: a == b))
     for topic, want, value, same in checks:
         got = [(t, value(m)) for t, m in messages.get(topic, ())]
-        if got and got[0][0] == 0.0:     # joined at start-up: align on the latched value
+        if got:                          # joined at start-up: align on the latched value
             skip = 0
             while (skip + 1 < len(want) and want[skip + 1][0] == 0.0
                    and not same(got[0][1], want[skip][1])):

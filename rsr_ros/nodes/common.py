@@ -20,8 +20,9 @@ def _reliable(depth: int, latched: bool = False) -> QoSProfile:
 #: State that late joiners need (goal, belief, active strategy, bounds, the human's room):
 #: RELIABLE + TRANSIENT_LOCAL, depth 1 (DESIGN.md).
 STATE_QOS = _reliable(1, latched=True)
-#: Robot streams (odom, battery): RELIABLE + VOLATILE.
-STREAM_QOS = _reliable(10)
+#: Robot streams (odom, battery): RELIABLE + VOLATILE, deep enough that a busy recorder
+#: does not lose readings at the simulator's rate (replay needs the ones that made a step).
+STREAM_QOS = _reliable(50)
 #: Observation events: none may be lost (a "seen" ends a round; a reveal is a game input).
 OBSERVATION_QOS = _reliable(50)
 #: Switch events: deep enough for one input's burst of steps.

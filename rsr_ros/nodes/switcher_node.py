@@ -23,7 +23,7 @@ from std_msgs.msg import Float64MultiArray, Int32, MultiArrayDimension, MultiArr
 
 from rsr_ros import belief
 from rsr_ros.errors import ConfigError
-from rsr_ros.logs.replay import decision_record, INPUT_TOPICS
+from rsr_ros.logs.replay import decision_record, INPUT_TOPICS, message_key
 from rsr_ros.nodes.common import (DECISION_QOS, EVENT_QOS, OBSERVATION_QOS, spin_main, STATE_QOS,
                                   STREAM_QOS)
 from rsr_ros.runtime import ARRIVAL_TOLERANCE, BELIEF_TIMEOUT, MissionRuntime
@@ -95,10 +95,12 @@ class SwitcherNode(Node):
         self._switch_pub = pub(String, 'switch_event', EVENT_QOS)
         self._decision_pub = pub(String, 'decision', DECISION_QOS)
         self._seq = 0
-        # messages received per input (replay.INPUT_TOPICS kinds), valid or not: each
-        # decision record carries them, so a replay feeds the log's inputs in the order
-        # this node consumed them, whatever order the recorder received them in
+        # per input kind (replay.INPUT_TOPICS), the last message received, valid or not,
+        # as replay.message_key: each decision record carries them, so a replay feeds the
+        # log's inputs in the order this node consumed them, whatever order the recorder
+        # received them in
         self._consumed = dict.fromkeys(INPUT_TOPICS.values(), 0)
+        self._received = dict.fromkeys(INPUT_TOPICS.values(), 0)
         self._trigger = 'start'
         sub = self.create_subscription
         sub(Float64MultiArray, 'belief', self._on_belief, STATE_QOS)
@@ -141,7 +143,7 @@ class SwitcherNode(Node):
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _on_belief(self, msg: Float64MultiArray) -> None:
-        self._count('belief')
+        self._count('belief', msg)
         dims = list(msg.layout.dim)
         try:
             if len(dims) != 1:
@@ -154,7 +156,7 @@ class SwitcherNode(Node):
         self._handle('belief', self.runtime.on_belief(list(msg.data), self._now(), labels))
 
     def _on_odom(self, msg: Odometry) -> None:
-        self._count('pose')
+        self._count('pose', msg)
         frame = msg.header.frame_id
         if frame not in (self.frame_id, ''):
             self._warn('odom', f'ignoring odom in frame {frame!r}: expected {self.frame_id!r} '
@@ -164,11 +166,11 @@ class SwitcherNode(Node):
         self._handle('odom', self.runtime.on_pose(p.x, p.y, self._now()))
 
     def _on_battery(self, msg: BatteryState) -> None:
-        self._count('battery')
+        self._count('battery', msg)
         self._handle('battery', self.runtime.on_battery(100.0 * msg.percentage, self._now()))
 
     def _on_observation(self, msg: String) -> None:
-        self._count('observation')
+        self._count('observation', msg)
         try:
             room, seen = belief.parse_observation(msg.data)
         except belief.BeliefError as exc:
@@ -180,8 +182,9 @@ class SwitcherNode(Node):
         self._trigger = 'tick'
         self._handle('tick', self.runtime.tick(self._now()))
 
-    def _count(self, kind: str) -> None:
-        self._consumed[kind] += 1
+    def _count(self, kind: str, msg) -> None:
+        self._received[kind] += 1
+        self._consumed[kind] = message_key(kind, msg, self._received[kind])
         self._trigger = kind
 
     # -- outputs ----------------------------------------------------------------------
