@@ -278,44 +278,40 @@ def _compare_decisions(res: ReplayResult, recorded: list, produced: list) -> Non
     _compare_outputs(res, res.messages, produced, None, decisions_checked=True)
 
 
-def _timed_changes(timed: list) -> list:
-    """(time, value) pairs where the value changes, each with the time it first appeared."""
+def _changes(values: list) -> list:
+    """The values where the sequence changes."""
     out = []
-    for t, v in timed:
-        if not out or out[-1][1] != v:
-            out.append((t, v))
+    for v in values:
+        if not out or out[-1] != v:
+            out.append(v)
     return out
 
 
 def _compare_outputs(res: ReplayResult, messages: dict, produced: list, runtime,
                      decisions_checked: bool = False) -> None:
-    """/goal and /active_strategy: the recorded sequence of values equals the changes of
-    the replayed decisions' goal / active strategy (a prefix, when the run was cut).
+    """/goal and /active_strategy against the replayed decisions' goal / active strategy.
 
-    These topics are latched with depth 1, so a recorder that subscribed during start-up
-    sees only the latest value published before it joined: values the replay produced
-    before the first recorded one, at simulated time 0, may be skipped (no later one).
+    Without /decision records the recorded sequence of values must equal the replay's
+    sequence of changes (a prefix, when the run was cut).  With them — already compared
+    field by field, goal and strategy included — these latched depth-1 topics are only
+    checked to hold replayed values in replayed order: a recorder that subscribed during
+    start-up does not see the values superseded before it joined.
     """
-    goals = _timed_changes([(d['time'], (d['goal']['x'], d['goal']['y'])) for d in produced])
-    active = _timed_changes([(d['time'], d['active'] + ACTIVE_BASE) for d in produced])
+    goals = _changes([(d['goal']['x'], d['goal']['y']) for d in produced])
+    active = _changes([d['active'] + ACTIVE_BASE for d in produced])
     checks = (('/goal', goals, lambda m: (m.pose.position.x, m.pose.position.y),
                lambda a, b: math.dist(a, b) <= GOAL_TOL),
               ('/active_strategy', active, lambda m: int(m.data), lambda a, b: a == b))
     for topic, want, value, same in checks:
-        got = [(t, value(m)) for t, m in messages.get(topic, ())]
-        if got:                          # joined at start-up: align on the latched value
-            skip = 0
-            while (skip + 1 < len(want) and want[skip + 1][0] == 0.0
-                   and not same(got[0][1], want[skip][1])):
-                skip += 1                # only start-up (time 0) values may go unseen
-            want = want[skip:]
-        want = [v for _, v in want]
-        # latched topics may be re-sent (late subscription); compare the changes
         k = -1
-        for index, (t, v) in enumerate(got):
+        for index, (t, m) in enumerate(messages.get(topic, ())):
+            v = value(m)
             if k >= 0 and same(v, want[k]):
-                continue
+                continue                 # latched topics may be re-sent
             k += 1
+            if decisions_checked:        # values the recorder never saw may be skipped
+                while k < len(want) and not same(v, want[k]):
+                    k += 1
             if k >= len(want) or not same(v, want[k]):
                 res.divergence = Divergence(topic, index, t, 'data', v,
                                             want[k] if k < len(want) else 'no further change')
