@@ -14,7 +14,8 @@ from rsr_ros.errors import UsageError
 def register(sub) -> None:
     p = sub.add_parser('demo', help='the main job: bundle, then the closed-loop run',
                        description=__doc__.splitlines()[0])
-    p.add_argument('--domain', default='service_robot')
+    p.add_argument('--domain', default='service_robot', choices=('service_robot',),
+                   help='the closed loop is the service robot (UAM: rsr uam)')
     p.add_argument('--rounds', type=int, default=30, help='rounds of the closed loop')
     p.add_argument('--seed', type=int, default=1)
     p.add_argument('--only', choices=('loop', 'compare'),
