@@ -12,11 +12,12 @@ import sys
 
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout, String
+from std_msgs.msg import Float64MultiArray, String
 
 from rsr_ros import belief
 from rsr_ros.errors import ConfigError
-from rsr_ros.nodes.common import OBSERVATION_QOS, spin_main
+from rsr_ros.nodes.common import (declare_parameters, labelled_array, OBSERVATION_QOS,
+                                  parameter_values, spin_main)
 from rsr_ros.nodes.common import STATE_QOS as BELIEF_QOS
 
 #: Minimum seconds between two warnings about malformed observations.
@@ -60,10 +61,7 @@ def check_parameters(values: dict) -> None:
 
 def to_msg(labels, values) -> Float64MultiArray:
     """A labelled Float64MultiArray: one dimension, label "R1|R4|R8", size = stride = n."""
-    n = len(labels)
-    dim = MultiArrayDimension(label=belief.encode_layout(labels), size=n, stride=n)
-    return Float64MultiArray(layout=MultiArrayLayout(dim=[dim], data_offset=0),
-                             data=[float(v) for v in values])
+    return labelled_array(belief.encode_layout(labels), values)
 
 
 class BeliefNode(Node):
@@ -71,8 +69,7 @@ class BeliefNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('belief_node', **kwargs)
-        for name, (default, descriptor) in PARAMETERS.items():
-            self.declare_parameter(name, default, descriptor)
+        declare_parameters(self, PARAMETERS)
         values = self._values()
         check_parameters(values)
         self.filter = self._make_filter(values)
@@ -94,8 +91,7 @@ class BeliefNode(Node):
 
     # -- parameters ---------------------------------------------------------------------
     def _values(self, overrides=()) -> dict:
-        values = {name: self.get_parameter(name).value for name in PARAMETERS}
-        values.update({p.name: p.value for p in overrides if p.name in PARAMETERS})
+        values = parameter_values(self, PARAMETERS, overrides)
         values['rooms'] = list(values['rooms'])
         return values
 

@@ -8,6 +8,7 @@ from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 
 from rsr_ros.errors import RsrError
 
@@ -32,6 +33,26 @@ EVENT_QOS = _reliable(100)
 DECISION_QOS = _reliable(100, latched=True)
 #: /clock: RELIABLE depth 1 (compatible with rclpy's best-effort time source).
 CLOCK_QOS = _reliable(1)
+
+
+def declare_parameters(node, parameters: dict) -> None:
+    """Declare ``{name: (default, ParameterDescriptor)}`` on ``node``."""
+    for name, (default, descriptor) in parameters.items():
+        node.declare_parameter(name, default, descriptor)
+
+
+def parameter_values(node, parameters: dict, overrides=()) -> dict:
+    """Current values of ``parameters``, with a pending set's ``overrides`` applied."""
+    values = {name: node.get_parameter(name).value for name in parameters}
+    values.update({p.name: p.value for p in overrides if p.name in parameters})
+    return values
+
+
+def labelled_array(label: str, values) -> Float64MultiArray:
+    """A Float64MultiArray with one dimension labelled ``label`` (e.g. "R1|R4|R8")."""
+    data = [float(v) for v in values]
+    dim = MultiArrayDimension(label=label, size=len(data), stride=len(data))
+    return Float64MultiArray(layout=MultiArrayLayout(dim=[dim], data_offset=0), data=data)
 
 
 def shutdown() -> None:

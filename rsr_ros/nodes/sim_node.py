@@ -24,7 +24,8 @@ from std_msgs.msg import String
 
 from rsr_ros import belief
 from rsr_ros.errors import ConfigError, UsageError
-from rsr_ros.nodes.common import CLOCK_QOS, OBSERVATION_QOS, spin_main, STATE_QOS, STREAM_QOS
+from rsr_ros.nodes.common import (CLOCK_QOS, declare_parameters, OBSERVATION_QOS, parameter_values,
+                                  spin_main, STATE_QOS, STREAM_QOS)
 from rsr_ros.sim.config import parse_schedule, SimConfig
 from rsr_ros.sim.simulation import Simulation
 
@@ -116,8 +117,7 @@ class SimNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('sim_node', **kwargs)
-        for name, (default, descriptor) in PARAMETERS.items():
-            self.declare_parameter(name, default, descriptor)
+        declare_parameters(self, PARAMETERS)
         values = self._values()
         check_parameters(values)
         self.sim = make_sim(values)
@@ -145,8 +145,7 @@ class SimNode(Node):
 
     # -- parameters ---------------------------------------------------------------------
     def _values(self, overrides=()) -> dict:
-        values = {name: self.get_parameter(name).value for name in PARAMETERS}
-        values.update({p.name: p.value for p in overrides if p.name in PARAMETERS})
+        values = parameter_values(self, PARAMETERS, overrides)
         return values
 
     def _validate(self, parameters) -> SetParametersResult:

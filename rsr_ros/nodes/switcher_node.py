@@ -19,12 +19,13 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from sensor_msgs.msg import BatteryState
-from std_msgs.msg import Float64MultiArray, Int32, MultiArrayDimension, MultiArrayLayout, String
+from std_msgs.msg import Float64MultiArray, Int32, String
 
 from rsr_ros import belief
 from rsr_ros.errors import ConfigError
 from rsr_ros.logs.replay import decision_record, INPUT_TOPICS, message_key
-from rsr_ros.nodes.common import (DECISION_QOS, EVENT_QOS, OBSERVATION_QOS, spin_main, STATE_QOS,
+from rsr_ros.nodes.common import (DECISION_QOS, declare_parameters, EVENT_QOS, labelled_array,
+                                  OBSERVATION_QOS, parameter_values, spin_main, STATE_QOS,
                                   STREAM_QOS)
 from rsr_ros.runtime import ARRIVAL_TOLERANCE, BELIEF_TIMEOUT, MissionRuntime
 
@@ -64,9 +65,7 @@ def check_parameters(values: dict) -> None:
 
 def bounds_msg(bounds) -> Float64MultiArray:
     """[lower, upper] labelled "lower|upper"; no data when p is in no S_i (Theorem 1 n/a)."""
-    data = [] if bounds is None else [float(b) for b in bounds]
-    dim = MultiArrayDimension(label='lower|upper', size=len(data), stride=len(data))
-    return Float64MultiArray(layout=MultiArrayLayout(dim=[dim], data_offset=0), data=data)
+    return labelled_array('lower|upper', [] if bounds is None else bounds)
 
 
 class SwitcherNode(Node):
@@ -74,8 +73,7 @@ class SwitcherNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('switcher_node', **kwargs)
-        for name, (default, descriptor) in PARAMETERS.items():
-            self.declare_parameter(name, default, descriptor)
+        declare_parameters(self, PARAMETERS)
         values = self._values()
         check_parameters(values)
         self.frame_id = values['frame_id']
@@ -118,8 +116,7 @@ class SwitcherNode(Node):
 
     # -- parameters ---------------------------------------------------------------------
     def _values(self, overrides=()) -> dict:
-        values = {name: self.get_parameter(name).value for name in PARAMETERS}
-        values.update({p.name: p.value for p in overrides if p.name in PARAMETERS})
+        values = parameter_values(self, PARAMETERS, overrides)
         return values
 
     def _validate(self, parameters) -> SetParametersResult:
