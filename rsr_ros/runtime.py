@@ -27,6 +27,7 @@ import math
 import numpy as np
 
 from rsr_ros import polytopes
+from rsr_ros.domains.service_robot import HERE, NONE, NOT_HERE
 from rsr_ros.errors import BundleError, UsageError
 from rsr_ros.game import NO_ACTION
 from rsr_ros.simplex import validate_distribution
@@ -39,8 +40,6 @@ ARRIVAL_TOLERANCE = 0.25
 BELIEF_TIMEOUT = 10.0
 #: A battery reading may exceed the capacity by this much (percent) before it is rejected.
 BATTERY_SLACK = 1.0
-#: Environment inputs of the service-robot game (rsr_ros.domains.service_robot.INPUTS).
-NONE, HERE, NOT_HERE = 0, 1, 2
 
 
 @dataclass(frozen=True)
