@@ -6,7 +6,8 @@ import json
 import numpy as np
 
 from rsr_ros import cover
-from rsr_ros.commands.table import add_bundle_args, domain_oracle, load_linear_bundle
+from rsr_ros.commands import add_domain_args
+from rsr_ros.commands.table import domain_oracle, load_linear_bundle
 from rsr_ros.console import console, fmt_vec
 from rsr_ros.errors import UsageError
 
@@ -14,7 +15,7 @@ from rsr_ros.errors import UsageError
 def register(sub) -> None:
     p = sub.add_parser('cover', help='coverage certificate, ε_min, candidate expansion',
                        description=__doc__.splitlines()[0])
-    add_bundle_args(p)
+    add_domain_args(p, bundle=True)
     p.add_argument('--epsilon', type=float, help="ε to test (default: the bundle's)")
     p.add_argument('--expand', action='store_true',
                    help='add candidates at the worst uncovered point until covered')

@@ -7,6 +7,7 @@ import time
 import numpy as np
 
 from rsr_ros import domains
+from rsr_ros.commands import add_domain_args
 from rsr_ros.console import console, fmt_vec
 from rsr_ros.simplex import parse_distribution
 
@@ -14,8 +15,7 @@ from rsr_ros.simplex import parse_distribution
 def register(sub) -> None:
     p = sub.add_parser('optimum', help='exact C*(p) by re-synthesis',
                        description=__doc__.splitlines()[0])
-    p.add_argument('--domain', default='service_robot')
-    p.add_argument('--config', help='domain config YAML (default: the packaged one)')
+    add_domain_args(p)
     p.add_argument('--p', required=True, help='runtime information, e.g. 0.6,0.3,0.1')
     p.add_argument('--json', action='store_true', help='print one JSON object')
     p.set_defaults(func=run)

@@ -1,7 +1,8 @@
 """``rsr partition``: draw the simplex partition (paper Fig. 3) from the bundle's C, ℓ, ε."""
 from __future__ import annotations
 
-from rsr_ros.commands.table import add_bundle_args, load_linear_bundle
+from rsr_ros.commands import add_domain_args
+from rsr_ros.commands.table import load_linear_bundle
 from rsr_ros.console import console
 from rsr_ros.errors import UsageError
 
@@ -9,7 +10,7 @@ from rsr_ros.errors import UsageError
 def register(sub) -> None:
     p = sub.add_parser('partition', help='plot S_i and the dominance regions on the simplex',
                        description=__doc__.splitlines()[0])
-    add_bundle_args(p)
+    add_domain_args(p, bundle=True)
     p.add_argument('--out', default='partition.png', help='output image (default: %(default)s)')
     p.add_argument('--epsilon', type=float, help="draw for this ε instead of the bundle's")
     p.set_defaults(func=run)

@@ -5,14 +5,14 @@ import argparse
 
 from rsr_ros import bundle as bundles
 from rsr_ros import domains
+from rsr_ros.commands import add_domain_args
 from rsr_ros.console import console, print_bundle_summary
 
 
 def register(sub) -> None:
     p = sub.add_parser('synth', help='synthesize verified strategies into a bundle',
                        description=__doc__.splitlines()[0])
-    p.add_argument('--domain', default='service_robot', help='service_robot or uam')
-    p.add_argument('--config', help='domain config YAML (default: the packaged one)')
+    add_domain_args(p)
     p.add_argument('--out', help='bundle path (default strategies/<domain>/bundle.json)')
     p.add_argument('--epsilon', type=float,
                    help='ε of the polytopes (default: the smallest by Proposition 1)')

@@ -11,6 +11,7 @@ import json
 import numpy as np
 
 from rsr_ros import bundle as bundle_mod
+from rsr_ros.commands import add_domain_args
 from rsr_ros.console import console, fmt_vec
 from rsr_ros.cover import TriangulationBound
 from rsr_ros.errors import UsageError, VerificationError
@@ -21,12 +22,6 @@ from rsr_ros.simplex import parse_distribution
 PAPER_POINTS = ([0.1, 0.8, 0.1], [0.0, 0.1, 0.9], [0.6, 0.3, 0.1])
 #: How far a Theorem-1 bound may be off the exact C*(p) before it counts as violated.
 BOUND_CHECK_TOL = 1e-6
-
-
-def add_bundle_args(p) -> None:
-    p.add_argument('--domain', default='service_robot')
-    p.add_argument('--config', help='domain config YAML (default: the packaged one)')
-    p.add_argument('--bundle', help='bundle path (default: strategies/<domain>/bundle.json)')
 
 
 def load_linear_bundle(args):
@@ -62,7 +57,7 @@ def domain_oracle(args):
 def register(sub) -> None:
     p = sub.add_parser('table', help='Table I: bounds and C*(p) at query points',
                        description=__doc__.splitlines()[0])
-    add_bundle_args(p)
+    add_domain_args(p, bundle=True)
     p.add_argument('--p', action='append', default=[], metavar='Q1,Q2,...',
                    help='extra query point (repeatable), e.g. 0.2,0.5,0.3')
     p.add_argument('--no-exact', action='store_true', help='skip re-synthesis of C*(p)')

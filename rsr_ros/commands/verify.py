@@ -17,6 +17,7 @@ from rich.markup import escape
 from rsr_ros import bundle as bundles
 from rsr_ros import domains
 from rsr_ros.check import check_strategy, format_lasso, strategy_loop
+from rsr_ros.commands import add_domain_args
 from rsr_ros.console import console
 from rsr_ros.errors import BundleError, VerificationError
 from rsr_ros.verify_switching import demo, demo_contrast, describe_lasso, switched_loop
@@ -25,9 +26,7 @@ from rsr_ros.verify_switching import demo, demo_contrast, describe_lasso, switch
 def register(sub) -> None:
     p = sub.add_parser('verify', help='model-check the strategies and the switched loop',
                        description=__doc__.splitlines()[0])
-    p.add_argument('--domain', default='service_robot', help='service_robot or uam')
-    p.add_argument('--config', help='domain config YAML (default: the packaged one)')
-    p.add_argument('--bundle', help='bundle path (default strategies/<domain>/bundle.json)')
+    add_domain_args(p, bundle=True)
     p.add_argument('--no-demo', action='store_true', help='skip the naive-switcher contrast')
     p.set_defaults(func=run)
 
