@@ -52,3 +52,46 @@ def install_env(install: Path) -> dict:
     env['AMENT_PREFIX_PATH'] = os.pathsep.join(
         [str(install / 'rsr_ros'), env.get('AMENT_PREFIX_PATH', '')]).rstrip(os.pathsep)
     return env
+
+
+class RosHarness:
+    """One private rclpy context with an executor, for in-process node tests.
+
+    ``add`` puts a node on the executor (and destroys it at ``close``); ``spin_until``
+    spins until a condition holds, failing after ``wait_s`` (discovery can take seconds).
+    """
+
+    def __init__(self, wait_s: float = 15.0):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        self.wait_s = wait_s
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.nodes = []
+
+    def add(self, node):
+        self.nodes.append(node)
+        self.executor.add_node(node)
+        return node
+
+    def spin_until(self, condition, what: str) -> None:
+        import time
+        deadline = time.monotonic() + self.wait_s
+        while not condition():
+            assert time.monotonic() < deadline, f'timed out waiting for {what}'
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def spin_for(self, seconds: float) -> None:
+        import time
+        deadline = time.monotonic() + seconds
+        while time.monotonic() < deadline:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def close(self) -> None:
+        import rclpy
+        for node in self.nodes:
+            self.executor.remove_node(node)
+            node.destroy_node()
+        self.executor.shutdown()
+        rclpy.try_shutdown(context=self.context)

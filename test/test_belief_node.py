@@ -6,10 +6,10 @@ import subprocess
 import sys
 import time
 
+from conftest import RosHarness
 import numpy as np
 import pytest
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, String
 
@@ -29,29 +29,13 @@ SIGINT_EXIT_S = 2.0
 @pytest.fixture
 def ros():
     """A private context with an executor, the node under test and a probe node."""
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    executor = SingleThreadedExecutor(context=context)
-    nodes = []
-
-    def add(node):
-        nodes.append(node)
-        executor.add_node(node)
-        return node
-
-    yield SimpleRos(context, executor, add)
-    for node in nodes:
-        executor.remove_node(node)
-        node.destroy_node()
-    executor.shutdown()
-    rclpy.try_shutdown(context=context)
+    harness = BeliefRos(WAIT_S)
+    yield harness
+    harness.close()
 
 
-class SimpleRos:
-    """Test helpers bound to one context: a probe with a publisher and two subscribers."""
-
-    def __init__(self, context, executor, add):
-        self.context, self.executor, self.add = context, executor, add
+class BeliefRos(RosHarness):
+    """The harness plus a probe with an observation publisher and belief subscribers."""
 
     def probe(self):
         node = self.add(rclpy.create_node('belief_probe', context=self.context))
@@ -61,12 +45,6 @@ class SimpleRos:
                                      lambda msg, t=topic: got[t].append(msg), BELIEF_QOS)
         pub = node.create_publisher(String, 'human_observation', OBSERVATION_QOS)
         return pub, got
-
-    def spin_until(self, condition, what):
-        deadline = time.monotonic() + WAIT_S
-        while not condition():
-            assert time.monotonic() < deadline, f'timed out waiting for {what}'
-            self.executor.spin_once(timeout_sec=0.05)
 
 
 def matches(got, topic, labels, expected):

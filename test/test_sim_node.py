@@ -6,11 +6,11 @@ import subprocess
 import sys
 import time
 
+from conftest import RosHarness
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 import pytest
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import BatteryState
@@ -31,28 +31,9 @@ ARRIVED_M = 0.12
 
 @pytest.fixture
 def ros():
-    context = rclpy.Context()
-    rclpy.init(context=context)
-    executor = SingleThreadedExecutor(context=context)
-    nodes = []
-
-    def add(node):
-        nodes.append(node)
-        executor.add_node(node)
-        return node
-
-    def spin_until(condition, what):
-        deadline = time.monotonic() + WAIT_S
-        while not condition():
-            assert time.monotonic() < deadline, f'timed out waiting for {what}'
-            executor.spin_once(timeout_sec=0.02)
-
-    yield context, add, spin_until
-    for node in nodes:
-        executor.remove_node(node)
-        node.destroy_node()
-    executor.shutdown()
-    rclpy.try_shutdown(context=context)
+    harness = RosHarness(WAIT_S)
+    yield harness.context, harness.add, harness.spin_until
+    harness.close()
 
 
 def probe(context, add):

@@ -6,12 +6,12 @@ import subprocess
 import sys
 import time
 
+from conftest import RosHarness
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 import pytest
 import rclpy
-from rclpy.executors import SingleThreadedExecutor
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import BatteryState
 from std_msgs.msg import Float64MultiArray, Int32, String
@@ -37,20 +37,12 @@ def files(tmp_path_factory):
     return write_files(tmp_path_factory.mktemp('switcher'))
 
 
-class Ros:
+class Ros(RosHarness):
     """One private context: the node under test, a probe publishing inputs, recording outputs."""
 
     def __init__(self, files):
+        super().__init__(WAIT_S)
         self.config, self.bundle = files
-        self.context = rclpy.Context()
-        rclpy.init(context=self.context)
-        self.executor = SingleThreadedExecutor(context=self.context)
-        self.nodes = []
-
-    def add(self, node):
-        self.nodes.append(node)
-        self.executor.add_node(node)
-        return node
 
     def switcher(self, **params):
         values = {'bundle': self.bundle, 'config': self.config, 'belief_timeout': 0.0, **params}
@@ -74,24 +66,6 @@ class Ros:
         self.spin_until(lambda: all(p.get_subscription_count() > 0
                                     for p in self.pubs.values()), 'discovery')
         return node
-
-    def spin_until(self, condition, what):
-        deadline = time.monotonic() + WAIT_S
-        while not condition():
-            assert time.monotonic() < deadline, f'timed out waiting for {what}'
-            self.executor.spin_once(timeout_sec=0.02)
-
-    def spin_for(self, seconds):
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.02)
-
-    def close(self):
-        for node in self.nodes:
-            self.executor.remove_node(node)
-            node.destroy_node()
-        self.executor.shutdown()
-        rclpy.try_shutdown(context=self.context)
 
 
 @pytest.fixture
