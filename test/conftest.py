@@ -95,3 +95,16 @@ class RosHarness:
             node.destroy_node()
         self.executor.shutdown()
         rclpy.try_shutdown(context=self.context)
+
+
+def read_until(proc, text: str, timeout: float) -> str:
+    """Read a child process's stdout (bytes pipe) until ``text`` appears; fail on timeout."""
+    import select
+    import time
+    deadline, seen = time.monotonic() + timeout, ''
+    while text not in seen:
+        left = deadline - time.monotonic()
+        assert left > 0 and proc.poll() is None, f'no {text!r} from the process: {seen!r}'
+        if select.select([proc.stdout], [], [], left)[0]:
+            seen += os.read(proc.stdout.fileno(), 4096).decode(errors='replace')
+    return seen

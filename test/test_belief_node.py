@@ -1,12 +1,11 @@
 """belief_node over ROS: observations in, labelled beliefs out, equal to the core filter."""
 import os
-import select
 import signal
 import subprocess
 import sys
 import time
 
-from conftest import RosHarness
+from conftest import read_until, RosHarness
 import numpy as np
 import pytest
 import rclpy
@@ -145,23 +144,13 @@ def test_publish_rate_republishes(ros):
     ros.spin_until(lambda: len(got['belief']) >= 5, 'periodic beliefs at 20 Hz')
 
 
-def _read_until(proc, text, timeout):
-    deadline, seen = time.monotonic() + timeout, ''
-    while text not in seen:
-        left = deadline - time.monotonic()
-        assert left > 0 and proc.poll() is None, f'no {text!r} from belief_node: {seen!r}'
-        if select.select([proc.stdout], [], [], left)[0]:
-            seen += os.read(proc.stdout.fileno(), 4096).decode(errors='replace')
-    return seen
-
-
 def test_node_process_serves_late_joiners_and_stops_on_sigint(ros):
     proc = subprocess.Popen(
         [sys.executable, '-m', 'rsr_ros.nodes.belief_node',
          '--ros-args', '--params-file', PARAMS_FILE],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=dict(os.environ))
     try:
-        _read_until(proc, 'belief_node ready', WAIT_S)
+        read_until(proc, 'belief_node ready', WAIT_S)
         _, got = ros.probe()
         ros.spin_until(lambda: got['belief'], 'the latched belief from the node process')
         assert belief.decode_belief(got['belief'][-1]) == {r: 1 / 3 for r in ('R1', 'R4', 'R8')}

@@ -1,12 +1,11 @@
 """sim_node over ROS: /clock advances, odom/battery stream, a goal moves the robot, SIGINT."""
 import os
-import select
 import signal
 import subprocess
 import sys
 import time
 
-from conftest import RosHarness
+from conftest import read_until, RosHarness
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 import pytest
@@ -116,16 +115,6 @@ def test_real_time_factor_limits_speed(ros):
     assert 0.0 < sim.sim.time <= 10.0 * wall + 2 * sim.sim.dt
 
 
-def _read_until(proc, text, timeout):
-    deadline, seen = time.monotonic() + timeout, ''
-    while text not in seen:
-        left = deadline - time.monotonic()
-        assert left > 0 and proc.poll() is None, f'no {text!r} from sim_node: {seen!r}'
-        if select.select([proc.stdout], [], [], left)[0]:
-            seen += os.read(proc.stdout.fileno(), 4096).decode(errors='replace')
-    return seen
-
-
 def test_process_publishes_clock_and_stops_on_sigint(ros):
     context, add, spin_until = ros
     proc = subprocess.Popen(
@@ -133,7 +122,7 @@ def test_process_publishes_clock_and_stops_on_sigint(ros):
          '--params-file', PARAMS_FILE, '-p', 'real_time_factor:=20.0'],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=dict(os.environ))
     try:
-        _read_until(proc, 'sim_node ready', WAIT_S)
+        read_until(proc, 'sim_node ready', WAIT_S)
         _, got, _ = probe(context, add)
         spin_until(lambda: len(got['clock']) > 2 and got['human_truth'], 'clock from process')
         proc.send_signal(signal.SIGINT)
