@@ -216,8 +216,9 @@ def references(e) -> set[tuple[str, bool]]:
 class SymbolicSpec:
     """A GR(1) spec: env/sys variables, init, safety (may use primed) and liveness.
 
-    Slugs semantics: env_safety may read primed env variables only; sys_safety reads
-    everything; liveness conditions may read primed variables.
+    Slugs semantics (src/synthesisContextBasics.cpp): env_init reads inputs only, sys_init
+    inputs and outputs; env_safety may read primed inputs but not primed outputs; sys_safety
+    and both liveness lists read everything, primed or not.
     """
 
     vars: tuple[Var, ...]  # noqa: A003 (the agreed IR name)
@@ -286,6 +287,8 @@ class SymbolicSpec:
                 if isinstance(node, Bit) and (v.boolean or not 0 <= node.index < v.width):
                     raise ValueError(f'{where}: {section}: no bit {node.index} of '
                                      f'{node.name!r}')
+                if section == 'env_init' and v.owner == 'sys':
+                    raise ValueError(f'{where}: env_init may not read output {node.name!r}')
                 allowed = env_primed if v.owner == 'env' else sys_primed
                 if node.primed and not allowed:
                     raise ValueError(f"{where}: {section} may not read {node.name}'")
