@@ -37,7 +37,7 @@ setup(
     tests_require=['pytest'],
     entry_points={
         'console_scripts': [
-            'rsr = rsr_ros.cli:main',
+            'rsr = rsr_ros.apps.cli:main',
             'belief_node = rsr_ros.nodes.belief_node:main',
             'switcher_node = rsr_ros.nodes.switcher_node:main',
             'sim_node = rsr_ros.nodes.sim_node:main',

@@ -1,6 +1,6 @@
 """``python -m rsr_ros`` runs the ``rsr`` command line."""
 import sys
 
-from rsr_ros.cli import main
+from rsr_ros.apps.cli import main
 
 sys.exit(main())

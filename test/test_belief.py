@@ -4,9 +4,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from rsr_ros import belief
-from rsr_ros.belief import BeliefError, BeliefFilter, InconsistentObservation
 from rsr_ros.errors import ConfigError
+from rsr_ros.runtime import belief
+from rsr_ros.runtime.belief import BeliefError, BeliefFilter, InconsistentObservation
 
 ROOMS = ('R1', 'R4', 'R8')
 #: Floating-point agreement of hand-computed and filtered probabilities.
@@ -201,7 +201,7 @@ def test_bad_belief_messages_raise(msg, text):
 
 
 def test_benchmark_quick_runs():
-    from rsr_ros.benchmarks import belief as bench
+    from rsr_ros.apps.benchmarks import belief as bench
     result = bench.run(quick=True)
     assert result['calls'] == 2000
     assert result['observe_us']['median'] > 0

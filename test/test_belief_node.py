@@ -12,8 +12,8 @@ import rclpy
 from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, String
 
-from rsr_ros import belief
 from rsr_ros.nodes.belief_node import BELIEF_QOS, BeliefNode, OBSERVATION_QOS
+from rsr_ros.runtime import belief
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PARAMS_FILE = os.path.join(REPO, 'config', 'belief_node.yaml')

@@ -1,9 +1,9 @@
 """Closed-loop checker on hand-built graphs, lasso validity, strategy loops."""
 import numpy as np
 
-from rsr_ros.check import check_loop, check_strategy, format_lasso, Lasso, strategy_loop
-from rsr_ros.game import Game, GR1, NO_ACTION, Strategy
-from rsr_ros.gr1 import synthesize
+from rsr_ros.core.check import check_loop, check_strategy, format_lasso, Lasso, strategy_loop
+from rsr_ros.core.game import Game, GR1, NO_ACTION, Strategy
+from rsr_ros.core.gr1 import synthesize
 
 
 def _spec(N, goals, assumptions=(), names=()):
@@ -140,7 +140,7 @@ def test_strategy_loop_and_check_strategy_counterexample_names_states():
 
 def test_good_equals_solver_on_env_only_game():
     """A loop graph is a game where the environment picks the edge: good == the solver's Z."""
-    from rsr_ros.gr1 import winning_region
+    from rsr_ros.core.gr1 import winning_region
     rng = np.random.default_rng(9)
     for _ in range(150):
         N = int(rng.integers(1, 12))

@@ -5,9 +5,10 @@ from conftest import REPO
 import numpy as np
 import pytest
 
-from rsr_ros import bundle as bundles
-from rsr_ros import cli, domains
-from rsr_ros.game import GR1
+from rsr_ros import domains
+from rsr_ros.apps import cli
+from rsr_ros.bundle import format as bundles
+from rsr_ros.core.game import GR1
 
 BUNDLE = REPO / 'strategies' / 'service_robot' / 'bundle.json'
 CONFIG = REPO / 'config' / 'service_robot.yaml'

@@ -5,8 +5,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from rsr_ros.loop import engine as eng
-from rsr_ros.loop.rounds import completed
+from rsr_ros.apps.loop import engine as eng
+from rsr_ros.apps.loop.rounds import completed
 
 
 @pytest.fixture(scope='module')
@@ -76,8 +76,8 @@ def test_ros_multi_process_loop(tmp_path):
     from rosbags.highlevel import AnyReader
     from rosbags.typesys import get_typestore, Stores
 
-    from rsr_ros import report
-    from rsr_ros.loop import launcher
+    from rsr_ros.apps.loop import launcher
+    from rsr_ros.apps.plots import report
     info = launcher.run(str(tmp_path), rounds=2, seed=4, timeout_s=80.0)
     assert set(info['exit_codes'].values()) == {0}
     path = info['mcap']

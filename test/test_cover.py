@@ -3,8 +3,8 @@ import numpy as np
 import pytest
 import test_polytopes as tp
 
-from rsr_ros import cover
-from rsr_ros import polytopes as pt
+from rsr_ros.core import cover
+from rsr_ros.core import polytopes as pt
 
 optimum, synthetic = tp.optimum, tp.synthetic
 synthetic_cli = tp.synthetic_cli                         # the fixture, shared
@@ -121,7 +121,7 @@ def test_triangulation_with_corners_only_is_paper_bound():
 def test_cover_command(synthetic_cli, capsys):
     import json
 
-    from rsr_ros.cli import main
+    from rsr_ros.apps.cli import main
     path, R, C, ell, cand, eps = synthetic_cli
     assert main(['cover', '--bundle', path, '--expand', '--json']) == 0
     out = json.loads(capsys.readouterr().out)

@@ -4,10 +4,10 @@ import itertools
 import numpy as np
 import pytest
 
-from rsr_ros.check import check_strategy, strategy_region
+from rsr_ros.core.check import check_strategy, strategy_region
+from rsr_ros.core.game import Game, GR1, NO_ACTION, play, Strategy
+from rsr_ros.core.gr1 import attractor, cpre, solve, synthesize, winning_region
 from rsr_ros.errors import Unrealizable
-from rsr_ros.game import Game, GR1, NO_ACTION, play, Strategy
-from rsr_ros.gr1 import attractor, cpre, solve, synthesize, winning_region
 
 
 def random_game(rng, S, E, A, m, n, env_density=0.8, sys_density=0.6, goal_density=0.3):

@@ -20,10 +20,10 @@ from sensor_msgs.msg import BatteryState
 from std_msgs.msg import Float64MultiArray, String
 from test_runtime import write_files
 
-from rsr_ros import belief
-from rsr_ros import bundle as bundles
+from rsr_ros.bundle import format as bundles
 from rsr_ros.domains.service_robot import ServiceRobot
-from rsr_ros.runtime import MissionRuntime
+from rsr_ros.runtime import belief
+from rsr_ros.runtime.mission import MissionRuntime
 
 #: Seconds to wait for discovery, for the nodes to start, or for a message.
 WAIT_S = 20.0

@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 from test_service_robot import edge_levels, packaged_config, robot, TEST_RESOLUTION  # noqa: F401
 
-from rsr_ros.check import check_strategy
-from rsr_ros.game import Game, GR1, NO_ACTION
-from rsr_ros.gr1 import winning_region
-from rsr_ros.optimal import optimal_strategy
+from rsr_ros.core.check import check_strategy
+from rsr_ros.core.game import Game, GR1, NO_ACTION
+from rsr_ros.core.gr1 import winning_region
+from rsr_ros.core.optimal import optimal_strategy
 
 #: Brute-force and synthesized optima agree to this relative tolerance (seconds).
 OPT_TOL = 1e-9

@@ -9,7 +9,7 @@ import pathlib
 import numpy as np
 import pytest
 
-from rsr_ros import polytopes as pt
+from rsr_ros.core import polytopes as pt
 from rsr_ros.errors import UsageError
 
 BUNDLE = (pathlib.Path(__file__).resolve().parents[1] / 'strategies' / 'service_robot'
@@ -128,7 +128,7 @@ def test_bundle_polytopes_match_recomputation():
     if not BUNDLE.exists():
         pytest.skip('no strategies/service_robot/bundle.json yet')
     try:
-        from rsr_ros.bundle import load
+        from rsr_ros.bundle.format import load
         data = load(BUNDLE)
         get = data.get if isinstance(data, dict) else (lambda k: getattr(data, k))
     except ImportError:
@@ -146,7 +146,7 @@ def test_bundle_polytopes_match_recomputation():
 
 # -- the commands, on a synthetic bundle and a synthetic domain ------------------------
 def write_bundle(tmp_path, C, ell, cand, eps, labels=('R1', 'R4', 'R8')):
-    from rsr_ros.bundle import save
+    from rsr_ros.bundle.format import save
     one = {'index': 0, 'p': [], 'memory': 1, 'initial_memory': 0, 'action': [[[0]]],
            'next_memory': [[[0]]], 'winning': [0]}
     data = {'schema_version': 1, 'domain': 'synthetic', 'labels': list(labels),
@@ -187,7 +187,7 @@ def synthetic_cli(tmp_path, monkeypatch):
 
 
 def test_table_command_json(synthetic_cli, capsys):
-    from rsr_ros.cli import main
+    from rsr_ros.apps.cli import main
     path, R, C, ell, cand, eps = synthetic_cli
     extra = ','.join(f'{x:.17g}' for x in cand[1])
     assert main(['table', '--bundle', path, '--p', extra, '--json']) == 0
@@ -206,7 +206,7 @@ def test_table_command_json(synthetic_cli, capsys):
 
 
 def test_table_command_text_and_bad_p(synthetic_cli, capsys):
-    from rsr_ros.cli import main
+    from rsr_ros.apps.cli import main
     path = synthetic_cli[0]
     assert main(['table', '--bundle', path]) == 0
     text = capsys.readouterr().out
@@ -217,7 +217,7 @@ def test_table_command_text_and_bad_p(synthetic_cli, capsys):
 
 
 def test_partition_command_writes_png(synthetic_cli, tmp_path, capsys):
-    from rsr_ros.cli import main
+    from rsr_ros.apps.cli import main
     out = tmp_path / 'partition.png'
     assert main(['partition', '--bundle', synthetic_cli[0], '--out', str(out)]) == 0
     assert out.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
@@ -225,7 +225,7 @@ def test_partition_command_writes_png(synthetic_cli, tmp_path, capsys):
 
 
 def test_polygon_vertices_satisfy_constraints():
-    from rsr_ros.partition_plot import polygon
+    from rsr_ros.apps.plots.partition import polygon
     _, C, ell, cand, _ = synthetic(n=3, N=4, seed=1)
     eps = pt.proposition1_epsilon(C, ell, cand)
     for H, b in pt.halfspaces(C, ell, eps):
@@ -240,7 +240,7 @@ def test_polygon_vertices_satisfy_constraints():
 
 def test_table_without_domain_module_is_usage_error(synthetic_cli, monkeypatch, capsys):
     from rsr_ros import domains
-    from rsr_ros.cli import main
+    from rsr_ros.apps.cli import main
 
     def missing(name, config=None):
         raise ModuleNotFoundError('no module', name='rsr_ros.domains.synthetic')

@@ -4,12 +4,12 @@ from pathlib import Path
 
 import pytest
 
-from rsr_ros.cli import main as rsr
+from rsr_ros.apps.cli import main as rsr
+from rsr_ros.apps.loop.engine import Engine
+from rsr_ros.apps.loop.record import encoder, write_run
 from rsr_ros.logs import replay
 from rsr_ros.logs.reader import LogError
 from rsr_ros.logs.writer import McapWriter
-from rsr_ros.loop.engine import Engine
-from rsr_ros.loop.record import encoder, write_run
 
 
 @pytest.fixture(scope='module')
@@ -148,6 +148,7 @@ def test_play_schedule_keeps_timing(run_log):
 def test_inputs_are_fed_in_the_order_the_switcher_consumed_them():
     """The recorder saw observation then belief; the switcher took the belief first."""
     from types import SimpleNamespace
+
     from rsr_ros.logs.replay import consumption_order
     events = [(1.0, '/human_observation', 0, 'observation', ('R1', True)),
               (1.1, '/belief', 0, 'belief', ([0.5, 0.3, 0.2],)),

@@ -5,8 +5,9 @@ import pytest
 from scipy.sparse import csr_matrix, identity
 from scipy.sparse.linalg import spsolve
 
-from rsr_ros import bundle as bundles
-from rsr_ros import cover, domains, polytopes
+from rsr_ros import domains
+from rsr_ros.bundle import format as bundles
+from rsr_ros.core import cover, polytopes
 
 #: Seconds; costs are travel and charging times of order 10-200 s.
 COST_TOL = 1e-6

@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 import yaml
 
-from rsr_ros import bundle as bundles
-from rsr_ros import polytopes
+from rsr_ros.bundle import format as bundles
+from rsr_ros.core import polytopes
+from rsr_ros.core.game import play
 from rsr_ros.domains.floorplan import config_dir
 from rsr_ros.domains.service_robot import ServiceRobot
 from rsr_ros.errors import BundleError
-from rsr_ros.game import play
-from rsr_ros.runtime import HERE, MissionRuntime, NONE, NOT_HERE
+from rsr_ros.runtime.mission import HERE, MissionRuntime, NONE, NOT_HERE
 
 #: The packaged config's battery.resolution (2 %) breaks the paper's premise under the
 #: conservative per-edge rounding; like test_service_robot.py the tests run it at 1 %
@@ -27,7 +27,7 @@ NEAR = 0.05
 
 def write_files(folder) -> tuple[str, str]:
     """(config path, bundle path): the packaged config (at TEST_RESOLUTION), synthesized."""
-    from rsr_ros.synthesis import build_bundle
+    from rsr_ros.domains.synthesis import build_bundle
     with open(os.path.join(config_dir(), 'service_robot.yaml'), encoding='utf-8') as f:
         cfg = yaml.safe_load(f)
     cfg['battery']['resolution'] = TEST_RESOLUTION

@@ -15,8 +15,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import BatteryState
 from std_msgs.msg import String
 
-from rsr_ros import belief
 from rsr_ros.nodes.sim_node import CLOCK_QOS, OBSERVATION_QOS, SimNode, STATE_QOS, STREAM_QOS
+from rsr_ros.runtime import belief
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PARAMS_FILE = os.path.join(REPO, 'config', 'sim_node.yaml')

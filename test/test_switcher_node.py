@@ -17,12 +17,12 @@ from sensor_msgs.msg import BatteryState
 from std_msgs.msg import Float64MultiArray, Int32, String
 from test_runtime import write_files
 
-from rsr_ros import bundle as bundles
+from rsr_ros.bundle import format as bundles
 from rsr_ros.domains.service_robot import ServiceRobot
 from rsr_ros.nodes.belief_node import to_msg
 from rsr_ros.nodes.switcher_node import (EVENT_QOS, OBSERVATION_QOS, STATE_QOS, STREAM_QOS,
                                          SwitcherNode)
-from rsr_ros.runtime import MissionRuntime
+from rsr_ros.runtime.mission import MissionRuntime
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PARAMS_FILE = os.path.join(REPO, 'config', 'switcher_node.yaml')

@@ -1,11 +1,11 @@
-"""θ and τ of §IV-B (rsr_ros.switching): edge cases, fallback, bundle form, concrete runs."""
+"""θ and τ of §IV-B (rsr_ros.core.switching): edge cases, fallback, bundle form, concrete runs."""
 import numpy as np
 import pytest
 
-from rsr_ros import polytopes as pt
-from rsr_ros.switching import (naive_theta, naive_theta_many, Switcher, SwitchState, Tables, theta,
-                               theta_many)
-from rsr_ros.verify_switching import demo
+from rsr_ros.core import polytopes as pt
+from rsr_ros.core.switching import (naive_theta, naive_theta_many, Switcher, SwitchState, Tables,
+                                    theta, theta_many)
+from rsr_ros.core.verify_switching import demo
 
 # 5 states, 2 goals: F1 = {1}, F2 = {2, 3}; W1 = all, W2 = {0, 1, 2}
 F = [np.array([0, 1, 0, 0, 0], bool), np.array([0, 0, 1, 1, 0], bool)]

@@ -5,12 +5,12 @@ import json
 import numpy as np
 import pytest
 
-from rsr_ros import uam_experiment as ux
-from rsr_ros.check import check_strategy
+from rsr_ros.apps.experiments import uam as ux
+from rsr_ros.core.check import check_strategy
+from rsr_ros.core.game import Strategy
+from rsr_ros.core.verify_switching import switched_loop
 from rsr_ros.domains.uam import HOLD, NONE, UAM
 from rsr_ros.errors import ConfigError
-from rsr_ros.game import Strategy
-from rsr_ros.verify_switching import switched_loop
 
 #: Monte Carlo cost estimates must match the exact Markov-chain cost this closely (relative).
 MC_TOL = 0.05
@@ -118,7 +118,7 @@ def test_theta_never_starves_under_adversarial_switching(small):
     assert loop.ok, loop.result.message
     bound = [ux.wait_bound(loop.state, loop.src, loop.dst, F) for F in small.spec.guarantees]
     # a random adversary choosing τ's region every minute stays within the proved bound
-    from rsr_ros.switching import Tables, theta_many
+    from rsr_ros.core.switching import Tables, theta_many
     tables = Tables([small.win] * 6, small.spec.guarantees)
     rng = np.random.default_rng(11)
     runs, T = 200, 400
@@ -177,8 +177,8 @@ def test_experiment_is_reproducible_and_violation_free(small, tmp_path):
 
 
 def test_committed_bundle_is_current_and_verified():
-    from rsr_ros import bundle as bundles
-    from rsr_ros.synthesis import is_stale
+    from rsr_ros.bundle import format as bundles
+    from rsr_ros.domains.synthesis import is_stale
     d = UAM.from_config()
     path = bundles.default_path('uam')
     assert is_stale(d, path) is None, 'run `rsr synth --domain uam`'

@@ -1,12 +1,12 @@
-"""Verified switching: game × strategies × θ model-checked (rsr_ros.verify_switching)."""
+"""Verified switching: game × strategies × θ model-checked (rsr_ros.core.verify_switching)."""
 import numpy as np
 
-from rsr_ros import gr1
-from rsr_ros.check import strategy_region
-from rsr_ros.game import Game, GR1, NO_ACTION, Strategy
-from rsr_ros.switching import naive_theta, SwitchState, Tables
-from rsr_ros.verify_switching import (demo, demo_contrast, describe_lasso, missed_goals,
-                                      switched_loop)
+from rsr_ros.core import gr1
+from rsr_ros.core.check import strategy_region
+from rsr_ros.core.game import Game, GR1, NO_ACTION, Strategy
+from rsr_ros.core.switching import naive_theta, SwitchState, Tables
+from rsr_ros.core.verify_switching import (demo, demo_contrast, describe_lasso, missed_goals,
+                                           switched_loop)
 
 
 def lasso_is_a_path(loop, lasso):
@@ -139,8 +139,8 @@ class DemoDomain:
 
 
 def demo_bundle(path, strategies, winning):
-    from rsr_ros import bundle as bundles
-    from rsr_ros import polytopes as pt
+    from rsr_ros.bundle import format as bundles
+    from rsr_ros.core import polytopes as pt
     game, spec, _, _ = demo()
     C = np.array([[2.0, 6.0], [6.0, 2.0]])
     ell = C.min(axis=0)
@@ -159,7 +159,8 @@ def demo_bundle(path, strategies, winning):
 
 
 def run_verify(monkeypatch, tmp_path, capsys, strategies, winning):
-    from rsr_ros import cli, domains
+    from rsr_ros import domains
+    from rsr_ros.apps import cli
     monkeypatch.setattr(domains, 'get', lambda name, config=None: DemoDomain())
     demo_bundle(tmp_path / 'bundle.json', strategies, winning)
     rc = cli.main(['verify', '--domain', 'demo', '--bundle', str(tmp_path / 'bundle.json')])
@@ -188,7 +189,8 @@ def test_rsr_verify_fails_with_counterexample(monkeypatch, tmp_path, capsys):
 
 
 def test_rsr_verify_rejects_a_stale_bundle(monkeypatch, tmp_path, capsys):
-    from rsr_ros import cli, domains
+    from rsr_ros import domains
+    from rsr_ros.apps import cli
     dom = DemoDomain()
     dom.fingerprint = lambda: 'other'
     monkeypatch.setattr(domains, 'get', lambda name, config=None: dom)

@@ -20,12 +20,12 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from rsr_ros import costs as costs_mod
+from rsr_ros.core import costs as costs_mod
+from rsr_ros.core.game import Game, GR1, Strategy
+from rsr_ros.core.optimal import optimal_strategy
+from rsr_ros.core.simplex import validate_distribution
 from rsr_ros.domains.floorplan import config_dir, FloorPlan, load_yaml, need
 from rsr_ros.errors import ConfigError, Unrealizable, UsageError
-from rsr_ros.game import Game, GR1, Strategy
-from rsr_ros.optimal import optimal_strategy
-from rsr_ros.simplex import validate_distribution
 
 #: Slack for float rounding in ceil/floor of battery levels (levels, not percent).
 LEVEL_TOL = 1e-9
@@ -233,11 +233,11 @@ class ServiceRobot:
 
     @cached_property
     def win(self) -> np.ndarray:
-        """GR(1) winning region (``rsr_ros.gr1``), computed on first use and cached.
+        """GR(1) winning region (``rsr_ros.core.gr1``), computed on first use and cached.
 
         Raises Unrealizable naming the round start if the environment wins from it.
         """
-        from rsr_ros.gr1 import winning_region
+        from rsr_ros.core.gr1 import winning_region
         win = winning_region(self.game, self.spec)
         if not win[self.round_start]:
             raise Unrealizable(f'unrealizable: the environment wins from the initial state '

@@ -18,10 +18,10 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import breadth_first_order
 
+from rsr_ros.core.game import Game, GR1, NO_ACTION, Strategy
+from rsr_ros.core.simplex import SUM_TOL
 from rsr_ros.domains.floorplan import config_dir, load_yaml, need
 from rsr_ros.errors import ConfigError
-from rsr_ros.game import Game, GR1, NO_ACTION, Strategy
-from rsr_ros.simplex import SUM_TOL
 
 LABELS = ('A', 'B', 'C', 'none')
 VERTIPORTS = LABELS[:3]
@@ -357,9 +357,9 @@ class UAM:
 
     @property
     def win(self) -> np.ndarray:
-        """The GR(1) winning region (the fixpoint of rsr_ros.gr1)."""
+        """The GR(1) winning region (the fixpoint of rsr_ros.core.gr1)."""
         if self._win is None:
-            from rsr_ros.gr1 import winning_region
+            from rsr_ros.core.gr1 import winning_region
             self._win = winning_region(self.game, self.spec)
         return self._win
 
@@ -398,7 +398,7 @@ class UAM:
     def family(self) -> list[Strategy]:
         """Every distinct strategy of the search family, each verified winning once."""
         if self._family is None:
-            from rsr_ros.check import check_strategy
+            from rsr_ros.core.check import check_strategy
             seen, out = set(), []
             for score in self.search.scores:
                 for k in self.search.patience:
@@ -421,7 +421,7 @@ class UAM:
         the best member (kept only if the checker accepts it).  With ``with_costs``:
         (strategy, costs of all candidates) for the gap report.
         """
-        from rsr_ros.check import check_strategy
+        from rsr_ros.core.check import check_strategy
         fam = self.family()
         costs = [self.evaluate(st, p) for st in fam]
         best = fam[int(np.argmin(costs))]
@@ -437,7 +437,7 @@ class UAM:
 
     def uninformed(self) -> Strategy:
         """The p-independent strategy standard GR(1) synthesis gives (goal counter)."""
-        from rsr_ros.gr1 import synthesize
+        from rsr_ros.core.gr1 import synthesize
         st = synthesize(self.game, self.spec)
         st.meta = {**st.meta, 'kind': 'gr1-counter'}
         return st
@@ -456,5 +456,5 @@ class UAM:
         return str(m.get('kind', 'strategy'))
 
     def build_bundle(self, progress=None) -> dict:
-        from rsr_ros.uam_experiment import build_bundle
+        from rsr_ros.apps.experiments.uam import build_bundle
         return build_bundle(self, progress=progress)

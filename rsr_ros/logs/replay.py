@@ -116,7 +116,7 @@ def read_run(path: str) -> tuple[dict, object]:
 
 def input_events(messages: dict) -> list:
     """The runtime inputs of a log, in log order: (t, topic, index, kind, args)."""
-    from rsr_ros import belief
+    from rsr_ros.runtime import belief
     events = []
     for topic, kind in INPUT_TOPICS.items():
         for index, (t, msg) in enumerate(messages.get(topic, ())):
@@ -223,7 +223,7 @@ def replay(path: str, runtime=None) -> ReplayResult:
     """Re-run ``runtime`` (default: a fresh MissionRuntime from the packaged domain and
     bundle) on the log's inputs and compare with its recorded decisions."""
     if runtime is None:
-        from rsr_ros.runtime import MissionRuntime
+        from rsr_ros.runtime.mission import MissionRuntime
         runtime = MissionRuntime.from_files()
     messages, log = read_run(path)
     res = ReplayResult(log.path, 'decision' if DECISION_TOPIC in messages else 'outputs',

@@ -3,8 +3,8 @@
 Subscribes ``human_observation`` (std_msgs/String, "ROOM:seen" / "ROOM:not_seen"); a "seen"
 ends the round.  Publishes ``belief`` (the habit prior p of the next round) and
 ``belief_posterior`` (this round's posterior) as std_msgs/Float64MultiArray with one
-dimension labelled "R1|R4|R8" (rsr_ros.belief.encode_layout), RELIABLE + TRANSIENT_LOCAL,
-depth 1.  All filtering lives in rsr_ros.belief; formats and QoS are in docs/belief.md.
+dimension labelled "R1|R4|R8" (rsr_ros.runtime.belief.encode_layout), RELIABLE + TRANSIENT_LOCAL,
+depth 1.  All filtering lives in rsr_ros.runtime.belief; formats and QoS are in docs/belief.md.
 """
 from __future__ import annotations
 
@@ -14,11 +14,11 @@ from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParam
 from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, String
 
-from rsr_ros import belief
 from rsr_ros.errors import ConfigError
 from rsr_ros.nodes.common import (declare_parameters, labelled_array, OBSERVATION_QOS,
                                   parameter_values, spin_main)
 from rsr_ros.nodes.common import STATE_QOS as BELIEF_QOS
+from rsr_ros.runtime import belief
 
 #: Minimum seconds between two warnings about malformed observations.
 WARN_THROTTLE_S = 5.0
@@ -65,7 +65,7 @@ def to_msg(labels, values) -> Float64MultiArray:
 
 
 class BeliefNode(Node):
-    """Runs a rsr_ros.belief.BeliefFilter on observations; publishes p and the posterior."""
+    """Runs a runtime.belief.BeliefFilter on observations; publishes p and the posterior."""
 
     def __init__(self, **kwargs):
         super().__init__('belief_node', **kwargs)

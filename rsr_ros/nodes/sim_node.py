@@ -1,7 +1,7 @@
 """sim_node: the pybullet service-robot simulator on ROS 2 (thin adapter over rsr_ros.sim).
 
 Publishes ``/clock`` (simulated time; other nodes run with ``use_sim_time``), ``odom``,
-``battery``, ``human_observation`` ("ROOM:seen" / "ROOM:not_seen", rsr_ros.belief's format)
+``battery``, ``human_observation`` ("ROOM:seen" / "ROOM:not_seen", rsr_ros.runtime.belief's format)
 and ``human_truth``; subscribes ``goal`` (PoseStamped in ``map``, mapped to the nearest
 FloorPlan waypoint).  The stepping timer runs on the steady wall clock, never on /clock.
 Topics, QoS and parameters are tabled in docs/sim.md.
@@ -22,10 +22,10 @@ from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import BatteryState
 from std_msgs.msg import String
 
-from rsr_ros import belief
 from rsr_ros.errors import ConfigError, UsageError
 from rsr_ros.nodes.common import (CLOCK_QOS, declare_parameters, OBSERVATION_QOS, parameter_values,
                                   spin_main, STATE_QOS, STREAM_QOS)
+from rsr_ros.runtime import belief
 from rsr_ros.sim.config import parse_schedule, SimConfig
 from rsr_ros.sim.simulation import Simulation
 

@@ -1,6 +1,6 @@
 """switcher_node: belief and robot state in, the room goal of the active strategy out.
 
-A thin adapter around :class:`rsr_ros.runtime.MissionRuntime` (θ/τ of paper §IV-B plus
+A thin adapter around :class:`rsr_ros.runtime.mission.MissionRuntime` (θ/τ of paper §IV-B plus
 game-state tracking): it parses ``belief`` (labelled Float64MultiArray), ``odom``,
 ``battery`` and ``human_observation``, feeds the runtime, and publishes ``goal``
 (PoseStamped in ``map``), ``goal_room``, ``active_strategy`` (1-based), ``bounds``
@@ -21,13 +21,13 @@ from rclpy.node import Node
 from sensor_msgs.msg import BatteryState
 from std_msgs.msg import Float64MultiArray, Int32, String
 
-from rsr_ros import belief
 from rsr_ros.errors import ConfigError
 from rsr_ros.logs.replay import decision_record, INPUT_TOPICS, message_key
 from rsr_ros.nodes.common import (DECISION_QOS, declare_parameters, EVENT_QOS, labelled_array,
                                   OBSERVATION_QOS, parameter_values, spin_main, STATE_QOS,
                                   STREAM_QOS)
-from rsr_ros.runtime import ARRIVAL_TOLERANCE, BELIEF_TIMEOUT, MissionRuntime
+from rsr_ros.runtime import belief
+from rsr_ros.runtime.mission import ARRIVAL_TOLERANCE, BELIEF_TIMEOUT, MissionRuntime
 
 #: Minimum seconds between two warnings of one kind (belief, odom, battery, observation).
 WARN_THROTTLE_S = 5.0
@@ -39,7 +39,7 @@ TICK_PERIOD_S = 0.5
 PARAMETERS = {
     'bundle': ('', ParameterDescriptor(
         description='strategy bundle JSON; empty = share/rsr_ros/strategies/service_robot/'
-                    'bundle.json (rsr_ros.bundle.default_path)', read_only=True)),
+                    'bundle.json (rsr_ros.bundle.format.default_path)', read_only=True)),
     'config': ('', ParameterDescriptor(
         description='domain config service_robot.yaml; empty = the packaged one',
         read_only=True)),

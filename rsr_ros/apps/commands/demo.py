@@ -1,0 +1,49 @@
+"""``rsr demo``: the main job. Synthesize the bundle if stale and print its summary,
+then run the closed loop (sim, belief, switcher, recorder) and the three-way comparison.
+"""
+from __future__ import annotations
+
+import argparse
+
+from rsr_ros import domains
+from rsr_ros.apps.console import console, print_bundle_summary
+from rsr_ros.bundle import format as bundles
+from rsr_ros.errors import UsageError
+
+
+def register(sub) -> None:
+    p = sub.add_parser('demo', help='the main job: bundle, then the closed-loop run',
+                       description=__doc__.splitlines()[0])
+    p.add_argument('--domain', default='service_robot', choices=('service_robot',),
+                   help='the closed loop is the service robot (UAM: rsr uam)')
+    p.add_argument('--rounds', type=int, default=30, help='rounds of the closed loop')
+    p.add_argument('--seed', type=int, default=1)
+    p.add_argument('--only', choices=('loop', 'compare'),
+                   help='only the closed loop, or only the in-process three-way comparison '
+                        '(default: both)')
+    p.add_argument('--in-process', action='store_true',
+                   help='run the loop in one process (no ROS) instead of four ROS nodes')
+    p.add_argument('--rtf', type=float, default=None,
+                   help='sim_node real_time_factor (default 20)')
+    p.add_argument('--no-loop', action='store_true', help='only the bundle summary')
+    p.add_argument('--runs-dir', default='runs')
+    p.add_argument('--run-id', default=None, help='folder name under --runs-dir')
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from rsr_ros.domains.synthesis import build_bundle, is_stale
+    domain = domains.get(args.domain)
+    path = bundles.default_path(args.domain)
+    reason = is_stale(domain, path)
+    if reason:
+        console.print(f'{path}: {reason}; synthesizing')
+        with console.status('synthesizing'):
+            bundles.save(path, build_bundle(domain))
+    print_bundle_summary(bundles.load(path))
+    if args.no_loop:
+        return 0
+    if args.rounds < 1:
+        raise UsageError(f'--rounds must be >= 1, got {args.rounds}')
+    from rsr_ros.apps.loop.compare import run_demo
+    return run_demo(args)

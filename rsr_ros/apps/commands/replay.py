@@ -1,0 +1,52 @@
+"""``rsr replay LOG``: re-run the switcher core on a recorded run and check every decision.
+
+Exit 0 when every recorded decision is reproduced (then the run is printed and plotted next
+to the log: ``summary.json``, ``timeline.png``), 1 at the first divergence (naming the
+message and its time), 2 for a file that is not a readable MCAP.  A truncated or corrupt
+file is replayed as far as it is intact, with a warning.  ``--publish`` re-publishes the
+log on its original topics with its original timing (``--rate`` scales it), like
+``ros2 bag play``.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+
+from rsr_ros.apps.console import console
+
+
+def register(sub) -> None:
+    p = sub.add_parser('replay', help='check a run log reproduces, or re-publish it',
+                       description=__doc__.splitlines()[0])
+    p.add_argument('log', help='run.mcap (or a bag directory)')
+    p.add_argument('--publish', action='store_true',
+                   help='re-publish the log on its topics instead of checking it')
+    p.add_argument('--rate', type=float, default=1.0, help='--publish speed factor')
+    p.add_argument('--out', default=None,
+                   help='folder for summary.json / timeline.png (default: next to the log)')
+    p.add_argument('--no-plot', action='store_true')
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.publish:
+        from rsr_ros.nodes.player_node import play
+        return play(args.log, args.rate)
+    from rsr_ros.apps.plots import report
+    summary = report.analyse(args.log)
+    rp = summary['replay']
+    if rp['recovered']:
+        console.print(f'warning: {args.log} is not intact ({rp["problem"]}); replayed the '
+                      'intact part', markup=False)
+    if not rp['ok']:
+        console.print(f'divergence: {rp["divergence"]}', markup=False)
+        return 1
+    console.print(f'replay: {rp["decisions"]} decisions reproduced ({rp["checked"]} recorded '
+                  f'messages checked, mode {rp["mode"]})', markup=False)
+    print(report.table(summary))
+    if not args.no_plot:
+        folder = args.out or os.path.dirname(os.path.abspath(summary['log']))
+        js, png = report.write(summary, folder) if args.out else (None, report.plot(
+            summary, os.path.join(folder, 'timeline.png')))
+        console.print(f'wrote {", ".join(x for x in (js, png) if x)}', markup=False)
+    return 0

@@ -1,0 +1,1 @@
+"""Experiments of the paper (§V) beyond the service-robot loop."""

@@ -1,0 +1,496 @@
+"""The UAM experiment of paper §V-B (Fig. 4): bundle, runtime estimator, τ/θ, simulation.
+
+Three policies run on the same sampled request streams (common random numbers), each
+vectorised over the runs: *switching* (Dirichlet estimate with forgetting → τ picks the
+candidate strategy of least evaluated cost → θ of ``rsr_ros.core.switching`` lets it switch
+only after all three goals were met), *re-synthesis* (the search re-run at the true p at
+every change) and *uninformed* (the p-independent GR(1) strategy).  The cost is not
+linear in p (no Assumption 2), so there are no Theorem-1 bounds here.
+"""
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+
+from rsr_ros.bundle import format as bundles
+from rsr_ros.core.game import NO_ACTION, Strategy
+from rsr_ros.errors import ConfigError, VerificationError
+
+POLICIES = ('switching', 're-synthesis', 'uninformed')
+#: Estimates closer than this to the simplex boundary are clipped into it before rounding.
+GRID_EPS = 1e-12
+
+
+# -- offline: the bundle ----------------------------------------------------------------------
+def verified(domain, strategy: Strategy, what: str) -> np.ndarray:
+    """W of a strategy after the independent checker accepts it from every initial state."""
+    from rsr_ros.core.check import check_strategy, strategy_region
+    res = check_strategy(domain.game, domain.spec, strategy, domain.game.init)
+    if not res.ok:
+        raise VerificationError(f'{what} fails the checker: {res.message}')
+    return strategy_region(domain.game, domain.spec, strategy)
+
+
+def build_bundle(domain, progress=None) -> dict:
+    """The complete, deterministic ``strategies/uam/bundle.json`` dict (no timings inside)."""
+    from rsr_ros.domains.synthesis import config_digest, game_summary
+    say = progress or (lambda _msg: None)
+    W = domain.win
+    if not W[domain.game.init].all():
+        from rsr_ros.errors import Unrealizable
+        raise Unrealizable('the UAM specification is unrealizable from the empty hub')
+    cand = np.asarray(domain.candidates, dtype=float)
+    strategies, entries = [], []
+    for i, p in enumerate(cand):
+        say(f'strategy {i + 1}/{len(cand)}: search of {len(domain.family())} verified '
+            f'members at p = {p.tolist()}')
+        st, costs = domain.synthesize(p, with_costs=True)
+        win = verified(domain, st, f'strategy {i + 1}')
+        lb = domain.lower_bound(p)
+        perf = domain.performance(st, p)
+        strategies.append(st)
+        entries.append(bundles.strategy_entry(
+            i, p, st, win, describe=domain.describe(st), params=_params(st),
+            performance=_rounded(perf), lower_bound=round(lb, 9),
+            gap=round(perf['cost'] - lb, 9), relative_gap=round(1 - lb / perf['cost'], 6),
+            family_size=int(len(costs)), family_median_cost=round(float(np.median(costs)), 9)))
+    say('uninformed strategy (plain GR(1) synthesis)')
+    uni = domain.uninformed()
+    uni_win = verified(domain, uni, 'the uninformed strategy')
+    C = [[round(domain.evaluate(st, q), 9) for q in cand] for st in strategies]
+    say('switched loop of the candidates under θ (adversarial switching)')
+    from rsr_ros.core.verify_switching import switched_loop
+    loop = switched_loop(domain.game, domain.spec, strategies, [domain.win] * len(strategies))
+    if not loop.ok:
+        raise VerificationError(f'switched UAM loop fails: {loop.result.message}')
+    game = game_summary(domain)
+    game.update(hub=domain.hub.as_dict(), winning_region=int(W.sum()),
+                realizable=True, env_liveness_assumptions=0)
+    return {
+        'schema_version': bundles.SCHEMA_VERSION, 'domain': domain.name,
+        'labels': list(domain.labels), 'candidates': cand.tolist(), 'costs': C,
+        'costs_meaning': 'costs[i][j] = C(rho_i, p_j), cost of strategy i at candidate j',
+        'assumption2': False,
+        'no_bounds': 'C = max_i delay_i * q_i is not linear in p: no Theorem-1 bounds',
+        'strategies': entries,
+        'uninformed': {**bundles.strategy_entry(-1, [0.25] * 4, uni, uni_win,
+                                                describe=domain.describe(uni)),
+                       'costs': [round(domain.evaluate(uni, q), 9) for q in cand]},
+        'switched_loop': {'ok': True, 'nodes': loop.num_nodes, 'edges': loop.num_edges,
+                          'message': loop.result.message},
+        'search': {'weight_step': domain.search.weight_step, 'patience': domain.search.patience,
+                   'scores': domain.search.scores, 'members': len(domain.family())},
+        'game': game, 'config_sha256': config_digest(domain),
+    }
+
+
+def _params(st: Strategy) -> dict:
+    return {k: st.meta[k] for k in ('weights', 'patience', 'score') if k in st.meta}
+
+
+def _rounded(d: dict) -> dict:
+    return {k: (round(v, 9) if isinstance(v, float) else [round(x, 9) for x in v])
+            for k, v in d.items()}
+
+
+def load_strategies(domain, path: str | None = None, progress=None):
+    """(bundle, candidate strategies, uninformed): the committed bundle, rebuilt if stale."""
+    from rsr_ros.domains.synthesis import is_stale
+    path = path or bundles.default_path('uam')
+    reason = is_stale(domain, path)
+    if reason is not None:
+        if progress:
+            progress(f'{path}: {reason}; synthesizing')
+        bundles.save(path, build_bundle(domain, progress))
+    b = bundles.load(path)
+    strategies = [b.strategy(i) for i in range(len(b['strategies']))]
+    u = b['uninformed']
+    uni = Strategy(bundles.decode_table(u['action'], 'uninformed.action'),
+                   bundles.decode_table(u['next_memory'], 'uninformed.next_memory'),
+                   int(u['initial_memory']))
+    return b, strategies, uni
+
+
+# -- runtime: estimator and τ ----------------------------------------------------------------
+class DirichletEstimator:
+    """Bayesian update with forgetting over {A, B, C, none}, vectorised over runs.
+
+    α_t = λ α_{t-1} + (1-λ) α_0 + 1[e_t]; the estimate is the posterior mean α_t / Σα_t.
+    Forgetting (λ < 1) tracks a drifting p; the effective memory is about 1/(1-λ) minutes.
+    """
+
+    def __init__(self, prior, forgetting: float, runs: int = 1):
+        self.prior = np.asarray(prior, dtype=float)
+        self.lam = float(forgetting)
+        self.alpha = np.tile(self.prior, (runs, 1))
+
+    def update(self, e) -> np.ndarray:
+        e = np.asarray(e, dtype=np.int64)
+        self.alpha = self.lam * self.alpha + (1 - self.lam) * self.prior
+        self.alpha[np.arange(len(self.alpha)), e] += 1.0
+        return self.mean()
+
+    def mean(self) -> np.ndarray:
+        return self.alpha / self.alpha.sum(axis=1, keepdims=True)
+
+
+class CostTable:
+    """C(ρ_i, p̂) for τ, exact by the Markov chain at p̂ rounded to a simplex grid, cached."""
+
+    def __init__(self, domain, strategies, step: float):
+        self.domain, self.strategies = domain, strategies
+        self.k = int(round(1 / step))
+        self.cache: dict[tuple, np.ndarray] = {}
+
+    def key(self, p) -> tuple:
+        q = np.clip(np.asarray(p, dtype=float), GRID_EPS, None)
+        c = np.rint(q[:3] / q.sum() * self.k).astype(int)
+        while c.sum() > self.k:                          # keep q_none = 1 - Σ ≥ 0
+            c[int(np.argmax(c))] -= 1
+        return tuple(int(x) for x in c)
+
+    def costs(self, p) -> np.ndarray:
+        key = self.key(p)
+        if key not in self.cache:
+            q = np.array([*key, self.k - sum(key)], dtype=float) / self.k
+            self.cache[key] = np.array([self.domain.evaluate(st, q) for st in self.strategies])
+        return self.cache[key]
+
+    def choose(self, p, allowed: np.ndarray) -> int:
+        """τ: the strategy of least evaluated cost among those whose W contains g'."""
+        return int(np.where(allowed, self.costs(p), np.inf).argmin())
+
+
+# -- the experiment ----------------------------------------------------------------------------
+class Setup:
+    """The experiment section of config/uam.yaml, validated."""
+
+    def __init__(self, cfg: dict, candidates: np.ndarray, where: str = 'uam.experiment'):
+        from rsr_ros.domains.floorplan import need
+        from rsr_ros.domains.uam import _probability
+        self.minutes = need(cfg, 'minutes', int, where)
+        self.runs = need(cfg, 'runs', int, where)
+        self.seed = need(cfg, 'seed', int, where)
+        self.initial = need(cfg, 'initial', int, where)
+        self.change_at = need(cfg, 'change_at', int, where)
+        self.return_at = need(cfg, 'return_at', int, where)
+        self.changed = _probability(need(cfg, 'changed', list, where), f'{where}.changed')
+        self.forgetting = need(cfg, 'forgetting', float, where)
+        self.prior = np.asarray(need(cfg, 'prior', list, where), dtype=float)
+        self.window = need(cfg, 'window', int, where)
+        if not 0 <= self.initial < len(candidates):
+            raise ConfigError(f'config key {where}.initial must index a candidate, '
+                              f'got {self.initial}')
+        if not 0 < self.change_at < self.return_at <= self.minutes:
+            raise ConfigError(f'config keys {where}.change_at < return_at <= minutes required')
+        if not 0 < self.forgetting <= 1:
+            raise ConfigError(f'config key {where}.forgetting must be in (0, 1]')
+        if self.prior.shape != (4,) or np.any(self.prior <= 0):
+            raise ConfigError(f'config key {where}.prior must be 4 positive pseudo-counts')
+        if np.any(np.all(np.abs(candidates - self.changed) < 1e-9, axis=1)):
+            raise ConfigError(f'config key {where}.changed must not be a candidate')
+        self.p0 = candidates[self.initial]
+
+    def true_p(self) -> np.ndarray:
+        """[minutes, 4]: the true request distribution at each minute."""
+        t = np.arange(self.minutes)
+        during = (t >= self.change_at) & (t < self.return_at)
+        return np.where(during[:, None], self.changed, self.p0)
+
+    def phases(self) -> dict:
+        return {'before': (0, self.change_at), 'during': (self.change_at, self.return_at),
+                'after': (self.return_at, self.minutes)}
+
+
+def wait_bound(node_state: np.ndarray, src: np.ndarray, dst: np.ndarray, F: np.ndarray) -> int:
+    """Longest run of consecutive loop nodes outside F (a goal's worst-case unmet stretch).
+
+    Finite iff the loop, restricted to nodes outside F, is acyclic (which the checker's
+    GF F verdict implies here: the environment has no liveness assumptions).
+    """
+    out = ~F[node_state]
+    keep = out[src] & out[dst]
+    s, d = src[keep], dst[keep]
+    length = out.astype(np.int64)
+    for _ in range(len(node_state) + 1):
+        nxt = length.copy()
+        np.maximum.at(nxt, s, length[d] + 1)
+        if np.array_equal(nxt, length):
+            return int(length.max(initial=0))
+        length = nxt
+    raise VerificationError('a goal can stay unmet forever in this loop')
+
+
+def loop_bounds(domain, strategies, switched: bool) -> list[int]:
+    """Per goal: the worst-case minutes unmet, for θ-switching among ``strategies`` (or one)."""
+    from rsr_ros.core.check import strategy_loop
+    game, spec = domain.game, domain.spec
+    if switched:
+        from rsr_ros.core.verify_switching import switched_loop
+        lp = switched_loop(game, spec, strategies, [domain.win] * len(strategies))
+        if not lp.ok:
+            raise VerificationError(f'switched loop fails: {lp.result.message}')
+        return [wait_bound(lp.state, lp.src, lp.dst, F) for F in spec.guarantees]
+    ns, src, dst, _bad, _m = strategy_loop(game, spec, strategies[0])
+    return [wait_bound(ns, src, dst, F) for F in spec.guarantees]
+
+
+class _Fixed:
+    """A policy that follows one strategy per phase (uninformed: one; re-synthesis: three)."""
+
+    def __init__(self, strategies, phase_of):
+        self.strategies, self.phase_of, self.m = strategies, phase_of, None
+        self.current = None
+
+    def action(self, t, g, e):
+        st = self.strategies[self.phase_of(t)]
+        if st is not self.current:                      # a (re-)synthesized strategy starts
+            self.current, self.m = st, np.full(len(g), st.initial_memory)
+        a = st.action[self.m, g, e]
+        self._next_m = st.memory[self.m, g, e]
+        return a
+
+    def after(self, t, g, e, a, g2, e_raw):
+        self.m = self._next_m
+
+
+class _Switching:
+    """τ over the candidates at the estimate, θ from rsr_ros.core.switching (vectorised)."""
+
+    def __init__(self, domain, strategies, winning, costs: CostTable, setup: Setup, runs: int):
+        from rsr_ros.core.switching import Tables
+        self.act = np.stack([st.action[0] for st in strategies])          # memoryless [N,S,E]
+        if any(st.num_memory != 1 for st in strategies):
+            raise ValueError('candidate UAM strategies are memoryless')
+        self.tables = Tables(winning, domain.spec.guarantees)
+        self.costs = costs
+        self.est = DirichletEstimator(setup.prior, setup.forgetting, runs)
+        g0 = int(np.flatnonzero(domain.game.init)[0])
+        first = costs.choose(self.est.mean()[0], self.tables.winners[g0])   # τ(ε, p̂_0)
+        self.active = np.full(runs, first)
+        self.V = np.full(runs, self.tables.full)
+        self.estimates, self.switch_times = [], []
+
+    def action(self, t, g, e):
+        return self.act[self.active, g, e]
+
+    def after(self, t, g, e, a, g2, e_raw):
+        from rsr_ros.core.switching import theta_many
+        p_hat = self.est.update(e_raw)
+        self.estimates.append(p_hat.mean(axis=0))
+        region = np.array([self.costs.choose(p_hat[r], self.tables.winners[g2[r]])
+                           for r in range(len(g2))])
+        V, i = theta_many(self.tables, self.V, self.active, g, g2, region)
+        for r in np.flatnonzero(i != self.active):
+            self.switch_times.append((int(r), t + 1, int(self.active[r]), int(i[r])))
+        self.V, self.active = V, i
+
+
+def simulate(domain, policy, arrivals: np.ndarray) -> dict:
+    """Run ``policy`` on the request streams arrivals [T, runs]; per-aircraft delays by FIFO."""
+    game, spec, f = domain.game, domain.spec, domain.fields
+    T, runs = arrivals.shape
+    R = domain.hub.R
+    g = np.full(runs, int(np.flatnonzero(game.init)[0]))
+    queue = np.full((runs, 3, R), -1, dtype=np.int64)          # arrival minutes, FIFO
+    total = np.zeros((T, 3))
+    count = np.zeros((T, 3))
+    unmet = np.zeros((runs, 3), dtype=np.int64)
+    worst_unmet = np.zeros(3, dtype=np.int64)
+    F = np.array(spec.guarantees)
+    unsafe = diverted = 0
+    rows = np.arange(runs)
+    for t in range(T):
+        e_raw = arrivals[t]
+        ok = spec.env_safe[g, e_raw]
+        e = np.where(ok, e_raw, 3)
+        diverted += int((~ok).sum())
+        r = rows[~ok]                                          # turned away: charged H
+        np.add.at(total, (t, e_raw[r]), domain.hub.H)
+        np.add.at(count, (t, e_raw[r]), 1)
+        a = policy.action(t, g, e)
+        legal = (a != NO_ACTION) & spec.sys_safe[g, e, np.clip(a, 0, 3)]
+        unsafe += int((~legal).sum())
+        a = np.where(legal, a, 3)
+        r = rows[e < 3]
+        queue[r, e[r], f['n'][g[r], e[r]]] = t
+        r = rows[a < 3]
+        v = a[r]
+        born = queue[r, v, 0]
+        np.add.at(total, (born, v), t - born)
+        np.add.at(count, (born, v), 1)
+        queue[r, v, :-1] = queue[r, v, 1:]
+        queue[r, v, -1] = -1
+        g2 = game.delta[g, e, a]
+        policy.after(t, g, e, a, g2, e_raw)
+        unmet = np.where(F[:, g2].T, 0, unmet + 1)
+        worst_unmet = np.maximum(worst_unmet, unmet.max(axis=0))
+        g = g2
+    if not np.array_equal((queue >= 0).sum(axis=2), f['n'][g]):
+        raise VerificationError('internal: aircraft queues disagree with the game state')
+    r, v, k = np.nonzero(queue >= 0)                           # still waiting: censored
+    np.add.at(total, (queue[r, v, k], v), T - queue[r, v, k])
+    np.add.at(count, (queue[r, v, k], v), 1)
+    return {'total': total, 'count': count, 'unsafe': unsafe, 'diverted': diverted,
+            'worst_unmet': worst_unmet.tolist()}
+
+
+def weighted_delay(sim: dict, P: np.ndarray, lo: int, hi: int) -> tuple[float, list, list]:
+    """max_i q_i·(mean delay of aircraft arriving at V_i in [lo, hi)), with q the true p."""
+    tot, cnt = sim['total'][lo:hi].sum(0), sim['count'][lo:hi].sum(0)
+    delay = np.where(cnt > 0, tot / np.maximum(cnt, 1), 0.0)
+    q = P[lo:hi, :3].mean(0)
+    return float((q * delay).max()), delay.tolist(), (q * delay).tolist()
+
+
+def series(sim: dict, P: np.ndarray, window: int) -> np.ndarray:
+    """The plotted curve: max_i q_i(t)·delay_i over a centred window of arrival minutes."""
+    k = np.ones(window)
+    tot = np.stack([np.convolve(sim['total'][:, i], k, 'same') for i in range(3)], 1)
+    cnt = np.stack([np.convolve(sim['count'][:, i], k, 'same') for i in range(3)], 1)
+    delay = np.where(cnt > 0, tot / np.maximum(cnt, 1), 0.0)
+    return (P[:, :3] * delay).max(axis=1)
+
+
+def plot(path: str, P: np.ndarray, curves: dict, estimate: np.ndarray, switches: list,
+         setup: Setup) -> None:
+    """Fig. 4: weighted maximum delay per policy (top), true and estimated p (bottom)."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    t = np.arange(len(P))
+    fig, (top, bot) = plt.subplots(2, 1, figsize=(8, 6), sharex=True,
+                                   gridspec_kw={'height_ratios': [3, 2]})
+    style = {'switching': ('tab:purple', '-'), 're-synthesis': ('black', '--'),
+             'uninformed': ('tab:gray', '-')}
+    for name, y in curves.items():
+        top.plot(t, y, color=style[name][0], ls=style[name][1], lw=1.6, label=name)
+    for k, (_r, ts, _i, _j) in enumerate(switches):
+        top.axvline(ts, color='k', lw=0.6, alpha=0.8,
+                    label='switch (run 1)' if k == 0 else None)
+    top.set_ylabel('max$_i$ q$_i$·delay$_i$ (min)')
+    top.set_title(f'UAM hub: average maximum delay over {setup.runs} runs '
+                  f'(no Theorem-1 bounds: cost not linear in p)', fontsize=10)
+    top.legend(loc='upper left', fontsize=8)
+    colors = ('red', 'gold', 'blue', 'green')
+    for j, (name, c) in enumerate(zip(('A', 'B', 'C', 'none'), colors)):
+        bot.plot(t, P[:, j], color=c, lw=1.8, label=f'q$_{{{name}}}$')
+        bot.plot(t, estimate[:, j], color=c, lw=0.9, ls=':')
+    bot.set_ylabel('probability (dotted: mean estimate)')
+    bot.set_xlabel('time (min)')
+    bot.set_ylim(0, 1)
+    bot.legend(loc='upper right', ncol=4, fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+
+
+def run(domain, out_png: str, summary_path: str, runs: int | None = None,
+        seed: int | None = None, bundle_path: str | None = None, progress=None) -> dict:
+    """The whole experiment; writes the figure and the summary JSON, returns the summary."""
+    say = progress or (lambda _msg: None)
+    t_start = time.perf_counter()
+    setup = Setup(domain.experiment_cfg, domain.candidates)
+    runs = setup.runs if runs is None else runs
+    seed = setup.seed if seed is None else seed
+    setup.runs = runs
+    b, strategies, uni = load_strategies(domain, bundle_path, say)
+    P = setup.true_p()
+    say('re-synthesis: the same search at the true p of each phase')
+    t = time.perf_counter()
+    re_p0, re_p1 = domain.synthesize(setup.p0), domain.synthesize(setup.changed)
+    resynth_seconds = (time.perf_counter() - t) / 2
+    for st, what in ((re_p0, 're-synthesis at p0'), (re_p1, 're-synthesis at the changed p')):
+        verified(domain, st, what)
+    phase_of = lambda tt: int(setup.change_at <= tt < setup.return_at)   # noqa: E731
+    say('worst-case unmet stretches of every closed loop (for the run checks)')
+    bounds = {'switching': loop_bounds(domain, strategies, switched=True),
+              'uninformed': loop_bounds(domain, [uni], switched=False)}
+    b0, b1 = loop_bounds(domain, [re_p0], False), loop_bounds(domain, [re_p1], False)
+    bounds['re-synthesis'] = [x + y for x, y in zip(b0, b1)]   # a wait spans ≤ one change
+    rng = np.random.default_rng(seed)
+    u = rng.random((setup.minutes, runs))
+    arrivals = (u[:, :, None] >= np.cumsum(P, axis=1)[:, None, :3]).sum(axis=2)
+    costs = CostTable(domain, strategies, domain.search.cost_grid)
+    winning = [b.winning(i) for i in range(len(strategies))]
+    sims, sw = {}, None
+    for name in POLICIES:
+        say(f'simulating {name}: {runs} runs × {setup.minutes} minutes')
+        t = time.perf_counter()
+        if name == 'switching':
+            sw = _Switching(domain, strategies, winning, costs, setup, runs)
+            pol = sw
+        elif name == 're-synthesis':
+            pol = _Fixed([re_p0, re_p1], phase_of)
+        else:
+            pol = _Fixed([uni], lambda _t: 0)
+        sims[name] = simulate(domain, pol, arrivals)
+        sims[name]['seconds'] = time.perf_counter() - t
+    curves = {name: series(sims[name], P, setup.window) for name in POLICIES}
+    estimate = np.array(sw.estimates)
+    first_run = [s for s in sw.switch_times if s[0] == 0]
+    plot(out_png, P, curves, estimate, first_run, setup)
+    summary = _summary(domain, setup, b, sims, bounds, sw, costs, P, seed, re_p0, re_p1, uni,
+                       strategies, resynth_seconds)
+    summary['figure'] = out_png
+    summary['wall_seconds'] = round(time.perf_counter() - t_start, 2)
+    with open(summary_path, 'w', encoding='utf-8') as fh:
+        json.dump(summary, fh, indent=2)
+        fh.write('\n')
+    if summary['violations']['total']:
+        raise VerificationError(f'{summary["violations"]["total"]} safety/liveness violations '
+                                f'in the runs (see {summary_path})')
+    return summary
+
+
+def _summary(domain, setup, b, sims, bounds, sw, costs, P, seed, re_p0, re_p1, uni,
+             strategies, resynth_seconds) -> dict:
+    phases = {}
+    for ph, (lo, hi) in setup.phases().items():
+        p = P[lo]
+        row = {'minutes': [lo, hi], 'p': p.tolist()}
+        for name in POLICIES:
+            cost, delay, wdel = weighted_delay(sims[name], P, lo, hi)
+            row[name] = {'max_weighted_delay': round(cost, 4),
+                         'mean_delay': [round(x, 3) for x in delay],
+                         'weighted_delay': [round(x, 4) for x in wdel]}
+        exact = {'re-synthesis': domain.evaluate(re_p1 if ph == 'during' else re_p0, p),
+                 'uninformed': domain.evaluate(uni, p)}
+        exact.update({f'candidate {i + 1}': domain.evaluate(st, p)
+                      for i, st in enumerate(strategies)})
+        row['stationary_cost'] = {k: round(v, 4) for k, v in exact.items()}
+        phases[ph] = row
+    sw_counts = np.bincount([s[0] for s in sw.switch_times], minlength=setup.runs)
+    worst = {name: sims[name]['worst_unmet'] for name in POLICIES}
+    live = {name: int(sum(w > bd for w, bd in zip(worst[name], bounds[name])))
+            for name in POLICIES}
+    unsafe = {name: sims[name]['unsafe'] for name in POLICIES}
+    lb = domain.lower_bound(setup.changed)
+    c1 = domain.evaluate(re_p1, setup.changed)
+    return {
+        'note': 'C(rho, p) = max_i delay(V_i, rho)*q_i is not linear in p (Assumption 2 '
+                'fails): no Theorem-1 bounds; theta still guarantees phi',
+        'runs': setup.runs, 'minutes': setup.minutes, 'seed': seed,
+        'hub': domain.hub.as_dict(),
+        'game': {'states': domain.game.num_states, 'inputs': domain.game.num_inputs,
+                 'outputs': domain.game.num_outputs},
+        'candidates': b['candidates'], 'costs': b['costs'], 'changed_p': setup.changed.tolist(),
+        'estimator': {'forgetting': setup.forgetting, 'prior': setup.prior.tolist()},
+        'phases': phases,
+        'resynthesis': {'seconds_per_search': round(resynth_seconds, 3),
+                        'changed_p_strategy': domain.describe(re_p1),
+                        'changed_p_cost': round(c1, 4), 'changed_p_lower_bound': round(lb, 4),
+                        'changed_p_relative_gap': round(1 - lb / c1, 4)},
+        'switching': {'switches_per_run_mean': round(float(sw_counts.mean()), 2),
+                      'switches_per_run_max': int(sw_counts.max()),
+                      'switches_run1': [[t, i + 1, j + 1] for r, t, i, j in sw.switch_times
+                                        if r == 0],
+                      'tau_cost_evaluations': len(costs.cache) * len(strategies)},
+        'violations': {'safety': unsafe, 'liveness': live,
+                       'total': int(sum(unsafe.values()) + sum(live.values())),
+                       'worst_unmet_minutes': worst, 'proved_bound_minutes': bounds},
+        'diverted': {name: sims[name]['diverted'] for name in POLICIES},
+        'simulation_seconds': {name: round(sims[name]['seconds'], 2) for name in POLICIES},
+    }

@@ -1,0 +1,104 @@
+"""Write an in-process run as the MCAP the ROS loop records (same topics, types, contents).
+
+Messages are CDR-encoded from the ``.msg`` definitions (``mcap_ros2``'s dynamic encoder), so
+no rclpy is needed; log time = sim time, as the recorder's with ``use_sim_time``.  The outputs
+are written the way switcher_node publishes them: ``/goal`` (PoseStamped in ``map``) and
+``/goal_room`` when the room goal changes, ``/active_strategy`` (Int32, ρ number) when the
+strategy changes, one ``/decision`` record per runtime decision.
+"""
+from __future__ import annotations
+
+import functools
+import math
+
+from rsr_ros.logs import msgdefs
+from rsr_ros.logs.replay import ACTIVE_BASE, decision_record, DECISION_TOPIC
+from rsr_ros.logs.writer import McapWriter, qos_profile
+
+LATCHED = [qos_profile(durability='transient_local', depth=1)]
+STREAM = [qos_profile(depth=10)]
+#: topic → (type, offered QoS), as the nodes publish them (docs/sim.md, belief.md, ros.md).
+TOPICS = {
+    '/clock': ('rosgraph_msgs/msg/Clock', [qos_profile(depth=1)]),
+    '/odom': ('nav_msgs/msg/Odometry', STREAM),
+    '/battery': ('sensor_msgs/msg/BatteryState', STREAM),
+    '/human_observation': ('std_msgs/msg/String', [qos_profile(depth=50)]),
+    '/human_truth': ('std_msgs/msg/String', LATCHED),
+    '/belief': ('std_msgs/msg/Float64MultiArray', LATCHED),
+    '/goal': ('geometry_msgs/msg/PoseStamped', LATCHED),
+    '/goal_room': ('std_msgs/msg/String', LATCHED),
+    '/active_strategy': ('std_msgs/msg/Int32', LATCHED),
+    DECISION_TOPIC: ('std_msgs/msg/String', [qos_profile(depth=100)]),
+}
+
+
+@functools.lru_cache(maxsize=None)
+def encoder(type_name: str):
+    """CDR encoder (dict → bytes) for ``pkg/msg/Type`` from its installed definition."""
+    from mcap_ros2._dynamic import serialize_dynamic
+    return serialize_dynamic(type_name, msgdefs.full_definition(type_name))[type_name]
+
+
+def _stamp(t: float) -> dict:
+    sec = int(math.floor(t))
+    return {'sec': sec, 'nanosec': min(999_999_999, int(round((t - sec) * 1e9)))}
+
+
+def write_run(result, path: str) -> str:
+    """Write a switching-policy :class:`LoopResult` (its inputs, decisions, truths) to
+    ``path``; returns the path."""
+    from rsr_ros.runtime.belief import encode_layout
+    with McapWriter(path) as w:
+        for topic, (type_name, qos) in TOPICS.items():
+            w.add_topic(topic, type_name, qos)
+
+        def put(topic, t, msg):
+            w.write(topic, encoder(TOPICS[topic][0])(msg), int(round(t * 1e9)))
+        truths = list(result.truths)
+        decisions = iter(result.decisions)
+        goal = active = None
+
+        def outputs(t, d, seq):
+            nonlocal goal, active
+            put(DECISION_TOPIC, t, {'data': decision_record(d, seq)})
+            g = d['goal']
+            if goal != (g['x'], g['y']):
+                goal = (g['x'], g['y'])
+                put('/goal', t, {'header': {'stamp': _stamp(t), 'frame_id': 'map'},
+                                 'pose': {'position': {'x': g['x'], 'y': g['y']},
+                                          'orientation': {'w': 1.0}}})
+                put('/goal_room', t, {'data': g['room']})
+            if active != d['active']:
+                active = d['active']
+                put('/active_strategy', t, {'data': active + ACTIVE_BASE})
+        seq = 0
+
+        def take(n, t):
+            nonlocal seq
+            for _ in range(n):
+                outputs(t, next(decisions), seq)
+                seq += 1
+        take(1, 0.0)    # the runtime's start record
+        for index, count in result.trace:
+            kind, t, *args = result.inputs[index]
+            while truths and truths[0][0] <= t:
+                put('/human_truth', truths[0][0], {'data': truths.pop(0)[1]})
+            if kind == 'pose':
+                put('/clock', t, {'clock': _stamp(t)})
+                put('/odom', t, {'header': {'stamp': _stamp(t), 'frame_id': 'map'},
+                                 'child_frame_id': 'base_link',
+                                 'pose': {'pose': {'position': {'x': args[0], 'y': args[1]},
+                                                   'orientation': {'w': 1.0}}}})
+            elif kind == 'battery':
+                put('/battery', t, {'header': {'stamp': _stamp(t), 'frame_id': 'base_link'},
+                                    'percentage': args[0] / 100.0, 'present': True})
+            elif kind == 'observation':
+                room, seen = args
+                put('/human_observation', t, {'data': f'{room}:{"seen" if seen else "not_seen"}'})
+            elif kind == 'belief':
+                p, rooms = args
+                put('/belief', t, {'layout': {'dim': [{'label': encode_layout(rooms),
+                                                       'size': len(p), 'stride': len(p)}],
+                                              'data_offset': 0}, 'data': list(p)})
+            take(count, t)
+    return path

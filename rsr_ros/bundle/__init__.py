@@ -1,0 +1,1 @@
+"""The strategy bundle format: schema, validation, load, save."""

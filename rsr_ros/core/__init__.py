@@ -1,0 +1,2 @@
+"""Paper maths (§II–IV): games, GR(1) solvers, checker, optimal synthesis, costs, polytopes,
+switching — no I/O."""

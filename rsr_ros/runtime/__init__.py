@@ -1,0 +1,1 @@
+"""The robot side without rclpy: belief filter, wire formats, mission runtime."""
