@@ -3,6 +3,7 @@ import numpy as np
 import pytest
 
 from rsr_ros.core import polytopes as pt
+from rsr_ros.core.controller import restart_on_switch, SwitchedController
 from rsr_ros.core.switching import (naive_theta, naive_theta_many, Switcher, SwitchState, Tables,
                                     theta, theta_many)
 from rsr_ros.core.verify_switching import demo
@@ -135,22 +136,22 @@ def test_bundle_dict_form_matches_arrays():
          'epsilon': eps, 'polytopes': [{'H': H.tolist(), 'b': bb.tolist()} for H, bb in polys],
          'strategies': [{'winning': np.flatnonzero(w).tolist()} for w in W],
          'game': {'num_states': 5, 'guarantees': [np.flatnonzero(f).tolist() for f in F]}}
-    a, s1, s2 = Switcher(polys, W, F, C), Switcher(b), Switcher.from_bundle(b)
+    a, s2 = Switcher(polys, W, F, C), Switcher.from_bundle(b)
     rng = np.random.default_rng(4)
-    for sw in (a, s1, s2):
+    for sw in (a, s2):
         sw.reset(0, [0.5, 0.5])
     for _ in range(200):
         g, g2 = (int(x) for x in rng.integers(0, 5, 2))
         p = rng.dirichlet([1, 1])
-        ds = [sw.step(g, 0, 0, g2, p) for sw in (a, s1, s2)]
-        assert ds[0] == ds[1] == ds[2]
+        ds = [sw.step(g, 0, 0, g2, p) for sw in (a, s2)]
+        assert ds[0] == ds[1]
 
 
 def test_bundle_without_regions_is_rejected():
     from rsr_ros.errors import BundleError
     with pytest.raises(BundleError, match='polytopes'):
-        Switcher({'costs': [[1.0]], 'strategies': [{'winning': [0]}],
-                  'game': {'num_states': 1, 'guarantees': [[0]]}})
+        Switcher.from_bundle({'costs': [[1.0]], 'strategies': [{'winning': [0]}],
+                              'game': {'num_states': 1, 'guarantees': [[0]]}})
 
 
 def run_demo(rule, steps=200):
@@ -158,25 +159,34 @@ def run_demo(rule, steps=200):
     game, spec, strategies, winning = demo()
     C = np.array([[1.0, 9.0], [9.0, 1.0]])
     sw = Switcher(pt.halfspaces(C, C.min(axis=0), 0.5), winning, spec.guarantees, C)
+    ctl = SwitchedController(strategies, sw, game)
     ps = [np.array([0.9, 0.1]), np.array([0.1, 0.9])]
-    g = 0
-    d = sw.reset(g, ps[0])
-    i, m, visits = d.active, strategies[d.active].initial_memory, []
+    g, visits = 0, []
+    ctl.reset(g, ps[0])
+    V = sw.state.visited
     for t in range(steps):
-        a, m = strategies[i].move(m, g, 0)
-        g2 = int(game.delta[g, 0, a])
         p = ps[(t + 1) % 2]
         if rule == 'theta':
-            d = sw.step(g, 0, a, g2, p)
-            new = d.active
-        else:
-            sw.state = naive_theta(sw.state, (g, 0, a, g2), sw.region(g2, p)[0], sw.tables)
-            new = sw.state.active
-        if new != i:
-            i, m = new, strategies[new].initial_memory
+            g2 = ctl.step(g, 0, p).g_next
+        else:       # the naive rule through the controller's vectorised step
+            a, m2 = ctl.move_many(ctl.active, ctl.memory, g, 0)
+            g2 = int(game.delta[g, 0, a])
+            region = sw.region(g2, p)[0]
+            V, i, m = ctl.switch_many(V, ctl.active, m2, g, g2,
+                                      -1 if region is None else region, rule=naive_theta_many)
+            ctl.active, ctl.memory = int(i), int(m)
         g = g2
         visits.append(g)
     return visits
+
+
+def test_restart_on_switch_is_the_memory_rule():
+    """Kept strategy: its next memory; switched: the new strategy's initial memory."""
+    init = np.array([0, 3, 5])
+    assert restart_on_switch(1, 1, 2, init) == 2
+    assert restart_on_switch(1, 2, 2, init) == 5
+    out = restart_on_switch(np.array([0, 0, 2]), np.array([0, 1, 1]), np.array([7, 7, 7]), init)
+    assert out.tolist() == [7, 3, 3]
 
 
 def test_concrete_demo_run_theta_visits_both_goals_naive_starves_office():

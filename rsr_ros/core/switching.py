@@ -20,7 +20,6 @@ verifier (``rsr_ros.core.verify_switching``) explores, tested equal to ``theta``
 """
 from __future__ import annotations
 
-from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import NamedTuple, Sequence
 
@@ -152,19 +151,15 @@ def _bundle_arrays(b, tol: float = MEMBERSHIP_TOL):
 class Switcher:
     """The runtime switching function τ over the automaton θ (§IV-B), one step at a time.
 
-    ``Switcher(polytopes, winning, guarantees, costs)`` with polytopes [(H_i, b_i)],
-    winning/guarantees bool [S] masks and C (N×n); or ``Switcher(bundle)`` /
-    ``Switcher.from_bundle(bundle)``.  ``reset(g0, p0)`` then ``step(g, e, a, g', p)``
-    after every transition; on ``decision.switched`` the caller restarts the new
-    strategy in its initial memory at g'.
+    ``Switcher(polytopes, winning, guarantees, costs)`` from arrays: polytopes [(H_i, b_i)],
+    winning/guarantees bool [S] masks and C (N×n); or ``Switcher.from_bundle(bundle)``.
+    ``reset(g0, p0)`` then ``step(g, e, a, g', p)`` after every transition.  Strategies and
+    their memory are :class:`rsr_ros.core.controller.SwitchedController`'s business.
     """
 
-    def __init__(self, polytopes, winning=None, guarantees=None, costs=None, *,
+    def __init__(self, polytopes, winning, guarantees, costs=None, *,
                  tol: float = MEMBERSHIP_TOL, goal_names: Sequence[str] = (),
                  chooser: Chooser | None = None):
-        if isinstance(polytopes, Mapping) and winning is None:
-            b = polytopes
-            polytopes, winning, guarantees, costs, chooser = _bundle_arrays(b, tol)
         self.tables = Tables(winning, guarantees)
         self.chooser = Chooser(polytopes, tol=tol) if chooser is None else chooser
         if self.chooser.N != self.tables.N:
@@ -180,10 +175,6 @@ class Switcher:
         self._vtext = ([self._set_text(V) for V in range(1 << self.n)]
                        if self.n <= NAME_TABLE_GOALS else None)
         self.state: SwitchState | None = None
-
-    @classmethod
-    def from_arrays(cls, polytopes, winning, guarantees, costs, **kw) -> 'Switcher':
-        return cls(polytopes, winning, guarantees, costs, **kw)
 
     @classmethod
     def from_bundle(cls, bundle, tol: float = MEMBERSHIP_TOL, **kw) -> 'Switcher':
@@ -222,8 +213,14 @@ class Switcher:
         return theta(state, transition, region, self.tables)
 
     # -- the runtime interface -------------------------------------------------------------
-    def reset(self, g0: int, p0) -> SwitchDecision:
-        """q0 = ({all}, τ(ε, p0)): the first strategy, chosen as τ at g0 (with fallback)."""
+    def reset(self, g0: int, p0=None) -> SwitchDecision:
+        """q0 = ({all}, τ(ε, p0)): the first strategy, chosen as τ at g0 (with fallback).
+
+        Without a belief (p0 None) τ has no region: start with ρ1 until one arrives."""
+        if p0 is None:
+            self.state = SwitchState(self.tables.full, 0)
+            return SwitchDecision(0, False, 'no belief yet: start with ρ1 (strategy 1) until '
+                                  'one arrives', None, self._vset(self.tables.full))
         j, how = self.region(int(g0), p0)
         if j is None:   # no strategy wins from g0: the paper's min({i | p0 ∈ S_i} ∪ {N})
             j = self.chooser.choose(np.asarray(p0, dtype=float))
@@ -237,11 +234,18 @@ class Switcher:
         self.state = SwitchState(self.tables.full, j)
         return SwitchDecision(j, False, reason, j, self._vset(self.tables.full))
 
-    def step(self, g: int, e: int, a: int, g_next: int, p) -> SwitchDecision:
-        """One θ transition for (g, e, a, g') with τ's region for p at g'."""
+    def step(self, g: int, e: int, a: int, g_next: int, p=None) -> SwitchDecision:
+        """One θ transition for (g, e, a, g') with τ's region for p at g'.
+
+        Without a belief (p None, absent or stale) τ has no region: θ's second bullet keeps
+        ρ_i and records the visit."""
         if self.state is None:
             raise RuntimeError('Switcher.step before reset')
         V, i = self.state
+        if p is None:
+            self.state = theta(self.state, (g, e, a, g_next), None, self.tables)
+            return SwitchDecision(i, False, f'no belief (absent or older than belief_timeout): '
+                                  f'keep ρ{i + 1}', None, self._vset(self.state.visited))
         j, how = self.region(g_next, p)
         new = theta(self.state, (g, e, a, g_next), j, self.tables)
         self.state = new

@@ -3,7 +3,8 @@
 Nodes are (g, V, i, m): game state, visited set V, active strategy i and its memory m.
 From a node, for every env-allowed input e the active strategy plays a = ρ_i(m, g, e)
 (no legal a: the node is *bad*), then for every region choice r ∈ {S_1..S_N, none} the
-switching rule gives (V', i'); a new strategy (i' ≠ i) starts in its initial memory.
+switching rule gives (V', i'); a new strategy (i' ≠ i) starts in its initial memory
+(``SwitchedController.switch_many``, the one implementation of that rule).
 The runtime information p is abstracted to that nondeterministic region choice, so the
 verdict holds for every sequence of beliefs p and whichever S_i τ picks (or its
 fallback).  ``rsr_ros.core.check.check_loop`` then decides whether every play satisfies φ.
@@ -19,6 +20,7 @@ from typing import Sequence
 import numpy as np
 
 from rsr_ros.core.check import check_loop, Lasso, LoopResult
+from rsr_ros.core.controller import SwitchedController
 from rsr_ros.core.game import Game, GR1, NO_ACTION, Strategy
 from rsr_ros.core.switching import naive_theta_many, Tables, theta_many
 
@@ -57,19 +59,6 @@ class SwitchedLoop:
         return len(self.src)
 
 
-def _stack(strategies: Sequence[Strategy], S: int, E: int):
-    """Strategy tables padded to a common memory size: ACT, MEM [N, M, S, E], init [N]."""
-    M = max(s.num_memory for s in strategies)
-    act = np.full((len(strategies), M, S, E), NO_ACTION, dtype=np.int32)
-    mem = np.zeros((len(strategies), M, S, E), dtype=np.int32)
-    for k, s in enumerate(strategies):
-        if s.action.shape[1:] != (S, E):
-            raise ValueError(f'strategy {k}: tables must be [M, {S}, {E}], got {s.action.shape}')
-        act[k, :s.num_memory], mem[k, :s.num_memory] = s.action, s.memory
-        mem[k] = np.clip(mem[k], 0, s.num_memory - 1)
-    return act, mem, np.array([s.initial_memory for s in strategies], dtype=np.int64), M
-
-
 def switched_loop(game: Game, spec: GR1, strategies: Sequence[Strategy],
                   winning: Sequence[np.ndarray], rule: str = 'theta',
                   init: np.ndarray | None = None) -> SwitchedLoop:
@@ -82,9 +71,10 @@ def switched_loop(game: Game, spec: GR1, strategies: Sequence[Strategy],
     spec.validate(game)
     S, E, A = game.delta.shape
     tables = Tables(winning, spec.guarantees)
+    ctl = SwitchedController(strategies, tables, game)
     step_rule = RULES[rule]
     N, W2 = tables.N, 1 << tables.n
-    act, mem, mem0, M = _stack(strategies, S, E)
+    mem0, M = ctl.initial, ctl.M
     total = N * M * S * W2
 
     def encode(i, m, g, V):
@@ -116,19 +106,19 @@ def switched_loop(game: Game, spec: GR1, strategies: Sequence[Strategy],
     regions = np.arange(-1, N)
     while frontier.size:
         g, V, i, m = decode(frontier)
-        a = act[i, m, g]                                               # [F, E]
+        a, m_all = ctl.move_many(i[:, None], m[:, None], g[:, None], e_all[None])   # [F, E]
         ac = np.clip(a, 0, A - 1)
         legal = (a != NO_ACTION) & spec.sys_safe[g[:, None], e_all[None], ac]
         allowed = spec.env_safe[g]
         bads.append(frontier[(allowed & ~legal).any(axis=1)])
         f, e = np.nonzero(allowed & legal)
         g2 = game.delta[g[f], e, ac[f, e]].astype(np.int64)
-        m2 = mem[i[f], m[f], g[f], e].astype(np.int64)
+        m2 = m_all[f, e].astype(np.int64)
         k = len(f)
         rr = np.repeat(regions, k)                                     # every region choice
         tile = lambda x: np.tile(x, len(regions))                      # noqa: E731
-        V3, i3 = step_rule(tables, tile(V[f]), tile(i[f]), tile(g[f]), tile(g2), rr)
-        m3 = np.where(i3 == tile(i[f]), tile(m2), mem0[i3])
+        V3, i3, m3 = ctl.switch_many(tile(V[f]), tile(i[f]), tile(m2), tile(g[f]), tile(g2), rr,
+                                     rule=step_rule)
         dst = encode(i3, m3, tile(g2), V3)
         src = tile(frontier[f])
         pair = np.unique(np.stack([src, dst], axis=1), axis=0) if k else np.zeros((0, 2), np.int64)

@@ -3,7 +3,8 @@
 Pure Python (no rclpy) and deterministic given its inputs, so ``switcher_node``, log replay
 and the closed-loop demo all run this same object.  It holds the abstract game state g
 (starting at the round start), the active strategy i with its memory m, the
-:class:`~rsr_ros.core.switching.Switcher` (paper §IV-B) and the latest valid belief p.
+:class:`~rsr_ros.core.controller.SwitchedController` (paper §IV-B) and the latest valid
+belief p.
 
 A step (g, e, a, g') is taken when the robot's inputs show that it happened:
 
@@ -15,9 +16,9 @@ A step (g, e, a, g') is taken when the robot's inputs show that it happened:
   reaches the level of g' (the game's battery is conservative: real ≥ game); ``stay``
   (the reveal) steps at once.
 
-Each step runs θ/τ (``Switcher.step``); on a switch the new strategy starts in its initial
-memory at g'.  Without a (fresh) belief, τ has no region: θ keeps the active strategy and
-only records visits.  Bad inputs never raise: they come back as ``Update.rejected``.
+Each step runs the :class:`~rsr_ros.core.controller.SwitchedController` (θ/τ; on a switch
+the new strategy starts in its initial memory at g').  Without a (fresh) belief, τ has no
+region: θ keeps the active strategy and only records visits.  Bad inputs never raise: they come back as ``Update.rejected``.
 """
 from __future__ import annotations
 
@@ -27,9 +28,9 @@ import math
 import numpy as np
 
 from rsr_ros.core import polytopes
+from rsr_ros.core.controller import SwitchedController
 from rsr_ros.core.game import NO_ACTION
 from rsr_ros.core.simplex import validate_distribution
-from rsr_ros.core.switching import Switcher, SwitchState
 from rsr_ros.domains.service_robot import HERE, NONE, NOT_HERE
 from rsr_ros.errors import BundleError, UsageError
 
@@ -117,8 +118,7 @@ class MissionRuntime:
         self.domain, self.bundle = domain, bundle
         self.game, self.fp = domain.game, domain.floorplan
         self.labels = tuple(domain.labels)
-        self.strategies = [bundle.strategy(i) for i in range(len(bundle['strategies']))]
-        self.switcher = Switcher.from_bundle(bundle, goal_names=tuple(
+        self.controller = SwitchedController.from_bundle(bundle, self.game, goal_names=tuple(
             bundle['game'].get('guarantee_names') or ()))
         self.C = bundle.C
         self.epsilon = bundle.get('epsilon') if bundle.get('assumption2', True) else None
@@ -162,29 +162,41 @@ class MissionRuntime:
         return cls(b, domain, **kw)
 
     # -- state ---------------------------------------------------------------------------
+    @property
+    def switcher(self):
+        """θ/τ (:class:`~rsr_ros.core.switching.Switcher`) of the controller."""
+        return self.controller.switcher
+
+    @property
+    def strategies(self) -> list:
+        return self.controller.strategies
+
+    @property
+    def active(self) -> int:
+        """The active strategy, 0-based."""
+        return self.controller.active
+
+    @property
+    def memory(self) -> int:
+        """The active strategy's memory."""
+        return self.controller.memory
+
     def reset(self, g0: int) -> Decision:
         """Start at g0: τ's start choice for the current belief, strategy 1 without one."""
         self.g = int(g0)
         p = self.current_p()
-        previous = getattr(self, 'active', 0)
-        if p is None:
-            self.switcher.state = SwitchState(self.switcher.tables.full, 0)   # q0, i = 1
-            self.active = 0
-            reason = 'no belief yet: start with ρ1 (strategy 1) until one arrives'
-        else:
-            d = self.switcher.reset(self.g, p)
-            self.active, reason = d.active, d.reason
-        self.memory = self.strategies[self.active].initial_memory
+        previous = self.controller.active
+        d = self.controller.reset(self.g, p)
         self.started_without_belief = p is None
         self._refresh()
         self.start = self._record('start', self.g, -1, -1, self.g, previous,
-                                  previous != self.active, reason, p)
+                                  previous != self.active, d.reason, p)
         return self.start
 
     def use_strategy(self, strategy) -> Decision:
         """Play one given strategy from the current state (a policy without switching:
         a fixed uninformed strategy, or one re-synthesized for the current belief)."""
-        self.strategies = [strategy]
+        self.controller = self.controller.with_fixed(strategy)
         self._goals.clear()        # cached goals belong to the strategies they came from
         return self.reset(self.g)
 
@@ -372,7 +384,7 @@ class MissionRuntime:
         """Take every step the inputs so far allow; return their decisions."""
         out = []
         for _ in range(self.game.num_states):
-            g, strategy = self.g, self.strategies[self.active]
+            g = self.g
             room = int(self.reveal_room[g])
             if room >= 0:
                 obs = self.pending.get(self.labels[room])
@@ -383,7 +395,7 @@ class MissionRuntime:
                 e = HERE if obs.seen else NOT_HERE
             else:
                 e = NONE
-            a, m_next = strategy.move(self.memory, g, e)
+            a, _ = self.controller.peek(g, e)
             if a == NO_ACTION:
                 self.waiting = (f'nothing: ρ{self.active + 1} has no action at '
                                 f'{self.game.state_name(g)} (not in its winning region)')
@@ -403,25 +415,19 @@ class MissionRuntime:
                     self.waiting = f'arrival at {self.fp.node_names[node]}'
                     self.need = ('arrival', node)
                     break
-            out.append(self._step(g, e, a, g_next, m_next))
+            out.append(self._step(g, e))
             if g_next == g:     # a self-loop (charging when full): one step per input
                 break
         return out
 
-    def _step(self, g, e, a, g_next, m_next) -> Decision:
+    def _step(self, g, e) -> Decision:
         if e != NONE:
             self.pending.pop(self.labels[int(self.reveal_room[g])], None)
-        p = self.current_p()
+        p = self.current_p()      # None: τ has no region, θ keeps ρ_i (§IV-B)
         previous = self.active
-        if p is None:   # τ has no region: θ's second bullet, keep ρ_i (§IV-B)
-            self.switcher.state = self.switcher.theta(self.switcher.state, (g, e, a, g_next),
-                                                      None)
-            reason = f'no belief (absent or older than belief_timeout): keep ρ{previous + 1}'
-            switched = False
-        else:
-            d = self.switcher.step(g, e, a, g_next, p)
-            self.active, switched, reason = d.active, d.switched, d.reason
-        self.memory = self.strategies[self.active].initial_memory if switched else m_next
+        step = self.controller.step(g, e, p)
+        a, g_next, switched, reason = (step.action, step.g_next, step.decision.switched,
+                                       step.decision.reason)
         self.g = g_next
         self.steps += 1
         if self.phase_of[g_next] != 'SEARCH' or g_next == self.domain.round_start:

@@ -4,7 +4,7 @@ Cases: (a) bundle-sized, N = 3 candidates, p ∈ R^3, 3 guarantees (target < 20 
 (b) N = 100 candidates, p ∈ R^10 (target < 100 µs).  Random cost matrices, regions
 (6)–(7) at Proposition 1's ε, random W_i and F_j over S states; the played transitions
 and beliefs are random, so V fills and switches do happen.  Each case is timed with the
-stacked-polytope chooser (``Switcher.from_arrays``) and with the structured one a bundle
+stacked-polytope chooser (``Switcher(...)`` from arrays) and with the structured one a bundle
 gives (``Chooser.from_costs``).  If the service-robot bundle exists it is timed too.
 """
 from __future__ import annotations
@@ -97,7 +97,7 @@ def run(quick: bool = False) -> dict:
     for name, (N, dim, goals, S) in CASES.items():
         C, ell, eps, W, F, rng = _problem(N, dim, goals, S, seed=len(name))
         polys = halfspaces(C, ell, eps)
-        stacked = Switcher.from_arrays(polys, W, F, C)
+        stacked = Switcher(polys, W, F, C)
         structured = Switcher(polys, W, F, C, chooser=Chooser.from_costs(C, ell, eps))
         results[name] = {
             'N': N, 'dim_p': dim, 'guarantees': goals, 'states': S,
