@@ -18,7 +18,8 @@ A step (g, e, a, g') is taken when the robot's inputs show that it happened:
 
 Each step runs the :class:`~rsr_ros.core.controller.SwitchedController` (θ/τ; on a switch
 the new strategy starts in its initial memory at g').  Without a (fresh) belief, τ has no
-region: θ keeps the active strategy and only records visits.  Bad inputs never raise: they come back as ``Update.rejected``.
+region: θ keeps the active strategy and only records visits.  Bad inputs never raise: they
+come back as ``Update.rejected``.
 """
 from __future__ import annotations
 

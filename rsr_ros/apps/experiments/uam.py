@@ -15,7 +15,9 @@ import time
 import numpy as np
 
 from rsr_ros.bundle import format as bundles
+from rsr_ros.core.controller import SwitchedController
 from rsr_ros.core.game import NO_ACTION, Strategy
+from rsr_ros.core.switching import Tables
 from rsr_ros.errors import ConfigError, VerificationError
 
 POLICIES = ('switching', 're-synthesis', 'uninformed')
@@ -257,35 +259,36 @@ class _Fixed:
 
 
 class _Switching:
-    """τ over the candidates at the estimate, θ from rsr_ros.core.switching (vectorised)."""
+    """τ over the candidates at the estimate; θ and the memory rule from the
+    :class:`~rsr_ros.core.controller.SwitchedController`, vectorised over the runs."""
 
     def __init__(self, domain, strategies, winning, costs: CostTable, setup: Setup, runs: int):
-        from rsr_ros.core.switching import Tables
-        self.act = np.stack([st.action[0] for st in strategies])          # memoryless [N,S,E]
-        if any(st.num_memory != 1 for st in strategies):
-            raise ValueError('candidate UAM strategies are memoryless')
-        self.tables = Tables(winning, domain.spec.guarantees)
+        self.ctl = SwitchedController(strategies, Tables(winning, domain.spec.guarantees),
+                                      domain.game)
+        self.tables = self.ctl.tables
         self.costs = costs
         self.est = DirichletEstimator(setup.prior, setup.forgetting, runs)
         g0 = int(np.flatnonzero(domain.game.init)[0])
         first = costs.choose(self.est.mean()[0], self.tables.winners[g0])   # τ(ε, p̂_0)
         self.active = np.full(runs, first)
+        self.memory = self.ctl.initial[self.active]
         self.V = np.full(runs, self.tables.full)
+        self._next_memory = self.memory
         self.estimates, self.switch_times = [], []
 
     def action(self, t, g, e):
-        return self.act[self.active, g, e]
+        a, self._next_memory = self.ctl.move_many(self.active, self.memory, g, e)
+        return a
 
     def after(self, t, g, e, a, g2, e_raw):
-        from rsr_ros.core.switching import theta_many
         p_hat = self.est.update(e_raw)
         self.estimates.append(p_hat.mean(axis=0))
         region = np.array([self.costs.choose(p_hat[r], self.tables.winners[g2[r]])
                            for r in range(len(g2))])
-        V, i = theta_many(self.tables, self.V, self.active, g, g2, region)
+        V, i, m = self.ctl.switch_many(self.V, self.active, self._next_memory, g, g2, region)
         for r in np.flatnonzero(i != self.active):
             self.switch_times.append((int(r), t + 1, int(self.active[r]), int(i[r])))
-        self.V, self.active = V, i
+        self.V, self.active, self.memory = V, i, m
 
 
 def simulate(domain, policy, arrivals: np.ndarray) -> dict:
