@@ -12,7 +12,7 @@ import yaml
 from rsr_ros.bundle import format as bundles
 from rsr_ros.core import polytopes
 from rsr_ros.core.game import play
-from rsr_ros.domains.floorplan import config_dir
+from rsr_ros.domains.config import config_dir
 from rsr_ros.domains.service_robot import ServiceRobot
 from rsr_ros.errors import BundleError
 from rsr_ros.runtime.mission import HERE, MissionRuntime, NONE, NOT_HERE

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 import yaml
 
-from rsr_ros.domains.floorplan import config_dir
+from rsr_ros.domains.config import config_dir
 from rsr_ros.domains.service_robot import FOUND, HERE, NONE, NOT_HERE, RETURN, SEARCH, ServiceRobot
 from rsr_ros.errors import ConfigError, UsageError
 

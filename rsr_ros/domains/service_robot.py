@@ -24,7 +24,8 @@ from rsr_ros.core import costs as costs_mod
 from rsr_ros.core.game import Game, GR1, Strategy
 from rsr_ros.core.optimal import optimal_strategy
 from rsr_ros.core.simplex import validate_distribution
-from rsr_ros.domains.floorplan import config_dir, FloorPlan, load_yaml, need
+from rsr_ros.domains.config import config_dir, load_yaml, need
+from rsr_ros.domains.floorplan import FloorPlan
 from rsr_ros.errors import ConfigError, Unrealizable, UsageError
 
 #: Slack for float rounding in ceil/floor of battery levels (levels, not percent).

@@ -20,7 +20,7 @@ from scipy.sparse.csgraph import breadth_first_order
 
 from rsr_ros.core.game import Game, GR1, NO_ACTION, Strategy
 from rsr_ros.core.simplex import SUM_TOL
-from rsr_ros.domains.floorplan import config_dir, load_yaml, need
+from rsr_ros.domains.config import config_dir, load_yaml, need
 from rsr_ros.errors import ConfigError
 
 LABELS = ('A', 'B', 'C', 'none')

@@ -12,7 +12,8 @@ import os
 import numpy as np
 import yaml
 
-from rsr_ros.domains.floorplan import config_dir, FloorPlan, load_yaml, need, point
+from rsr_ros.domains.config import config_dir, load_yaml, need, point
+from rsr_ros.domains.floorplan import FloorPlan
 from rsr_ros.errors import ConfigError
 
 #: Probabilities of a schedule entry must sum to 1 within this.

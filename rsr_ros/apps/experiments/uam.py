@@ -170,7 +170,7 @@ class Setup:
     """The experiment section of config/uam.yaml, validated."""
 
     def __init__(self, cfg: dict, candidates: np.ndarray, where: str = 'uam.experiment'):
-        from rsr_ros.domains.floorplan import need
+        from rsr_ros.domains.config import need
         from rsr_ros.domains.uam import _probability
         self.minutes = need(cfg, 'minutes', int, where)
         self.runs = need(cfg, 'runs', int, where)

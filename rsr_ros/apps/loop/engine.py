@@ -30,6 +30,7 @@ import numpy as np
 import yaml
 
 from rsr_ros.apps.loop import rounds as rounds_mod
+from rsr_ros.domains.config import config_dir as default_dir
 
 #: Policies of the comparison, in table order.
 POLICIES = ('switching', 'fixed', 'resynth')
@@ -45,7 +46,6 @@ STALL_FACTOR = 2.0
 
 def node_params(node: str, config_dir: str | None = None) -> dict:
     """``ros__parameters`` of ``config/<node>.yaml`` (the same files the ROS nodes load)."""
-    from rsr_ros.domains.floorplan import config_dir as default_dir
     path = os.path.join(config_dir or default_dir(), f'{node}.yaml')
     with open(path, encoding='utf-8') as handle:
         data = yaml.safe_load(handle) or {}

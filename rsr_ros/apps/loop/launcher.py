@@ -18,6 +18,7 @@ import subprocess
 import sys
 import time
 
+from rsr_ros.domains.config import config_dir as default_dir
 from rsr_ros.errors import UsageError
 
 #: Simulated seconds per wall second.  At 20× a waypoint passes within the runtime's
@@ -105,7 +106,6 @@ def run(folder: str, rounds: int, seed: int, rtf: float = REAL_TIME_FACTOR,
         config_dir: str | None = None, timeout_s: float | None = None,
         progress=None) -> dict:
     """Run the loop until ``rounds`` sightings; returns {mcap, wall_time, exit codes}."""
-    from rsr_ros.domains.floorplan import config_dir as default_dir
     cfg = config_dir or default_dir()
     os.makedirs(folder, exist_ok=True)
     mcap = os.path.join(folder, 'run.mcap')
