@@ -9,14 +9,15 @@ game-state tracking): it parses ``belief`` (labelled Float64MultiArray), ``odom`
 """
 from __future__ import annotations
 
+from collections import Counter
 import json
 import math
 import sys
-import time
 
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import BatteryState
 from std_msgs.msg import Float64MultiArray, Int32, String
@@ -29,7 +30,8 @@ from rsr_ros.nodes.common import (DECISION_QOS, declare_parameters, EVENT_QOS, l
 from rsr_ros.runtime import belief
 from rsr_ros.runtime.mission import ARRIVAL_TOLERANCE, BELIEF_TIMEOUT, MissionRuntime
 
-#: Minimum seconds between two warnings of one kind (belief, odom, battery, observation).
+#: Minimum seconds between two warnings of one kind (belief, odom, battery, observation):
+#: rclpy's ``throttle_duration_sec`` logging filter, on the steady clock.
 WARN_THROTTLE_S = 5.0
 #: Seconds (node clock) between belief-timeout checks.
 TICK_PERIOD_S = 0.5
@@ -81,7 +83,10 @@ class SwitcherNode(Node):
             values['bundle'] or None, values['config'] or None,
             belief_timeout=values['belief_timeout'],
             arrival_tolerance=values['arrival_tolerance'], now=self._now())
-        self._last_warn: dict[str, float] = {}
+        #: inputs rejected so far, per kind (belief, odom, battery, observation, tick)
+        self.rejected: Counter[str] = Counter()
+        self._warn_loggers = {}
+        self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._published = None
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._apply)
@@ -186,11 +191,16 @@ class SwitcherNode(Node):
 
     # -- outputs ----------------------------------------------------------------------
     def _warn(self, kind: str, text: str) -> None:
-        """A warning at most every WARN_THROTTLE_S per input kind."""
-        now = time.monotonic()
-        if now - self._last_warn.get(kind, -math.inf) >= WARN_THROTTLE_S:
-            self._last_warn[kind] = now
-            self.get_logger().warning(text)
+        """Count a rejected input of ``kind``; warn at most every WARN_THROTTLE_S per kind.
+
+        rclpy throttles per logger and call site, so each kind has its own child logger
+        (``switcher_node.odom``, ...): a flood of bad odometry cannot hide a bad belief.
+        """
+        self.rejected[kind] += 1
+        if kind not in self._warn_loggers:
+            self._warn_loggers[kind] = self.get_logger().get_child(kind)
+        self._warn_loggers[kind].warning(text, throttle_duration_sec=WARN_THROTTLE_S,
+                                         throttle_time_source_type=self._steady)
 
     def _publish_decision(self, d) -> None:
         """``/decision``: the runtime's record of one decision, numbered for replay."""
