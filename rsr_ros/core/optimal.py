@@ -35,6 +35,16 @@ TIE_TOL = 1e-9
 VALUE_TOL = 1e-7
 #: env_prob rows must sum to 1 within this tolerance.
 PROB_TOL = 1e-9
+#: Value iteration gives up after SWEEPS_PER_STATE · |S| + EXTRA_SWEEPS sweeps.  Sweep k is
+#: exact at every state whose optimal play reaches F within k steps on every branch.  Under
+#: the premise above (no random branch on a cycle that avoids F) an optimal path to the
+#: next visit of F repeats no state, so it has at most |S| steps: |S| sweeps reach the fixed
+#: point and one more sees no change (the service robot's 8411 states need at most 66,
+#: bench/results.json).  Games outside the premise converge geometrically, until the float
+#: iterates repeat; the factor and the extra sweeps (for tiny games) leave them room and
+#: only bound the run time.
+SWEEPS_PER_STATE = 4
+EXTRA_SWEEPS = 10
 
 
 def _legal_triples(game: Game, spec: GR1, win: np.ndarray):
@@ -84,7 +94,7 @@ def optimal_strategy(game: Game, spec: GR1, win: np.ndarray, cost: np.ndarray,
     live = prob > 0
 
     sweeps = 0
-    limit = max_sweeps if max_sweeps is not None else 4 * S + 10
+    limit = max_sweeps if max_sweeps is not None else SWEEPS_PER_STATE * S + EXTRA_SWEEPS
     V = np.full(S, np.inf)
     has_input = spec.env_safe.any(axis=1)
     V[win & ~has_input] = 0.0                                 # G S_E already violated
