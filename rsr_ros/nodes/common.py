@@ -4,7 +4,6 @@ from __future__ import annotations
 import sys
 
 import rclpy
-from rclpy._rclpy_pybind11 import RCLError
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -21,8 +20,11 @@ def _reliable(depth: int, latched: bool = False) -> QoSProfile:
 #: State that late joiners need (goal, belief, active strategy, bounds, the human's room):
 #: RELIABLE + TRANSIENT_LOCAL, depth 1 (DESIGN.md).
 STATE_QOS = _reliable(1, latched=True)
-#: Robot streams (odom, battery): RELIABLE + VOLATILE, deep enough that a busy recorder
-#: does not lose readings at the simulator's rate (replay needs the ones that made a step).
+#: Robot streams (odom, battery): RELIABLE + VOLATILE, depth 50, not ROS's usual 10.  The
+#: simulator publishes at 20 Hz of *simulated* time, but the loop runs it at
+#: real_time_factor 20 (400 readings/s of wall time per topic) or as fast as it can, in
+#: batches; depth 10 would hold 25 ms of them while a subscriber's callback runs, and
+#: replay needs every reading that made a step.
 STREAM_QOS = _reliable(50)
 #: Observation events: none may be lost (a "seen" ends a round; a reveal is a game input).
 OBSERVATION_QOS = _reliable(50)
@@ -61,10 +63,11 @@ def shutdown() -> None:
     rclpy's signal handler shuts the default context down from another thread; between
     try_shutdown's ``ok()`` check and its own ``shutdown()`` that can already have
     happened, which rcl reports as an error although the context is down, as wanted.
+    rclpy raises it as its RCLError, a RuntimeError with no public name.
     """
     try:
         rclpy.try_shutdown()
-    except RCLError:
+    except RuntimeError:
         if rclpy.ok():
             raise
 
