@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from rsr_ros.errors import ConfigError
-from rsr_ros.runtime import belief
+from rsr_ros.runtime import belief, wire
 from rsr_ros.runtime.belief import BeliefError, BeliefFilter, InconsistentObservation
 
 ROOMS = ('R1', 'R4', 'R8')
@@ -162,16 +162,16 @@ def test_set_models_keep_state():
 def test_observation_format_round_trips():
     for room in ROOMS:
         for seen in (True, False):
-            assert belief.parse_observation(belief.format_observation(room, seen)) == (room, seen)
-    assert belief.format_observation('R4', False) == 'R4:not_seen'
-    assert belief.parse_observation(' R4:seen\n') == ('R4', True)
+            assert wire.parse_observation(wire.format_observation(room, seen)) == (room, seen)
+    assert wire.format_observation('R4', False) == 'R4:not_seen'
+    assert wire.parse_observation(' R4:seen\n') == ('R4', True)
 
 
 @pytest.mark.parametrize('text', ['', 'R4', 'R4:', ':seen', 'R4:Seen', 'R4:seen:x', 'R4 seen',
                                   '{"room": "R4"}', None, 5])
 def test_malformed_observations_raise(text):
     with pytest.raises(BeliefError):
-        belief.parse_observation(text)
+        wire.parse_observation(text)
 
 
 def _msg(label, size, stride, data, offset=0):
@@ -180,9 +180,9 @@ def _msg(label, size, stride, data, offset=0):
 
 
 def test_layout_round_trips_and_decodes():
-    assert belief.encode_layout(ROOMS) == 'R1|R4|R8'
-    assert belief.decode_layout('R1|R4|R8', 3) == ROOMS
-    assert belief.decode_belief(_msg('R1|R4|R8', 3, 3, [0.5, 0.25, 0.25])) == {
+    assert wire.encode_layout(ROOMS) == 'R1|R4|R8'
+    assert wire.decode_layout('R1|R4|R8', 3) == ROOMS
+    assert wire.decode_belief(_msg('R1|R4|R8', 3, 3, [0.5, 0.25, 0.25])) == {
         'R1': 0.5, 'R4': 0.25, 'R8': 0.25}
 
 
@@ -197,7 +197,7 @@ def test_layout_round_trips_and_decodes():
 ])
 def test_bad_belief_messages_raise(msg, text):
     with pytest.raises(BeliefError, match=text):
-        belief.decode_belief(msg)
+        wire.decode_belief(msg)
 
 
 def test_benchmark_quick_runs():

@@ -13,7 +13,7 @@ from rclpy.parameter import Parameter
 from std_msgs.msg import Float64MultiArray, String
 
 from rsr_ros.nodes.belief_node import BELIEF_QOS, BeliefNode, OBSERVATION_QOS
-from rsr_ros.runtime import belief
+from rsr_ros.runtime import belief, wire
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PARAMS_FILE = os.path.join(REPO, 'config', 'belief_node.yaml')
@@ -50,7 +50,7 @@ def matches(got, topic, labels, expected):
     if not got[topic]:
         return False
     msg = got[topic][-1]
-    decoded = belief.decode_belief(msg)
+    decoded = wire.decode_belief(msg)
     return tuple(decoded) == tuple(labels) and np.allclose(
         list(decoded.values()), expected, atol=TOL, rtol=0)
 
@@ -75,7 +75,7 @@ def test_beliefs_equal_the_core_filter_step_by_step(ros):
     for text in ['R1:not_seen', 'R8:not_seen', 'R4:seen',    # round 1: found in R4
                  'R4:not_seen', 'R1:seen',                   # round 2: found in R1
                  'R4:not_seen', 'R8:not_seen']:              # round 3, in progress
-        room, seen = belief.parse_observation(text)
+        room, seen = wire.parse_observation(text)
         core.observe(room, seen)
         if seen:
             core.end_round(room)
@@ -153,7 +153,7 @@ def test_node_process_serves_late_joiners_and_stops_on_sigint(ros):
         read_until(proc, 'belief_node ready', WAIT_S)
         _, got = ros.probe()
         ros.spin_until(lambda: got['belief'], 'the latched belief from the node process')
-        assert belief.decode_belief(got['belief'][-1]) == {r: 1 / 3 for r in ('R1', 'R4', 'R8')}
+        assert wire.decode_belief(got['belief'][-1]) == {r: 1 / 3 for r in ('R1', 'R4', 'R8')}
         proc.send_signal(signal.SIGINT)
         start = time.monotonic()
         code = proc.wait(timeout=SIGINT_EXIT_S + 3.0)

@@ -22,7 +22,7 @@ from test_runtime import write_files
 
 from rsr_ros.bundle import format as bundles
 from rsr_ros.domains.service_robot import ServiceRobot
-from rsr_ros.runtime import belief
+from rsr_ros.runtime import belief, wire
 from rsr_ros.runtime.mission import MissionRuntime
 
 #: Seconds to wait for discovery, for the nodes to start, or for a message.
@@ -98,7 +98,7 @@ def test_belief_and_switcher_processes_follow_the_core(colcon_install, tmp_path)
         local = MissionRuntime(bundles.load(bundle_path), ServiceRobot.from_config(config),
                                belief_timeout=0.0)
         labels = list(local.labels)
-        last_p = list(belief.decode_belief(got['belief'][-1]).values())
+        last_p = list(wire.decode_belief(got['belief'][-1]).values())
         before = local.goal             # strategy 1's goal: latched until the belief came
         local.on_belief(last_p, labels=labels)  # the start choice (its /decision may predate us)
         spin_until(lambda: got['goal'] and (got['goal'][-1].pose.position.x,
@@ -128,13 +128,13 @@ def test_belief_and_switcher_processes_follow_the_core(colcon_install, tmp_path)
                     assert kind == 'observation', local.waiting
                     seen = arg == human
                     n_beliefs = len(got['belief'])
-                    obs_pub.publish(String(data=belief.format_observation(arg, seen)))
+                    obs_pub.publish(String(data=wire.format_observation(arg, seen)))
                     new = local.on_observation(arg, seen).decisions
                     if seen:        # belief_node ends the round: a new p for both of us
                         spin_until(lambda: any(
-                            list(belief.decode_belief(m).values()) != last_p
+                            list(wire.decode_belief(m).values()) != last_p
                             for m in got['belief'][n_beliefs:]), 'the new belief')
-                        last_p = list(belief.decode_belief(got['belief'][-1]).values())
+                        last_p = list(wire.decode_belief(got['belief'][-1]).values())
                         local.on_belief(last_p, labels=labels)
                         deadline = time.monotonic() + BELIEF_SETTLE_S
                         while time.monotonic() < deadline:

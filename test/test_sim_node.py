@@ -16,7 +16,7 @@ from sensor_msgs.msg import BatteryState
 from std_msgs.msg import String
 
 from rsr_ros.nodes.sim_node import CLOCK_QOS, OBSERVATION_QOS, SimNode, STATE_QOS, STREAM_QOS
-from rsr_ros.runtime import belief
+from rsr_ros.runtime import belief, wire
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PARAMS_FILE = os.path.join(REPO, 'config', 'sim_node.yaml')
@@ -85,7 +85,7 @@ def test_streams_and_goal(ros):
 
     spin_until(at_goal, 'odometry at R4_look')
     spin_until(lambda: got['human_observation'], 'an observation at R4_look')
-    assert belief.parse_observation(got['human_observation'][0].data) == ('R4', True)
+    assert wire.parse_observation(got['human_observation'][0].data) == ('R4', True)
     drained = [m.percentage for m in got['battery']]
     assert min(drained) < 1.0 and \
         got['battery'][-1].power_supply_status != BatteryState.POWER_SUPPLY_STATUS_CHARGING

@@ -18,16 +18,12 @@ naming the recorded message (topic, index, log time).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-import json
 import math
 
 from rsr_ros.logs.reader import LogError, open_log
+from rsr_ros.runtime import wire
+from rsr_ros.runtime.wire import decision_record, DECISION_TOPIC, INPUT_TOPICS
 
-#: Topic of the decision records.
-DECISION_TOPIC = '/decision'
-#: Input topics of the switcher, in the runtime's ``feed`` kinds.
-INPUT_TOPICS = {'/odom': 'pose', '/battery': 'battery', '/human_observation': 'observation',
-                '/belief': 'belief'}
 #: Output topics checked when no /decision record exists.
 OUTPUT_TOPICS = ('/goal', '/active_strategy')
 #: /active_strategy carries the paper's 1-based strategy number ρ_i.
@@ -38,25 +34,6 @@ GOAL_TOL = 1e-9
 #: Fields of a decision record that must be reproduced exactly.
 EXACT_FIELDS = ('kind', 'g', 'e', 'a', 'g_next', 'previous', 'active', 'switched', 'reason',
                 'p')
-
-
-def decision_record(decision, seq: int, stamp: float | None = None, consumed=None,
-                    trigger: str | None = None) -> str:
-    """The JSON text of ``/decision`` for one runtime ``Decision`` (std_msgs/String.data):
-    ``seq`` (0-based count of decisions), ``stamp`` (sim s, the decision's time), and the
-    decision's fields (``Decision.as_dict``: kind, g, e, a, g_next, state names, previous,
-    active (0-based) and from/to (1-based), switched, reason, goal {node, name, room, x, y},
-    p (the belief used, or null)).  A node adds ``consumed`` (per input kind of
-    INPUT_TOPICS, the :func:`message_key` of the last message it received) and ``trigger``
-    (the kind of the input being handled), so that replay can feed the inputs in the
-    order the node consumed them."""
-    d = decision.as_dict() if hasattr(decision, 'as_dict') else dict(decision)
-    if consumed is not None:
-        d['consumed'] = dict(consumed)
-        d['trigger'] = trigger
-    d['seq'] = int(seq)
-    d['stamp'] = float(d['time'] if stamp is None else stamp)
-    return json.dumps(d, sort_keys=True, allow_nan=False)
 
 
 @dataclass
@@ -116,24 +93,23 @@ def read_run(path: str) -> tuple[dict, object]:
 
 def input_events(messages: dict) -> list:
     """The runtime inputs of a log, in log order: (t, topic, index, kind, args)."""
-    from rsr_ros.runtime import belief
     events = []
     for topic, kind in INPUT_TOPICS.items():
         for index, (t, msg) in enumerate(messages.get(topic, ())):
             if kind == 'pose':
-                args = (msg.pose.pose.position.x, msg.pose.pose.position.y)
+                args = wire.pose_xy(msg)
             elif kind == 'battery':
-                args = (float(msg.percentage) * 100.0,)
+                args = (wire.battery_percent(msg),)
             elif kind == 'observation':
                 try:
-                    args = belief.parse_observation(msg.data)
-                except ValueError:
-                    args = (str(msg.data), None)
+                    args = wire.parse_observation(msg.data)
+                except wire.BeliefError:
+                    continue        # the switcher ignored it before the runtime saw it
             else:
                 try:
-                    args = (belief.decode_belief(msg),)
-                except ValueError:
-                    args = (list(msg.data),)
+                    args = (wire.decode_belief(msg),)
+                except wire.BeliefError:
+                    continue        # likewise: never reached the runtime
             events.append((t, _order(topic), index, topic, kind, args))
     events.sort(key=lambda e: e[:3])
     return [(t, topic, index, kind, args) for t, _, index, topic, kind, args in events]
@@ -142,20 +118,6 @@ def input_events(messages: dict) -> list:
 #: A belief reaches the recorder and the switcher at slightly different simulated times;
 #: the one a decision used is the latest with its values logged up to this much after it.
 BELIEF_SLACK_S = 0.5
-
-
-def message_key(kind: str, msg, count: int):
-    """What identifies an input message in both the node and the log (JSON-able).
-
-    Odometry and battery readings by their header stamp (ns; the recorder may miss a
-    reading of a fast stream, so counts would not do), observations by their count (a
-    reliable low-rate event stream), beliefs by their values.
-    """
-    if kind in ('pose', 'battery'):
-        return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
-    if kind == 'observation':
-        return int(count)
-    return [float(v) for v in msg.data]
 
 
 def consumption_order(events: list, decisions, messages: dict | None = None) -> list:
@@ -171,8 +133,8 @@ def consumption_order(events: list, decisions, messages: dict | None = None) -> 
     records = []
     for _, msg in decisions:
         try:
-            rec = json.loads(msg.data)
-        except ValueError:
+            rec = wire.parse_decision_record(msg.data)
+        except wire.BeliefError:
             return events
         if 'consumed' not in rec:
             return events
@@ -185,7 +147,7 @@ def consumption_order(events: list, decisions, messages: dict | None = None) -> 
     def key(ev):
         if messages is None:        # keys are counts when only the events are known
             return ev[2] + 1
-        return message_key(ev[3], messages[topic_of[ev[3]]][ev[2]][1], ev[2] + 1)
+        return wire.message_key(ev[3], messages[topic_of[ev[3]]][ev[2]][1], ev[2] + 1)
 
     pos = dict.fromkeys(by_kind, 0)
     out = []
@@ -251,8 +213,8 @@ def _compare_decisions(res: ReplayResult, recorded: list, produced: list) -> Non
     by_seq = {}
     for index, (t, msg) in enumerate(recorded):
         try:
-            rec = json.loads(msg.data)
-        except ValueError as exc:
+            rec = wire.parse_decision_record(msg.data)
+        except wire.BeliefError as exc:
             res.divergence = Divergence(DECISION_TOPIC, index, t, 'json', msg.data[:60],
                                         str(exc))
             return

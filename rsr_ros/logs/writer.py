@@ -19,7 +19,7 @@ import threading
 from mcap.writer import CompressionType, LIBRARY_IDENTIFIER, Writer
 import yaml
 
-from rsr_ros import __version__
+from rsr_ros.version import __version__
 from rsr_ros.errors import UsageError
 from rsr_ros.logs import msgdefs
 

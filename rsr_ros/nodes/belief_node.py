@@ -3,7 +3,7 @@
 Subscribes ``human_observation`` (std_msgs/String, "ROOM:seen" / "ROOM:not_seen"); a "seen"
 ends the round.  Publishes ``belief`` (the habit prior p of the next round) and
 ``belief_posterior`` (this round's posterior) as std_msgs/Float64MultiArray with one
-dimension labelled "R1|R4|R8" (rsr_ros.runtime.belief.encode_layout), RELIABLE + TRANSIENT_LOCAL,
+dimension labelled "R1|R4|R8" (rsr_ros.runtime.wire.encode_layout), RELIABLE + TRANSIENT_LOCAL,
 depth 1.  All filtering lives in rsr_ros.runtime.belief; formats and QoS are in docs/belief.md.
 """
 from __future__ import annotations
@@ -18,7 +18,7 @@ from rsr_ros.errors import ConfigError
 from rsr_ros.nodes.common import (declare_parameters, labelled_array, OBSERVATION_QOS,
                                   parameter_values, spin_main)
 from rsr_ros.nodes.common import STATE_QOS as BELIEF_QOS
-from rsr_ros.runtime import belief
+from rsr_ros.runtime import belief, wire
 
 #: Minimum seconds between two warnings about malformed observations.
 WARN_THROTTLE_S = 5.0
@@ -61,7 +61,7 @@ def check_parameters(values: dict) -> None:
 
 def to_msg(labels, values) -> Float64MultiArray:
     """A labelled Float64MultiArray: one dimension, label "R1|R4|R8", size = stride = n."""
-    return labelled_array(belief.encode_layout(labels), values)
+    return labelled_array(wire.encode_layout(labels), values)
 
 
 class BeliefNode(Node):
@@ -86,7 +86,7 @@ class BeliefNode(Node):
         self._set_timer(values['publish_rate'])
         self.publish()
         self.get_logger().info(
-            f'belief_node ready: rooms {belief.encode_layout(self.filter.labels)}, '
+            f'belief_node ready: rooms {wire.encode_layout(self.filter.labels)}, '
             f'p = {self._fmt(self.filter.p)}')
 
     # -- parameters ---------------------------------------------------------------------
@@ -136,9 +136,9 @@ class BeliefNode(Node):
     # -- data flow ----------------------------------------------------------------------
     def _on_observation(self, msg: String) -> None:
         try:
-            room, seen = belief.parse_observation(msg.data)
+            room, seen = wire.parse_observation(msg.data)
             self.filter.observe(room, seen)
-        except belief.BeliefError as exc:
+        except wire.BeliefError as exc:
             self.ignored += 1
             self.get_logger().warning(
                 f'ignoring observation {msg.data[:SHOWN_CHARS]!r}: {exc}',

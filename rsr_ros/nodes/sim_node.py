@@ -1,7 +1,7 @@
 """sim_node: the pybullet service-robot simulator on ROS 2 (thin adapter over rsr_ros.sim).
 
 Publishes ``/clock`` (simulated time; other nodes run with ``use_sim_time``), ``odom``,
-``battery``, ``human_observation`` ("ROOM:seen" / "ROOM:not_seen", rsr_ros.runtime.belief's format)
+``battery``, ``human_observation`` ("ROOM:seen" / "ROOM:not_seen", rsr_ros.runtime.wire)
 and ``human_truth``; subscribes ``goal`` (PoseStamped in ``map``, mapped to the nearest
 FloorPlan waypoint).  The stepping timer runs on the steady wall clock, never on /clock.
 Topics, QoS and parameters are tabled in docs/sim.md.
@@ -25,7 +25,7 @@ from std_msgs.msg import String
 from rsr_ros.errors import ConfigError, UsageError
 from rsr_ros.nodes.common import (CLOCK_QOS, declare_parameters, OBSERVATION_QOS, parameter_values,
                                   spin_main, STATE_QOS, STREAM_QOS)
-from rsr_ros.runtime import belief
+from rsr_ros.runtime import wire
 from rsr_ros.sim.config import parse_schedule, SimConfig
 from rsr_ros.sim.simulation import Simulation
 
@@ -209,7 +209,7 @@ class SimNode(Node):
         rooms = self.sim.config.candidate_rooms
         for obs in self.sim.pop_observations():
             if obs.room in rooms:    # belief_node knows the candidate rooms only
-                self._obs_pub.publish(String(data=belief.format_observation(obs.room,
+                self._obs_pub.publish(String(data=wire.format_observation(obs.room,
                                                                             obs.seen)))
         if self.sim.time + 1e-9 >= self._next_publish:
             self._next_publish = self.sim.time + self.period

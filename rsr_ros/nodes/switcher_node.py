@@ -23,11 +23,10 @@ from sensor_msgs.msg import BatteryState
 from std_msgs.msg import Float64MultiArray, Int32, String
 
 from rsr_ros.errors import ConfigError
-from rsr_ros.logs.replay import decision_record, INPUT_TOPICS, message_key
 from rsr_ros.nodes.common import (DECISION_QOS, declare_parameters, EVENT_QOS, labelled_array,
                                   OBSERVATION_QOS, parameter_values, spin_main, STATE_QOS,
                                   STREAM_QOS)
-from rsr_ros.runtime import belief
+from rsr_ros.runtime import wire
 from rsr_ros.runtime.mission import ARRIVAL_TOLERANCE, BELIEF_TIMEOUT, MissionRuntime
 
 #: Minimum seconds between two warnings of one kind (belief, odom, battery, observation):
@@ -71,18 +70,25 @@ def bounds_msg(bounds) -> Float64MultiArray:
 
 
 class SwitcherNode(Node):
-    """Runs the mission runtime on ROS inputs; publishes goals, strategy, bounds, events."""
+    """Runs the mission runtime on ROS inputs; publishes goals, strategy, bounds, events.
 
-    def __init__(self, **kwargs):
+    ``runtime``: a :class:`MissionRuntime` built by the caller (a larger node, a behaviour
+    tree); then the ``bundle``/``config`` parameters are not read, while ``belief_timeout``
+    and ``arrival_tolerance`` still apply to it.  Default: one built from those files.
+    """
+
+    def __init__(self, runtime: MissionRuntime | None = None, **kwargs):
         super().__init__('switcher_node', **kwargs)
         declare_parameters(self, PARAMETERS)
         values = self._values()
         check_parameters(values)
         self.frame_id = values['frame_id']
-        self.runtime = MissionRuntime.from_files(
-            values['bundle'] or None, values['config'] or None,
-            belief_timeout=values['belief_timeout'],
-            arrival_tolerance=values['arrival_tolerance'], now=self._now())
+        if runtime is None:
+            runtime = MissionRuntime.from_files(
+                values['bundle'] or None, values['config'] or None, now=self._now())
+        runtime.belief_timeout = float(values['belief_timeout'])
+        runtime.arrival_tolerance = float(values['arrival_tolerance'])
+        self.runtime = runtime
         #: inputs rejected so far, per kind (belief, odom, battery, observation, tick)
         self.rejected: Counter[str] = Counter()
         self._warn_loggers = {}
@@ -98,12 +104,12 @@ class SwitcherNode(Node):
         self._switch_pub = pub(String, 'switch_event', EVENT_QOS)
         self._decision_pub = pub(String, 'decision', DECISION_QOS)
         self._seq = 0
-        # per input kind (replay.INPUT_TOPICS), the last message received, valid or not,
-        # as replay.message_key: each decision record carries them, so a replay feeds the
+        # per input kind (wire.INPUT_KINDS), the last message received, valid or not,
+        # as wire.message_key: each decision record carries them, so a replay feeds the
         # log's inputs in the order this node consumed them, whatever order the recorder
         # received them in
-        self._consumed = dict.fromkeys(INPUT_TOPICS.values(), 0)
-        self._received = dict.fromkeys(INPUT_TOPICS.values(), 0)
+        self._consumed = dict.fromkeys(wire.INPUT_KINDS, 0)
+        self._received = dict.fromkeys(wire.INPUT_KINDS, 0)
         self._trigger = 'start'
         sub = self.create_subscription
         sub(Float64MultiArray, 'belief', self._on_belief, STATE_QOS)
@@ -146,16 +152,12 @@ class SwitcherNode(Node):
 
     def _on_belief(self, msg: Float64MultiArray) -> None:
         self._count('belief', msg)
-        dims = list(msg.layout.dim)
         try:
-            if len(dims) != 1:
-                raise belief.BeliefError(
-                    f'belief layout must have exactly one dimension, got {len(dims)}')
-            labels = belief.decode_layout(dims[0].label, dims[0].size)
-        except belief.BeliefError as exc:
+            p = wire.decode_belief(msg)
+        except wire.BeliefError as exc:
             self._warn('belief', f'ignoring belief: {exc}; keeping the last valid one')
             return
-        self._handle('belief', self.runtime.on_belief(list(msg.data), self._now(), labels))
+        self._handle('belief', self.runtime.on_belief(p, self._now()))
 
     def _on_odom(self, msg: Odometry) -> None:
         self._count('pose', msg)
@@ -164,18 +166,17 @@ class SwitcherNode(Node):
             self._warn('odom', f'ignoring odom in frame {frame!r}: expected {self.frame_id!r} '
                                '(remap a map-frame pose source onto odom)')
             return
-        p = msg.pose.pose.position
-        self._handle('odom', self.runtime.on_pose(p.x, p.y, self._now()))
+        self._handle('odom', self.runtime.on_pose(*wire.pose_xy(msg), now=self._now()))
 
     def _on_battery(self, msg: BatteryState) -> None:
         self._count('battery', msg)
-        self._handle('battery', self.runtime.on_battery(100.0 * msg.percentage, self._now()))
+        self._handle('battery', self.runtime.on_battery(wire.battery_percent(msg), self._now()))
 
     def _on_observation(self, msg: String) -> None:
         self._count('observation', msg)
         try:
-            room, seen = belief.parse_observation(msg.data)
-        except belief.BeliefError as exc:
+            room, seen = wire.parse_observation(msg.data)
+        except wire.BeliefError as exc:
             self._warn('observation', f'ignoring observation: {exc}')
             return
         self._handle('observation', self.runtime.on_observation(room, seen, self._now()))
@@ -186,7 +187,7 @@ class SwitcherNode(Node):
 
     def _count(self, kind: str, msg) -> None:
         self._received[kind] += 1
-        self._consumed[kind] = message_key(kind, msg, self._received[kind])
+        self._consumed[kind] = wire.message_key(kind, msg, self._received[kind])
         self._trigger = kind
 
     # -- outputs ----------------------------------------------------------------------
@@ -204,7 +205,7 @@ class SwitcherNode(Node):
 
     def _publish_decision(self, d) -> None:
         """``/decision``: the runtime's record of one decision, numbered for replay."""
-        self._decision_pub.publish(String(data=decision_record(
+        self._decision_pub.publish(String(data=wire.decision_record(
             d, self._seq, consumed=self._consumed, trigger=self._trigger)))
         self._seq += 1
 

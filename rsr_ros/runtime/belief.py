@@ -9,7 +9,7 @@ published as the paper's p (line 112: "the probability distribution over the hum
 possible locations", used to choose the visiting order at round start).  See docs/belief.md.
 
 Pure Python + numpy: no rclpy.  The wire formats (observation strings, the labelled
-``Float64MultiArray`` layout) are defined here so publishers and subscribers agree.
+``Float64MultiArray`` layout) are in :mod:`rsr_ros.runtime.wire`.
 """
 from __future__ import annotations
 
@@ -18,7 +18,8 @@ import math
 from filterpy.discrete_bayes import update as bayes_update
 import numpy as np
 
-from rsr_ros.errors import ConfigError, UsageError
+from rsr_ros.errors import ConfigError
+from rsr_ros.runtime.wire import BeliefError, format_observation, room_labels
 
 #: Default sensor model: P(seen | human in the room looked into).
 P_DETECT = 0.95
@@ -31,45 +32,14 @@ PSEUDO_COUNT = 0.1
 #: Default candidate rooms of the service-robot domain (config/service_robot.yaml).
 ROOMS = ('R1', 'R4', 'R8')
 
-#: Separates room names in the ``MultiArrayDimension.label`` of a published belief.
-LAYOUT_SEPARATOR = '|'
-#: Separates room and outcome in an observation string ("R4:seen").
-OBSERVATION_SEPARATOR = ':'
-SEEN = 'seen'
-NOT_SEEN = 'not_seen'
-#: A decoded belief must sum to 1 within this.
-SUM_TOLERANCE = 1e-6
 #: Total-variation distance below which the published p counts as having tracked the truth.
 TRACKING_TOLERANCE = 0.1
 #: A simulated round that has not found the human after this many looks is an error.
 MAX_LOOKS_PER_ROUND = 1000
 
 
-class BeliefError(UsageError, ValueError):
-    """A bad observation, room name or belief message; the message names the problem."""
-
-
 class InconsistentObservation(BeliefError):
     """The observation has zero probability under the model and the current posterior."""
-
-
-def _room_labels(labels) -> tuple[str, ...]:
-    """Validated room names: non-empty, unique, free of separators and whitespace."""
-    if isinstance(labels, str) or not hasattr(labels, '__iter__'):
-        raise ConfigError(f'rooms must be a list of room names, got {labels!r}')
-    labels = tuple(labels)
-    if not labels:
-        raise ConfigError('rooms must name at least one room')
-    for label in labels:
-        if not isinstance(label, str) or not label:
-            raise ConfigError(f'rooms: {label!r} is not a non-empty string')
-        bad = [c for c in label if c in LAYOUT_SEPARATOR + OBSERVATION_SEPARATOR or c.isspace()]
-        if bad:
-            raise ConfigError(f'rooms: {label!r} contains the reserved character {bad[0]!r}')
-    for label in labels:
-        if labels.count(label) > 1:
-            raise ConfigError(f'rooms: {label!r} is listed twice')
-    return labels
 
 
 def _number(name: str, value) -> float:
@@ -111,7 +81,7 @@ class BeliefFilter:
                  p_false_alarm: float = P_FALSE_ALARM, forgetting: float = FORGETTING,
                  pseudo_count: float = PSEUDO_COUNT, initial=None):
         """``initial``: per-room habit counts, as if found there that often; None = none."""
-        self._labels = _room_labels(labels)
+        self._labels = room_labels(labels)
         self._index = {label: i for i, label in enumerate(self._labels)}
         n = len(self._labels)
         if initial is None:
@@ -236,69 +206,6 @@ class BeliefFilter:
         if self.forgetting < 1.0:
             total = max(total, 1.0 / (1.0 - self.forgetting))
         return self.pseudo_count / (total + n * self.pseudo_count)
-
-
-# -- wire formats ---------------------------------------------------------------------------
-def format_observation(room: str, seen: bool) -> str:
-    """The ``std_msgs/String`` data of an observation: "R4:seen" or "R4:not_seen"."""
-    return f'{room}{OBSERVATION_SEPARATOR}{SEEN if seen else NOT_SEEN}'
-
-
-def parse_observation(text) -> tuple[str, bool]:
-    """(room, seen) from "ROOM:seen" / "ROOM:not_seen"; BeliefError naming the problem."""
-    if not isinstance(text, str):
-        raise BeliefError(f'observation must be a string, got {type(text).__name__}')
-    parts = text.strip().split(OBSERVATION_SEPARATOR)
-    if len(parts) != 2 or not parts[0]:
-        raise BeliefError(f'observation {text[:40]!r} is not "ROOM:{SEEN}" or "ROOM:{NOT_SEEN}"')
-    room, outcome = parts
-    if outcome not in (SEEN, NOT_SEEN):
-        raise BeliefError(
-            f'observation {text[:40]!r}: outcome {outcome[:20]!r} is not {SEEN!r} or {NOT_SEEN!r}')
-    return room, outcome == SEEN
-
-
-def encode_layout(labels) -> str:
-    """The ``MultiArrayDimension.label`` naming the rooms of a belief: "R1|R4|R8"."""
-    return LAYOUT_SEPARATOR.join(_room_labels(labels))
-
-
-def decode_layout(label: str, size: int | None = None) -> tuple[str, ...]:
-    """Room names from an ``encode_layout`` string; checks ``size`` if given."""
-    if not isinstance(label, str):
-        raise BeliefError(f'belief layout label must be a string, got {type(label).__name__}')
-    try:
-        labels = _room_labels(label.split(LAYOUT_SEPARATOR))
-    except ConfigError as exc:
-        raise BeliefError(f'belief layout label {label[:60]!r}: {exc}') from None
-    if size is not None and size != len(labels):
-        raise BeliefError(f'belief layout label {label[:60]!r} names {len(labels)} rooms '
-                          f'but the dimension size is {size}')
-    return labels
-
-
-def decode_belief(msg) -> dict[str, float]:
-    """{room: probability} from a ``Float64MultiArray`` published by belief_node.
-
-    Duck-typed (``msg.layout.dim``, ``msg.layout.data_offset``, ``msg.data``), so this module
-    needs no ROS import.  Checks one dimension, size = stride = #rooms = len(data), offset 0,
-    a probability vector (non-negative, sum 1 within SUM_TOLERANCE).
-    """
-    dims = list(msg.layout.dim)
-    if len(dims) != 1:
-        raise BeliefError(f'belief layout must have exactly one dimension, got {len(dims)}')
-    dim = dims[0]
-    labels = decode_layout(dim.label, dim.size)
-    if dim.stride != dim.size or msg.layout.data_offset != 0:
-        raise BeliefError(f'belief layout: stride {dim.stride} / data_offset '
-                          f'{msg.layout.data_offset} must be {dim.size} / 0')
-    data = [float(x) for x in msg.data]
-    if len(data) != len(labels):
-        raise BeliefError(f'belief has {len(data)} values for {len(labels)} rooms')
-    if not all(math.isfinite(x) and x >= 0.0 for x in data) \
-            or abs(sum(data) - 1.0) > SUM_TOLERANCE:
-        raise BeliefError(f'belief {data} is not a probability vector')
-    return dict(zip(labels, data))
 
 
 # -- tracking experiment --------------------------------------------------------------------

@@ -8,7 +8,6 @@ says what to send next and which inputs change the goal.  Target: goal p99 < 5 m
 """
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -31,12 +30,12 @@ HUMANS = ('R8', 'R4', 'R1')
 def _bundle(domain, folder: str) -> str:
     """The installed/source bundle if current, else one synthesized into ``folder``."""
     from rsr_ros.bundle import format as bundles
-    from rsr_ros.domains.synthesis import build_bundle, is_stale
+    from rsr_ros.domains.synthesis import is_stale
     path = bundles.default_path(domain.name)
     if is_stale(domain, path) is None:
         return path
     path = os.path.join(folder, 'bundle.json')
-    bundles.save(path, build_bundle(domain))
+    bundles.save(path, domain.build_bundle())
     return path
 
 
@@ -76,18 +75,9 @@ def run(quick: bool = False) -> dict:
     """Median/p99 of belief→decision and belief→goal across two processes; step time."""
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     os.environ.setdefault('ROS_DOMAIN_ID', str(101 + os.getpid() % 100))
-    from geometry_msgs.msg import PoseStamped
-    from nav_msgs.msg import Odometry
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from sensor_msgs.msg import BatteryState
-    from std_msgs.msg import String
-
     from rsr_ros.bundle import format as bundles
     from rsr_ros.domains.service_robot import ServiceRobot
-    from rsr_ros.nodes.belief_node import to_msg
-    from rsr_ros.nodes.switcher_node import EVENT_QOS, OBSERVATION_QOS, STATE_QOS, STREAM_QOS
-    from rsr_ros.runtime import belief
+    from rsr_ros.nodes.probe import SwitcherProbe   # rclpy: imported only when run
     from rsr_ros.runtime.mission import MissionRuntime
 
     goal_samples = 20 if quick else 200
@@ -99,39 +89,15 @@ def run(quick: bool = False) -> dict:
             [sys.executable, '-m', 'rsr_ros.nodes.switcher_node', '--ros-args', '-p',
              f'bundle:={path}', '-p', 'belief_timeout:=0.0', '--log-level', 'warn'],
             env=dict(os.environ), stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
-        context = rclpy.Context()
-        rclpy.init(context=context)
-        executor = SingleThreadedExecutor(context=context)
-        node = rclpy.create_node('ros_bench_probe', context=context)
-        executor.add_node(node)
-        arrived = {'goal': [], 'decision': []}
-        clock = time.time_ns        # the clock of MessageInfo's rmw timestamps
-
-        def stamp(topic):
-            # (callback time, rmw receive time, rmw source time), ns
-            return lambda m, info: arrived[topic].append(
-                (clock(), info['received_timestamp'], info['source_timestamp'], m))
-
-        node.create_subscription(PoseStamped, 'goal', stamp('goal'), STATE_QOS)
-        node.create_subscription(String, 'decision', stamp('decision'), EVENT_QOS)
-        pubs = {'belief': node.create_publisher(type(to_msg(['a'], [1.0])), 'belief',
-                                                STATE_QOS),
-                'odom': node.create_publisher(Odometry, 'odom', STREAM_QOS),
-                'battery': node.create_publisher(BatteryState, 'battery', STREAM_QOS),
-                'obs': node.create_publisher(String, 'human_observation', OBSERVATION_QOS)}
+        probe = SwitcherProbe('ros_bench_probe')
+        arrived, clock = probe.arrived, probe.clock
 
         def wait(condition, what):
-            deadline = time.monotonic() + WAIT_S
-            while not condition():
-                if proc.poll() is not None:
-                    raise RuntimeError(f'switcher_node exited: {proc.stderr.read()[-500:]}')
-                if time.monotonic() > deadline:
-                    raise RuntimeError(f'ros benchmark: timed out waiting for {what}')
-                executor.spin_once(timeout_sec=0.001)
+            probe.spin_until(condition, f'ros benchmark: {what}', WAIT_S,
+                             alive=lambda: proc.poll() is None)
 
         try:
-            wait(lambda: all(p.get_subscription_count() > 0 for p in pubs.values())
-                 and arrived['goal'], 'discovery')
+            wait(lambda: probe.matched() and arrived['goal'], 'discovery')
             local = MissionRuntime(bundle, domain, belief_timeout=0.0)
             labels = list(local.labels)
             goal_ms, decision_ms, goal_cb_ms, goal_sent_ms = [], [], [], []
@@ -139,28 +105,25 @@ def run(quick: bool = False) -> dict:
             k, P = 0, bundle.P
             round_p = P[0]
             local.on_battery(100.0)
-            pubs['battery'].publish(BatteryState(percentage=1.0))
+            probe.battery(1.0)
             last_goal = local.goal
             while len(goal_ms) < goal_samples:
                 kind, arg = local.need
                 n_goal, n_dec = len(arrived['goal']), len(arrived['decision'])
                 t0 = clock()
-                pubs['belief'].publish(to_msg(labels, [float(v) for v in round_p]))
+                probe.belief(labels, round_p)
                 u0 = local.on_belief(round_p, labels=labels)
                 if kind == 'arrival':
                     x, y = (float(v) for v in local.fp.positions[arg])
-                    msg = Odometry()
-                    msg.header.frame_id = 'map'
-                    msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
-                    pubs['odom'].publish(msg)
+                    probe.pose(x, y)
                     update = local.on_pose(x, y)
                 elif kind == 'battery':
                     fraction = (arg + 0.5) * domain.battery.resolution / 100
-                    pubs['battery'].publish(BatteryState(percentage=fraction))
+                    probe.battery(fraction)
                     update = local.on_battery(100.0 * float(np.float32(fraction)))
                 else:
                     seen = arg == HUMANS[k % len(HUMANS)]
-                    pubs['obs'].publish(String(data=belief.format_observation(arg, seen)))
+                    probe.observation(arg, seen)
                     update = local.on_observation(arg, seen)
                     k += seen
                 decisions = u0.decisions + update.decisions
@@ -180,11 +143,9 @@ def run(quick: bool = False) -> dict:
                     # a new round: another candidate p (switches happen).  Sent on its own
                     # and given time to arrive, so no input overtakes it on another topic.
                     round_p = P[k % len(P)]
-                    pubs['belief'].publish(to_msg(labels, [float(v) for v in round_p]))
+                    probe.belief(labels, round_p)
                     local.on_belief(round_p, labels=labels)
-                    settle = time.monotonic() + BELIEF_SETTLE_S
-                    while time.monotonic() < settle:
-                        executor.spin_once(timeout_sec=0.005)
+                    probe.spin_for(BELIEF_SETTLE_S)
         finally:
             proc.send_signal(signal.SIGINT)
             try:
@@ -192,11 +153,8 @@ def run(quick: bool = False) -> dict:
             except subprocess.TimeoutExpired:
                 proc.kill()
                 proc.wait()
-            executor.remove_node(node)
-            node.destroy_node()
-            executor.shutdown()
-            rclpy.try_shutdown(context=context)
-        published = [json.loads(m.data) for *_, m in arrived['decision']]
+            probe.close()
+        published = probe.decisions()
         if [(d['g'], d['g_next'], d['active']) for d in published] != \
                 [(d.g, d.g_next, d.active) for d in core]:
             raise RuntimeError('ros benchmark: the switcher_node decisions differ from the core')

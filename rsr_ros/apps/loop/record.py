@@ -12,8 +12,9 @@ import functools
 import math
 
 from rsr_ros.logs import msgdefs
-from rsr_ros.logs.replay import ACTIVE_BASE, decision_record, DECISION_TOPIC
+from rsr_ros.logs.replay import ACTIVE_BASE
 from rsr_ros.logs.writer import McapWriter, qos_profile
+from rsr_ros.runtime.wire import decision_record, DECISION_TOPIC, encode_layout
 
 LATCHED = [qos_profile(durability='transient_local', depth=1)]
 STREAM = [qos_profile(depth=10)]
@@ -47,7 +48,6 @@ def _stamp(t: float) -> dict:
 def write_run(result, path: str) -> str:
     """Write a switching-policy :class:`LoopResult` (its inputs, decisions, truths) to
     ``path``; returns the path."""
-    from rsr_ros.runtime.belief import encode_layout
     with McapWriter(path) as w:
         for topic, (type_name, qos) in TOPICS.items():
             w.add_topic(topic, type_name, qos)

@@ -13,24 +13,26 @@ import os
 import numpy as np
 
 from rsr_ros.apps.loop import rounds as rounds_mod
+from rsr_ros.logs import replay
+from rsr_ros.runtime import wire
+from rsr_ros.runtime.mission import MissionRuntime
 
 
 def analyse(path: str, runtime=None, optimum=True) -> dict:
     """Replay ``path`` and summarise it (JSON-able).  ``optimum``: also C*(p) per round."""
-    from rsr_ros.logs import replay
     if runtime is None:
-        from rsr_ros.runtime.mission import MissionRuntime
         runtime = MissionRuntime.from_files()
     res = replay.replay(path, runtime)
     msgs = res.messages
     obs = []
     for t, m in msgs.get('/human_observation', ()):
-        room, _, what = str(m.data).strip().partition(':')
-        obs.append((t, room, what == 'seen'))
+        try:
+            obs.append((t, *wire.parse_observation(m.data)))
+        except wire.BeliefError:
+            continue                # the switcher and replay ignore it too
     truths = [(t, str(m.data)) for t, m in msgs.get('/human_truth', ())]
-    battery = [(t, float(m.percentage) * 100.0) for t, m in msgs.get('/battery', ())]
-    poses = [(t, m.pose.pose.position.x, m.pose.pose.position.y)
-             for t, m in msgs.get('/odom', ())]
+    battery = [(t, wire.battery_percent(m)) for t, m in msgs.get('/battery', ())]
+    poses = [(t, *wire.pose_xy(m)) for t, m in msgs.get('/odom', ())]
     dom = runtime.domain
     rounds = rounds_mod.split_rounds(res.decisions, obs, truths, dom.round_start, runtime.C,
                                      dom.labels, runtime.switcher.chooser.members,
@@ -68,13 +70,9 @@ def analyse(path: str, runtime=None, optimum=True) -> dict:
                                          for r in bounded if r.optimum is not None),
         },
         'per_round': [r.as_dict() for r in rounds],
-        'beliefs': [(t, list(replay_belief(m))) for t, m in msgs.get('/belief', ())],
+        'beliefs': [(t, wire.belief_values(m)) for t, m in msgs.get('/belief', ())],
         'sim_time': end,
     }
-
-
-def replay_belief(msg):
-    return [float(v) for v in msg.data]
 
 
 def _mean(values):

@@ -1,0 +1,203 @@
+"""The wire formats of the loop, parsed in one place with one strictness.
+
+Beliefs (``std_msgs/Float64MultiArray`` with one dimension labelled "R1|R4|R8"),
+observations (``std_msgs/String`` "R4:seen" / "R4:not_seen"), ``/decision`` records (JSON
+in a ``std_msgs/String``) and the identities of input messages that decision records carry
+so that replay feeds the switcher's inputs in the order it consumed them.  The nodes,
+replay and the report all use these functions; messages are duck-typed (``msg.data``,
+``msg.layout``, ``msg.header.stamp``) so this module needs no ROS import.
+"""
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from rsr_ros.core.simplex import validate_distribution
+from rsr_ros.errors import ConfigError, UsageError
+
+#: Separates room names in the ``MultiArrayDimension.label`` of a published belief.
+LAYOUT_SEPARATOR = '|'
+#: Separates room and outcome in an observation string ("R4:seen").
+OBSERVATION_SEPARATOR = ':'
+SEEN = 'seen'
+NOT_SEEN = 'not_seen'
+#: Topic of the decision records.
+DECISION_TOPIC = '/decision'
+#: Input topics of the switcher, with the runtime's ``feed`` kinds.
+INPUT_TOPICS = {'/odom': 'pose', '/battery': 'battery', '/human_observation': 'observation',
+                '/belief': 'belief'}
+#: The input kinds of the runtime, in INPUT_TOPICS order.
+INPUT_KINDS = tuple(INPUT_TOPICS.values())
+#: A decision record nested deeper than this is rejected (it is flat: depth 3 at most).
+MAX_RECORD_DEPTH = 8
+#: Longest observation / record text quoted in an error message.
+QUOTE = 40
+
+
+class BeliefError(UsageError, ValueError):
+    """A bad observation, room name, belief or record message; the message names the problem."""
+
+
+def room_labels(labels) -> tuple[str, ...]:
+    """Validated room names: non-empty, unique, free of separators and whitespace."""
+    if isinstance(labels, str) or not hasattr(labels, '__iter__'):
+        raise ConfigError(f'rooms must be a list of room names, got {labels!r}')
+    labels = tuple(labels)
+    if not labels:
+        raise ConfigError('rooms must name at least one room')
+    for label in labels:
+        if not isinstance(label, str) or not label:
+            raise ConfigError(f'rooms: {label!r} is not a non-empty string')
+        bad = [c for c in label if c in LAYOUT_SEPARATOR + OBSERVATION_SEPARATOR or c.isspace()]
+        if bad:
+            raise ConfigError(f'rooms: {label!r} contains the reserved character {bad[0]!r}')
+    for label in labels:
+        if labels.count(label) > 1:
+            raise ConfigError(f'rooms: {label!r} is listed twice')
+    return labels
+
+
+# -- observations ---------------------------------------------------------------------------
+def format_observation(room: str, seen: bool) -> str:
+    """The ``std_msgs/String`` data of an observation: "R4:seen" or "R4:not_seen"."""
+    return f'{room}{OBSERVATION_SEPARATOR}{SEEN if seen else NOT_SEEN}'
+
+
+def parse_observation(text) -> tuple[str, bool]:
+    """(room, seen) from "ROOM:seen" / "ROOM:not_seen"; BeliefError naming the problem."""
+    if not isinstance(text, str):
+        raise BeliefError(f'observation must be a string, got {type(text).__name__}')
+    parts = text.strip().split(OBSERVATION_SEPARATOR)
+    if len(parts) != 2 or not parts[0]:
+        raise BeliefError(f'observation {text[:QUOTE]!r} is not "ROOM:{SEEN}" or '
+                          f'"ROOM:{NOT_SEEN}"')
+    room, outcome = parts
+    if outcome not in (SEEN, NOT_SEEN):
+        raise BeliefError(f'observation {text[:QUOTE]!r}: outcome {outcome[:20]!r} is not '
+                          f'{SEEN!r} or {NOT_SEEN!r}')
+    return room, outcome == SEEN
+
+
+# -- beliefs --------------------------------------------------------------------------------
+def encode_layout(labels) -> str:
+    """The ``MultiArrayDimension.label`` naming the rooms of a belief: "R1|R4|R8"."""
+    return LAYOUT_SEPARATOR.join(room_labels(labels))
+
+
+def decode_layout(label: str, size: int | None = None) -> tuple[str, ...]:
+    """Room names from an ``encode_layout`` string; checks ``size`` if given."""
+    if not isinstance(label, str):
+        raise BeliefError(f'belief layout label must be a string, got {type(label).__name__}')
+    try:
+        labels = room_labels(label.split(LAYOUT_SEPARATOR))
+    except ConfigError as exc:
+        raise BeliefError(f'belief layout label {label[:60]!r}: {exc}') from None
+    if size is not None and size != len(labels):
+        raise BeliefError(f'belief layout label {label[:60]!r} names {len(labels)} rooms '
+                          f'but the dimension size is {size}')
+    return labels
+
+
+def decode_belief(msg) -> dict[str, float]:
+    """{room: probability} from a belief ``Float64MultiArray``: the one belief parser.
+
+    Checks one dimension, size = stride = #rooms = len(data), offset 0, and a probability
+    vector by :func:`rsr_ros.core.simplex.validate_distribution` (the runtime's test)."""
+    dims = list(msg.layout.dim)
+    if len(dims) != 1:
+        raise BeliefError(f'belief layout must have exactly one dimension, got {len(dims)}')
+    dim = dims[0]
+    labels = decode_layout(dim.label, dim.size)
+    if dim.stride != dim.size or msg.layout.data_offset != 0:
+        raise BeliefError(f'belief layout: stride {dim.stride} / data_offset '
+                          f'{msg.layout.data_offset} must be {dim.size} / 0')
+    data = [float(x) for x in msg.data]
+    if len(data) != len(labels):
+        raise BeliefError(f'belief has {len(data)} values for {len(labels)} rooms')
+    try:
+        values = validate_distribution(data, len(labels), 'belief')
+    except UsageError as exc:
+        raise BeliefError(f'belief is not a probability vector: {exc}') from None
+    return dict(zip(labels, (float(v) for v in values)))
+
+
+def belief_values(msg) -> list[float]:
+    """The raw values of a belief message (for plots of what was published)."""
+    return [float(v) for v in msg.data]
+
+
+# -- other inputs ---------------------------------------------------------------------------
+def pose_xy(msg) -> tuple[float, float]:
+    """(x, y) in metres of a ``nav_msgs/Odometry``."""
+    p = msg.pose.pose.position
+    return float(p.x), float(p.y)
+
+
+def battery_percent(msg) -> float:
+    """Percent of capacity of a ``sensor_msgs/BatteryState`` (``percentage`` is 0..1)."""
+    return 100.0 * float(msg.percentage)
+
+
+def stamp_ns(msg) -> int:
+    """A header stamp in integer nanoseconds."""
+    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+
+
+def message_key(kind: str, msg, count: int):
+    """What identifies an input message in both the node and the log (JSON-able).
+
+    Odometry and battery readings by their header stamp (ns; the recorder may miss a
+    reading of a fast stream, so counts would not do), observations by their count (a
+    reliable low-rate event stream), beliefs by their values.
+    """
+    if kind in ('pose', 'battery'):
+        return stamp_ns(msg)
+    if kind == 'observation':
+        return int(count)
+    return belief_values(msg)
+
+
+# -- decision records -----------------------------------------------------------------------
+def decision_record(decision, seq: int, stamp: float | None = None, consumed=None,
+                    trigger: str | None = None) -> str:
+    """The JSON text of ``/decision`` for one runtime ``Decision`` (std_msgs/String.data):
+    ``seq`` (0-based count of decisions), ``stamp`` (sim s, the decision's time), and the
+    decision's fields (``Decision.as_dict``: kind, g, e, a, g_next, state names, previous,
+    active (0-based) and from/to (1-based), switched, reason, goal {node, name, room, x, y},
+    p (the belief used, or null)).  A node adds ``consumed`` (per input kind, the
+    :func:`message_key` of the last message it received) and ``trigger`` (the kind of the
+    input being handled), so that replay can feed the inputs in the order the node
+    consumed them."""
+    d = decision.as_dict() if hasattr(decision, 'as_dict') else dict(decision)
+    if consumed is not None:
+        d['consumed'] = dict(consumed)
+        d['trigger'] = trigger
+    d['seq'] = int(seq)
+    d['stamp'] = float(d['time'] if stamp is None else stamp)
+    return json.dumps(d, sort_keys=True, allow_nan=False)
+
+
+def _depth(text: str) -> int:
+    """Bracket nesting depth of a JSON text (strings included: an upper bound)."""
+    b = np.frombuffer(text.encode('utf-8', 'replace'), dtype=np.uint8)
+    step = np.isin(b, (ord('{'), ord('['))).astype(np.int64) \
+        - np.isin(b, (ord('}'), ord(']'))).astype(np.int64)
+    return int(np.cumsum(step).max(initial=0))
+
+
+def parse_decision_record(text) -> dict:
+    """A ``/decision`` record as a dict; BeliefError for text that is not one (bounded:
+    a deeply nested text is refused before ``json`` recurses into it)."""
+    if not isinstance(text, str):
+        raise BeliefError(f'decision record must be a string, got {type(text).__name__}')
+    if _depth(text) > MAX_RECORD_DEPTH:
+        raise BeliefError(f'decision record {text[:QUOTE]!r}… is nested deeper than '
+                          f'{MAX_RECORD_DEPTH}')
+    try:
+        rec = json.loads(text)
+    except ValueError as exc:
+        raise BeliefError(f'decision record {text[:QUOTE]!r} is not JSON: {exc}') from None
+    if not isinstance(rec, dict):
+        raise BeliefError(f'decision record {text[:QUOTE]!r} is not a JSON object')
+    return rec
