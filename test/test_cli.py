@@ -1,5 +1,9 @@
-"""The `rsr` command line: synth reproduces the committed bundle, optimum, and bad input."""
+"""The `rsr` command line: synth reproduces the committed bundle, optimum, and bad input.
+
+No test writes to the committed bundle: they write temporary copies (conftest checks).
+"""
 import json
+import shutil
 
 from conftest import REPO
 import numpy as np
@@ -40,10 +44,24 @@ def test_synth_reproduces_the_committed_bundle(tmp_path, capsys):
             assert a == b, f'bundle key {key} differs from a fresh `rsr synth`'
 
 
-def test_synth_if_stale_skips_a_current_bundle(capsys):
+def test_synth_if_stale_skips_a_current_bundle(tmp_path, capsys):
+    copy = tmp_path / 'bundle.json'
+    shutil.copyfile(BUNDLE, copy)
     rc, text, _ = run(capsys, 'synth', '--domain', 'service_robot', '--if-stale',
-                      '--out', str(BUNDLE))
-    assert rc == 0 and 'up to date' in text
+                      '--out', str(copy))
+    assert rc == 0 and 'up to date' in ' '.join(text.split())     # the console wraps lines
+    assert copy.read_bytes() == BUNDLE.read_bytes()
+
+
+def test_every_subcommand_registers_and_a_missing_one_is_an_import_error(monkeypatch):
+    parser = cli.build_parser()
+    for name in cli.COMMANDS:
+        with pytest.raises(SystemExit) as stop:
+            parser.parse_args([name, '--help'])
+        assert stop.value.code == 0, name
+    monkeypatch.setattr(cli, 'COMMANDS', cli.COMMANDS + ('nowhere',))
+    with pytest.raises(ImportError, match='nowhere'):
+        cli.build_parser()
 
 
 def test_optimum_json_reports_p_optimum_and_executed_costs(capsys):

@@ -1,7 +1,8 @@
 """The ``rsr`` command line (also ``python -m rsr_ros``).
 
-Each subcommand lives in ``rsr_ros/commands/<name>.py`` and exposes
-``register(subparsers)``, which adds its parser and sets ``func(args) -> int``.
+Each subcommand lives in ``rsr_ros/apps/commands/<name>.py`` and exposes
+``register(subparsers)``, which adds its parser and sets ``func(args) -> int``; a name in
+COMMANDS without its module is an ImportError.
 Errors derived from :class:`rsr_ros.errors.RsrError` become one line on stderr and
 their exit code (2 for bad input, 1 for unrealizable or failed verification).
 """
@@ -29,13 +30,7 @@ def build_parser() -> argparse.ArgumentParser:
                      'information: synthesize, verify, run and replay switched GR(1) strategies.')
     sub = parser.add_subparsers(dest='command', required=True, parser_class=_Parser)
     for name in COMMANDS:
-        try:
-            module = importlib.import_module(f'rsr_ros.apps.commands.{name}')
-        except ModuleNotFoundError as exc:
-            if exc.name != f'rsr_ros.apps.commands.{name}':
-                raise
-            continue  # subcommand not installed in this build
-        module.register(sub)
+        importlib.import_module(f'rsr_ros.apps.commands.{name}').register(sub)
     return parser
 
 
