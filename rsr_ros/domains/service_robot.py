@@ -12,20 +12,25 @@ from __future__ import annotations
 
 from collections import deque
 from functools import cached_property
-import hashlib
 import math
 import os
+import time
 
 import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from rsr_ros.bundle import format as bundles
 from rsr_ros.core import costs as costs_mod
+from rsr_ros.core import polytopes
 from rsr_ros.core.game import Game, GR1, Strategy
+from rsr_ros.core.gr1 import winning_region
 from rsr_ros.core.optimal import optimal_strategy
 from rsr_ros.core.simplex import validate_distribution
 from rsr_ros.domains.config import config_dir, load_yaml, need
 from rsr_ros.domains.floorplan import FloorPlan
+from rsr_ros.domains.protocol import LinearDomain, Progress
+from rsr_ros.domains.synthesis import config_digest, game_summary, verified_strategy
 from rsr_ros.errors import ConfigError, Unrealizable, UsageError
 
 #: Slack for float rounding in ceil/floor of battery levels (levels, not percent).
@@ -69,12 +74,16 @@ class Battery:
         return max(1, math.ceil(percent / self.resolution - LEVEL_TOL)) if d > 0 else 0
 
 
-class ServiceRobot:
+class ServiceRobot(LinearDomain):
     """The domain object: game, spec, cost arrays and cost-optimal synthesis for p."""
 
     name = 'service_robot'
     spec_text = ('G(battery > 0) ∧ GF(found) under G(human in one candidate room, '
                  'fixed within a round)')
+    #: A round's play is fixed by ρ and the human's room j: C(ρ, p) = Σ_j q_j C(ρ, e_j).
+    assumption2 = True
+    costs_meaning = ('costs[i][j] = C(rho_i, e_j), time from the round start until the '
+                     'human is found in candidate room j')
 
     def __init__(self, cfg: dict, config_path: str | None = None):
         """Build the game from a parsed config (``config_path`` only names it)."""
@@ -238,7 +247,6 @@ class ServiceRobot:
 
         Raises Unrealizable naming the round start if the environment wins from it.
         """
-        from rsr_ros.core.gr1 import winning_region
         win = winning_region(self.game, self.spec)
         if not win[self.round_start]:
             raise Unrealizable(f'unrealizable: the environment wins from the initial state '
@@ -262,15 +270,6 @@ class ServiceRobot:
         """The game level of a real battery reading: floor, so the game is conservative."""
         lv = math.floor(float(percent) / self.battery.resolution + LEVEL_TOL)
         return int(min(max(lv, 0), self.battery.B))
-
-    def fingerprint(self) -> str:
-        """sha256 over δ, both safety relations and the goal sets (with their shapes)."""
-        h = hashlib.sha256()
-        for arr in (self.game.delta, self.spec.env_safe, self.spec.sys_safe,
-                    *self.spec.guarantees):
-            h.update(str(arr.shape).encode())
-            h.update(np.ascontiguousarray(arr).tobytes())
-        return h.hexdigest()
 
     # -- cost-optimal synthesis (§III, problem (2)) -------------------------------------
     def env_probabilities(self, p) -> np.ndarray:
@@ -325,6 +324,10 @@ class ServiceRobot:
                                       [self.env_inputs(j) for j in range(len(self.labels))],
                                       self.found)
 
+    def evaluate(self, strategy: Strategy, p) -> float:
+        """C(ρ, p) = Σ_j q_j C(ρ, e_j) (Assumption 2 holds by construction)."""
+        return float(self.costs(strategy) @ self._validate(p))
+
     def optimal_costs(self, p) -> np.ndarray:
         """C(ρ*_p, e_j) for the optimal strategy for p."""
         return self.costs(self.synthesize(p))
@@ -362,3 +365,49 @@ class ServiceRobot:
                 at_dock = True
                 charge += self.battery.charge_step if a == self.degree else 0.0
         return ' → '.join(parts)
+
+    def details(self, strategy: Strategy) -> dict:
+        """The order in which the strategy searches the candidate rooms."""
+        return {'visit_order': self.visit_order(strategy)}
+
+    # -- the bundle (§IV: strategies, C, ℓ, ε, S_i) --------------------------------------
+    def build_bundle(self, epsilon: float | None = None,
+                     progress: Progress | None = None) -> dict:
+        """All verified strategies, the costs C(ρ_i, e_j), ℓ, ε and the polytopes S_i."""
+        t0 = time.perf_counter()
+        cand = np.asarray(self.candidates, dtype=float)
+        entries, rows, times = [], [], []
+        for i, p in enumerate(cand):
+            if progress:
+                progress(f'strategy {i + 1}/{len(cand)} for p = {p.tolist()}')
+            t = time.perf_counter()
+            strategy, win = verified_strategy(self, p, i)
+            times.append(time.perf_counter() - t)
+            c = np.asarray(self.costs(strategy), dtype=float)
+            rows.append(c)
+            entries.append(bundles.strategy_entry(
+                i, p, strategy, win, describe=self.describe(strategy),
+                **self.details(strategy), costs=c.tolist(),
+                expected_cost=float(c @ p), synthesis_seconds=round(times[-1], 4)))
+        if progress:
+            progress('vertex optima ℓ_j = C*(e_j)')
+        C, ell = np.array(rows), np.asarray(self.vertex_optimum(), dtype=float)
+        eps_min = polytopes.proposition1_epsilon(C, ell, cand)
+        eps = eps_min if epsilon is None else float(epsilon)
+        if epsilon is not None:
+            polytopes.check_epsilon(C, ell, cand, eps)
+        polys = polytopes.halfspaces(C, ell, eps)
+        return {
+            'schema_version': bundles.SCHEMA_VERSION, 'domain': self.name,
+            'labels': list(self.labels), 'candidates': cand.tolist(), 'costs': C.tolist(),
+            'vertex_optimum': ell.tolist(), 'assumption2': self.assumption2,
+            'epsilon': float(eps),
+            'epsilon_source': 'proposition1' if epsilon is None else 'given',
+            'proposition1_epsilon': float(eps_min),
+            'polytopes': [{'H': H.tolist(), 'b': b.tolist()} for H, b in polys],
+            'strategies': entries, 'game': game_summary(self),
+            'config_sha256': config_digest(self),
+            'generated_by': {'command': 'rsr synth',
+                             'seconds': round(time.perf_counter() - t0, 3),
+                             'seconds_per_strategy': [round(t, 4) for t in times]},
+        }

@@ -1,13 +1,10 @@
-"""The urban-air-mobility hub of paper §V-B as an explicit GR(1) game, with its cost.
+"""The urban-air-mobility domain of paper §V-B: its cost, strategy search and domain object.
 
-Three vertiports A, B, C; each minute one landing request arrives at A, B or C, or none
-(env input, probabilities p = [q_A, q_B, q_C, q_none]); the agent then grants one waiting
-aircraft a landing or holds.  State: per vertiport the queue length n_i and a_i, the minutes
-since its liveness goal was last met (capped), plus which of the last D-1 minutes started
-a landing.  φ = G(requests < R) → G(landing < M) ∧ ⋀_i GF F_i with F_i = {a_i = 0}
-("V_i has no waiting aircraft or was just granted").  Cost (eq. cost_UAM):
-C(ρ, p) = max_i delay(V_i, ρ)·q_i with delay the mean waiting time in the stationary
-closed loop, a diverted request charged H minutes; see docs/uam.md.
+The game is ``rsr_ros.domains.uam_game``.  Cost (eq. cost_UAM): C(ρ, p) = max_i
+delay(V_i, ρ)·q_i with delay the mean waiting time in the stationary closed loop, a
+diverted request charged H minutes; it is not linear in p (no Assumption 2).  Strategies:
+a documented priority family plus a rounded LP strategy, each verified by the checker; the
+bundle is built by ``rsr_ros.domains.uam_bundle``.  See docs/uam.md.
 """
 from __future__ import annotations
 
@@ -15,99 +12,20 @@ import hashlib
 import os
 
 import numpy as np
-from scipy.sparse import csr_matrix
+from scipy.optimize import linprog
+from scipy.sparse import coo_matrix, csr_matrix, identity, vstack
 from scipy.sparse.csgraph import breadth_first_order
+from scipy.sparse.linalg import spsolve
 
+from rsr_ros.core.check import check_strategy
 from rsr_ros.core.game import Game, GR1, NO_ACTION, Strategy
-from rsr_ros.core.simplex import SUM_TOL
+from rsr_ros.core.gr1 import synthesize as gr1_synthesize, winning_region
+from rsr_ros.domains import uam_bundle
 from rsr_ros.domains.config import config_dir, load_yaml, need
-from rsr_ros.errors import ConfigError
-
-LABELS = ('A', 'B', 'C', 'none')
-VERTIPORTS = LABELS[:3]
-NONE = 3                       # env input: no request this minute
-HOLD = 3                       # agent output: grant nobody
-OUTPUT_NAMES = ('land A', 'land B', 'land C', 'hold')
-
-
-class Hub:
-    """The hub's parameters (config ``hub``): R, M, landing duration D, age cap K, diversion H."""
-
-    def __init__(self, cfg: dict, where: str = 'hub'):
-        self.R = need(cfg, 'max_requests', int, where)
-        self.M = need(cfg, 'max_landings', int, where)
-        self.D = need(cfg, 'landing_minutes', int, where)
-        self.K = need(cfg, 'age_cap', int, where)
-        self.H = need(cfg, 'diversion_minutes', float, where)
-        if not 0 <= self.H <= 1000:
-            raise ConfigError(f'config key {where}.diversion_minutes must be in 0..1000, '
-                              f'got {self.H}')
-        for key, v, lo in (('max_requests', self.R, 1), ('max_landings', self.M, 1),
-                           ('landing_minutes', self.D, 1), ('age_cap', self.K, 1)):
-            if v < lo or v > 12:
-                raise ConfigError(f'config key {where}.{key} must be in {lo}..12, got {v}')
-
-    def as_dict(self) -> dict:
-        return {'max_requests': self.R, 'max_landings': self.M,
-                'landing_minutes': self.D, 'age_cap': self.K, 'diversion_minutes': self.H}
-
-
-def _probability(value, where: str) -> np.ndarray:
-    arr = np.asarray(value, dtype=float) if isinstance(value, list) else None
-    if (arr is None or arr.shape != (4,) or np.any(arr < 0)
-            or abs(arr.sum() - 1) > SUM_TOL):
-        raise ConfigError(f'config key {where} must be [q_A, q_B, q_C, q_none] '
-                          f'summing to 1, got {value!r}')
-    return arr
-
-
-def build_game(hub: Hub):
-    """The reachable game: (Game, GR1, fields) with fields n [S,3], a [S,3], hist [S]."""
-    R, M, D, K = hub.R, hub.M, hub.D, hub.K
-    H = 1 << (D - 1)                                   # landing-start history bitmasks
-    grid = np.indices((R + 1,) * 3 + (K + 1,) * 3 + (H,)).reshape(7, -1).T
-    n, a, hist = grid[:, :3], grid[:, 3:6], grid[:, 6]
-    valid = (n.sum(1) <= R) & np.all((n > 0) | (a == 0), axis=1)
-    radix = np.array([(R + 1) ** 2 * (K + 1) ** 3 * H, (R + 1) * (K + 1) ** 3 * H,
-                      (K + 1) ** 3 * H, (K + 1) ** 2 * H, (K + 1) * H, H, 1])
-    busy = np.array([bin(h).count('1') for h in range(H)])[hist]
-    G = len(grid)
-    succ = np.zeros((G, 4, 4), dtype=np.int64)
-    env_ok = np.zeros((G, 4), dtype=bool)
-    sys_ok = np.zeros((G, 4, 4), dtype=bool)
-    eye = np.eye(3, dtype=np.int64)
-    for e in range(4):
-        ok_e = n.sum(1) < R if e < 3 else np.ones(G, dtype=bool)
-        env_ok[:, e] = ok_e
-        n1 = n + (eye[e] * ok_e[:, None] if e < 3 else 0)   # an unsafe request is dropped
-        for g in range(4):
-            ok_g = (n1[:, g] >= 1) & (busy < M) if g < 3 else np.ones(G, dtype=bool)
-            sys_ok[:, e, g] = ok_g
-            granted = (eye[g] * ok_g[:, None]) if g < 3 else np.zeros_like(n1)
-            n2 = n1 - granted                                   # an unsafe grant holds
-            a2 = np.where((granted == 1) | (n2 == 0), 0, np.minimum(a + 1, K))
-            started = ok_g.astype(np.int64) if g < 3 else np.zeros(G, dtype=np.int64)
-            h2 = ((hist << 1) | started) & (H - 1) if D > 1 else hist
-            succ[:, e, g] = np.c_[n2, a2, h2] @ radix
-    init = int(np.zeros(7, dtype=np.int64) @ radix)
-    graph = csr_matrix((np.ones(succ.size), (np.repeat(np.arange(G), 16), succ.reshape(-1))),
-                       shape=(G, G))
-    order = np.sort(breadth_first_order(graph, init, directed=True, return_predecessors=False))
-    assert valid[order].all(), 'internal: an invalid hub state is reachable'
-    index = np.full(G, -1, dtype=np.int64)
-    index[order] = np.arange(len(order))
-    delta = index[succ[order]]
-    fields = {'n': n[order], 'a': a[order], 'hist': hist[order], 'busy': busy[order]}
-    names = tuple(f'n={tuple(fields["n"][k].tolist())} a={tuple(fields["a"][k].tolist())} '
-                  f'pads={int(fields["hist"][k]):0{max(D - 1, 1)}b}' for k in range(len(order)))
-    game = Game(delta=delta, init=index[order] == index[init], state_names=names,
-                input_names=tuple(f'request {x}' if x != 'none' else 'no request'
-                                  for x in LABELS),
-                output_names=OUTPUT_NAMES)
-    guarantees = tuple(fields['a'][:, i] == 0 for i in range(3))
-    spec = GR1(env_safe=env_ok[order], sys_safe=sys_ok[order], guarantees=guarantees,
-               guarantee_names=tuple(f'GF served_{v}' for v in VERTIPORTS))
-    return game, spec, fields
+from rsr_ros.domains.protocol import Domain, Progress
+from rsr_ros.domains.uam_game import (build_game, HOLD, Hub, LABELS, NONE, probability,
+                                      VERTIPORTS)
+from rsr_ros.errors import ConfigError, UsageError
 
 
 # -- the closed loop as a Markov chain ---------------------------------------------------
@@ -153,8 +71,6 @@ STATIONARY_TOL = 1e-9
 
 def _solve_stationary(Q) -> np.ndarray:
     """π with π Q = π, Σπ = 1, for a row-stochastic sparse Q with one recurrent class."""
-    from scipy.sparse import identity, vstack
-    from scipy.sparse.linalg import spsolve
     k = Q.shape[0]
     if k == 1:
         return np.ones(1)
@@ -199,8 +115,6 @@ def occupation_lp(game: Game, spec: GR1, fields: dict, hub: Hub, p):
     ones, so the value is a lower bound on C(ρ, p) for every strategy ρ.
     Returns (value, x [S, E, A]).
     """
-    from scipy.optimize import linprog
-    from scipy.sparse import coo_matrix, vstack
     p = np.asarray(p, dtype=float)
     S, E = spec.env_safe.shape
     q_eff = np.where(spec.env_safe, p[None, :], 0.0)
@@ -321,28 +235,34 @@ class Search:
 
 
 def config_path_default() -> str:
+    """The packaged config/uam.yaml."""
     return os.path.join(config_dir(), 'uam.yaml')
 
 
-class UAM:
+class UAM(Domain):
     """The UAM domain object used by ``rsr synth --domain uam`` and ``rsr uam``."""
 
     name = 'uam'
     labels = list(LABELS)
+    #: C(ρ, p) = max_i delay(V_i, ρ)·q_i is not linear in p: no polytopes, no bounds.
+    assumption2 = False
+    costs_meaning = 'costs[i][j] = C(rho_i, p_j), cost of strategy i at candidate j'
 
     def __init__(self, cfg: dict, config_path: str | None = None):
+        """Build the hub game from a parsed config (``config_path`` only names it)."""
         where = os.path.basename(config_path) if config_path else 'uam'
         self.config_path = config_path
         self.hub = Hub(need(cfg, 'hub', dict, where), f'{where}.hub')
         cands = need(cfg, 'candidates', list, where)
         if not cands:
             raise ConfigError(f'config key {where}.candidates is empty')
-        self.candidates = np.array([_probability(c, f'{where}.candidates[{i}]')
+        self.candidates = np.array([probability(c, f'{where}.candidates[{i}]')
                                     for i, c in enumerate(cands)])
         self.search = Search.from_config(need(cfg, 'search', dict, where), f'{where}.search',
                                          self.hub)
         self.experiment_cfg = need(cfg, 'experiment', dict, where)
         self.game, self.spec, self.fields = build_game(self.hub)
+        self.round_start = int(np.flatnonzero(self.game.init)[0])     # the empty hub
         self.spec_text = (f'G(requests < {self.hub.R}) -> G(landing < {self.hub.M}) & '
                           + ' & '.join(f'GF(queue_{v} empty | {v} granted)'
                                        for v in VERTIPORTS))
@@ -352,6 +272,7 @@ class UAM:
 
     @classmethod
     def from_config(cls, path: str | None = None) -> 'UAM':
+        """Build from a YAML file (default: the packaged config/uam.yaml)."""
         path = path or config_path_default()
         return cls(load_yaml(path), path)
 
@@ -359,19 +280,12 @@ class UAM:
     def win(self) -> np.ndarray:
         """The GR(1) winning region (the fixpoint of rsr_ros.core.gr1)."""
         if self._win is None:
-            from rsr_ros.core.gr1 import winning_region
             self._win = winning_region(self.game, self.spec)
         return self._win
 
-    def fingerprint(self) -> str:
-        h = hashlib.sha256()
-        for arr in (self.game.delta, self.game.init, self.spec.env_safe, self.spec.sys_safe,
-                    *self.spec.guarantees):
-            h.update(np.ascontiguousarray(arr).tobytes())
-        return h.hexdigest()
-
     # -- costs ------------------------------------------------------------------------
     def performance(self, strategy: Strategy, p) -> dict:
+        """Queues, diversion rate, delays and the cost of a strategy at p (``performance``)."""
         return performance(self.game, self.spec, self.fields, self.hub, strategy, p)
 
     def evaluate(self, strategy: Strategy, p) -> float:
@@ -385,11 +299,17 @@ class UAM:
             self._lp[key] = occupation_lp(self.game, self.spec, self.fields, self.hub, p)
         return self._lp[key]
 
+    def costs(self, strategy: Strategy) -> np.ndarray:
+        """C(ρ, p_j) at every candidate p_j (the bundle's row, see ``costs_meaning``)."""
+        return np.array([self.evaluate(strategy, q) for q in self.candidates])
+
     def lower_bound(self, p) -> float:
+        """A lower bound on C(ρ, p) over all strategies ρ: the occupation-measure LP."""
         return self.lp(p)[0]
 
     # -- strategies -------------------------------------------------------------------
     def policy(self, weights, patience: int, score: str) -> Strategy:
+        """The family member with these parameters (memoryless)."""
         table = priority_table(self.spec, self.fields, weights, patience, score)
         return Strategy.memoryless(table, meta={
             'kind': 'priority', 'weights': [float(x) for x in weights],
@@ -398,7 +318,6 @@ class UAM:
     def family(self) -> list[Strategy]:
         """Every distinct strategy of the search family, each verified winning once."""
         if self._family is None:
-            from rsr_ros.core.check import check_strategy
             seen, out = set(), []
             for score in self.search.scores:
                 for k in self.search.patience:
@@ -421,7 +340,6 @@ class UAM:
         the best member (kept only if the checker accepts it).  With ``with_costs``:
         (strategy, costs of all candidates) for the gap report.
         """
-        from rsr_ros.core.check import check_strategy
         fam = self.family()
         costs = [self.evaluate(st, p) for st in fam]
         best = fam[int(np.argmin(costs))]
@@ -437,8 +355,7 @@ class UAM:
 
     def uninformed(self) -> Strategy:
         """The p-independent strategy standard GR(1) synthesis gives (goal counter)."""
-        from rsr_ros.core.gr1 import synthesize
-        st = synthesize(self.game, self.spec)
+        st = gr1_synthesize(self.game, self.spec)
         st.meta = {**st.meta, 'kind': 'gr1-counter'}
         return st
 
@@ -455,6 +372,15 @@ class UAM:
             return 'GR(1) goal-counter strategy (round robin over A, B, C), p-independent'
         return str(m.get('kind', 'strategy'))
 
-    def build_bundle(self, progress=None) -> dict:
-        from rsr_ros.apps.experiments.uam import build_bundle
-        return build_bundle(self, progress=progress)
+    def details(self, strategy: Strategy) -> dict:
+        """The priority parameters of a family member (empty for other strategies)."""
+        return {'params': {k: strategy.meta[k] for k in ('weights', 'patience', 'score')
+                           if k in strategy.meta}}
+
+    def build_bundle(self, epsilon: float | None = None,
+                     progress: Progress | None = None) -> dict:
+        """The complete, deterministic bundle (``rsr_ros.domains.uam_bundle``)."""
+        if epsilon is not None:
+            raise UsageError(f'--epsilon {epsilon}: the UAM cost is not linear in p '
+                             '(no Assumption 2), so its bundle has no polytopes')
+        return uam_bundle.build_bundle(self, progress=progress)

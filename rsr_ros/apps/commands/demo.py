@@ -8,6 +8,7 @@ import argparse
 from rsr_ros import domains
 from rsr_ros.apps.console import console, print_bundle_summary
 from rsr_ros.bundle import format as bundles
+from rsr_ros.domains.synthesis import is_stale
 from rsr_ros.errors import UsageError
 
 
@@ -32,14 +33,13 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from rsr_ros.domains.synthesis import build_bundle, is_stale
     domain = domains.get(args.domain)
     path = bundles.default_path(args.domain)
     reason = is_stale(domain, path)
     if reason:
         console.print(f'{path}: {reason}; synthesizing')
         with console.status('synthesizing'):
-            bundles.save(path, build_bundle(domain))
+            bundles.save(path, domain.build_bundle())
     print_bundle_summary(bundles.load(path))
     if args.no_loop:
         return 0

@@ -10,6 +10,7 @@ from rsr_ros import domains
 from rsr_ros.apps.commands import add_domain_args
 from rsr_ros.apps.console import console, fmt_vec
 from rsr_ros.core.simplex import parse_distribution
+from rsr_ros.errors import UsageError
 
 
 def register(sub) -> None:
@@ -23,16 +24,18 @@ def register(sub) -> None:
 
 def run(args) -> int:
     domain = domains.get(args.domain, args.config)
+    if not domain.assumption2:
+        raise UsageError(f'domain {domain.name!r}: C(ρ, p) is not linear in p (no Assumption 2), '
+                         'so there is no exact C*(p) by re-synthesis here')
     p = parse_distribution(args.p, len(domain.labels))
     t0 = time.perf_counter()
     strategy = domain.synthesize(p)
     seconds = time.perf_counter() - t0
     costs = np.asarray(domain.costs(strategy), dtype=float)
     out = {'domain': domain.name, 'p': p.tolist(), 'labels': list(domain.labels),
-           'optimum': float(costs @ p), 'costs': costs.tolist(),
-           'behaviour': domain.describe(strategy), 'synthesis_seconds': round(seconds, 4)}
-    if hasattr(domain, 'visit_order'):
-        out['visit_order'] = domain.visit_order(strategy)
+           'optimum': domain.evaluate(strategy, p), 'costs': costs.tolist(),
+           'behaviour': domain.describe(strategy), 'synthesis_seconds': round(seconds, 4),
+           **domain.details(strategy)}
     if args.json:
         print(json.dumps(out))
         return 0

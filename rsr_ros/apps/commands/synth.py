@@ -7,6 +7,7 @@ from rsr_ros import domains
 from rsr_ros.apps.commands import add_domain_args
 from rsr_ros.apps.console import console, print_bundle_summary
 from rsr_ros.bundle import format as bundles
+from rsr_ros.domains.synthesis import is_stale
 
 
 def register(sub) -> None:
@@ -24,7 +25,6 @@ def register(sub) -> None:
 def run(args: argparse.Namespace) -> int:
     domain = domains.get(args.domain, args.config)
     path = args.out or bundles.default_path(args.domain)
-    from rsr_ros.domains.synthesis import build_bundle, is_stale
     if args.if_stale:
         reason = is_stale(domain, path)
         if reason is None:
@@ -36,10 +36,7 @@ def run(args: argparse.Namespace) -> int:
         def progress(msg):
             status.update(msg)
             console.log(msg)
-        if hasattr(domain, 'build_bundle'):
-            data = domain.build_bundle(progress=progress)
-        else:
-            data = build_bundle(domain, epsilon=args.epsilon, progress=progress)
+        data = domain.build_bundle(epsilon=args.epsilon, progress=progress)
     bundles.save(path, data)
     console.print(f'[green]wrote {path}[/]')
     print_bundle_summary(bundles.load(path))

@@ -10,6 +10,7 @@ import json
 
 import numpy as np
 
+from rsr_ros import domains
 from rsr_ros.apps.commands import add_domain_args
 from rsr_ros.apps.console import console, fmt_vec
 from rsr_ros.bundle import format as bundle_mod
@@ -34,24 +35,17 @@ def load_linear_bundle(args):
 
 
 def domain_oracle(args):
-    """(C*(p), optimal cost vector at p) functions by exact re-synthesis in the domain."""
-    from rsr_ros import domains
+    """(C*(p), optimal cost vector at p) functions by exact re-synthesis in the domain.
+
+    Only for a bundle with polytopes (``load_linear_bundle``), i.e. a domain whose cost
+    satisfies Assumption 2 (:class:`rsr_ros.domains.protocol.LinearDomain`).
+    """
     try:
         dom = domains.get(args.domain, getattr(args, 'config', None))
     except ModuleNotFoundError as exc:
         raise UsageError(f'domain {args.domain!r} is not available for re-synthesis '
                          f'({exc.name}); use --no-exact') from None
-    if hasattr(dom, 'optimal_costs'):
-        costs = dom.optimal_costs
-    else:
-        def costs(p):
-            return np.asarray(dom.costs(dom.synthesize(np.asarray(p, float))), float)
-    if hasattr(dom, 'optimum'):
-        optimum = dom.optimum
-    else:
-        def optimum(p):
-            return float(costs(p) @ np.asarray(p, float))
-    return optimum, (lambda p: np.asarray(costs(np.asarray(p, float)), float))
+    return dom.optimum, (lambda p: np.asarray(dom.optimal_costs(np.asarray(p, float)), float))
 
 
 def register(sub) -> None:

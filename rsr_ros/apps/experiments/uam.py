@@ -1,4 +1,4 @@
-"""The UAM experiment of paper §V-B (Fig. 4): bundle, runtime estimator, τ/θ, simulation.
+"""The UAM experiment of paper §V-B (Fig. 4): runtime estimator, τ/θ, simulation.
 
 Three policies run on the same sampled request streams (common random numbers), each
 vectorised over the runs: *switching* (Dirichlet estimate with forgetting → τ picks the
@@ -18,6 +18,10 @@ from rsr_ros.bundle import format as bundles
 from rsr_ros.core.controller import SwitchedController
 from rsr_ros.core.game import NO_ACTION, Strategy
 from rsr_ros.core.switching import Tables
+from rsr_ros.domains.config import need
+from rsr_ros.domains.synthesis import is_stale
+from rsr_ros.domains.uam_bundle import verified
+from rsr_ros.domains.uam_game import probability
 from rsr_ros.errors import ConfigError, VerificationError
 
 POLICIES = ('switching', 're-synthesis', 'uninformed')
@@ -26,86 +30,14 @@ GRID_EPS = 1e-12
 
 
 # -- offline: the bundle ----------------------------------------------------------------------
-def verified(domain, strategy: Strategy, what: str) -> np.ndarray:
-    """W of a strategy after the independent checker accepts it from every initial state."""
-    from rsr_ros.core.check import check_strategy, strategy_region
-    res = check_strategy(domain.game, domain.spec, strategy, domain.game.init)
-    if not res.ok:
-        raise VerificationError(f'{what} fails the checker: {res.message}')
-    return strategy_region(domain.game, domain.spec, strategy)
-
-
-def build_bundle(domain, progress=None) -> dict:
-    """The complete, deterministic ``strategies/uam/bundle.json`` dict (no timings inside)."""
-    from rsr_ros.domains.synthesis import config_digest, game_summary
-    say = progress or (lambda _msg: None)
-    W = domain.win
-    if not W[domain.game.init].all():
-        from rsr_ros.errors import Unrealizable
-        raise Unrealizable('the UAM specification is unrealizable from the empty hub')
-    cand = np.asarray(domain.candidates, dtype=float)
-    strategies, entries = [], []
-    for i, p in enumerate(cand):
-        say(f'strategy {i + 1}/{len(cand)}: search of {len(domain.family())} verified '
-            f'members at p = {p.tolist()}')
-        st, costs = domain.synthesize(p, with_costs=True)
-        win = verified(domain, st, f'strategy {i + 1}')
-        lb = domain.lower_bound(p)
-        perf = domain.performance(st, p)
-        strategies.append(st)
-        entries.append(bundles.strategy_entry(
-            i, p, st, win, describe=domain.describe(st), params=_params(st),
-            performance=_rounded(perf), lower_bound=round(lb, 9),
-            gap=round(perf['cost'] - lb, 9), relative_gap=round(1 - lb / perf['cost'], 6),
-            family_size=int(len(costs)), family_median_cost=round(float(np.median(costs)), 9)))
-    say('uninformed strategy (plain GR(1) synthesis)')
-    uni = domain.uninformed()
-    uni_win = verified(domain, uni, 'the uninformed strategy')
-    C = [[round(domain.evaluate(st, q), 9) for q in cand] for st in strategies]
-    say('switched loop of the candidates under θ (adversarial switching)')
-    from rsr_ros.core.verify_switching import switched_loop
-    loop = switched_loop(domain.game, domain.spec, strategies, [domain.win] * len(strategies))
-    if not loop.ok:
-        raise VerificationError(f'switched UAM loop fails: {loop.result.message}')
-    game = game_summary(domain)
-    game.update(hub=domain.hub.as_dict(), winning_region=int(W.sum()),
-                realizable=True, env_liveness_assumptions=0)
-    return {
-        'schema_version': bundles.SCHEMA_VERSION, 'domain': domain.name,
-        'labels': list(domain.labels), 'candidates': cand.tolist(), 'costs': C,
-        'costs_meaning': 'costs[i][j] = C(rho_i, p_j), cost of strategy i at candidate j',
-        'assumption2': False,
-        'no_bounds': 'C = max_i delay_i * q_i is not linear in p: no Theorem-1 bounds',
-        'strategies': entries,
-        'uninformed': {**bundles.strategy_entry(-1, [0.25] * 4, uni, uni_win,
-                                                describe=domain.describe(uni)),
-                       'costs': [round(domain.evaluate(uni, q), 9) for q in cand]},
-        'switched_loop': {'ok': True, 'nodes': loop.num_nodes, 'edges': loop.num_edges,
-                          'message': loop.result.message},
-        'search': {'weight_step': domain.search.weight_step, 'patience': domain.search.patience,
-                   'scores': domain.search.scores, 'members': len(domain.family())},
-        'game': game, 'config_sha256': config_digest(domain),
-    }
-
-
-def _params(st: Strategy) -> dict:
-    return {k: st.meta[k] for k in ('weights', 'patience', 'score') if k in st.meta}
-
-
-def _rounded(d: dict) -> dict:
-    return {k: (round(v, 9) if isinstance(v, float) else [round(x, 9) for x in v])
-            for k, v in d.items()}
-
-
 def load_strategies(domain, path: str | None = None, progress=None):
     """(bundle, candidate strategies, uninformed): the committed bundle, rebuilt if stale."""
-    from rsr_ros.domains.synthesis import is_stale
     path = path or bundles.default_path('uam')
     reason = is_stale(domain, path)
     if reason is not None:
         if progress:
             progress(f'{path}: {reason}; synthesizing')
-        bundles.save(path, build_bundle(domain, progress))
+        bundles.save(path, domain.build_bundle(progress=progress))
     b = bundles.load(path)
     strategies = [b.strategy(i) for i in range(len(b['strategies']))]
     u = b['uninformed']
@@ -170,15 +102,13 @@ class Setup:
     """The experiment section of config/uam.yaml, validated."""
 
     def __init__(self, cfg: dict, candidates: np.ndarray, where: str = 'uam.experiment'):
-        from rsr_ros.domains.config import need
-        from rsr_ros.domains.uam import _probability
         self.minutes = need(cfg, 'minutes', int, where)
         self.runs = need(cfg, 'runs', int, where)
         self.seed = need(cfg, 'seed', int, where)
         self.initial = need(cfg, 'initial', int, where)
         self.change_at = need(cfg, 'change_at', int, where)
         self.return_at = need(cfg, 'return_at', int, where)
-        self.changed = _probability(need(cfg, 'changed', list, where), f'{where}.changed')
+        self.changed = probability(need(cfg, 'changed', list, where), f'{where}.changed')
         self.forgetting = need(cfg, 'forgetting', float, where)
         self.prior = np.asarray(need(cfg, 'prior', list, where), dtype=float)
         self.window = need(cfg, 'window', int, where)
