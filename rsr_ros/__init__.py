@@ -11,12 +11,12 @@ The layers (docs/CONVENTIONS.md): ``core`` (paper maths), ``specs``/``bundle`` (
 ``domains``, ``runtime`` (robot side, no rclpy), ``sim``/``logs``, ``nodes`` (the only
 rclpy importers), ``apps`` (CLI, experiments, benchmarks, plots).
 """
-from rsr_ros.version import __version__  # noqa: I100 - first, every layer reads it
 from rsr_ros import domains
 from rsr_ros.bundle.format import Bundle, load as load_bundle
 from rsr_ros.core.controller import ControlStep, SwitchedController
 from rsr_ros.core.switching import SwitchDecision, Switcher
 from rsr_ros.runtime.mission import Decision, MissionRuntime
+from rsr_ros.version import __version__
 
 __all__ = ['__version__', 'Bundle', 'ControlStep', 'Decision', 'domains', 'load_bundle',
            'MissionRuntime', 'SwitchDecision', 'SwitchedController', 'Switcher']

@@ -22,7 +22,7 @@ import math
 
 from rsr_ros.logs.reader import LogError, open_log
 from rsr_ros.runtime import wire
-from rsr_ros.runtime.wire import decision_record, DECISION_TOPIC, INPUT_TOPICS
+from rsr_ros.runtime.wire import DECISION_TOPIC, INPUT_TOPICS
 
 #: Output topics checked when no /decision record exists.
 OUTPUT_TOPICS = ('/goal', '/active_strategy')

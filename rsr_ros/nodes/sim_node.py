@@ -209,8 +209,7 @@ class SimNode(Node):
         rooms = self.sim.config.candidate_rooms
         for obs in self.sim.pop_observations():
             if obs.room in rooms:    # belief_node knows the candidate rooms only
-                self._obs_pub.publish(String(data=wire.format_observation(obs.room,
-                                                                            obs.seen)))
+                self._obs_pub.publish(String(data=wire.format_observation(obs.room, obs.seen)))
         if self.sim.time + 1e-9 >= self._next_publish:
             self._next_publish = self.sim.time + self.period
             self._clock_pub.publish(ClockMsg(clock=stamp(self.sim.time)))

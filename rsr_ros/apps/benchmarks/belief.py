@@ -1,6 +1,7 @@
 """Benchmark of the belief filter: time of one observe() (target < 50 µs) and end_round()."""
 from __future__ import annotations
 
+import json
 import time
 
 import numpy as np
@@ -50,5 +51,4 @@ def run(quick: bool = False) -> dict:
 
 
 if __name__ == '__main__':
-    import json
     print(json.dumps(run(), indent=2))

@@ -7,12 +7,15 @@ for the same rounds (its wall time is the ``make demo`` loop time at REAL_TIME_F
 from __future__ import annotations
 
 import importlib.util
+import json
+import sys
 import tempfile
 import time
 
+from rsr_ros.apps.loop import engine, launcher
+
 
 def run(quick: bool = False) -> dict:
-    from rsr_ros.apps.loop import engine, launcher
     rounds = 3 if quick else 30
     t0 = time.perf_counter()
     r = engine.Engine('switching', seed=1, rounds=rounds).run()
@@ -32,6 +35,4 @@ def run(quick: bool = False) -> dict:
 
 
 if __name__ == '__main__':
-    import json
-    import sys
     print(json.dumps(run('--quick' in sys.argv), indent=1))

@@ -4,6 +4,7 @@ dock after each room (quick: dock → R4 → dock).
 """
 from __future__ import annotations
 
+import json
 import platform
 import time
 
@@ -68,5 +69,4 @@ def run(quick: bool = False) -> dict:
 
 
 if __name__ == '__main__':
-    import json
     print(json.dumps(run(), indent=2))

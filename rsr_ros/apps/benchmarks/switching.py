@@ -9,11 +9,14 @@ gives (``Chooser.from_costs``).  If the service-robot bundle exists it is timed 
 """
 from __future__ import annotations
 
+import json
 import os
 import time
 
 import numpy as np
 
+from rsr_ros import domains
+from rsr_ros.bundle import format as bundles
 from rsr_ros.core.polytopes import Chooser, halfspaces, proposition1_epsilon
 from rsr_ros.core.switching import Switcher
 
@@ -54,7 +57,6 @@ def _time_steps(sw: Switcher, S: int, dim: int, steps: int, rng) -> dict:
 
 
 def _bundle_case(steps: int) -> dict | None:
-    from rsr_ros.bundle import format as bundles
     path = bundles.default_path('service_robot')
     if not os.path.exists(path):
         return None
@@ -69,7 +71,6 @@ def _bundle_case(steps: int) -> dict | None:
 
 def _step_vs_resynthesis(sw: Switcher, b, repeats: int) -> dict:
     """One θ/τ step and one exact re-synthesis at the same p, side by side (the paper's point)."""
-    from rsr_ros import domains
     robot = domains.get(b['domain'])
     robot.win  # the winning region is computed once per domain, not per p
     p = np.array([0.6, 0.3, 0.1])
@@ -113,5 +114,4 @@ def run(quick: bool = False) -> dict:
 
 
 if __name__ == '__main__':
-    import json
     print(json.dumps(run(quick=True), indent=2))

@@ -10,6 +10,10 @@ import time
 
 import numpy as np
 
+from rsr_ros.core.check import check_strategy
+from rsr_ros.core.gr1 import winning_region
+from rsr_ros.domains.service_robot import ServiceRobot
+
 #: The per-strategy synthesis time the brief asks for (s) on the 2-core machine.
 TARGET_S = 1.0
 
@@ -25,10 +29,6 @@ def _best(fn, repeats: int):
 
 def run(quick: bool = False, config: str | None = None) -> dict:
     """Measure the robot domain built from ``config`` (default: the packaged one)."""
-    from rsr_ros.core.check import check_strategy
-    from rsr_ros.core.gr1 import winning_region
-    from rsr_ros.domains.service_robot import ServiceRobot
-
     repeats = 1 if quick else 5
     build_s, robot = _best(lambda: ServiceRobot.from_config(config), repeats)
     win_s, win = _best(lambda: winning_region(robot.game, robot.spec), 1 if quick else 3)

@@ -8,11 +8,12 @@ import time
 
 import numpy as np
 
+from rsr_ros.apps.experiments import uam as uam_experiment
+from rsr_ros.core.gr1 import synthesize, winning_region
+from rsr_ros.domains.uam import UAM
+
 
 def run(quick: bool = False) -> dict:
-    from rsr_ros.apps.experiments import uam as uam_experiment
-    from rsr_ros.core.gr1 import synthesize, winning_region
-    from rsr_ros.domains.uam import UAM
     t = time.perf_counter()
     d = UAM.from_config()
     build = time.perf_counter() - t

@@ -4,6 +4,7 @@ from __future__ import annotations
 import json
 
 from rsr_ros.apps.console import console
+from rsr_ros.logs.reader import format_summary, summary
 
 
 def register(sub) -> None:
@@ -14,7 +15,6 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from rsr_ros.logs.reader import format_summary, summary
     info = summary(args.path)
     print(json.dumps(info, indent=2) if args.json else format_summary(info))
     if info['recovered']:

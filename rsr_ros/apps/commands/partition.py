@@ -4,6 +4,7 @@ from __future__ import annotations
 from rsr_ros.apps.commands import add_domain_args
 from rsr_ros.apps.commands.table import load_linear_bundle
 from rsr_ros.apps.console import console
+from rsr_ros.apps.plots.partition import plot_partition
 from rsr_ros.errors import UsageError
 
 
@@ -17,7 +18,6 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
-    from rsr_ros.apps.plots.partition import plot_partition
     b = load_linear_bundle(args)
     if len(b['labels']) != 3:
         raise UsageError(f'partition picture needs 3 components of p, domain '

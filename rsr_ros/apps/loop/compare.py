@@ -13,6 +13,9 @@ import time
 
 from rsr_ros.apps.console import console
 from rsr_ros.apps.loop import engine as eng
+from rsr_ros.apps.loop import launcher
+from rsr_ros.apps.loop.record import write_run
+from rsr_ros.apps.plots import report
 
 #: Labels of the comparison table.
 POLICY_NAMES = {'switching': '(a) switching θ/τ', 'fixed': '(b) fixed uninformed (GR(1))',
@@ -27,12 +30,10 @@ def run_loop(folder: str, rounds: int, seed: int, in_process: bool = False,
              rtf: float | None = None) -> dict:
     """Run the loop into ``folder/run.mcap``; returns what the launcher / engine says."""
     if in_process:
-        from rsr_ros.apps.loop.record import write_run
         result = eng.Engine('switching', seed, rounds).run()
         os.makedirs(folder, exist_ok=True)
         mcap = write_run(result, os.path.join(folder, 'run.mcap'))
         return {'mcap': mcap, 'wall_time': result.wall_time, 'mode': 'in-process'}
-    from rsr_ros.apps.loop import launcher
     info = launcher.run(folder, rounds, seed, rtf or launcher.REAL_TIME_FACTOR,
                         progress=_progress())
     info['mode'] = 'ros'
@@ -83,7 +84,6 @@ def comparison_table(results: dict) -> str:
 
 def run_demo(args) -> int:
     """The demo: loop + report, and the comparison; exit 1 on a divergence or violation."""
-    from rsr_ros.apps.plots import report
     code = 0
     folder = os.path.join(args.runs_dir, getattr(args, 'run_id', None) or run_id(args.seed))
     extra = {'seed': args.seed}
