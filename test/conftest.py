@@ -1,4 +1,9 @@
-"""Test-wide settings: ROS discovery stays on this host; each test process has its own domain."""
+"""Test-wide settings and the helpers several test modules share (import them from here).
+
+ROS discovery stays on this host and each test process has its own domain; the committed
+strategy bundles must be byte-identical after the session (tests write temporary copies).
+"""
+import math
 import os
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
@@ -7,16 +12,47 @@ os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
 os.environ.setdefault('MPLBACKEND', 'Agg')
 
 from pathlib import Path  # noqa: E402
+import select  # noqa: E402
 import shutil  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
+import time  # noqa: E402
 
+import numpy as np  # noqa: E402
 import pytest  # noqa: E402
+import rclpy  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+import yaml  # noqa: E402
+
+from rsr_ros import domains  # noqa: E402
+from rsr_ros.bundle import format as bundles  # noqa: E402
+from rsr_ros.core import polytopes as pt  # noqa: E402
+from rsr_ros.domains.config import config_dir  # noqa: E402
+from rsr_ros.domains.service_robot import ServiceRobot  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 #: Files and folders of the source tree that make up the ROS package.
 PACKAGE_PARTS = ('package.xml', 'setup.py', 'setup.cfg', 'resource', 'rsr_ros', 'config',
                  'strategies', 'launch')
+#: Every node (and the recorder, on SIGTERM too) must exit this soon after SIGINT, seconds.
+SIGINT_EXIT_SECONDS = 2.0
+#: The committed strategy bundles; no test may change them.
+COMMITTED_BUNDLES = sorted((REPO / 'strategies').glob('*/bundle.json'))
+#: The packaged config's battery.resolution (2 %) breaks the paper's premise under the
+#: conservative per-edge rounding (dock → R1 → dock needs 50 of 50 levels); the tests run
+#: the packaged config at 1 % until the lead changes it (then this override is a no-op).
+TEST_RESOLUTION = 1.0
+
+
+@pytest.fixture(scope='session', autouse=True)
+def committed_bundles_unchanged():
+    """Fail the session when a test wrote to strategies/*/bundle.json (use a tmp copy)."""
+    before = {path: path.read_bytes() for path in COMMITTED_BUNDLES}
+    yield
+    assert sorted((REPO / 'strategies').glob('*/bundle.json')) == COMMITTED_BUNDLES
+    changed = [str(path.relative_to(REPO)) for path, data in before.items()
+               if path.read_bytes() != data]
+    assert not changed, f'the tests changed the committed bundles {changed}'
 
 
 @pytest.fixture(scope='session')
@@ -62,8 +98,6 @@ class RosHarness:
     """
 
     def __init__(self, wait_s: float = 15.0):
-        import rclpy
-        from rclpy.executors import SingleThreadedExecutor
         self.wait_s = wait_s
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
@@ -76,20 +110,12 @@ class RosHarness:
         return node
 
     def spin_until(self, condition, what: str) -> None:
-        import time
         deadline = time.monotonic() + self.wait_s
         while not condition():
             assert time.monotonic() < deadline, f'timed out waiting for {what}'
             self.executor.spin_once(timeout_sec=0.02)
 
-    def spin_for(self, seconds: float) -> None:
-        import time
-        deadline = time.monotonic() + seconds
-        while time.monotonic() < deadline:
-            self.executor.spin_once(timeout_sec=0.02)
-
     def close(self) -> None:
-        import rclpy
         for node in self.nodes:
             self.executor.remove_node(node)
             node.destroy_node()
@@ -99,8 +125,6 @@ class RosHarness:
 
 def read_until(proc, text: str, timeout: float) -> str:
     """Read a child process's stdout (bytes pipe) until ``text`` appears; fail on timeout."""
-    import select
-    import time
     deadline, seen = time.monotonic() + timeout, ''
     while text not in seen:
         left = deadline - time.monotonic()
@@ -108,3 +132,117 @@ def read_until(proc, text: str, timeout: float) -> str:
         if select.select([proc.stdout], [], [], left)[0]:
             seen += os.read(proc.stdout.fileno(), 4096).decode(errors='replace')
     return seen
+
+
+# -- the service robot at TEST_RESOLUTION ------------------------------------------------
+def packaged_config() -> dict:
+    """The packaged service_robot.yaml, parsed."""
+    with open(os.path.join(config_dir(), 'service_robot.yaml'), encoding='utf-8') as f:
+        return yaml.safe_load(f)
+
+
+def write_config(folder, name='cfg.yaml', **battery) -> str:
+    """The packaged config at TEST_RESOLUTION (``battery`` keys overridden) in ``folder``.
+
+    The robot's URDF path is made absolute, so the copy loads from any folder.
+    """
+    cfg = packaged_config()
+    cfg['battery']['resolution'] = TEST_RESOLUTION
+    cfg['battery'].update(battery)
+    cfg['robot']['urdf'] = os.path.join(config_dir(), cfg['robot']['urdf'])
+    path = os.path.join(str(folder), name)
+    with open(path, 'w', encoding='utf-8') as f:
+        yaml.safe_dump(cfg, f)
+    return path
+
+
+def write_files(folder) -> tuple[str, str]:
+    """(config path, bundle path) in ``folder``: the test config and its synthesized bundle."""
+    config = write_config(folder, 'service_robot.yaml')
+    path = os.path.join(str(folder), 'bundle.json')
+    bundles.save(path, ServiceRobot.from_config(config).build_bundle())
+    return config, path
+
+
+@pytest.fixture(scope='session')
+def files(tmp_path_factory):
+    """write_files once per session (read-only for the tests: copy before changing)."""
+    return write_files(tmp_path_factory.mktemp('service_robot'))
+
+
+@pytest.fixture(scope='module')
+def robot(tmp_path_factory):
+    """The service-robot domain on the test config."""
+    return ServiceRobot.from_config(write_config(tmp_path_factory.mktemp('sr')))
+
+
+def edge_levels(cfg: dict, d: float) -> int:
+    """Independent re-statement of the battery discretisation (percent → levels, ceil)."""
+    bat, v = cfg['battery'], cfg['robot']['nav_speed']
+    return math.ceil((d * bat['drain_per_metre'] + d / v * bat['drain_per_second'])
+                     / bat['resolution'] - 1e-9)
+
+
+# -- a synthetic strategy set with the real structure (polytopes, cover, commands) -------
+def synthetic(n=3, K=12, N=4, seed=0):
+    """(R, C, ell, candidates, oracle) for a random finite strategy set.
+
+    R[k] are cost vectors, C*(p) = min_k R[k]·p, and each candidate's strategy is optimal
+    at its p_i.
+    """
+    rng = np.random.default_rng(seed)
+    R = rng.uniform(1.0, 20.0, size=(K, n))
+    ell = R.min(axis=0)
+
+    def oracle(p):
+        return R[int(np.argmin(R @ np.asarray(p)))]
+
+    cand = rng.dirichlet(np.ones(n), size=N)
+    C = np.array([oracle(p) for p in cand])
+    return R, C, ell, cand, oracle
+
+
+def optimum(R, p):
+    """C*(p) of the synthetic strategy set."""
+    return float(np.min(R @ p))
+
+
+def write_bundle(folder, C, ell, cand, eps, labels=('R1', 'R4', 'R8')) -> str:
+    """A bundle of one-state strategies with costs C, for the table/partition/cover commands."""
+    one = {'index': 0, 'p': [], 'memory': 1, 'initial_memory': 0, 'action': [[[0]]],
+           'next_memory': [[[0]]], 'winning': [0]}
+    data = {'schema_version': 1, 'domain': 'synthetic', 'labels': list(labels),
+            'candidates': np.asarray(cand).tolist(), 'costs': np.asarray(C).tolist(),
+            'vertex_optimum': np.asarray(ell).tolist(), 'epsilon': float(eps),
+            'assumption2': True,
+            'polytopes': [{'H': H.tolist(), 'b': b.tolist()}
+                          for H, b in pt.halfspaces(C, ell, eps)],
+            'strategies': [dict(one, index=i, p=list(map(float, p)))
+                           for i, p in enumerate(cand)],
+            'game': {'num_states': 1, 'num_inputs': 1, 'num_outputs': 1,
+                     'guarantees': [[0]], 'initial': [0]}}
+    path = Path(folder) / 'bundle.json'
+    bundles.save(str(path), data)
+    return str(path)
+
+
+class FakeDomain:
+    """C*(p) = min_k R[k]·p, the oracle returns the minimising row."""
+
+    def __init__(self, R):
+        self.R = R
+
+    def optimal_costs(self, p):
+        return self.R[int(np.argmin(self.R @ p))]
+
+    def optimum(self, p):
+        return float(np.min(self.R @ p))
+
+
+@pytest.fixture
+def synthetic_cli(tmp_path, monkeypatch):
+    """(bundle path, R, C, ell, candidates, ε): a synthetic bundle; domains.get → FakeDomain."""
+    R, C, ell, cand, _ = synthetic(n=3, K=15, N=3, seed=11)
+    eps = pt.proposition1_epsilon(C, ell, cand)
+    monkeypatch.setattr(domains, 'get', lambda name, config=None: FakeDomain(R))
+    return write_bundle(tmp_path, C, ell, cand, eps), R, C, ell, cand, eps

@@ -5,11 +5,13 @@ import subprocess
 import sys
 import time
 
-from conftest import read_until, RosHarness
+from conftest import read_until, RosHarness, SIGINT_EXIT_SECONDS
 import numpy as np
 import pytest
 import rclpy
 from rclpy.parameter import Parameter
+from rclpy.qos import QoSProfile
+from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64MultiArray, String
 
 from rsr_ros.nodes.belief_node import BELIEF_QOS, BeliefNode, OBSERVATION_QOS
@@ -21,8 +23,6 @@ PARAMS_FILE = os.path.join(REPO, 'config', 'belief_node.yaml')
 TOL = 1e-12
 #: Seconds to wait for discovery or for a message (discovery can take seconds).
 WAIT_S = 15.0
-#: The node must exit this soon after SIGINT.
-SIGINT_EXIT_S = 2.0
 
 
 @pytest.fixture
@@ -156,8 +156,8 @@ def test_node_process_serves_late_joiners_and_stops_on_sigint(ros):
         assert wire.decode_belief(got['belief'][-1]) == {r: 1 / 3 for r in ('R1', 'R4', 'R8')}
         proc.send_signal(signal.SIGINT)
         start = time.monotonic()
-        code = proc.wait(timeout=SIGINT_EXIT_S + 3.0)
-        assert time.monotonic() - start < SIGINT_EXIT_S
+        code = proc.wait(timeout=SIGINT_EXIT_SECONDS + 3.0)
+        assert time.monotonic() - start < SIGINT_EXIT_SECONDS
         assert code == 0
     finally:
         if proc.poll() is None:
@@ -166,8 +166,6 @@ def test_node_process_serves_late_joiners_and_stops_on_sigint(ros):
 
 
 def test_publish_timer_runs_on_sim_time(ros):
-    from rclpy.qos import QoSProfile
-    from rosgraph_msgs.msg import Clock
     node = ros.add(BeliefNode(context=ros.context, parameter_overrides=[
         Parameter('use_sim_time', value=True), Parameter('publish_rate', value=1.0)]))
     _, got = connect(ros, node)

@@ -1,12 +1,17 @@
 """The closed loop: in-process engine (determinism, battery, policies) and the ROS launcher."""
-import importlib.util
 from pathlib import Path
 
+from mcap_ros2.reader import read_ros2_messages
 import numpy as np
 import pytest
+from rosbags.highlevel import AnyReader
+from rosbags.typesys import get_typestore, Stores
 
 from rsr_ros.apps.loop import engine as eng
+from rsr_ros.apps.loop import launcher
 from rsr_ros.apps.loop.rounds import completed
+from rsr_ros.apps.plots import report
+from rsr_ros.errors import UsageError
 
 
 @pytest.fixture(scope='module')
@@ -63,21 +68,12 @@ def test_policies_meet_the_same_humans():
 
 
 def test_bad_policy_is_a_usage_error():
-    from rsr_ros.errors import UsageError
     with pytest.raises(UsageError, match='policy'):
         eng.Engine('greedy')
 
 
-@pytest.mark.skipif(importlib.util.find_spec('rsr_ros.nodes.switcher_node') is None,
-                    reason='rsr_ros/nodes/switcher_node.py is not in this tree yet')
 def test_ros_multi_process_loop(tmp_path):
     """Four processes, two rounds: clean exits, an MCAP every reader decodes, replay exact."""
-    from mcap_ros2.reader import read_ros2_messages
-    from rosbags.highlevel import AnyReader
-    from rosbags.typesys import get_typestore, Stores
-
-    from rsr_ros.apps.loop import launcher
-    from rsr_ros.apps.plots import report
     info = launcher.run(str(tmp_path), rounds=2, seed=4, timeout_s=80.0)
     assert set(info['exit_codes'].values()) == {0}
     path = info['mcap']

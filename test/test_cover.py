@@ -1,13 +1,13 @@
 """Coverage LP, expansion, ε_min and the triangulation lower bound (synthetic oracle)."""
+import json
+
+from conftest import optimum, synthetic
 import numpy as np
 import pytest
-import test_polytopes as tp
 
+from rsr_ros.apps.cli import main
 from rsr_ros.core import cover
 from rsr_ros.core import polytopes as pt
-
-optimum, synthetic = tp.optimum, tp.synthetic
-synthetic_cli = tp.synthetic_cli                         # the fixture, shared
 
 GAP_TOL = 1e-7
 
@@ -119,9 +119,6 @@ def test_triangulation_with_corners_only_is_paper_bound():
 
 
 def test_cover_command(synthetic_cli, capsys):
-    import json
-
-    from rsr_ros.apps.cli import main
     path, R, C, ell, cand, eps = synthetic_cli
     assert main(['cover', '--bundle', path, '--expand', '--json']) == 0
     out = json.loads(capsys.readouterr().out)

@@ -2,35 +2,33 @@
 
 The test plays the robot: it publishes odom, battery and observations answering what the
 switcher waits for, and checks every decision and the goal sequence against the core
-runtime fed the same inputs (and the beliefs belief_node published).
+runtime fed the same inputs (and the beliefs belief_node published).  It relays each new
+belief to the switcher once the switcher has acknowledged it, so both runtimes see the
+inputs in one order.
 """
 import json
 import signal
 import subprocess
 import time
 
-from conftest import install_env
+from conftest import install_env, SIGINT_EXIT_SECONDS
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 import numpy as np
 import rclpy
+from rclpy.duration import Duration
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import BatteryState
 from std_msgs.msg import Float64MultiArray, String
-from test_runtime import write_files
 
 from rsr_ros.bundle import format as bundles
 from rsr_ros.domains.service_robot import ServiceRobot
-from rsr_ros.runtime import belief, wire
+from rsr_ros.runtime import wire
 from rsr_ros.runtime.mission import MissionRuntime
 
 #: Seconds to wait for discovery, for the nodes to start, or for a message.
 WAIT_S = 20.0
-#: Both nodes must exit this soon after SIGINT.
-SIGINT_EXIT_S = 2.0
-#: After a belief change is seen here, give the switcher this long to receive it too.
-BELIEF_SETTLE_S = 0.3
 #: Where the human is in each round the test plays.
 HUMANS = ('R8', 'R4')
 #: A probe subscription deep enough to see every goal of a burst.
@@ -38,6 +36,9 @@ GOALS_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 EVENTS_QOS = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
+#: The switcher's belief subscription (state: latched, depth 1), fed by this test.
+RELAY_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                       durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def start(install, exe, *ros_args, log):
@@ -55,13 +56,14 @@ def stop(proc):
     return rc, time.monotonic() - t0
 
 
-def test_belief_and_switcher_processes_follow_the_core(colcon_install, tmp_path):
-    config, bundle_path = write_files(tmp_path)
+def test_belief_and_switcher_processes_follow_the_core(colcon_install, files, tmp_path):
+    config, bundle_path = files
     logs = {n: open(tmp_path / f'{n}.log', 'w+') for n in ('belief_node', 'switcher_node')}
     procs = {'belief_node': start(colcon_install, 'belief_node', log=logs['belief_node']),
              'switcher_node': start(colcon_install, 'switcher_node', '-p',
                                     f'bundle:={bundle_path}', '-p', f'config:={config}',
-                                    '-p', 'belief_timeout:=0.0', log=logs['switcher_node'])}
+                                    '-p', 'belief_timeout:=0.0', '-r', 'belief:=belief_relay',
+                                    log=logs['switcher_node'])}
     context = rclpy.Context()
     rclpy.init(context=context)
     executor = SingleThreadedExecutor(context=context)
@@ -76,6 +78,12 @@ def test_belief_and_switcher_processes_follow_the_core(colcon_install, tmp_path)
     odom_pub = node.create_publisher(Odometry, 'odom', stream)
     battery_pub = node.create_publisher(BatteryState, 'battery', stream)
     obs_pub = node.create_publisher(String, 'human_observation', EVENTS_QOS)
+    relay_pub = node.create_publisher(Float64MultiArray, 'belief_relay', RELAY_QOS)
+
+    def relay(msg):
+        """Give belief_node's ``msg`` to the switcher; return once its reader has it."""
+        relay_pub.publish(msg)
+        assert relay_pub.wait_for_all_acked(Duration(seconds=WAIT_S)), 'belief not acked'
 
     def spin_until(condition, what):
         deadline = time.monotonic() + WAIT_S
@@ -93,14 +101,16 @@ def test_belief_and_switcher_processes_follow_the_core(colcon_install, tmp_path)
     try:
         spin_until(lambda: odom_pub.get_subscription_count() > 0
                    and obs_pub.get_subscription_count() > 1
-                   and battery_pub.get_subscription_count() > 0, 'discovery')
+                   and battery_pub.get_subscription_count() > 0
+                   and relay_pub.get_subscription_count() > 0, 'discovery')
         spin_until(lambda: got['belief'] and got['goal'], 'the first belief and goal')
         local = MissionRuntime(bundles.load(bundle_path), ServiceRobot.from_config(config),
                                belief_timeout=0.0)
         labels = list(local.labels)
         last_p = list(wire.decode_belief(got['belief'][-1]).values())
         before = local.goal             # strategy 1's goal: latched until the belief came
-        local.on_belief(last_p, labels=labels)  # the start choice (its /decision may predate us)
+        relay(got['belief'][-1])
+        local.on_belief(last_p, labels=labels)  # the start choice
         spin_until(lambda: got['goal'] and (got['goal'][-1].pose.position.x,
                                             got['goal'][-1].pose.position.y)
                    == (local.goal.x, local.goal.y), 'the goal of the start choice')
@@ -130,18 +140,16 @@ def test_belief_and_switcher_processes_follow_the_core(colcon_install, tmp_path)
                     n_beliefs = len(got['belief'])
                     obs_pub.publish(String(data=wire.format_observation(arg, seen)))
                     new = local.on_observation(arg, seen).decisions
-                    if seen:        # belief_node ends the round: a new p for both of us
-                        spin_until(lambda: any(
-                            list(wire.decode_belief(m).values()) != last_p
-                            for m in got['belief'][n_beliefs:]), 'the new belief')
-                        last_p = list(wire.decode_belief(got['belief'][-1]).values())
-                        local.on_belief(last_p, labels=labels)
-                        deadline = time.monotonic() + BELIEF_SETTLE_S
-                        while time.monotonic() < deadline:
-                            executor.spin_once(timeout_sec=0.01)
                 expected += new
                 goals += [d.goal for d in new]
                 spin_until(lambda: steps(got['decision']) >= len(expected), 'decisions')
+                if kind == 'observation' and seen:  # belief_node ends the round: a new p
+                    spin_until(lambda: any(
+                        list(wire.decode_belief(m).values()) != last_p
+                        for m in got['belief'][n_beliefs:]), 'the new belief')
+                    last_p = list(wire.decode_belief(got['belief'][-1]).values())
+                    relay(got['belief'][-1])    # after the switcher's steps for the sighting
+                    local.on_belief(last_p, labels=labels)
         spin_until(lambda: len(got['goal']) >= len(dedupe(goals)), 'goals')
         executor.spin_once(timeout_sec=0.1)
         keys = ('kind', 'g', 'e', 'a', 'g_next', 'active', 'switched')
@@ -149,13 +157,12 @@ def test_belief_and_switcher_processes_follow_the_core(colcon_install, tmp_path)
                      if d['kind'] == 'step']
         assert [{k: d[k] for k in keys} for d in published] == \
             [{k: d.as_dict()[k] for k in keys} for d in expected]
-        # belief_node's new p may reach the switcher before or after the observation that
-        # caused it; θ is the same either way, only τ's aside "(τ prefers ρj)" may differ
-        assert [tau_free(d['reason']) for d in published] == \
-            [tau_free(d.reason) for d in expected]
+        # the relay orders each new p after the sighting that caused it, as here: τ's
+        # aside "(τ prefers ρj)" is the same too
+        assert [d['reason'] for d in published] == [d.reason for d in expected]
         received = [(g.pose.position.x, g.pose.position.y) for g in got['goal']]
         want = [(g.x, g.y) for g in dedupe(goals)]
-        if len(received) == len(want) + 1:  # we joined before the belief reached the switcher
+        if len(received) == len(want) + 1:  # the start choice moved strategy 1's goal
             assert received[0] == (before.x, before.y)
             received = received[1:]
         assert received == want
@@ -169,12 +176,8 @@ def test_belief_and_switcher_processes_follow_the_core(colcon_install, tmp_path)
         rclpy.try_shutdown(context=context)
     for name, (rc, dt) in results.items():
         assert rc == 0, f'{name} exited {rc}: {read(name)}'
-        assert dt < SIGINT_EXIT_S, f'{name} took {dt:.2f} s to stop'
+        assert dt < SIGINT_EXIT_SECONDS, f'{name} took {dt:.2f} s to stop'
         assert 'Traceback' not in read(name)
-
-
-def tau_free(reason: str) -> str:
-    return reason.split(' (τ prefers')[0]
 
 
 def steps(messages) -> int:

@@ -2,9 +2,9 @@
 import itertools
 import math
 
+from conftest import edge_levels, packaged_config, TEST_RESOLUTION
 import numpy as np
 import pytest
-from test_service_robot import edge_levels, packaged_config, robot, TEST_RESOLUTION  # noqa: F401
 
 from rsr_ros.core.check import check_strategy
 from rsr_ros.core.game import Game, GR1, NO_ACTION
@@ -88,7 +88,7 @@ def test_toy_game_rejects_bad_inputs():
 
 
 # -- the service robot vs an independent brute force over visiting orders ----------------
-def brute_force(robot):  # noqa: F811
+def brute_force(robot):
     """T[order][j]: time to find the human in room j when visiting rooms in ``order``.
 
     Derived from the floor plan's shortest paths and the config's battery model only.  Per
@@ -138,7 +138,7 @@ def sample_points(n_random=16, seed=7):
     return pts
 
 
-def test_optimum_matches_brute_force(robot):  # noqa: F811
+def test_optimum_matches_brute_force(robot):
     table = brute_force(robot)
     pts = sample_points()
     assert len(pts) >= 20
@@ -157,7 +157,7 @@ def test_optimum_matches_brute_force(robot):  # noqa: F811
         assert result.ok, result.message
 
 
-def test_boundary_strategies_find_the_human_everywhere(robot):  # noqa: F811
+def test_boundary_strategies_find_the_human_everywhere(robot):
     for p in sample_points(n_random=0):
         c = robot.optimal_costs(p)
         assert np.isfinite(c).all() and (c > 0).all()
@@ -166,6 +166,6 @@ def test_boundary_strategies_find_the_human_everywhere(robot):  # noqa: F811
         [min(T[j] for T in brute_force(robot).values()) for j in range(3)], rel=OPT_TOL)
 
 
-def test_candidate_strategies_visit_in_likelihood_order(robot):  # noqa: F811
+def test_candidate_strategies_visit_in_likelihood_order(robot):
     orders = [robot.visit_order(robot.synthesize(p)) for p in robot.candidates]
     assert [o[0] for o in orders] == ['R1', 'R4', 'R8']

@@ -4,34 +4,19 @@ The synthetic problem has exactly the real structure: a finite set of strategies
 cost vectors R[k], C*(p) = min_k R[k]·p, and each candidate's strategy optimal at p_i.
 """
 import json
-import pathlib
 
+from conftest import optimum, REPO, synthetic
 import numpy as np
 import pytest
 
+from rsr_ros import domains
+from rsr_ros.apps.cli import main
+from rsr_ros.apps.plots.partition import polygon
+from rsr_ros.bundle.format import load
 from rsr_ros.core import polytopes as pt
 from rsr_ros.errors import UsageError
 
-BUNDLE = (pathlib.Path(__file__).resolve().parents[1] / 'strategies' / 'service_robot'
-          / 'bundle.json')
-
-
-def synthetic(n=3, K=12, N=4, seed=0):
-    """(R, C, ell, candidates, oracle) for a random finite strategy set."""
-    rng = np.random.default_rng(seed)
-    R = rng.uniform(1.0, 20.0, size=(K, n))
-    ell = R.min(axis=0)
-
-    def oracle(p):
-        return R[int(np.argmin(R @ np.asarray(p)))]
-
-    cand = rng.dirichlet(np.ones(n), size=N)
-    C = np.array([oracle(p) for p in cand])
-    return R, C, ell, cand, oracle
-
-
-def optimum(R, p):
-    return float(np.min(R @ p))
+BUNDLE = REPO / 'strategies' / 'service_robot' / 'bundle.json'
 
 
 def test_halfspaces_shape_and_rows():
@@ -125,69 +110,18 @@ def test_chooser_matches_loop_and_paper_fallback():
 
 
 def test_bundle_polytopes_match_recomputation():
-    if not BUNDLE.exists():
-        pytest.skip('no strategies/service_robot/bundle.json yet')
-    try:
-        from rsr_ros.bundle.format import load
-        data = load(BUNDLE)
-        get = data.get if isinstance(data, dict) else (lambda k: getattr(data, k))
-    except ImportError:
-        data = json.loads(BUNDLE.read_text())
-        get = data.get
-    C, ell = np.asarray(get('costs'), float), np.asarray(get('vertex_optimum'), float)
-    eps, cand = float(get('epsilon')), np.asarray(get('candidates'), float)
-    for (H, b), poly in zip(pt.halfspaces(C, ell, eps), get('polytopes')):
-        Hb = poly if isinstance(poly, (tuple, list)) else (poly['H'], poly['b'])
-        assert np.allclose(H, np.asarray(Hb[0], float), atol=1e-9)
-        assert np.allclose(b, np.asarray(Hb[1], float), atol=1e-9)
+    data = load(BUNDLE)
+    C, ell = np.asarray(data['costs'], float), np.asarray(data['vertex_optimum'], float)
+    eps, cand = float(data['epsilon']), np.asarray(data['candidates'], float)
+    for (H, b), poly in zip(pt.halfspaces(C, ell, eps), data['polytopes'], strict=True):
+        assert np.allclose(H, np.asarray(poly['H'], float), atol=1e-9)
+        assert np.allclose(b, np.asarray(poly['b'], float), atol=1e-9)
     for i, (H, b) in enumerate(pt.halfspaces(C, ell, eps)):
         assert pt.contains(H, b, cand[i], tol=1e-6)
 
 
 # -- the commands, on a synthetic bundle and a synthetic domain ------------------------
-def write_bundle(tmp_path, C, ell, cand, eps, labels=('R1', 'R4', 'R8')):
-    from rsr_ros.bundle.format import save
-    one = {'index': 0, 'p': [], 'memory': 1, 'initial_memory': 0, 'action': [[[0]]],
-           'next_memory': [[[0]]], 'winning': [0]}
-    data = {'schema_version': 1, 'domain': 'synthetic', 'labels': list(labels),
-            'candidates': np.asarray(cand).tolist(), 'costs': np.asarray(C).tolist(),
-            'vertex_optimum': np.asarray(ell).tolist(), 'epsilon': float(eps),
-            'assumption2': True,
-            'polytopes': [{'H': H.tolist(), 'b': b.tolist()}
-                          for H, b in pt.halfspaces(C, ell, eps)],
-            'strategies': [dict(one, index=i, p=list(map(float, p)))
-                           for i, p in enumerate(cand)],
-            'game': {'num_states': 1, 'num_inputs': 1, 'num_outputs': 1,
-                     'guarantees': [[0]], 'initial': [0]}}
-    path = tmp_path / 'bundle.json'
-    save(str(path), data)
-    return str(path)
-
-
-class FakeDomain:
-    """C*(p) = min_k R[k]·p, the oracle returns the minimising row."""
-
-    def __init__(self, R):
-        self.R = R
-
-    def optimal_costs(self, p):
-        return self.R[int(np.argmin(self.R @ p))]
-
-    def optimum(self, p):
-        return float(np.min(self.R @ p))
-
-
-@pytest.fixture
-def synthetic_cli(tmp_path, monkeypatch):
-    from rsr_ros import domains
-    R, C, ell, cand, _ = synthetic(n=3, K=15, N=3, seed=11)
-    eps = pt.proposition1_epsilon(C, ell, cand)
-    monkeypatch.setattr(domains, 'get', lambda name, config=None: FakeDomain(R))
-    return write_bundle(tmp_path, C, ell, cand, eps), R, C, ell, cand, eps
-
-
 def test_table_command_json(synthetic_cli, capsys):
-    from rsr_ros.apps.cli import main
     path, R, C, ell, cand, eps = synthetic_cli
     extra = ','.join(f'{x:.17g}' for x in cand[1])
     assert main(['table', '--bundle', path, '--p', extra, '--json']) == 0
@@ -206,7 +140,6 @@ def test_table_command_json(synthetic_cli, capsys):
 
 
 def test_table_command_text_and_bad_p(synthetic_cli, capsys):
-    from rsr_ros.apps.cli import main
     path = synthetic_cli[0]
     assert main(['table', '--bundle', path]) == 0
     text = capsys.readouterr().out
@@ -217,7 +150,6 @@ def test_table_command_text_and_bad_p(synthetic_cli, capsys):
 
 
 def test_partition_command_writes_png(synthetic_cli, tmp_path, capsys):
-    from rsr_ros.apps.cli import main
     out = tmp_path / 'partition.png'
     assert main(['partition', '--bundle', synthetic_cli[0], '--out', str(out)]) == 0
     assert out.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
@@ -225,7 +157,6 @@ def test_partition_command_writes_png(synthetic_cli, tmp_path, capsys):
 
 
 def test_polygon_vertices_satisfy_constraints():
-    from rsr_ros.apps.plots.partition import polygon
     _, C, ell, cand, _ = synthetic(n=3, N=4, seed=1)
     eps = pt.proposition1_epsilon(C, ell, cand)
     for H, b in pt.halfspaces(C, ell, eps):
@@ -239,8 +170,6 @@ def test_polygon_vertices_satisfy_constraints():
 
 
 def test_table_without_domain_module_is_usage_error(synthetic_cli, monkeypatch, capsys):
-    from rsr_ros import domains
-    from rsr_ros.apps.cli import main
 
     def missing(name, config=None):
         raise ModuleNotFoundError('no module', name='rsr_ros.domains.synthetic')

@@ -5,6 +5,7 @@ import subprocess
 import sys
 import time
 
+from conftest import SIGINT_EXIT_SECONDS
 from nav_msgs.msg import Odometry
 import pytest
 import rclpy
@@ -18,8 +19,7 @@ from rsr_ros.logs import reader
 from rsr_ros.logs.writer import McapWriter
 from rsr_ros.nodes import recorder_node
 
-DISCOVERY_TIMEOUT = 15.0   # s; the 2-core machine is shared
-EXIT_TIMEOUT = 2.0         # s; the recorder must finalise and exit within this
+DISCOVERY_TIMEOUT = 15.0   # s; the 2-core machine is shared (also: to see messages flushed)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
@@ -52,6 +52,20 @@ def wait_for_subscribers(executor, publishers, proc):
         executor.spin_once(timeout_sec=0.05)
 
 
+def wait_for_flushed(executor, path, count, proc):
+    """Spin until the file holds ``count`` messages in flushed chunks (read as a cut log)."""
+    deadline = time.monotonic() + DISCOVERY_TIMEOUT
+    while True:
+        assert proc.poll() is None, proc.communicate()[0]
+        try:
+            if sum(1 for _ in reader.open_log(str(path)).messages()) >= count:
+                return
+        except reader.LogError:
+            pass                                   # no file, or no header, yet
+        assert time.monotonic() < deadline, f'the recorder never flushed {count} messages'
+        executor.spin_once(timeout_sec=0.05)
+
+
 def publish_odom(executor, pub, first, count):
     for i in range(first, first + count):
         msg = Odometry()
@@ -77,13 +91,13 @@ def test_signal_finalises_a_file_rosbags_opens(tmp_path, ros, sig):
     goal.publish(String(data='R4'))            # latched before the recorder exists
     odom = node.create_publisher(Odometry, '/odom', 10)
     out = tmp_path / 'run.mcap'
-    proc = start_recorder(out)
+    proc = start_recorder(out, 'flush_period:=0.1')
     wait_for_subscribers(executor, [goal, odom], proc)
     publish_odom(executor, odom, 0, 30)
-    time.sleep(0.5)                            # let the last messages arrive
+    wait_for_flushed(executor, out, 31, proc)  # every message arrived before the signal
     code, took, text = stop(proc, sig)
     assert code == 0, text
-    assert took < EXIT_TIMEOUT, text
+    assert took < SIGINT_EXIT_SECONDS, text
     assert 'Traceback' not in text
 
     with AnyReader([out]) as bag:
@@ -104,7 +118,7 @@ def test_sigkill_keeps_everything_before_the_last_flush(tmp_path, ros):
     proc = start_recorder(out, 'flush_period:=0.2')
     wait_for_subscribers(executor, [odom], proc)
     publish_odom(executor, odom, 0, 25)
-    time.sleep(1.0)                            # several flush periods: all 25 are flushed
+    wait_for_flushed(executor, out, 25, proc)
     publish_odom(executor, odom, 25, 5)        # may or may not be flushed at the kill
     proc.kill()
     proc.communicate(timeout=10)

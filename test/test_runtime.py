@@ -1,48 +1,22 @@
 """The mission runtime: game path from robot inputs, θ/τ switching, bad inputs, timeouts.
 
-Helpers here (``runtime_files``, ``Driver``) are reused by the node tests.
+The test config and bundle (the ``files`` fixture) come from conftest.py.
 """
 import math
-import os
 
+from conftest import TEST_RESOLUTION
 import numpy as np
 import pytest
-import yaml
 
 from rsr_ros.bundle import format as bundles
 from rsr_ros.core import polytopes
 from rsr_ros.core.game import play
-from rsr_ros.domains.config import config_dir
 from rsr_ros.domains.service_robot import ServiceRobot
 from rsr_ros.errors import BundleError
 from rsr_ros.runtime.mission import HERE, MissionRuntime, NONE, NOT_HERE
 
-#: The packaged config's battery.resolution (2 %) breaks the paper's premise under the
-#: conservative per-edge rounding; like test_service_robot.py the tests run it at 1 %
-#: until the lead changes the config (then this override is a no-op).
-TEST_RESOLUTION = 1.0
 #: How far (m) from a waypoint the scripted robot reports its pose.
 NEAR = 0.05
-
-
-def write_files(folder) -> tuple[str, str]:
-    """(config path, bundle path): the packaged config (at TEST_RESOLUTION), synthesized."""
-    from rsr_ros.domains.synthesis import build_bundle
-    with open(os.path.join(config_dir(), 'service_robot.yaml'), encoding='utf-8') as f:
-        cfg = yaml.safe_load(f)
-    cfg['battery']['resolution'] = TEST_RESOLUTION
-    cfg['robot']['urdf'] = os.path.join(config_dir(), cfg['robot']['urdf'])
-    config = os.path.join(str(folder), 'service_robot.yaml')
-    with open(config, 'w', encoding='utf-8') as f:
-        yaml.safe_dump(cfg, f)
-    path = os.path.join(str(folder), 'bundle.json')
-    bundles.save(path, build_bundle(ServiceRobot.from_config(config)))
-    return config, path
-
-
-@pytest.fixture(scope='module')
-def files(tmp_path_factory):
-    return write_files(tmp_path_factory.mktemp('runtime'))
 
 
 @pytest.fixture(scope='module')

@@ -1,45 +1,10 @@
 """The service-robot knowledge game: structure, battery model, premise check, API."""
-import math
-import os
-
+from conftest import edge_levels, packaged_config, TEST_RESOLUTION, write_config
 import numpy as np
 import pytest
-import yaml
 
-from rsr_ros.domains.config import config_dir
 from rsr_ros.domains.service_robot import FOUND, HERE, NONE, NOT_HERE, RETURN, SEARCH, ServiceRobot
 from rsr_ros.errors import ConfigError, UsageError
-
-#: The packaged config's battery.resolution (2 %) breaks the paper's premise under the
-#: conservative per-edge rounding (dock → R1 → dock needs 50 of 50 levels); the tests run
-#: the packaged config at 1 % until the lead changes it (then this override is a no-op).
-TEST_RESOLUTION = 1.0
-
-
-def packaged_config() -> dict:
-    with open(os.path.join(config_dir(), 'service_robot.yaml'), encoding='utf-8') as f:
-        return yaml.safe_load(f)
-
-
-def write_config(tmp_path, name='cfg.yaml', **battery) -> str:
-    cfg = packaged_config()
-    cfg['battery']['resolution'] = TEST_RESOLUTION
-    cfg['battery'].update(battery)
-    path = tmp_path / name
-    path.write_text(yaml.safe_dump(cfg))
-    return str(path)
-
-
-@pytest.fixture(scope='module')
-def robot(tmp_path_factory):
-    return ServiceRobot.from_config(write_config(tmp_path_factory.mktemp('sr')))
-
-
-def edge_levels(cfg: dict, d: float) -> int:
-    """Independent re-statement of the battery discretisation (percent → levels, ceil)."""
-    bat, v = cfg['battery'], cfg['robot']['nav_speed']
-    return math.ceil((d * bat['drain_per_metre'] + d / v * bat['drain_per_second'])
-                     / bat['resolution'] - 1e-9)
 
 
 def test_game_well_formed(robot):

@@ -5,7 +5,7 @@ import subprocess
 import sys
 import time
 
-from conftest import read_until, RosHarness
+from conftest import read_until, RosHarness, SIGINT_EXIT_SECONDS
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 import pytest
@@ -15,15 +15,15 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import BatteryState
 from std_msgs.msg import String
 
-from rsr_ros.nodes.sim_node import CLOCK_QOS, OBSERVATION_QOS, SimNode, STATE_QOS, STREAM_QOS
-from rsr_ros.runtime import belief, wire
+from rsr_ros.errors import ConfigError
+from rsr_ros.nodes.sim_node import (CLOCK_QOS, OBSERVATION_QOS, parse_waits, SimNode, STATE_QOS,
+                                    STREAM_QOS)
+from rsr_ros.runtime import wire
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PARAMS_FILE = os.path.join(REPO, 'config', 'sim_node.yaml')
 #: Seconds to wait for discovery or for a message.
 WAIT_S = 20.0
-#: The node must exit this soon after SIGINT.
-SIGINT_EXIT_S = 2.0
 #: Odometry within this distance (m) of the goal waypoint counts as arrived.
 ARRIVED_M = 0.12
 
@@ -127,8 +127,8 @@ def test_process_publishes_clock_and_stops_on_sigint(ros):
         spin_until(lambda: len(got['clock']) > 2 and got['human_truth'], 'clock from process')
         proc.send_signal(signal.SIGINT)
         start = time.monotonic()
-        code = proc.wait(timeout=SIGINT_EXIT_S + 3.0)
-        assert time.monotonic() - start < SIGINT_EXIT_S
+        code = proc.wait(timeout=SIGINT_EXIT_SECONDS + 3.0)
+        assert time.monotonic() - start < SIGINT_EXIT_SECONDS
         assert code == 0
     finally:
         if proc.poll() is None:
@@ -145,8 +145,6 @@ def test_bad_parameter_exits_2():
 
 
 def test_wait_for_subscribers_parses_topic_counts():
-    from rsr_ros.errors import ConfigError
-    from rsr_ros.nodes.sim_node import parse_waits
     assert parse_waits('/odom:2, /decision:1') == [('/odom', 2), ('/decision', 1)]
     assert parse_waits('') == []
     with pytest.raises(ConfigError, match='wait_for_subscribers'):

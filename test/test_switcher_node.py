@@ -6,7 +6,7 @@ import subprocess
 import sys
 import time
 
-from conftest import RosHarness
+from conftest import RosHarness, SIGINT_EXIT_SECONDS
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -15,7 +15,6 @@ import rclpy
 from rclpy.parameter import Parameter
 from sensor_msgs.msg import BatteryState
 from std_msgs.msg import Float64MultiArray, Int32, String
-from test_runtime import write_files
 
 from rsr_ros.bundle import format as bundles
 from rsr_ros.domains.service_robot import ServiceRobot
@@ -28,13 +27,6 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PARAMS_FILE = os.path.join(REPO, 'config', 'switcher_node.yaml')
 #: Seconds to wait for discovery or for a message (discovery can take seconds).
 WAIT_S = 15.0
-#: The node must exit this soon after SIGINT.
-SIGINT_EXIT_S = 2.0
-
-
-@pytest.fixture(scope='module')
-def files(tmp_path_factory):
-    return write_files(tmp_path_factory.mktemp('switcher'))
 
 
 class Ros(RosHarness):
@@ -144,20 +136,23 @@ def test_bad_inputs_are_ignored_with_the_last_valid_belief_kept(ros):
     ros.probe()
     ros.pubs['belief'].publish(to_msg(['R1', 'R4', 'R8'], [0.6, 0.3, 0.1]))
     ros.spin_until(lambda: node.runtime.p is not None, 'belief')
+    ros.spin_until(lambda: ros.got['decision'], 'the start record of the belief')
     bad = [to_msg(['R1', 'R4', 'R8'], [float('nan'), 0.5, 0.5]),
            to_msg(['R1', 'R4', 'R8'], [0.5, 0.6, -0.1]),
            to_msg(['R1', 'R4', 'R9'], [0.2, 0.3, 0.5]),
            to_msg(['R1', 'R4'], [0.5, 0.5]),
            Float64MultiArray(data=[0.2, 0.3, 0.5])]            # no layout at all
-    for msg in bad:
+    for k, msg in enumerate(bad, 1):     # one at a time: the latched topic keeps only one
         ros.pubs['belief'].publish(msg)
-        ros.spin_for(0.05)
+        ros.spin_until(lambda: node.rejected['belief'] == k, f'bad belief {k} rejected')
     ros.pubs['odom'].publish(odom(-3.0, 1.0))                  # outside the floor plan
     ros.pubs['odom'].publish(odom(7.0, 3.0, frame='odom'))     # wrong frame
     ros.pubs['battery'].publish(battery(float('nan')))
     ros.pubs['obs'].publish(String(data='R9:seen'))
     ros.pubs['obs'].publish(String(data='gibberish'))
-    ros.spin_for(0.5)
+    want = {'belief': len(bad), 'odom': 2, 'battery': 1, 'observation': 2}
+    # every bad message arrived and was rejected (none was taken as valid input)
+    ros.spin_until(lambda: node.rejected == want, f'rejections {want}')
     np.testing.assert_allclose(node.runtime.p, [0.6, 0.3, 0.1])
     assert node.runtime.pose is None and node.runtime.battery is None
     assert node.runtime.pending == {} and node.runtime.steps == 0
@@ -221,7 +216,7 @@ def test_params_file_and_sigint(files):
         proc.send_signal(signal.SIGINT)
         t0 = time.monotonic()
         rc = proc.wait(timeout=10)
-        assert time.monotonic() - t0 < SIGINT_EXIT_S
+        assert time.monotonic() - t0 < SIGINT_EXIT_SECONDS
         out = ''.join(lines) + proc.stdout.read()
         assert rc == 0, out[-3000:]
         assert 'Traceback' not in out
