@@ -29,12 +29,17 @@ def register(sub) -> None:
                        description=__doc__.splitlines()[0])
     p.add_argument('--only', help=f'comma-separated topics (default all: {", ".join(topics())})')
     p.add_argument('--quick', action='store_true', help='fewer repetitions (smoke run)')
+    p.add_argument('--gr1', action='store_true',
+                   help='only the GR(1) backends comparison (gr1_backends: explicit, symbolic, '
+                        'omega on the spec families; plot bench/gr1_growth.png)')
     p.add_argument('--out', default=DEFAULT_OUT)
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
     names = topics() if not args.only else [t.strip() for t in args.only.split(',') if t.strip()]
+    if args.gr1:
+        names = ['gr1_backends']
     unknown = sorted(set(names) - set(topics()))
     if unknown:
         known = ', '.join(topics())
