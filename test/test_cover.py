@@ -8,6 +8,7 @@ import pytest
 from rsr_ros.apps.cli import main
 from rsr_ros.core import cover
 from rsr_ros.core import polytopes as pt
+from rsr_ros.errors import UsageError
 
 GAP_TOL = 1e-7
 
@@ -109,6 +110,22 @@ def test_triangulation_bound_between_linear_bound_and_optimum(n, seed):
     assert gain > 0.1                                    # strictly tighter somewhere
     for p, c in zip(cand, C):                            # exact at the candidates
         assert np.isclose(tb.lower(p), c @ p)
+
+
+@pytest.mark.parametrize('n,seed', [(2, 0), (3, 1), (4, 3)])
+def test_envelope_bound_dominates_triangulation_and_stays_below_optimum(n, seed):
+    """On a line the interpolant of concave data is its envelope; above, strictly less."""
+    R, C, ell, cand, _ = synthetic(n=n, K=20, N=6, seed=seed)
+    tb = cover.TriangulationBound.from_candidates(C, ell, cand)
+    env = cover.ConcaveEnvelopeBound.from_candidates(C, ell, cand)
+    gain = 0.0
+    for p in np.vstack([samples(n, m=300, seed=seed), cand]):
+        lo = env.lower(p)
+        assert tb.lower(p) - 1e-7 <= lo <= optimum(R, p) + 1e-7
+        gain = max(gain, lo - tb.lower(p))
+    assert gain > 1e-3 or n == 2                         # strictly tighter somewhere
+    with pytest.raises(UsageError, match='corners'):
+        cover.ConcaveEnvelopeBound(cand, C.min(axis=1))
 
 
 def test_triangulation_with_corners_only_is_paper_bound():

@@ -112,3 +112,13 @@ def test_triangulation_bound_is_tighter_on_table1_points(robot, bundle):
         star = robot.optimum(p)
         assert bundle.ell @ p - COST_TOL <= tri.lower(p) <= star + COST_TOL
     assert tri.lower(np.array([0.1, 0.8, 0.1])) > bundle.ell @ np.array([0.1, 0.8, 0.1]) + 1.0
+
+
+def test_envelope_bound_on_table1_points(bundle):
+    """The LP concave envelope of the same values (no re-synthesis): 33.32 and 42.01 where
+    the candidate triangulation gives 32.65 and 38.67 (docs/polytopes.md)."""
+    env = cover.ConcaveEnvelopeBound.from_candidates(bundle.C, bundle.ell, bundle.P)
+    tri = cover.TriangulationBound.from_candidates(bundle.C, bundle.ell, bundle.P)
+    got = [env.lower(p) for p in ([0.1, 0.8, 0.1], [0.0, 0.1, 0.9], [0.6, 0.3, 0.1])]
+    assert np.round(got, 2).tolist() == [33.32, 26.78, 42.01]
+    assert tri.lower([0.6, 0.3, 0.1]) < got[2] - 3.0

@@ -4,7 +4,8 @@
 * ``expand``: the Discussion's candidate expansion, with the worst point instead of a
   random one, and a termination argument (docs/polytopes.md);
 * ``epsilon_min``: the smallest ε any finite candidate set can ever cover P with;
-* ``TriangulationBound``: a lower bound on C*(p) everywhere on P, from concavity.
+* ``ConcaveEnvelopeBound`` (and the weaker ``TriangulationBound``): a lower bound on C*(p)
+  everywhere on P, from concavity.
 
 An *oracle* is a function ``p -> c`` returning the cost vector c_j = C(ρ*, e_j) of a
 strategy ρ* optimal at p, so that C*(p) = c·p (by Assumption 2), e.g. re-synthesis.
@@ -17,7 +18,7 @@ import numpy as np
 from scipy.optimize import linprog
 from scipy.spatial import Delaunay
 
-from rsr_ros.core.polytopes import _matrix
+from rsr_ros.core.polytopes import cost_matrix
 from rsr_ros.errors import UsageError, VerificationError
 
 #: Absolute tolerance (cost units) on LP optima and on "the oracle is no better here".
@@ -54,7 +55,7 @@ def coverage_gap(C, ell) -> tuple[float, np.ndarray]:
     p ∈ S_{i*}.  Hence P ⊆ ∪S_i iff max_p min_i (C[i] − ℓ)p <= ε, a concave piecewise-
     linear maximisation over P: one LP.  The gap does not depend on ε at all.
     """
-    C, ell = _matrix(C, ell)
+    C, ell = cost_matrix(C, ell)
     return _envelope_lp(C, ell)
 
 
@@ -98,7 +99,7 @@ def expand(C, ell, candidates, eps: float, oracle, max_rounds: int = MAX_ROUNDS,
     because an oracle over finitely many strategies has finitely many cost vectors and
     none is added twice; for ε >= ε_min it stops 'covered' (docs/polytopes.md).
     """
-    C, ell = _matrix(C, ell)
+    C, ell = cost_matrix(C, ell)
     P = np.asarray(candidates, dtype=float).reshape(C.shape)
     rep = ExpansionReport(candidates=P.copy(), costs=C.copy())
     for rep.rounds in range(1, max_rounds + 1):
@@ -193,7 +194,7 @@ class TriangulationBound:
     @classmethod
     def from_candidates(cls, C, ell, candidates) -> 'TriangulationBound':
         """Corners (values ℓ) and candidates (values C[i]·p_i = C*(p_i), ρ*_i optimal there)."""
-        C, ell = _matrix(C, ell)
+        C, ell = cost_matrix(C, ell)
         P = np.asarray(candidates, dtype=float).reshape(C.shape)
         V = np.vstack([np.eye(C.shape[1]), P])
         return cls(V, np.concatenate([ell, np.einsum('ij,ij->i', C, P)]))
@@ -213,3 +214,47 @@ class TriangulationBound:
         lam = T[:-1] @ (x - T[-1])
         lam = np.append(lam, 1.0 - lam.sum())
         return float(lam @ self.values[self._tri.simplices[s]])
+
+
+class ConcaveEnvelopeBound:
+    """C*(p) >= max{Σ_k λ_k C*(v_k) : Σ_k λ_k v_k = p, λ >= 0}: the concave envelope.
+
+    C* is concave, so every convex combination of known points bounds it from below
+    (Jensen); the LP picks the best one (HiGHS).  It is >= any triangulation's interpolant
+    of the same values (a triangulation fixes one combination), with no re-synthesis.
+    """
+
+    def __init__(self, vertices, values):
+        V = np.asarray(vertices, dtype=float)
+        y = np.asarray(values, dtype=float).reshape(-1)
+        if V.ndim != 2 or V.shape[0] != y.size or not np.all(np.isfinite(y)):
+            raise UsageError('ConcaveEnvelopeBound: vertices (K×n) and finite values (K) '
+                             'disagree')
+        self.n = V.shape[1]
+        if not all(np.any(np.all(np.abs(V - e) < BARY_TOL, axis=1)) for e in np.eye(self.n)):
+            raise UsageError('ConcaveEnvelopeBound: the simplex corners must be vertices')
+        self.vertices, self.values = V, y
+
+    @classmethod
+    def from_candidates(cls, C, ell, candidates) -> 'ConcaveEnvelopeBound':
+        """Corners (values ℓ) and candidates (values C[i]·p_i = C*(p_i))."""
+        C, ell = cost_matrix(C, ell)
+        P = np.asarray(candidates, dtype=float).reshape(C.shape)
+        return cls(np.vstack([np.eye(C.shape[1]), P]),
+                   np.concatenate([ell, np.einsum('ij,ij->i', C, P)]))
+
+    def with_points(self, vertices, values) -> 'ConcaveEnvelopeBound':
+        """The bound with more known points (e.g. exact C* at edge midpoints)."""
+        return ConcaveEnvelopeBound(np.vstack([self.vertices, vertices]),
+                                    np.concatenate([self.values, values]))
+
+    def lower(self, p) -> float:
+        """The envelope's value at one p ∈ P (one LP over the K weights)."""
+        p = np.asarray(p, dtype=float).reshape(-1)
+        if p.shape != (self.n,):
+            raise UsageError(f'p={p.tolist()} must have {self.n} entries')
+        res = linprog(-self.values, A_eq=self.vertices.T, b_eq=p,
+                      bounds=[(0, None)] * len(self.values), method='highs')
+        if res.status != 0:
+            raise UsageError(f'p={p.tolist()} is outside the simplex of the known points')
+        return float(-res.fun)

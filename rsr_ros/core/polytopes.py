@@ -15,7 +15,8 @@ from rsr_ros.errors import UsageError
 MEMBERSHIP_TOL = 1e-9
 
 
-def _matrix(C, ell=None):
+def cost_matrix(C, ell=None):
+    """C (N×n, finite) and, if given, ℓ (n, finite) as float arrays; UsageError otherwise."""
     C = np.asarray(C, dtype=float)
     if C.ndim != 2 or C.shape[0] == 0 or C.shape[1] == 0:
         raise UsageError(f'cost matrix must be N×n with N, n >= 1, got shape {C.shape}')
@@ -35,7 +36,7 @@ def halfspaces(C, ell, eps: float) -> list[tuple[np.ndarray, np.ndarray]]:
     Row k < N is C[i] − C[k] (row i is the zero row, kept for the paper's shape); the
     last row is C[i] − ℓ.  b_i = [0, …, 0, ε].
     """
-    C, ell = _matrix(C, ell)
+    C, ell = cost_matrix(C, ell)
     N = C.shape[0]
     b = np.zeros(N + 1)
     b[-1] = float(eps)                                  # eq. (7)
@@ -44,7 +45,7 @@ def halfspaces(C, ell, eps: float) -> list[tuple[np.ndarray, np.ndarray]]:
 
 def proposition1_epsilon(C, ell, candidates) -> float:
     """Proposition 1's sufficient ε: max_i (C[i]·p_i − ℓ·p_i)."""
-    C, ell = _matrix(C, ell)
+    C, ell = cost_matrix(C, ell)
     P = np.asarray(candidates, dtype=float)
     if P.shape != C.shape:
         raise UsageError(f'candidates must be {C.shape[0]}×{C.shape[1]}, got {P.shape}')
@@ -66,7 +67,7 @@ def check_epsilon(C, ell, candidates, eps: float) -> list[tuple[np.ndarray, np.n
     Raises UsageError if ``eps`` is below Proposition 1's value (naming the candidate
     whose S_i would miss p_i and the minimum ε) or if an LP finds some S_i ∩ P empty.
     """
-    C, ell = _matrix(C, ell)
+    C, ell = cost_matrix(C, ell)
     P = np.asarray(candidates, dtype=float)
     need = proposition1_epsilon(C, ell, P)
     if not np.isfinite(eps) or eps < need - MEMBERSHIP_TOL:
@@ -135,7 +136,7 @@ class Chooser:
 
         p ∈ S_i iff C[i]p <= min_k C[k]p + tol and (C[i] − ℓ)p <= ε + tol, by (6)–(7).
         """
-        C, ell = _matrix(C, ell)
+        C, ell = cost_matrix(C, ell)
         self = cls.__new__(cls)
         self.N, self.n = C.shape
         self.m = self.N + 1

@@ -1,7 +1,7 @@
 """``rsr table``: paper Table I — strategy τ picks, Theorem 1 bounds and C*(p) by re-synthesis.
 
-Also shows the triangulation lower bound (corners + candidates, docs/polytopes.md), which
-is informative even where p lies in no S_i.  A bound that the exact C*(p) violates is a
+Also shows the concave-envelope lower bound (corners + candidates, and with exact C* at the
+edge midpoints; docs/polytopes.md), which is informative even where p lies in no S_i.  A bound that the exact C*(p) violates is a
 failed check (exit 1), not a table entry.
 """
 from __future__ import annotations
@@ -14,7 +14,7 @@ from rsr_ros import domains
 from rsr_ros.apps.commands import add_domain_args
 from rsr_ros.apps.console import console, fmt_vec
 from rsr_ros.bundle import format as bundle_mod
-from rsr_ros.core.cover import TriangulationBound
+from rsr_ros.core.cover import ConcaveEnvelopeBound, TriangulationBound
 from rsr_ros.core.polytopes import bounds, Chooser, dominating
 from rsr_ros.core.simplex import parse_distribution
 from rsr_ros.errors import UsageError, VerificationError
@@ -59,12 +59,11 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def refined_triangulation(tri: TriangulationBound, optimum) -> TriangulationBound:
-    """Add the simplex's edge midpoints, with exact C* there, to a triangulation bound."""
-    n = tri.n
+def with_midpoints(env: ConcaveEnvelopeBound, optimum) -> ConcaveEnvelopeBound:
+    """Add the simplex's edge midpoints, with exact C* there, to the envelope bound."""
+    n = env.n
     mids = [(np.eye(n)[a] + np.eye(n)[c]) / 2 for a in range(n) for c in range(a + 1, n)]
-    return TriangulationBound(np.vstack([tri.vertices, mids]),
-                              np.concatenate([tri.values, [optimum(m) for m in mids]]))
+    return env.with_points(mids, [optimum(m) for m in mids])
 
 
 def rows(b, points, optimum=None) -> list[dict]:
@@ -72,14 +71,16 @@ def rows(b, points, optimum=None) -> list[dict]:
     C, ell, eps, P = b.C, b.ell, float(b['epsilon']), b.P
     chooser = Chooser(b.polytope_arrays())
     tri = TriangulationBound.from_candidates(C, ell, P)
-    fine = refined_triangulation(tri, optimum) if optimum is not None else None
+    env = ConcaveEnvelopeBound.from_candidates(C, ell, P)
+    fine = with_midpoints(env, optimum) if optimum is not None else None
     out = []
     for p in points:
         i = chooser.first(p)
         r = {'p': [float(x) for x in p], 'in_union': i is not None,
-             'triangulation_lower': tri.lower(p), 'paper_lower': float(ell @ p)}
+             'triangulation_lower': tri.lower(p), 'envelope_lower': env.lower(p),
+             'paper_lower': float(ell @ p)}
         if fine is not None:
-            r['triangulation_midpoints_lower'] = fine.lower(p)
+            r['envelope_midpoints_lower'] = fine.lower(p)
         if i is None:
             d = dominating(C, p)
             r.update(strategy=None, lower=None, upper=None, dominating=d + 1,
@@ -91,7 +92,8 @@ def rows(b, points, optimum=None) -> list[dict]:
             r['optimum'] = exact = float(optimum(p))
             lo = r['lower'] if r['lower'] is not None else -np.inf
             up = r['upper'] if r['upper'] is not None else r['dominating_cost']
-            tri_lo = max(r['triangulation_lower'], r.get('triangulation_midpoints_lower', -np.inf))
+            tri_lo = max(r['triangulation_lower'], r['envelope_lower'],
+                         r.get('envelope_midpoints_lower', -np.inf))
             if not (max(lo, tri_lo) - BOUND_CHECK_TOL <= exact
                     <= up + BOUND_CHECK_TOL):
                 raise VerificationError(f'bounds violated at p={r["p"]}: C*(p)={exact:.6g} '
@@ -116,7 +118,7 @@ def run(args) -> int:
         return 0
     from rich.table import Table
     t = Table(title=f'Theorem 1 bounds, ε = {float(b["epsilon"]):.3g}, p over {b["labels"]}')
-    for col in ('p', 'strategy', 'L. bound', 'U. bound', 'C*(p)', 'ℓ·p', 'triangulation L.',
+    for col in ('p', 'strategy', 'L. bound', 'U. bound', 'C*(p)', 'ℓ·p', 'envelope L.',
                 '+ midpoints'):
         t.add_column(col, justify='right')
     for r in table:
@@ -125,9 +127,9 @@ def run(args) -> int:
             cells = ('—', '—', '—')
         else:
             cells = (f'ρ_{r["strategy"]}', f'{r["lower"]:.2f}', f'{r["upper"]:.2f}')
-        fine = r.get('triangulation_midpoints_lower')
+        fine = r.get('envelope_midpoints_lower')
         t.add_row(fmt_vec(r['p'], 1), *cells, exact, f'{r["paper_lower"]:.2f}',
-                  f'{r["triangulation_lower"]:.2f}', 'n/a' if fine is None else f'{fine:.2f}')
+                  f'{r["envelope_lower"]:.2f}', 'n/a' if fine is None else f'{fine:.2f}')
     console.print(t)
     for r in table:
         if r['strategy'] is None:
