@@ -1,8 +1,8 @@
 """``rsr table``: paper Table I — strategy τ picks, Theorem 1 bounds and C*(p) by re-synthesis.
 
 Also shows the concave-envelope lower bound (corners + candidates, and with exact C* at the
-edge midpoints; docs/polytopes.md), which is informative even where p lies in no S_i.  A bound that the exact C*(p) violates is a
-failed check (exit 1), not a table entry.
+edge midpoints; docs/polytopes.md), which is informative even where p lies in no S_i.
+A bound that the exact C*(p) violates is a failed check (exit 1), not a table entry.
 """
 from __future__ import annotations
 
