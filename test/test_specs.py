@@ -333,13 +333,22 @@ def test_chase_example_unrealizable_until_the_assumption_is_added():
 
 
 def test_structured_and_slugsin_agree_explicitly():
+    """The same through the explicit backend (core.gr1 on core.symbolic_explicit's game)."""
     conv = _solver('rsr_ros.core.symbolic_explicit')
     gr1 = importlib.import_module('rsr_ros.core.gr1')
     structured = formats.load(str(EXAMPLES / 'lift.structuredslugs'))
     flat = formats.load(str(EXAMPLES / 'lift.slugsin'))
-    results = []
+    counts = []
     for spec in (structured, flat):
-        game, gr, decoding = conv.to_explicit(spec)[:3]
-        sol = gr1.solve(game, gr)
-        results.append((bool(sol.win[game.init].all()), int(sol.win.sum())))
-    assert results[0][0] and results[1][0]
+        game, cond, dec = conv.to_explicit(spec)
+        win = gr1.solve(game, cond).win
+        assert conv.explicit_realizable(spec, dec, win)
+        # count states whose integer codes (bits x@k of the slugsin file) are in range
+        in_range = 0
+        for s in map(int, win.nonzero()[0]):
+            values = dec.values(s)
+            ok = all(sum(values.get(f'{v.name}@{k}', 0) << k for k in range(v.width))
+                     <= v.hi - v.lo for v in structured.vars if not v.boolean)
+            in_range += ok
+        counts.append(in_range >> dec.num_flags)
+    assert counts == [18, 18]
