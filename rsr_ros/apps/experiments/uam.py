@@ -21,12 +21,14 @@ from rsr_ros.core.switching import Tables
 from rsr_ros.domains.config import need
 from rsr_ros.domains.synthesis import is_stale
 from rsr_ros.domains.uam_bundle import verified
-from rsr_ros.domains.uam_game import probability
+from rsr_ros.domains.uam_game import HOLD, NONE, probability, VERTIPORTS
 from rsr_ros.errors import ConfigError, VerificationError
 
 POLICIES = ('switching', 're-synthesis', 'uninformed')
 #: Estimates closer than this to the simplex boundary are clipped into it before rounding.
 GRID_EPS = 1e-12
+#: Vertiports: inputs and outputs 0..N_PORTS-1 name one; input NONE, output HOLD follow.
+N_PORTS = len(VERTIPORTS)
 
 
 # -- offline: the bundle ----------------------------------------------------------------------
@@ -80,7 +82,7 @@ class CostTable:
 
     def key(self, p) -> tuple:
         q = np.clip(np.asarray(p, dtype=float), GRID_EPS, None)
-        c = np.rint(q[:3] / q.sum() * self.k).astype(int)
+        c = np.rint(q[:N_PORTS] / q.sum() * self.k).astype(int)
         while c.sum() > self.k:                          # keep q_none = 1 - Σ ≥ 0
             c[int(np.argmax(c))] -= 1
         return tuple(int(x) for x in c)
@@ -227,29 +229,29 @@ def simulate(domain, policy, arrivals: np.ndarray) -> dict:
     T, runs = arrivals.shape
     R = domain.hub.R
     g = np.full(runs, int(np.flatnonzero(game.init)[0]))
-    queue = np.full((runs, 3, R), -1, dtype=np.int64)          # arrival minutes, FIFO
-    total = np.zeros((T, 3))
-    count = np.zeros((T, 3))
-    unmet = np.zeros((runs, 3), dtype=np.int64)
-    worst_unmet = np.zeros(3, dtype=np.int64)
+    queue = np.full((runs, N_PORTS, R), -1, dtype=np.int64)    # arrival minutes, FIFO
+    total = np.zeros((T, N_PORTS))
+    count = np.zeros((T, N_PORTS))
+    unmet = np.zeros((runs, N_PORTS), dtype=np.int64)
+    worst_unmet = np.zeros(N_PORTS, dtype=np.int64)
     F = np.array(spec.guarantees)
     unsafe = diverted = 0
     rows = np.arange(runs)
     for t in range(T):
         e_raw = arrivals[t]
         ok = spec.env_safe[g, e_raw]
-        e = np.where(ok, e_raw, 3)
+        e = np.where(ok, e_raw, NONE)
         diverted += int((~ok).sum())
         r = rows[~ok]                                          # turned away: charged H
         np.add.at(total, (t, e_raw[r]), domain.hub.H)
         np.add.at(count, (t, e_raw[r]), 1)
         a = policy.action(t, g, e)
-        legal = (a != NO_ACTION) & spec.sys_safe[g, e, np.clip(a, 0, 3)]
+        legal = (a != NO_ACTION) & spec.sys_safe[g, e, np.clip(a, 0, HOLD)]
         unsafe += int((~legal).sum())
-        a = np.where(legal, a, 3)
-        r = rows[e < 3]
+        a = np.where(legal, a, HOLD)
+        r = rows[e != NONE]
         queue[r, e[r], f['n'][g[r], e[r]]] = t
-        r = rows[a < 3]
+        r = rows[a != HOLD]
         v = a[r]
         born = queue[r, v, 0]
         np.add.at(total, (born, v), t - born)
@@ -274,17 +276,17 @@ def weighted_delay(sim: dict, P: np.ndarray, lo: int, hi: int) -> tuple[float, l
     """max_i q_i·(mean delay of aircraft arriving at V_i in [lo, hi)), with q the true p."""
     tot, cnt = sim['total'][lo:hi].sum(0), sim['count'][lo:hi].sum(0)
     delay = np.where(cnt > 0, tot / np.maximum(cnt, 1), 0.0)
-    q = P[lo:hi, :3].mean(0)
+    q = P[lo:hi, :N_PORTS].mean(0)
     return float((q * delay).max()), delay.tolist(), (q * delay).tolist()
 
 
 def series(sim: dict, P: np.ndarray, window: int) -> np.ndarray:
     """The plotted curve: max_i q_i(t)·delay_i over a centred window of arrival minutes."""
     k = np.ones(window)
-    tot = np.stack([np.convolve(sim['total'][:, i], k, 'same') for i in range(3)], 1)
-    cnt = np.stack([np.convolve(sim['count'][:, i], k, 'same') for i in range(3)], 1)
+    tot = np.stack([np.convolve(sim['total'][:, i], k, 'same') for i in range(N_PORTS)], 1)
+    cnt = np.stack([np.convolve(sim['count'][:, i], k, 'same') for i in range(N_PORTS)], 1)
     delay = np.where(cnt > 0, tot / np.maximum(cnt, 1), 0.0)
-    return (P[:, :3] * delay).max(axis=1)
+    return (P[:, :N_PORTS] * delay).max(axis=1)
 
 
 def plot(path: str, P: np.ndarray, curves: dict, estimate: np.ndarray, switches: list,
@@ -345,7 +347,7 @@ def run(domain, out_png: str, summary_path: str, runs: int | None = None,
     bounds['re-synthesis'] = [x + y for x, y in zip(b0, b1)]   # a wait spans ≤ one change
     rng = np.random.default_rng(seed)
     u = rng.random((setup.minutes, runs))
-    arrivals = (u[:, :, None] >= np.cumsum(P, axis=1)[:, None, :3]).sum(axis=2)
+    arrivals = (u[:, :, None] >= np.cumsum(P, axis=1)[:, None, :N_PORTS]).sum(axis=2)
     costs = CostTable(domain, strategies, domain.search.cost_grid)
     winning = [b.winning(i) for i in range(len(strategies))]
     sims, sw = {}, None
