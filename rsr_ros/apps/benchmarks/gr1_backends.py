@@ -78,6 +78,7 @@ def run_one(backend: str, family: str, n: int, timeout: float) -> dict:
 def run(quick: bool = False) -> dict:
     """All families × sizes × backends; agreement, ratios and the growth plot."""
     timeout = QUICK_TIMEOUT_S if quick else TIMEOUT_S
+    load_start = os.getloadavg()
     rows = []
     for name, fam in FAMILIES.items():
         stopped = {}
@@ -104,7 +105,9 @@ def run(quick: bool = False) -> dict:
                   flush=True)
     plot_growth(rows, BACKENDS, PLOT)
     return {'specs': rows, 'timeout_s': timeout, 'explicit_max_entries': EXPLICIT_MAX_ENTRIES,
-            'plot': PLOT, 'anchors_quoted': ANCHORS, 'summary': _summary(rows)}
+            'plot': PLOT, 'anchors_quoted': ANCHORS, 'summary': _summary(rows),
+            # a shared machine inflates times: the 1-min load average before and after
+            'load_average_1min': [round(load_start[0], 2), round(os.getloadavg()[0], 2)]}
 
 
 def _compare(row: dict) -> None:
