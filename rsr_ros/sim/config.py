@@ -15,9 +15,14 @@ import yaml
 from rsr_ros.domains.config import config_dir, load_yaml, need, point
 from rsr_ros.domains.floorplan import FloorPlan
 from rsr_ros.errors import ConfigError
+from rsr_ros.sim.failures import FailureRates
 
 #: Probabilities of a schedule entry must sum to 1 within this.
 PROB_SUM_TOL = 1e-6
+#: Navigator modes: the waypoint graph, or free-space planning (Nav2-like).
+NAVIGATION_MODES = ('waypoints', 'planner')
+#: Most laser rays per scan.
+MAX_RAYS = 3600
 
 
 @dataclass(frozen=True)
@@ -86,6 +91,19 @@ class SimParams:
     dock_radius: float = 0.15        # m: charging when this close to the dock and stopped
     encoder_noise: float = 0.0       # relative std-dev of wheel-encoder increments; 0 = truth
     schedule: tuple[ScheduleEntry, ...] = ()
+    navigation: str = 'waypoints'    # 'waypoints' (graph) or 'planner' (free space, pathnav)
+    fail_abort: float = 0.0          # P(an injected abort) per goal, planner mode
+    fail_detour: float = 0.0         # P(an injected detour) per goal, planner mode
+    fail_stall: float = 0.0          # P(an injected stall) per goal, planner mode
+    stall_duration: float = 5.0      # s an injected stall lasts
+    scan_rate: float = 0.0           # Hz of simulated time of laser scans; 0 = no laser
+    scan_rays: int = 360             # rays per scan
+    scan_range: float = 3.5          # m, laser range_max
+
+    @property
+    def failures(self) -> FailureRates:
+        return FailureRates(self.fail_abort, self.fail_detour, self.fail_stall,
+                            self.stall_duration)
 
     def validate(self, n_rooms: int) -> 'SimParams':
         checks = [('time_step', 0 < self.time_step <= 0.1),
@@ -96,10 +114,19 @@ class SimParams:
                   ('sensing_range', self.sensing_range > 0),
                   ('sensor_height', self.sensor_height > 0),
                   ('dock_radius', self.dock_radius > 0),
-                  ('encoder_noise', 0 <= self.encoder_noise < 1)]
+                  ('encoder_noise', 0 <= self.encoder_noise < 1),
+                  ('navigation', self.navigation in NAVIGATION_MODES),
+                  ('scan_rate', 0 <= self.scan_rate < float('inf')),
+                  ('scan_rays', isinstance(self.scan_rays, int) and 1 <= self.scan_rays
+                   <= MAX_RAYS),
+                  ('scan_range', 0 < self.scan_range < float('inf'))]
         for name, ok in checks:
             if not ok:
                 raise ConfigError(f'sim parameter {name} out of range: {getattr(self, name)!r}')
+        self.failures.validate()
+        if self.failures.enabled and self.navigation != 'planner':
+            raise ConfigError('injected navigation failures (fail_abort, fail_detour, '
+                              "fail_stall) need navigation 'planner'")
         if not self.schedule:
             uniform = [1.0 / n_rooms] * n_rooms
             return replace(self, schedule=(ScheduleEntry(0, tuple(uniform)),))

@@ -39,6 +39,21 @@ def region_nodes(fp: FloorPlan, region: str) -> list[int]:
     return [i for i, q in enumerate(fp.positions) if room.contains(q)]
 
 
+def resolve_waypoint(fp: FloorPlan, goal) -> int:
+    """A waypoint index from an index or a name ('dock', 'R4_look', ...); UsageError if
+    there is no such waypoint."""
+    if isinstance(goal, str):
+        try:
+            return fp.node(goal)
+        except Exception:
+            raise UsageError(f'unknown waypoint {goal!r}; known: '
+                             f'{", ".join(fp.node_names)}') from None
+    goal = int(goal)
+    if not 0 <= goal < len(fp.node_names):
+        raise UsageError(f'waypoint index {goal} out of range 0..{len(fp.node_names) - 1}')
+    return goal
+
+
 class Navigator:
     """Follows waypoint paths to a goal waypoint; ``control`` returns (v, w) each step."""
 
@@ -51,17 +66,7 @@ class Navigator:
 
     def resolve(self, goal) -> int:
         """A waypoint index from an index or a name ('dock', 'R4_look', ...)."""
-        if isinstance(goal, str):
-            try:
-                return self.fp.node(goal)
-            except Exception:
-                raise UsageError(f'unknown waypoint {goal!r}; known: '
-                                 f'{", ".join(self.fp.node_names)}') from None
-        goal = int(goal)
-        if not 0 <= goal < len(self.fp.node_names):
-            raise UsageError(f'waypoint index {goal} out of range '
-                             f'0..{len(self.fp.node_names) - 1}')
-        return goal
+        return resolve_waypoint(self.fp, goal)
 
     def start_node(self, xy, goal: int) -> int:
         """Where the path starts: a waypoint of the robot's region reachable in a straight
@@ -103,24 +108,35 @@ class Navigator:
         """(v m/s, w rad/s) toward the current waypoint; sets ``arrived`` at the goal."""
         if self.arrived or not self.path:
             return 0.0, 0.0
-        xy = np.asarray(xy, float)
-        last = self._next == len(self.path) - 1
-        while True:
-            delta = self.fp.positions[self.path[self._next]] - xy
-            dist = float(np.hypot(*delta))
-            if last and dist < ARRIVAL_TOLERANCE:
-                self.arrived = True
-                return 0.0, 0.0
-            if not last and dist < WAYPOINT_TOLERANCE:
-                self._next += 1
-                last = self._next == len(self.path) - 1
-                continue
-            break
-        err = wrap(math.atan2(delta[1], delta[0]) - yaw)
-        w = max(-MAX_TURN, min(MAX_TURN, K_HEADING * err))
-        if abs(err) > TURN_IN_PLACE:
-            return 0.0, w
-        v = self.max_speed * math.cos(err)
-        if last:
-            v = min(v, K_APPROACH * dist + 0.02)
+        v, w, self._next, self.arrived = follow(self.fp.positions[self.path], self._next, xy,
+                                                yaw, self.max_speed)
         return v, w
+
+
+def follow(points, index: int, xy, yaw: float, max_speed: float,
+           arrival: float = ARRIVAL_TOLERANCE) -> tuple[float, float, int, bool]:
+    """Turn-then-drive along a polyline: (v, w, next vertex index, arrived).
+
+    Vertex ``index`` is the current target; an intermediate vertex counts as passed within
+    WAYPOINT_TOLERANCE, the last one is reached within ``arrival``.
+    """
+    xy = np.asarray(xy, float)
+    last = index == len(points) - 1
+    while True:
+        delta = np.asarray(points[index], float) - xy
+        dist = float(np.hypot(*delta))
+        if last and dist < arrival:
+            return 0.0, 0.0, index, True
+        if not last and dist < WAYPOINT_TOLERANCE:
+            index += 1
+            last = index == len(points) - 1
+            continue
+        break
+    err = wrap(math.atan2(delta[1], delta[0]) - yaw)
+    w = max(-MAX_TURN, min(MAX_TURN, K_HEADING * err))
+    if abs(err) > TURN_IN_PLACE:
+        return 0.0, w, index, False
+    v = max_speed * math.cos(err)
+    if last:
+        v = min(v, K_APPROACH * dist + 0.02)
+    return v, w, index, False

@@ -18,8 +18,11 @@ import pybullet as p
 from rsr_ros.sim.battery import Battery, STOPPED_SPEED
 from rsr_ros.sim.config import SimConfig
 from rsr_ros.sim.human import distribution, Human
-from rsr_ros.sim.navigation import Navigator
+from rsr_ros.sim.mapgrid import OccupancyMap
+from rsr_ros.sim.navigation import Navigator, resolve_waypoint
+from rsr_ros.sim.pathnav import ABORTED, ACTIVE, PlannerNavigator, SUCCEEDED
 from rsr_ros.sim.robot import Odometry, Robot
+from rsr_ros.sim.scan import Lidar, Scan
 from rsr_ros.sim.sensing import Observation, Sensor
 from rsr_ros.sim.world import World
 
@@ -27,6 +30,20 @@ from rsr_ros.sim.world import World
 GRAVITY = 9.81
 #: Physics steps run before t = 0 so the robot rests on its wheels and casters.
 SETTLE_STEPS = 10
+#: Arrival within this distance (m) of a look pose or the dock counts as being there
+#: (Nav2's default xy_goal_tolerance).
+DECISION_TOLERANCE = 0.25
+
+
+@dataclass(frozen=True)
+class NavEvent:
+    """A navigation status change: goal (x, y) became ``status`` (active, succeeded,
+    aborted) at simulated ``time``; ``reason`` says why an abort happened."""
+
+    time: float
+    goal: tuple[float, float]
+    status: str
+    reason: str = ''
 
 
 @dataclass(frozen=True)
@@ -41,15 +58,20 @@ class Pose:
 
 
 class Simulation:
-    """One simulated episode; see the module docstring.  Use as a context manager or close()."""
+    """One simulated episode; see the module docstring.  Use as a context manager or close().
+
+    ``config.sim.navigation`` picks the navigator: 'waypoints' follows the FloorPlan's
+    graph, 'planner' plans through free space (``pathnav``).  ``drive(v, w, hold)``
+    overrides either, as an external controller's ``cmd_vel`` does.
+    """
 
     def __init__(self, config: SimConfig | None = None, seed: int = 0,
                  start: str = 'dock', start_yaw: float = 0.0):
         self.config = config or SimConfig.load()
         self.seed = int(seed)
         sp = self.config.sim
-        rng_human, rng_sensor, rng_odom = (np.random.default_rng(s) for s in
-                                           np.random.SeedSequence(self.seed).spawn(3))
+        rng_human, rng_sensor, rng_odom, rng_fail = (
+            np.random.default_rng(s) for s in np.random.SeedSequence(self.seed).spawn(4))
         self.client = p.connect(p.DIRECT)
         c = {'physicsClientId': self.client}
         p.resetSimulation(**c)
@@ -63,7 +85,22 @@ class Simulation:
         self.robot = Robot(self.client, self.config.urdf_path, self.config.robot, start_xy,
                            start_yaw)
         self.battery = Battery(self.config.battery)
-        self.navigator = Navigator(self.fp, self.config.robot.max_speed)
+        self.grid = OccupancyMap(self.fp)
+        self.planner_mode = sp.navigation == 'planner'
+        if self.planner_mode:
+            self.navigator = PlannerNavigator(self.grid, self.config.robot.radius,
+                                              self.config.robot.max_speed, sp.failures,
+                                              rng_fail)
+        else:
+            self.navigator = Navigator(self.fp, self.config.robot.max_speed)
+        self.lidar = Lidar(self.client, self.config.robot.radius, sp.sensor_height,
+                           sp.scan_rays, sp.scan_range)
+        self.scan: Scan | None = None
+        self.nav_events: list[NavEvent] = []
+        self._nav_unread = 0
+        self._nav_status = 'idle'
+        self._external: tuple[float, float, float] | None = None
+        self._rest_at: str | None = None
         self.human = Human(self.client, self.config.candidate_rooms, self.config.spots,
                            sp.schedule, rng_human)
         self.sensor = Sensor(self.client, self.fp, self.robot.body, self.config.robot.radius,
@@ -94,8 +131,62 @@ class Simulation:
 
     # -- commands ---------------------------------------------------------------------
     def set_goal(self, goal) -> int:
-        """Navigate to a waypoint (index or name, e.g. 'R4_look', 'dock'); returns its index."""
-        return self.navigator.set_goal(goal, self.pose.xy)
+        """Navigate to a waypoint (index or name, e.g. 'R4_look', 'dock'); returns its index.
+        In planner mode the robot drives to the waypoint's position through free space."""
+        if self.planner_mode:
+            node = resolve_waypoint(self.fp, goal)
+            self.set_goal_xy(self.fp.positions[node])
+            return node
+        node = self.navigator.set_goal(goal, self.pose.xy)
+        self._nav_event(ACTIVE)
+        return node
+
+    def set_goal_xy(self, xy) -> None:
+        """Navigate to a position (m, map): the exact point in planner mode, the waypoint
+        it means (``goal_from_xy``) in waypoint mode."""
+        if not self.planner_mode:
+            self.set_goal(self.goal_from_xy(xy))
+            return
+        status = self.navigator.set_goal(xy, self.pose.xy, self.time)
+        self._nav_event(ACTIVE)
+        if status == ABORTED:
+            self._nav_event(ABORTED)
+
+    def drive(self, v: float, w: float, hold: float) -> None:
+        """External velocity command (m/s, rad/s) for the next ``hold`` simulated seconds;
+        the navigator pauses meanwhile and resumes its goal afterwards."""
+        self._external = (float(v), float(w), self.time + float(hold))
+
+    @property
+    def external(self) -> bool:
+        """True while an external command drives the robot."""
+        return self._external is not None and self.time < self._external[2]
+
+    @property
+    def goal_xy(self) -> np.ndarray | None:
+        """The current navigation goal's position, None without one."""
+        nav = self.navigator
+        if self.planner_mode:
+            return nav.goal
+        return None if nav.goal is None else self.fp.positions[nav.goal]
+
+    @property
+    def nav_status(self) -> str:
+        """'idle', 'active', 'succeeded' or 'aborted' (the last goal's outcome)."""
+        return self._nav_status
+
+    def _nav_event(self, status: str) -> None:
+        goal = self.goal_xy
+        xy = (float(goal[0]), float(goal[1])) if goal is not None else (math.nan, math.nan)
+        reason = getattr(self.navigator, 'reason', '') if status == ABORTED else ''
+        self._nav_status = status
+        self.nav_events.append(NavEvent(self.time, xy, status, reason))
+
+    def pop_nav_events(self) -> list[NavEvent]:
+        """Navigation status changes since the last call."""
+        new = self.nav_events[self._nav_unread:]
+        self._nav_unread = len(self.nav_events)
+        return new
 
     def goal_from_xy(self, xy) -> int:
         """The waypoint a goal position means: nearest in its region, else nearest overall."""
@@ -108,8 +199,18 @@ class Simulation:
     def step(self) -> None:
         """Advance simulated time by one fixed time step."""
         pose = self.pose
-        was_arrived = self.navigator.arrived
-        v, w = self.navigator.control(pose.xy, pose.yaw)
+        nav = self.navigator
+        was_arrived = nav.arrived
+        if self.external:
+            v, w, _ = self._external
+        elif self.planner_mode:
+            if self._external is not None:
+                self._external = None
+                nav.resume(self.time)
+            v, w = nav.control(pose.xy, pose.yaw, self.time)
+        else:
+            self._external = None
+            v, w = nav.control(pose.xy, pose.yaw)
         if self.battery.empty_at is not None:
             v, w = 0.0, 0.0         # an empty battery stops the motors for good
         self.robot.command(v, w)
@@ -120,19 +221,62 @@ class Simulation:
         ds = float(np.hypot(*(xy - self._last_xy)))
         self._last_xy = xy
         self.battery.update(self.dt, ds, self.docked, self.time)
-        if self.navigator.arrived and not was_arrived:
-            self._on_arrival(self.navigator.goal)
+        sp = self.config.sim
+        if sp.scan_rate > 0 and (self.scan is None
+                                 or self.time + 1e-9 >= self.scan.time + 1.0 / sp.scan_rate):
+            truth = self.true_pose
+            self.scan = self.lidar.scan(self.time, truth.x, truth.y, truth.yaw)
+            if self.planner_mode:
+                nav.observe(self.scan, self.pose.xy, self.time)
+        if nav.arrived and not was_arrived:
+            self._nav_event(SUCCEEDED)
+            if self.planner_mode:
+                self._arrive_near(xy)
+            else:
+                self._on_arrival(nav.goal)
+        elif self.planner_mode and self._nav_status == ACTIVE and nav.status == ABORTED:
+            self._nav_event(ABORTED)
+        if self.external:
+            self._rest_check(xy)
+
+    def decision_point(self, xy) -> int | None:
+        """The look pose or dock within DECISION_TOLERANCE of xy, None if none is."""
+        for i, name in enumerate(self.fp.node_names):
+            if (name == 'dock' or name.endswith('_look')) and \
+                    np.hypot(*(self.fp.positions[i] - xy)) <= DECISION_TOLERANCE:
+                return i
+        return None
+
+    def _arrive_near(self, xy) -> None:
+        node = self.decision_point(xy)
+        if node is not None:
+            self._rest_at = self.fp.node_names[node]
+            self._on_arrival(node)
+
+    def _rest_check(self, xy) -> None:
+        """Under external control, coming to rest at a look pose or the dock is an arrival
+        there (once per visit: the robot must leave it before it counts again)."""
+        node = self.decision_point(xy)
+        name = None if node is None else self.fp.node_names[node]
+        if name is None:
+            self._rest_at = None
+            return
+        v, w = self.robot.true_velocity()
+        if name != self._rest_at and abs(v) < STOPPED_SPEED and abs(w) < 10 * STOPPED_SPEED:
+            self._rest_at = name
+            self._on_arrival(node)
 
     def step_for(self, seconds: float) -> None:
         for _ in range(max(1, round(seconds / self.dt))):
             self.step()
 
     def run_to_goal(self, goal, timeout: float) -> float | None:
-        """Set a goal and step until arrival; returns the time taken (s), None on timeout."""
+        """Set a goal and step until arrival; returns the time taken (s), None on timeout
+        or abort."""
         self.set_goal(goal)
         t0 = self.time
         while not self.navigator.arrived:
-            if self.time - t0 > timeout:
+            if self.time - t0 > timeout or self._nav_status == ABORTED:
                 return None
             self.step()
         return self.time - t0
