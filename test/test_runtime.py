@@ -130,8 +130,8 @@ def test_waits_for_arrival_observation_and_battery(loaded):
     x, y = rt.fp.positions[node]
     assert rt.on_pose(x - 0.3, y).decisions == ()          # beyond the tolerance
     assert rt.on_pose(*rt.fp.positions[rt.domain.dock]).decisions == ()
-    (d,) = rt.on_pose(x - 0.15, y).decisions
-    assert rt.node_of[d.g_next] == node and d.e == NONE
+    trip = rt.on_pose(x - 0.15, y).decisions        # every move up to the goal at once
+    assert rt.node_of[trip[-1].g_next] == node and {d.e for d in trip} == {NONE}
     drv = Driver(rt, 'R4')
     while rt.need[0] != 'observation':
         drv.answer()
@@ -246,8 +246,8 @@ def test_belief_timeout_treats_p_as_absent(loaded):
     assert rt.bounds() is None
     rt.on_battery(100.0, now=6.0)
     kind, node = rt.need
-    (d,) = rt.on_pose(*rt.fp.positions[node], now=7.0).decisions
-    assert d.p is None and 'no belief' in d.reason
+    trip = rt.on_pose(*rt.fp.positions[node], now=7.0).decisions
+    assert trip and all(d.p is None and 'no belief' in d.reason for d in trip)
     assert 'belief back' in rt.on_belief(bundle.P[0], stamp=8.0).notice
     assert rt.current_p() is not None
     rt_never = make(loaded, belief_timeout=0.0)

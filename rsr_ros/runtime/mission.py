@@ -10,11 +10,17 @@ A step (g, e, a, g') is taken when the robot's inputs show that it happened:
 
 * e is ``here`` / ``not_here`` when g is the look pose of an unsearched candidate room in
   phase SEARCH (the step waits for an observation of that room), else ``none``;
-* a = the active strategy's output at (m, g, e); for a move to waypoint k (the node of
-  g' = δ[g, e, a]) the step waits until the pose maps to k (``FloorPlan.nearest_node``,
-  within ``arrival_tolerance``); for ``charge`` it waits until the measured battery level
-  reaches the level of g' (the game's battery is conservative: real ≥ game); ``stay``
-  (the reveal) steps at once.
+* a = the active strategy's output at (m, g, e); a move waits until the pose is within
+  ``arrival_tolerance`` of the **goal**, the next decision point (a candidate's look pose,
+  the dock), whichever waypoint is nearest; there every move up to it (the deterministic
+  intermediate states, input ``none``) steps at once, so a navigator may cut corners and
+  never pass the intermediate waypoints (DESIGN.md: goals are decision points); for
+  ``charge`` it waits until the measured battery level reaches the level of g' (the
+  game's battery is conservative: real ≥ game); ``stay`` (the reveal) steps at once.
+
+What the next step waits for is :attr:`MissionRuntime.wait` (also in every decision record
+and :meth:`MissionRuntime.status`); a wait longer than WAIT_FACTOR × the game's time for it
++ WAIT_SLACK is overdue (switcher_node warns and re-sends the goal).
 
 Each step runs the :class:`~rsr_ros.core.controller.SwitchedController` (θ/τ; on a switch
 the new strategy starts in its initial memory at g').  Without a (fresh) belief, τ has no
@@ -35,9 +41,16 @@ from rsr_ros.core.simplex import validate_distribution
 from rsr_ros.domains.service_robot import HERE, NONE, NOT_HERE
 from rsr_ros.errors import BundleError, UsageError
 
-#: Default distance (m) within which the robot is at a waypoint.  Must exceed the
-#: navigator's pass-through tolerance (rsr_ros.sim.navigation.WAYPOINT_TOLERANCE, 0.10 m).
-ARRIVAL_TOLERANCE = 0.25
+#: Nav2's default ``xy_goal_tolerance`` (m): nav2_controller's SimpleGoalChecker reports a
+#: goal reached this far from it, so the runtime must accept arrivals at least this far.
+NAV2_XY_GOAL_TOLERANCE = 0.25
+#: Localisation error (m) allowed on top of the navigator's goal tolerance.
+LOCALISATION_SLACK = 0.10
+#: Default distance (m) within which the robot has arrived at its goal (a decision point).
+ARRIVAL_TOLERANCE = NAV2_XY_GOAL_TOLERANCE + LOCALISATION_SLACK
+#: A wait is overdue (a warning) after WAIT_FACTOR × the game's time for it + WAIT_SLACK s.
+WAIT_FACTOR = 1.5
+WAIT_SLACK = 10.0
 #: Default age (s) after which a belief counts as absent (0 = beliefs never expire).
 BELIEF_TIMEOUT = 10.0
 #: A battery reading may exceed the capacity by this much (percent) before it is rejected.
@@ -75,6 +88,7 @@ class Decision:
     reason: str
     goal: Goal
     p: tuple | None             # the belief θ/τ used (None: absent or stale)
+    wait: 'Wait | None' = None  # what the runtime waits for after this decision
 
     def as_dict(self) -> dict:
         """JSON-able record (1-based strategy numbers as in the paper, as ``from``/``to``)."""
@@ -83,6 +97,27 @@ class Decision:
         d['goal'] = asdict(self.goal)
         d['p'] = None if self.p is None else list(self.p)
         return d
+
+
+@dataclass(frozen=True)
+class Wait:
+    """What the next step waits for: ``kind`` 'arrival' (at the goal), 'observation' (of a
+    room), 'battery' (a level) or 'stuck'; ``target`` its waypoint / room / level; since
+    when (s) and the game's time for it (``expected``, s: travel or charging time)."""
+
+    kind: str
+    target: str
+    text: str
+    since: float
+    expected: float
+
+    def limit(self) -> float:
+        """Seconds after which the wait is overdue: WAIT_FACTOR × expected + WAIT_SLACK."""
+        return WAIT_FACTOR * self.expected + WAIT_SLACK
+
+    def overdue(self, now: float) -> bool:
+        """The wait has lasted longer than the game's time for it allows (a warning)."""
+        return self.kind != 'stuck' and now - self.since > self.limit()
 
 
 @dataclass(frozen=True)
@@ -234,23 +269,25 @@ class MissionRuntime:
         """Recompute the room goal and the next waypoint from (g, m, active) (memoised)."""
         key = (self.active, self.g, self.memory)
         if key in self._goals:
-            self.goal, self.next_waypoint = self._goals[key]
+            self.goal, self.next_waypoint, self.goal_time = self._goals[key]
             return
         strategy = self.strategies[self.active]
         s, m = self.g, self.memory
+        self.goal_time = 0.0                            # the game's time to the goal (s)
         for _ in range(self.game.num_states + 1):       # roll forward with input none
             if self.reveal_room[s] >= 0:
                 break                                   # a reveal at a candidate's look pose
             a, m2 = strategy.move(m, s, NONE)
             if a in (NO_ACTION, self.CHARGE, self.STAY):
                 break                                   # charging at the dock, or stuck
+            self.goal_time += float(self.domain.cost[s, NONE, a])
             s, m = int(self.game.delta[s, NONE, a]), m2
         self.goal = self._goal(int(self.node_of[s]))
         e = NONE if self.reveal_room[self.g] < 0 else -1
         a = strategy.move(self.memory, self.g, NONE)[0] if e == NONE else NO_ACTION
         nxt = self.g if a == NO_ACTION else int(self.game.delta[self.g, NONE, a])
         self.next_waypoint = self._goal(int(self.node_of[nxt]))
-        self._goals[key] = (self.goal, self.next_waypoint)
+        self._goals[key] = (self.goal, self.next_waypoint, self.goal_time)
 
     def _record(self, kind, g, e, a, g_next, previous, switched, reason, p) -> Decision:
         names = self.game
@@ -258,7 +295,40 @@ class MissionRuntime:
             self.now, kind, int(g), int(e), int(a), int(g_next), names.state_name(g),
             names.input_names[e] if e >= 0 else '', names.output_names[a] if a >= 0 else '',
             names.state_name(g_next), int(previous), int(self.active), bool(switched), reason,
-            self.goal, None if p is None else tuple(float(v) for v in p))
+            self.goal, None if p is None else tuple(float(v) for v in p), self._wait_after())
+
+    def _wait_after(self) -> Wait:
+        """A decision was just taken: a new wait starts now."""
+        self._since = self.now
+        return self.wait
+
+    @property
+    def wait(self) -> Wait:
+        """What the step from g waits for (:class:`Wait`), whether or not it is satisfied."""
+        g, since = self.g, self._since
+        room = int(self.reveal_room[g])
+        if room >= 0:
+            name = self.labels[room]
+            return Wait('observation', name, f'observation of {name}', since, 0.0)
+        a, _ = self.controller.peek(g, NONE)
+        if a == NO_ACTION:
+            return Wait('stuck', self.game.state_name(g), f'nothing: ρ{self.active + 1} has '
+                        f'no action at {self.game.state_name(g)}', since, 0.0)
+        if a == self.CHARGE:
+            need = int(self.level_of[int(self.game.delta[g, NONE, a])])
+            percent = need * self.domain.battery.resolution
+            return Wait('battery', str(need), f'battery level {need} ({percent:g} %)', since,
+                        float(self.domain.cost[g, NONE, a]))
+        return Wait('arrival', self.goal.name, f'arrival at {self.goal.name}', since,
+                    self.goal_time)
+
+    def status(self) -> dict:
+        """What the runtime waits for now, for ``/diagnostics`` (JSON-able)."""
+        w = self.wait
+        return {'waiting': w.text, 'wait_kind': w.kind, 'wait_target': w.target,
+                'waiting_s': self.now - w.since, 'expected_s': w.expected,
+                'overdue': w.overdue(self.now), 'goal': self.goal.name, 'state':
+                self.game.state_name(self.g)}
 
     def _time(self, now) -> None:
         if now is not None:
@@ -375,9 +445,9 @@ class MissionRuntime:
 
     # -- stepping ----------------------------------------------------------------------------
     def _at(self, node: int) -> bool:
+        """The pose is within ``arrival_tolerance`` of waypoint ``node`` (whichever waypoint
+        is nearest: 0.24 m short of the dock, R7_corridor is nearer, yet the robot is there)."""
         if self.pose is None:
-            return False
-        if self.fp.nearest_node(self.pose) != node:
             return False
         return float(np.hypot(*(self.fp.positions[node] - self.pose))) <= self.arrival_tolerance
 
@@ -411,8 +481,8 @@ class MissionRuntime:
                     self.need = ('battery', need)
                     break
             elif a != self.STAY:
-                node = int(self.node_of[g_next])
-                if not self._at(node):
+                node = self.goal.node       # a decision point: every move up to it steps
+                if not self._at(node):      # on arrival there (passing waypoints: optional)
                     self.waiting = f'arrival at {self.fp.node_names[node]}'
                     self.need = ('arrival', node)
                     break
