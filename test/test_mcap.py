@@ -155,8 +155,8 @@ def test_file_layout_matches_rosbag2(tmp_path):
         assert channel.metadata['topic_type_hash'].startswith('RIHS01_')
         assert yaml.safe_load(channel.metadata['offered_qos_profiles'])[0]['history'] == \
             'keep_last'
-    bag = yaml.safe_load(metadata['rosbag2']['serialized_metadata'])
-    info = bag['rosbag2_bagfile_information']
+    info = yaml.safe_load(metadata['rosbag2']['serialized_metadata'])
+    assert 'rosbag2_bagfile_information' not in info   # the bare map, as rosbag2 embeds it
     assert info['version'] == 9 and info['storage_identifier'] == 'mcap'
     assert info['message_count'] == len(msgs)
 

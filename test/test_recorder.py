@@ -5,7 +5,7 @@ import subprocess
 import sys
 import time
 
-from conftest import SIGINT_EXIT_SECONDS
+from conftest import read_until, SIGINT_EXIT_SECONDS
 from nav_msgs.msg import Odometry
 import pytest
 import rclpy
@@ -131,12 +131,43 @@ def test_sigkill_keeps_everything_before_the_last_flush(tmp_path, ros):
     assert reader.main([str(out)]) == 0
 
 
-def test_missing_output_is_a_one_line_error():
-    run = subprocess.run([sys.executable, '-m', 'rsr_ros.nodes.recorder_node'],
-                         capture_output=True, text=True, timeout=30)
-    assert run.returncode == 2
-    assert "parameter 'output' is required" in run.stderr
-    assert 'Traceback' not in run.stderr + run.stdout
+def run_recorder(*params, cwd=None):
+    args = [sys.executable, '-m', 'rsr_ros.nodes.recorder_node', '--ros-args']
+    for param in params:
+        args += ['-p', param]
+    return subprocess.run(args, capture_output=True, text=True, timeout=30, cwd=cwd)
+
+
+def test_existing_log_is_refused_not_overwritten(tmp_path):
+    out = tmp_path / 'run.mcap'
+    out.write_bytes(b'the log a crashed run left')
+    run = run_recorder(f'output:={out}')
+    assert run.returncode == 2, run.stderr
+    assert 'refusing to overwrite' in run.stderr and 'Traceback' not in run.stderr
+    assert out.read_bytes() == b'the log a crashed run left'
+
+
+@pytest.mark.parametrize('param', ['flush_period:=.nan', 'flush_period:=.inf',
+                                   'discovery_period:=.nan', 'flush_period:=-1.0'])
+def test_non_finite_periods_are_refused(tmp_path, param):
+    run = run_recorder(f'output:={tmp_path / "run.mcap"}', param)
+    assert run.returncode == 2, run.stderr
+    assert 'must be a finite number' in run.stderr and 'Traceback' not in run.stderr
+    assert not (tmp_path / 'run.mcap').exists()
+
+
+def test_default_output_is_a_new_timestamped_bag(tmp_path):
+    for n in range(2):
+        proc = subprocess.Popen([sys.executable, '-m', 'rsr_ros.nodes.recorder_node'],
+                                cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+        read_until(proc, 'recording', DISCOVERY_TIMEOUT)
+        proc.send_signal(signal.SIGINT)
+        assert proc.wait(DISCOVERY_TIMEOUT) == 0
+        proc.stdout.close()
+        bags = sorted(p.name for p in tmp_path.iterdir())
+        assert len(bags) == n + 1 and all(b.startswith('rosbag2_') for b in bags), bags
+    for bag in tmp_path.iterdir():
+        assert (bag / 'run.mcap').is_file() and (bag / 'metadata.yaml').is_file()
 
 
 def test_qos_adaptation_matches_rosbag2():

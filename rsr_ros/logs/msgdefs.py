@@ -7,6 +7,10 @@ visited in sorted order, depth first — the same traversal as rosbag2's
 ``MessageDefinitionCache::get_full_text``, so the schema bytes match a real bag's.
 The ``.msg`` files come from the ament share folders (``$AMENT_PREFIX_PATH/share``, and the
 virtual environment's ``share`` where the ROS wheels install them).
+
+A type name read from a log or the graph is data: :func:`allowed_type` accepts only
+``pkg/msg/Type`` with ``pkg`` in :data:`MESSAGE_PACKAGES` (the message packages this package
+declares), so no code ever imports a module that a schema name says.
 """
 from __future__ import annotations
 
@@ -27,6 +31,14 @@ PRIMITIVES = frozenset({
     'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
     'int32', 'uint32', 'int64', 'uint64', 'string', 'wstring'})
 
+#: Message packages whose Python modules may be imported for a type named in a log or the
+#: graph (package.xml declares them; ROS's common_interfaces and the core interfaces).
+MESSAGE_PACKAGES = frozenset({
+    'std_msgs', 'geometry_msgs', 'nav_msgs', 'sensor_msgs', 'diagnostic_msgs',
+    'rosgraph_msgs', 'visualization_msgs', 'builtin_interfaces', 'tf2_msgs', 'rcl_interfaces',
+    'lifecycle_msgs', 'action_msgs', 'unique_identifier_msgs', 'shape_msgs',
+    'trajectory_msgs', 'stereo_msgs', 'statistics_msgs', 'nav2_msgs'})
+
 _TYPE_NAME = re.compile(r'^([A-Za-z][A-Za-z0-9_]*)/(?:(msg)/)?([A-Za-z][A-Za-z0-9_]*)$')
 
 
@@ -41,6 +53,22 @@ def split_type(type_name: str) -> tuple[str, str]:
         raise DefinitionNotFound(
             f'message type {type_name!r} is not of the form pkg/msg/Type')
     return match.group(1), match.group(3)
+
+
+class TypeNotAllowed(UsageError):
+    """A message type outside :data:`MESSAGE_PACKAGES` (exit 2)."""
+
+
+def allowed_type(type_name: str) -> tuple[str, str]:
+    """(package, Type) of ``pkg/msg/Type`` if ``pkg`` is a declared message package."""
+    if not isinstance(type_name, str) or len(type_name) > 256:
+        raise TypeNotAllowed(f'message type {str(type_name)[:80]!r} is not a type name')
+    package, name = split_type(type_name)
+    if package not in MESSAGE_PACKAGES:
+        raise TypeNotAllowed(
+            f'message type {type_name!r}: package {package!r} is not one of the declared '
+            f'message packages ({", ".join(sorted(MESSAGE_PACKAGES))})')
+    return package, name
 
 
 def full_type_name(type_name: str) -> str:

@@ -8,6 +8,12 @@ and, where it carries one, its CRC matches), then stops and says where and why
 :class:`LogError` naming the file and the byte offset.  Messages come in file order, which for
 the recorder is receive order (rosbag2's default read order).
 
+Any input is read in bounded memory and time: a record is read only when its whole length
+lies inside the file, chunks larger than :data:`MAX_CHUNK_BYTES` uncompressed are refused,
+and the YAML inside a file (channel QoS, the ``rosbag2`` metadata, ``metadata.yaml``) is
+parsed without aliases (a 703-byte alias bomb once expanded to gigabytes) and under
+:data:`MAX_YAML_BYTES`.  A bag directory's ``metadata.yaml`` may only name a file inside it.
+
 ``python -m rsr_ros.logs.reader FILE`` prints a ``ros2 bag info``-like summary.
 """
 from __future__ import annotations
@@ -24,7 +30,7 @@ from typing import Iterable, Iterator
 
 from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
-from mcap.records import Channel, Chunk, Footer, Header, Message, Schema
+from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata, Schema
 from mcap.stream_reader import breakup_chunk, StreamReader
 import yaml
 
@@ -34,6 +40,16 @@ MAGIC = b'\x89MCAP0\r\n'
 #: Smallest finalised file: magic, header record (≥ 9 + 8 bytes), footer record, magic.
 _FOOTER_RECORD = 1 + 8 + 20
 _KNOWN_OPCODES = {int(op) for op in Opcode}
+#: Largest chunk (uncompressed) the reader decompresses; rosbag2 writes 768 KiB chunks, a
+#: chunk only exceeds that by holding one larger message.
+MAX_CHUNK_BYTES = 64 * 1024 * 1024
+#: Largest YAML text the reader parses (QoS profiles, bag metadata: a few KiB in practice).
+MAX_YAML_BYTES = 1024 * 1024
+#: Records the scan needs; others (attachments, indexes, the summary) are skipped unread.
+_SCANNED = {Opcode.HEADER, Opcode.SCHEMA, Opcode.CHANNEL, Opcode.MESSAGE, Opcode.CHUNK,
+            Opcode.METADATA, Opcode.FOOTER}
+#: storage_identifier of an MCAP file (rosbag2_storage_mcap's plugin name).
+STORAGE_ID = 'mcap'
 
 RawMessage = namedtuple('RawMessage', 'topic schema log_time_ns publish_time_ns data')
 RawMessage.__doc__ = 'One logged message: topic, schema (type) name, times in ns, CDR bytes.'
@@ -45,6 +61,41 @@ class LogError(UsageError):
     """A log file is missing, empty, not MCAP, or unreadable; names the file and offset."""
 
 
+class _NoAliasLoader(yaml.SafeLoader):
+    """yaml's safe loader without anchors/aliases (no exponential expansion)."""
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent):
+            event = self.peek_event()
+            raise yaml.composer.ComposerError(None, None, 'YAML aliases are not allowed',
+                                              event.start_mark)
+        return super().compose_node(parent, index)
+
+
+def load_yaml_text(text, what: str):
+    """Parse YAML found in a log (no aliases, at most :data:`MAX_YAML_BYTES`)."""
+    if len(text) > MAX_YAML_BYTES:
+        raise LogError(f'{what}: {len(text)} bytes of YAML, more than {MAX_YAML_BYTES}')
+    try:
+        return yaml.load(text, Loader=_NoAliasLoader)  # noqa: S506 - a safe loader
+    except yaml.YAMLError as exc:
+        raise LogError(f'{what}: not valid YAML ({type(exc).__name__})') from None
+
+
+def bag_file_in(directory: str, relative) -> str:
+    """The file a bag's ``metadata.yaml`` names, refused unless it lies inside the bag."""
+    if (not isinstance(relative, str) or not relative or os.path.isabs(relative)
+            or os.path.normpath(relative).split(os.sep)[0] in (os.pardir, '')):
+        raise LogError(f'{directory}/metadata.yaml: relative_file_paths entry {relative!r} '
+                       f'is not a file inside the bag directory')
+    path = os.path.join(directory, relative)
+    root = os.path.realpath(directory)
+    if os.path.commonpath([root, os.path.realpath(path)]) != root:
+        raise LogError(f'{directory}/metadata.yaml: {relative!r} leads outside the bag '
+                       f'directory')
+    return path
+
+
 def resolve_log_path(path: str) -> str:
     """Return the ``.mcap`` file of ``path``: itself, or the one inside a bag directory."""
     if not os.path.exists(path):
@@ -53,12 +104,16 @@ def resolve_log_path(path: str) -> str:
         return path
     meta = os.path.join(path, 'metadata.yaml')
     if os.path.isfile(meta):
+        relative = None
         try:
-            with open(meta, encoding='utf-8') as handle:
-                info = yaml.safe_load(handle)['rosbag2_bagfile_information']
-            return os.path.join(path, info['relative_file_paths'][0])
-        except (OSError, yaml.YAMLError, KeyError, IndexError, TypeError):
-            pass
+            with open(meta, 'rb') as handle:
+                text = handle.read(MAX_YAML_BYTES + 1)
+            info = load_yaml_text(text, meta)['rosbag2_bagfile_information']
+            relative = info['relative_file_paths'][0]
+        except (OSError, LogError, KeyError, IndexError, TypeError):
+            pass                    # unreadable metadata: fall back to the one .mcap file
+        if relative is not None:
+            return bag_file_in(path, relative)
     files = sorted(f for f in os.listdir(path) if f.endswith('.mcap'))
     if len(files) != 1:
         raise LogError(f'{path}: directory holds {len(files)} .mcap files, expected one')
@@ -93,6 +148,7 @@ class McapLog:
         self.intact_messages = 0
         self.stopped_at: int | None = None
         self.problem: str | None = None
+        self._metadata: dict | None = None   # the 'rosbag2' metadata record, once read
 
     # -- opening -----------------------------------------------------------------------------
     def _read_header(self) -> tuple[str, str]:
@@ -102,7 +158,7 @@ class McapLog:
             if len(head) < 9 or head[0] != Opcode.HEADER:
                 return '', ''
             length = struct.unpack('<Q', head[1:])[0]
-            if len(MAGIC) + 9 + length > self.size:
+            if len(MAGIC) + 9 + length > self.size or length > MAX_YAML_BYTES:
                 return '', ''
             record = _parse_record(head + handle.read(length))
         return (record.profile, record.library) if isinstance(record, Header) else ('', '')
@@ -121,7 +177,27 @@ class McapLog:
             return None
         if summary is None or summary.statistics is None:
             return None
+        offsets = [ci.chunk_start_offset for ci in summary.chunk_indexes]
+        if len(set(offsets)) != len(offsets) or any(
+                ci.chunk_start_offset + ci.chunk_length > self.size
+                or ci.uncompressed_size > MAX_CHUNK_BYTES for ci in summary.chunk_indexes):
+            return None             # an index that cannot be right: use the linear scan
+        if summary.statistics.message_count and not summary.chunk_indexes:
+            return None             # messages outside chunks: only the scan finds them
         return summary
+
+    def _indexed(self, handle, topics: set | None):
+        """Messages of an intact file, chunk by chunk in file order, through the index."""
+        channels, schemas = self._summary.channels, self._summary.schemas
+        for index in sorted(self._summary.chunk_indexes, key=lambda ci: ci.chunk_start_offset):
+            record = _read_record(handle, index.chunk_start_offset, self.size)
+            if not isinstance(record, Chunk):
+                raise ValueError(f'no chunk at byte {index.chunk_start_offset}')
+            for item in _chunk_records(record):
+                if isinstance(item, Message) and item.channel_id in channels:
+                    channel = channels[item.channel_id]
+                    if topics is None or channel.topic in topics:
+                        yield schemas.get(channel.schema_id), channel, item
 
     # -- messages ----------------------------------------------------------------------------
     def _records(self, topics: set | None) -> Iterator[tuple[Schema | None, Channel, Message]]:
@@ -129,9 +205,7 @@ class McapLog:
         if self.intact:
             try:
                 with open(self.path, 'rb') as handle:
-                    reader = SeekingReader(handle, validate_crcs=True)
-                    for schema, channel, message in reader.iter_messages(
-                            topics=topics, log_time_order=False):
+                    for schema, channel, message in self._indexed(handle, topics):
                         done += 1
                         self.intact_messages += 1
                         yield schema, channel, message
@@ -162,14 +236,16 @@ class McapLog:
                 if pos + 9 + length > self.size:
                     return self._stop(pos, f'truncated {name} record ({self.size - pos} of '
                                            f'{9 + length} bytes present)')
-                body = handle.read(length)
-                if opcode not in _KNOWN_OPCODES:
+                if opcode not in _SCANNED:
                     pos += 9 + length
+                    handle.seek(pos)
                     continue
+                if length > MAX_CHUNK_BYTES + 1024:
+                    return self._stop(pos, f'{name} record of {length} bytes is too large')
+                body = handle.read(length)
                 try:
                     record = _parse_record(head + body)
-                    inner = breakup_chunk(record, validate_crc=True) \
-                        if isinstance(record, Chunk) else [record]
+                    inner = _chunk_records(record) if isinstance(record, Chunk) else [record]
                 except Exception as exc:  # noqa: BLE001 - corrupt bytes: stop, report offset
                     return self._stop(pos, f'corrupt {name} record ({exc or type(exc).__name__})')
                 for item in inner:
@@ -181,6 +257,8 @@ class McapLog:
                         channel = channels[item.channel_id]
                         if topics is None or channel.topic in topics:
                             yield schemas.get(channel.schema_id), channel, item
+                    elif isinstance(item, Metadata) and item.name == 'rosbag2':
+                        self._metadata = item.metadata
                     elif isinstance(item, Footer):
                         return None
                 pos += 9 + length
@@ -194,6 +272,23 @@ class McapLog:
         for schema, channel, message in self._records(wanted):
             yield RawMessage(channel.topic, schema.name if schema else '', message.log_time,
                              message.publish_time, message.data)
+
+    def topics(self) -> dict:
+        """{topic: (type name, offered QoS profiles)}; a pass over a file that is not intact."""
+        found = {}
+        if self.intact:
+            channels = self._summary.channels.values()
+            schemas = self._summary.schemas
+            pairs = [(schemas.get(c.schema_id), c) for c in channels]
+        else:
+            pairs = {}
+            for schema, channel, _ in self._records(None):
+                pairs.setdefault(channel.topic, (schema, channel))
+            pairs = pairs.values()
+        for schema, channel in pairs:
+            info = _topic_info(channel, schema, 0)
+            found.setdefault(channel.topic, (info['type'], info['offered_qos_profiles']))
+        return found
 
     def decoded(self, topics: Iterable[str] | None = None) -> Iterator[DecodedMessage]:
         """Every message decoded with ``mcap_ros2`` from the schema stored in the file."""
@@ -214,6 +309,26 @@ class McapLog:
                                  message.publish_time, value)
 
     # -- summary -----------------------------------------------------------------------------
+    def bag_metadata(self) -> dict:
+        """The ``rosbag2`` metadata record's BagMetadata map ({} if absent or unreadable)."""
+        if self._metadata is None and self.intact:
+            self._metadata = {}
+            try:
+                with open(self.path, 'rb') as handle:
+                    for index in self._summary.metadata_indexes:
+                        if index.name == 'rosbag2':
+                            record = _read_record(handle, index.offset, self.size)
+                            if isinstance(record, Metadata):
+                                self._metadata = record.metadata
+            except Exception:  # noqa: BLE001 - a bad index: no metadata, like rosbag2
+                self._metadata = {}
+        text = (self._metadata or {}).get('serialized_metadata', '')
+        try:
+            bag = load_yaml_text(text, f'{self.path}: rosbag2 metadata') if text else {}
+        except LogError:
+            return {}
+        return bag if isinstance(bag, dict) else {}
+
     def summary(self) -> dict:
         """``ros2 bag info`` facts: topics with types and counts, start, end, duration."""
         topics: dict[str, dict] = {}
@@ -231,15 +346,21 @@ class McapLog:
         else:
             count, start, end = 0, None, None
             for schema, channel, message in self._records(None):
-                entry = topics.setdefault(channel.topic, _topic_info(channel, schema, 0))
+                entry = topics.get(channel.topic)
+                if entry is None:       # once per topic: parsing QoS YAML per message is slow
+                    entry = topics[channel.topic] = _topic_info(channel, schema, 0)
                 entry['count'] += 1
                 count += 1
                 start = message.log_time if start is None else min(start, message.log_time)
                 end = message.log_time if end is None else max(end, message.log_time)
             start, end = (start or 0), (end or 0)
             compression, chunks = [], None
+        bag = self.bag_metadata()
+        distro = bag.get('ros_distro') if isinstance(bag, dict) else None
         return {
             'path': self.path, 'size_bytes': self.size, 'profile': self.profile,
+            'storage_identifier': STORAGE_ID,
+            'ros_distro': distro if isinstance(distro, str) and distro else 'unknown',
             'library': self.library, 'intact': self.intact, 'recovered': self.recovered,
             'stopped_at': self.stopped_at, 'problem': self.problem,
             'message_count': count, 'start_ns': start, 'end_ns': end,
@@ -256,10 +377,33 @@ def _parse_record(data: bytes):
     return next(iter(stream))
 
 
+def _read_record(handle, offset: int, size: int):
+    """The record at ``offset``, read only if its whole length lies inside the file."""
+    handle.seek(offset)
+    head = handle.read(9)
+    if len(head) < 9:
+        raise ValueError(f'truncated record header at byte {offset}')
+    _, length = struct.unpack('<BQ', head)
+    if offset + 9 + length > size or length > MAX_CHUNK_BYTES + 1024:
+        raise ValueError(f'record at byte {offset} claims {length} bytes')
+    return _parse_record(head + handle.read(length))
+
+
+def _chunk_records(chunk: Chunk) -> list:
+    """The records of a chunk (CRC checked), refused above :data:`MAX_CHUNK_BYTES`."""
+    if chunk.uncompressed_size > MAX_CHUNK_BYTES:
+        raise ValueError(f'chunk of {chunk.uncompressed_size} bytes uncompressed is larger '
+                         f'than {MAX_CHUNK_BYTES}')
+    return breakup_chunk(chunk, validate_crc=True)
+
+
 def _topic_info(channel: Channel, schema: Schema | None, count: int) -> dict:
     try:
-        qos = yaml.safe_load(channel.metadata.get('offered_qos_profiles', '') or '[]') or []
-    except yaml.YAMLError:
+        qos = load_yaml_text(channel.metadata.get('offered_qos_profiles', '') or '[]',
+                             channel.topic) or []
+    except LogError:
+        qos = []
+    if not isinstance(qos, list) or not all(isinstance(q, dict) for q in qos):
         qos = []
     return {'topic': channel.topic, 'type': schema.name if schema else '', 'count': count,
             'serialization_format': channel.message_encoding, 'offered_qos_profiles': qos}
@@ -293,6 +437,8 @@ def format_summary(info: dict) -> str:
     """Human-readable ``ros2 bag info``-style text of :func:`summary`'s dict."""
     lines = [f"Files:             {info['path']}",
              f"Bag size:          {info['size_bytes']} B",
+             f"Storage id:        {info['storage_identifier']}",
+             f"ROS Distro:        {info['ros_distro']}",
              f"Profile:           {info['profile']}  ({info['library']})",
              f"Duration:          {info['duration_s']:.3f}s",
              f"Start:             {info['start']} ({info['start_ns']})",

@@ -17,9 +17,11 @@ naming the recorded message (topic, index, log time).
 """
 from __future__ import annotations
 
+import argparse
 from dataclasses import dataclass, field
 import math
 
+from rsr_ros.errors import UsageError
 from rsr_ros.logs.reader import LogError, open_log
 from rsr_ros.runtime import wire
 from rsr_ros.runtime.wire import DECISION_TOPIC, INPUT_TOPICS
@@ -214,10 +216,9 @@ def _compare_decisions(res: ReplayResult, recorded: list, produced: list) -> Non
     for index, (t, msg) in enumerate(recorded):
         try:
             rec = wire.parse_decision_record(msg.data)
-        except wire.BeliefError as exc:
-            res.divergence = Divergence(DECISION_TOPIC, index, t, 'json', msg.data[:60],
-                                        str(exc))
-            return
+        except wire.BeliefError as exc:     # not a record at all: a bad file, not a divergence
+            raise LogError(f'{res.path}: {DECISION_TOPIC} message #{index} at t = {t:.3f} s: '
+                           f'{exc}') from None
         by_seq[index] = (t, rec)
     for index, (t, rec) in by_seq.items():
         seq = rec.get('seq', index)
@@ -290,33 +291,72 @@ class PlayItem:
     type_name: str
     qos: list
     data: bytes
+    log_time_ns: int = 0
+
+
+def add_play_args(parser: argparse.ArgumentParser) -> None:
+    """The playback options of ``player_node`` and ``rsr replay --publish`` (ros2 bag play's)."""
+    parser.add_argument('--rate', type=float, default=1.0,
+                        help='playback speed factor (default %(default)s)')
+    parser.add_argument('--loop', action='store_true', help='play again from the start, '
+                        'until interrupted')
+    parser.add_argument('--topics', nargs='+', metavar='TOPIC',
+                        help='play only these topics (default: all)')
+    parser.add_argument('--start-offset', type=float, default=0.0, metavar='S',
+                        help='start S seconds after the first message')
+    parser.add_argument('--delay', type=float, default=0.0, metavar='S',
+                        help='sleep S seconds before playing (after the subscriber wait)')
+    parser.add_argument('--clock', type=float, nargs='?', const=DEFAULT_CLOCK_HZ, default=None,
+                        metavar='HZ', help='publish /clock at HZ (default '
+                        f'{DEFAULT_CLOCK_HZ:g}) with the log time; the recorded /clock is '
+                        'not played')
+    parser.add_argument('--wait-for-subscribers', type=float, default=DEFAULT_WAIT_S,
+                        metavar='S', help='wait up to S s until every topic has a matched '
+                        'subscriber before publishing (default %(default)s; 0: no wait)')
+
+
+#: rosbag2's default --clock frequency (Hz).
+DEFAULT_CLOCK_HZ = 40.0
+#: How long playback waits for every topic to have a matched subscriber, seconds.
+DEFAULT_WAIT_S = 5.0
+
+
+def check_play_args(args) -> None:
+    """Reject playback options that make no sense (UsageError names the option)."""
+    def finite(name, value, low, strict):
+        if not (math.isfinite(value) and (value > low if strict else value >= low)):
+            raise UsageError(f'--{name} must be a finite number {">" if strict else ">="} '
+                             f'{low:g}, got {value!r}')
+    finite('rate', args.rate, 0.0, True)
+    finite('start-offset', args.start_offset, 0.0, False)
+    finite('delay', args.delay, 0.0, False)
+    finite('wait-for-subscribers', args.wait_for_subscribers, 0.0, False)
+    if args.clock is not None:
+        finite('clock', args.clock, 0.0, True)
+
+
+def iter_schedule(log, rate: float = 1.0, topics=None, start_offset: float = 0.0,
+                  qos: dict | None = None):
+    """The messages of ``log`` with their re-publishing delays, streamed (bounded memory).
+
+    Delay = (log time - first log time - ``start_offset``) / ``rate``; earlier messages are
+    skipped.  ``qos``: {topic: offered profiles} (default: :meth:`McapLog.topics`).
+    """
+    if not (rate > 0 and math.isfinite(rate)):
+        raise UsageError(f'--rate must be a finite number > 0, got {rate!r}')
+    qos = {t: q for t, (_, q) in log.topics().items()} if qos is None else qos
+    t0 = None
+    for m in log.messages(topics):
+        t0 = m.log_time_ns if t0 is None else t0
+        offset = (m.log_time_ns - t0) * 1e-9 - start_offset
+        if offset < 0:
+            continue
+        yield PlayItem(offset / rate, m.topic, m.schema, qos.get(m.topic, []), m.data,
+                       m.log_time_ns)
 
 
 def play_schedule(path: str, rate: float = 1.0, topics=None) -> tuple[list, object]:
     """The messages of a log with their re-publishing delays (log time / rate), and the log
     (``recovered``/``problem`` say whether it was cut).  No rclpy here: the node publishes."""
-    if not (rate > 0 and math.isfinite(rate)):
-        from rsr_ros.errors import UsageError
-        raise UsageError(f'--rate must be a finite number > 0, got {rate!r}')
     log = open_log(path)
-    qos = _channel_qos(log)
-    items, t0 = [], None
-    for m in log.messages(topics):
-        t0 = m.log_time_ns if t0 is None else t0
-        items.append(PlayItem((m.log_time_ns - t0) * 1e-9 / rate, m.topic,
-                              m.schema, qos.get(m.topic, []), m.data))
-    return items, log
-
-
-def _channel_qos(log) -> dict:
-    """offered_qos_profiles per topic from the channel metadata (rosbag2's YAML)."""
-    import yaml
-    out = {}
-    summary = getattr(log, '_summary', None)
-    channels = getattr(summary, 'channels', None) or {}
-    for ch in channels.values():
-        try:
-            out[ch.topic] = yaml.safe_load(ch.metadata.get('offered_qos_profiles', '')) or []
-        except yaml.YAMLError:
-            out[ch.topic] = []
-    return out
+    return list(iter_schedule(log, rate, topics)), log

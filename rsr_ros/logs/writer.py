@@ -4,7 +4,14 @@ Profile ``ros2``; one ``ros2msg`` schema per type holding the full dependency te
 (:mod:`rsr_ros.logs.msgdefs`); channels with ``cdr`` encoding and the ``offered_qos_profiles``
 (rosbag2's YAML, metadata version 9) and ``topic_type_hash`` metadata; zstd/lz4/no chunk
 compression; chunk and message indexes, statistics and summary offsets; a ``rosbag2`` metadata
-record with the serialized bag metadata at close.  Messages are already-serialized CDR bytes.
+record with the serialized bag metadata at close: the bare ``BagMetadata`` YAML map, as
+``MCAPStorage::update_metadata`` writes it (``metadata.yaml`` of a bag directory wraps the same
+map in ``rosbag2_bagfile_information:``, as ``MetadataIo`` does).  Messages are
+already-serialized CDR bytes.
+
+A log is never overwritten: an existing file, or a bag directory that already holds a log
+or a ``metadata.yaml``, is refused (a restart after a crash must not destroy the
+recoverable log).  :func:`default_output` names a fresh one after the time, as rosbag2 does.
 
 Crash safety: records reach the file one whole chunk at a time.  :meth:`McapWriter.flush`
 closes the open chunk and hands it to the OS, so after a SIGKILL every message written before
@@ -15,13 +22,14 @@ from __future__ import annotations
 
 import os
 import threading
+import time
 
 from mcap.writer import CompressionType, LIBRARY_IDENTIFIER, Writer
 import yaml
 
-from rsr_ros.version import __version__
 from rsr_ros.errors import UsageError
 from rsr_ros.logs import msgdefs
+from rsr_ros.version import __version__
 
 #: rosbag2's default MCAP chunk size (``McapWriterOptions::chunkSize``), bytes.
 DEFAULT_CHUNK_SIZE = 768 * 1024
@@ -32,6 +40,10 @@ BAG_METADATA_VERSION = 9
 #: File name used inside an output directory (the bag directory holds it and metadata.yaml).
 DIRECTORY_FILE_NAME = 'run.mcap'
 #: RMW_DURATION_INFINITE as rosbag2 serialises it.
+#: Key rosbag2 puts around the bag metadata in ``metadata.yaml`` (not in the MCAP record).
+METADATA_FILE_KEY = 'rosbag2_bagfile_information'
+#: rosbag2's default bag name (``ros2 bag record`` without ``-o``), a time.strftime format.
+DEFAULT_NAME_FORMAT = 'rosbag2_%Y_%m_%d-%H_%M_%S'
 INFINITE_DURATION = {'sec': 9223372036, 'nsec': 854775807}
 COMPRESSIONS = {'zstd': CompressionType.ZSTD, 'lz4': CompressionType.LZ4,
                 'none': CompressionType.NONE}
@@ -72,12 +84,32 @@ def qos_yaml(profiles) -> str:
     return yaml.safe_dump(list(profiles), sort_keys=False, default_flow_style=False)
 
 
+def default_output(folder: str = '.', now: float | None = None) -> str:
+    """A fresh bag directory named after the local time (rosbag2's default name)."""
+    base = os.path.join(folder, time.strftime(DEFAULT_NAME_FORMAT, time.localtime(now)))
+    path, n = base, 1
+    while os.path.exists(path):
+        path, n = f'{base}_{n}', n + 1
+    return path + os.sep
+
+
 def resolve_output(path: str) -> tuple[str, str | None]:
-    """(mcap file, bag directory or None): a directory (existing, or ending in '/') is a bag."""
+    """(mcap file, bag directory or None): a directory (existing, or ending in '/') is a bag.
+
+    Refuses a path that already holds a log: an existing file, or a bag directory with a
+    ``run.mcap`` or ``metadata.yaml`` in it.
+    """
     if not path:
         raise LogWriteError('output path is empty')
     if path.endswith(os.sep) or os.path.isdir(path):
-        return os.path.join(path, DIRECTORY_FILE_NAME), path
+        mcap = os.path.join(path, DIRECTORY_FILE_NAME)
+        for existing in (mcap, os.path.join(path, 'metadata.yaml')):
+            if os.path.lexists(existing):
+                raise LogWriteError(f'{existing} exists: refusing to overwrite a log '
+                                    f'(choose a new output)')
+        return mcap, path
+    if os.path.lexists(path):
+        raise LogWriteError(f'{path} exists: refusing to overwrite a log (choose a new output)')
     return path, None
 
 
@@ -99,7 +131,9 @@ class McapWriter:
         parent = os.path.dirname(os.path.abspath(self.path))
         try:
             os.makedirs(parent, exist_ok=True)
-            self._file = open(self.path, 'wb')
+            self._file = open(self.path, 'xb')      # exclusive: never truncate a log
+        except FileExistsError:
+            raise LogWriteError(f'{self.path} exists: refusing to overwrite a log') from None
         except OSError as exc:
             raise LogWriteError(f'cannot write log {self.path}: {exc.strerror}') from None
         self.compression = compression
@@ -184,7 +218,7 @@ class McapWriter:
 
     # -- finalising --------------------------------------------------------------------------
     def bag_metadata(self) -> dict:
-        """rosbag2's ``rosbag2_bagfile_information`` for this file (metadata version 9)."""
+        """rosbag2's ``BagMetadata`` of this file as a bare map (metadata version 9)."""
         start = self.start_ns or 0
         duration = (self.end_ns - start) if self.end_ns is not None else 0
         name = os.path.basename(self.path)
@@ -194,7 +228,7 @@ class McapWriter:
                 'offered_qos_profiles': yaml.safe_load(info['qos']) if info['qos'] else [],
                 'type_description_hash': info['hash']},
             'message_count': info['count']} for topic, info in self._topics.items()]
-        return {'rosbag2_bagfile_information': {
+        return {
             'version': BAG_METADATA_VERSION,
             'storage_identifier': 'mcap',
             'duration': {'nanoseconds': duration},
@@ -209,7 +243,7 @@ class McapWriter:
                        'message_count': self.message_count}],
             'custom_data': {},
             'ros_distro': os.environ.get('ROS_DISTRO', 'jazzy'),
-        }}
+        }
 
     def close(self) -> None:
         """Write the metadata record, summary and footer, and close the file (idempotent)."""
@@ -217,7 +251,8 @@ class McapWriter:
             if self.closed:
                 return
             self.closed = True
-            text = yaml.safe_dump(self.bag_metadata(), sort_keys=False)
+            metadata = self.bag_metadata()
+            text = yaml.safe_dump(metadata, sort_keys=False)
             self._mcap.flush()  # last chunk first, then metadata, like rosbag2's close
             self._mcap.add_metadata('rosbag2', {'serialized_metadata': text})
             self._mcap.finish()
@@ -228,7 +263,7 @@ class McapWriter:
             if self.bag_dir is not None:
                 with open(os.path.join(self.bag_dir, 'metadata.yaml'), 'w',
                           encoding='utf-8') as handle:
-                    handle.write(text)
+                    yaml.safe_dump({METADATA_FILE_KEY: metadata}, handle, sort_keys=False)
 
     def _check_open(self):
         if self.closed:

@@ -50,13 +50,19 @@ PARAMETERS = {
 }
 
 
+#: Slowest periodic re-publication (Hz): a timer period must fit rcl's int64 nanoseconds
+#: (1e-300 Hz overflowed), and one an hour is already far slower than any use.
+MIN_PUBLISH_RATE = 1.0 / 3600.0
+
+
 def check_parameters(values: dict) -> None:
     """Raise ConfigError naming the parameter if ``values`` (all of PARAMETERS) disagree."""
     belief.BeliefFilter(values['rooms'], values['p_detect'], values['p_false_alarm'],
                         values['forgetting'], values['pseudo_count'])
     rate = values['publish_rate']
-    if not rate >= 0.0 or rate == float('inf'):
-        raise ConfigError(f'publish_rate must be a finite number >= 0 Hz, got {rate!r}')
+    if not (rate == 0.0 or MIN_PUBLISH_RATE <= rate < float('inf')):
+        raise ConfigError(f'publish_rate must be 0 (off) or a finite number >= '
+                          f'{MIN_PUBLISH_RATE:g} Hz, got {rate!r}')
 
 
 def to_msg(labels, values) -> Float64MultiArray:

@@ -7,9 +7,14 @@ import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
+import yaml
 
-from rsr_ros.errors import RsrError
+from rsr_ros.errors import RsrError, UsageError
+
+#: Largest --params-file read (a node's parameters: a few KiB).
+MAX_PARAMS_FILE_BYTES = 1024 * 1024
 
 
 def _reliable(depth: int, latched: bool = False) -> QoSProfile:
@@ -72,13 +77,77 @@ def shutdown() -> None:
             raise
 
 
+def params_files(args) -> list[str]:
+    """The ``--params-file`` paths in the ``--ros-args`` part of a command line."""
+    out, in_ros = [], False
+    args = list(args or ())
+    for i, arg in enumerate(args):
+        if arg == '--ros-args':
+            in_ros = True
+        elif arg == '--':
+            in_ros = False
+        elif in_ros and arg == '--params-file' and i + 1 < len(args):
+            out.append(args[i + 1])
+    return out
+
+
+def check_params_file(path: str) -> None:
+    """Raise a one-line UsageError unless ``path`` is a YAML map of node → parameters.
+
+    rcl would reject it too, but from ``rclpy.init`` with its own error log line; checked
+    first, a missing, binary or malformed file names itself and the problem.
+    """
+    try:
+        with open(path, 'rb') as handle:
+            raw = handle.read(MAX_PARAMS_FILE_BYTES + 1)
+    except OSError as exc:
+        raise UsageError(f'--params-file {path}: {exc.strerror}') from None
+    if len(raw) > MAX_PARAMS_FILE_BYTES:
+        raise UsageError(f'--params-file {path}: larger than {MAX_PARAMS_FILE_BYTES} bytes')
+    try:
+        data = yaml.safe_load(raw.decode('utf-8'))
+    except UnicodeDecodeError:
+        raise UsageError(f'--params-file {path}: not a UTF-8 text file') from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, 'problem_mark', None)
+        where = f' at line {mark.line + 1}, column {mark.column + 1}' if mark else ''
+        raise UsageError(f'--params-file {path}: not valid YAML{where}') from None
+    if not isinstance(data, dict) or not all(
+            isinstance(v, dict) and _has_parameters(v) for v in data.values()):
+        raise UsageError(f'--params-file {path}: expected node names mapping to '
+                         f'ros__parameters')
+
+
+def _has_parameters(entry: dict, depth: int = 0) -> bool:
+    if 'ros__parameters' in entry:
+        return isinstance(entry['ros__parameters'], dict)
+    return depth < 8 and bool(entry) and all(
+        isinstance(v, dict) and _has_parameters(v, depth + 1) for v in entry.values())
+
+
+def init(args=None, handle_signals: bool = True) -> None:
+    """``rclpy.init`` with bad ``--ros-args`` as a one-line UsageError (exit 2)."""
+    for path in params_files(sys.argv if args is None else args):
+        check_params_file(path)
+    options = SignalHandlerOptions.ALL if handle_signals else SignalHandlerOptions.NO
+    try:
+        rclpy.init(args=args, signal_handler_options=options)
+    except (RuntimeError, ValueError) as exc:     # rclpy's RCLError has no public name
+        text = str(exc).splitlines()[0].split(', at /')[0] if str(exc) else type(exc).__name__
+        raise UsageError(f'bad --ros-args: {text}') from None
+
+
 def spin_main(name: str, factory, args=None) -> int:
     """Run the node ``factory()`` until SIGINT or external shutdown.
 
     Returns 0 on a clean stop, 2 (with one line on stderr, no traceback) when the node
     cannot start: an invalid parameter, bundle or config.
     """
-    rclpy.init(args=args)
+    try:
+        init(args)
+    except UsageError as exc:
+        print(f'{name}: error: {exc}', file=sys.stderr)
+        return exc.exit_code
     node = None
     code = 0
     try:

@@ -11,11 +11,17 @@ Timestamps, as rosbag2: log time is the receive time on the node clock (system t
 /clock are kept with log time 0); publish time is the DDS source timestamp.
 SIGINT/SIGTERM finalise the file (summary, footer) and exit; chunks are flushed every
 ``flush_period`` s so a SIGKILL loses at most that much.
+
+The recorder never overwrites: without ``output`` it writes a fresh bag directory named after
+the time (``rosbag2_YYYY_MM_DD-HH_MM_SS/``, rosbag2's default), and an ``output`` that
+already holds a log is refused with a one-line error (exit 2) — a restart after a crash
+must not destroy the recoverable log.
 """
 from __future__ import annotations
 
 import functools
 import importlib
+import math
 import signal
 import sys
 import threading
@@ -27,11 +33,12 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
-from rclpy.signals import SignalHandlerOptions
 
 from rsr_ros.errors import ConfigError, RsrError
-from rsr_ros.logs.writer import COMPRESSIONS, DEFAULT_CHUNK_SIZE, McapWriter, qos_profile
-from rsr_ros.nodes.common import shutdown
+from rsr_ros.logs import msgdefs
+from rsr_ros.logs.writer import (COMPRESSIONS, DEFAULT_CHUNK_SIZE, default_output, McapWriter,
+                                 qos_profile)
+from rsr_ros.nodes.common import init, shutdown
 
 #: The closed loop's topics (README topic table).
 DEFAULT_TOPICS = ['/clock', '/odom', '/battery', '/human_observation', '/belief', '/goal',
@@ -59,14 +66,19 @@ def write_ros_message(writer: McapWriter, topic: str, msg, log_time_ns: int,
 
 
 def import_message(type_name: str):
-    """Return the class of ``pkg/msg/Type`` (rosidl_runtime_py when present, else importlib)."""
+    """Return the class of ``pkg/msg/Type`` from a declared message package only.
+
+    The name comes from a log or the graph: :func:`rsr_ros.logs.msgdefs.allowed_type` checks
+    it first (TypeNotAllowed, exit 2), so only ``<declared package>.msg`` is ever imported.
+    """
+    package, name = msgdefs.allowed_type(type_name)
     try:
-        from rosidl_runtime_py.utilities import get_message
-        return get_message(type_name)
-    except ImportError:
-        pass
-    package, kind, name = type_name.split('/')
-    return getattr(importlib.import_module(f'{package}.{kind}'), name)
+        cls = getattr(importlib.import_module(f'{package}.msg'), name)
+    except (ImportError, AttributeError):
+        raise msgdefs.TypeNotAllowed(f'message type {type_name!r} is not installed') from None
+    if not isinstance(cls, type) or not hasattr(cls, 'get_fields_and_field_types'):
+        raise msgdefs.TypeNotAllowed(f'{type_name!r} is not a message type')
+    return cls
 
 
 def offered_qos(profile) -> dict:
@@ -96,16 +108,15 @@ def request_qos(profiles) -> QoSProfile:
 
 def check_parameter(name: str, value) -> str | None:
     """Why ``value`` is not acceptable for parameter ``name``, or None if it is."""
-    if name == 'output' and not value:
-        return "parameter 'output' is required: a path to run.mcap or a directory"
     if name == 'topics':
         bad = [t for t in value if not t.startswith('/')]
         if bad:
             return f"parameter 'topics' needs absolute topic names, got {bad}"
     if name == 'chunk_size' and value <= 0:
         return f"parameter 'chunk_size' must be > 0 bytes, got {value}"
-    if name in ('flush_period', 'discovery_period') and value < 0:
-        return f'parameter {name!r} must be >= 0 s, got {value}'
+    if name in ('flush_period', 'discovery_period') and not (
+            math.isfinite(value) and value >= 0):
+        return f'parameter {name!r} must be a finite number >= 0 s, got {value}'
     if name == 'discovery_period' and value == 0:
         return "parameter 'discovery_period' must be > 0 s"
     if name == 'compression' and value not in COMPRESSIONS:
@@ -119,7 +130,8 @@ class RecorderNode(Node):
     def __init__(self, **kwargs):
         super().__init__('recorder', **kwargs)
         self._declare('output', '', ParameterType.PARAMETER_STRING,
-                      'path of run.mcap, or a directory (gets run.mcap + metadata.yaml)')
+                      'path of a new run.mcap, or a directory (gets run.mcap + metadata.yaml); '
+                      "'' = a new rosbag2_<time>/ directory; an existing log is refused")
         self._declare('topics', list(DEFAULT_TOPICS), ParameterType.PARAMETER_STRING_ARRAY,
                       'absolute topic names to record; types come from the graph')
         self._declare('chunk_size', DEFAULT_CHUNK_SIZE, ParameterType.PARAMETER_INTEGER,
@@ -138,7 +150,8 @@ class RecorderNode(Node):
             if reason:
                 raise ConfigError(reason)
         self.add_on_set_parameters_callback(self._on_set)
-        self.writer = McapWriter(values['output'], chunk_size=values['chunk_size'],
+        self.writer = McapWriter(values['output'] or default_output(),
+                                 chunk_size=values['chunk_size'],
                                  compression=values['compression'])
         self._topics = set(values['topics'])
         self._subscriptions_by_topic = {}
@@ -218,7 +231,11 @@ class RecorderNode(Node):
 
 def main(args=None) -> int:
     """Run until SIGINT/SIGTERM, then finalise the MCAP file and exit (0, or 2 on bad config)."""
-    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    try:
+        init(args, handle_signals=False)
+    except RsrError as exc:
+        print(f'recorder_node: error: {exc}', file=sys.stderr)
+        return exc.exit_code
     stop = threading.Event()
     previous = {sig: signal.signal(sig, lambda *_: stop.set())
                 for sig in (signal.SIGINT, signal.SIGTERM)}

@@ -4,6 +4,8 @@ then run the closed loop (sim, belief, switcher, recorder) and the three-way com
 from __future__ import annotations
 
 import argparse
+import os
+import re
 
 from rsr_ros import domains
 from rsr_ros.apps.console import console, print_bundle_summary
@@ -12,11 +14,28 @@ from rsr_ros.domains.synthesis import is_stale
 from rsr_ros.errors import UsageError
 
 
+#: The closed loop's game (rsr_ros.apps.loop.engine.DEMO_DOMAIN; not imported here so
+#: that ``rsr --help`` stays light).
+DEMO_DOMAIN = 'service_robot_robust'
+#: A run id is one plain folder name: the run is written under --runs-dir and nowhere else.
+RUN_ID = re.compile(r'^[A-Za-z0-9_][A-Za-z0-9_.-]{0,127}$')
+
+
+def run_id(text: str) -> str:
+    """``--run-id``: a plain folder name (no separator, not ``..``), else a usage error."""
+    if not RUN_ID.match(text) or text in (os.curdir, os.pardir):
+        raise argparse.ArgumentTypeError(
+            f'{text!r} must be one folder name of letters, digits, _ . - (it is created '
+            f'under --runs-dir)')
+    return text
+
+
 def register(sub) -> None:
     p = sub.add_parser('demo', help='the main job: bundle, then the closed-loop run',
                        description=__doc__.splitlines()[0])
-    p.add_argument('--domain', default='service_robot', choices=('service_robot',),
-                   help='the closed loop is the service robot (UAM: rsr uam)')
+    p.add_argument('--domain', default=DEMO_DOMAIN, choices=(DEMO_DOMAIN,),
+                   help='the closed loop is the service robot with sensing misses, reserve '
+                        'and idle drain (docs/service_robot.md; UAM: rsr uam)')
     p.add_argument('--rounds', type=int, default=30, help='rounds of the closed loop')
     p.add_argument('--seed', type=int, default=1)
     p.add_argument('--only', choices=('loop', 'compare'),
@@ -28,7 +47,8 @@ def register(sub) -> None:
                    help='sim_node real_time_factor (default 20)')
     p.add_argument('--no-loop', action='store_true', help='only the bundle summary')
     p.add_argument('--runs-dir', default='runs')
-    p.add_argument('--run-id', default=None, help='folder name under --runs-dir')
+    p.add_argument('--run-id', default=None, type=run_id,
+                   help='folder name under --runs-dir (default: the time and seed)')
     p.set_defaults(func=run)
 
 

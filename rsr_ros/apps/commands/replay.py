@@ -2,10 +2,11 @@
 
 Exit 0 when every recorded decision is reproduced (then the run is printed and plotted next
 to the log: ``summary.json``, ``timeline.png``), 1 at the first divergence (naming the
-message and its time), 2 for a file that is not a readable MCAP.  A truncated or corrupt
-file is replayed as far as it is intact, with a warning.  ``--publish`` re-publishes the
-log on its original topics with its original timing (``--rate`` scales it), like
-``ros2 bag play``.
+message and its time), 2 for a file that is not a readable MCAP or in which nothing could
+be checked (no recorded decision, goal or strategy).  A truncated or corrupt file is
+replayed as far as it is intact, with a warning.  ``--publish`` re-publishes the log on its
+original topics with its original timing, like ``ros2 bag play`` (player_node's options;
+``--ros-args ...`` at the end goes to rclpy).
 """
 from __future__ import annotations
 
@@ -13,6 +14,8 @@ import argparse
 import os
 
 from rsr_ros.apps.console import console
+from rsr_ros.errors import UsageError
+from rsr_ros.logs.replay import add_play_args
 
 
 def register(sub) -> None:
@@ -21,17 +24,22 @@ def register(sub) -> None:
     p.add_argument('log', help='run.mcap (or a bag directory)')
     p.add_argument('--publish', action='store_true',
                    help='re-publish the log on its topics instead of checking it')
-    p.add_argument('--rate', type=float, default=1.0, help='--publish speed factor')
+    add_play_args(p.add_argument_group('--publish options'))
     p.add_argument('--out', default=None,
                    help='folder for summary.json / timeline.png (default: next to the log)')
     p.add_argument('--no-plot', action='store_true')
+    p.add_argument('--ros-args', nargs=argparse.REMAINDER, default=None, dest='ros_args',
+                   help='the rest goes to rclpy (remaps, parameters) with --publish')
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     if args.publish:
-        from rsr_ros.nodes.player_node import play
-        return play(args.log, args.rate)
+        from rsr_ros.nodes.player_node import play   # optional dependency: rclpy
+        ros_args = ['rsr', '--ros-args', *args.ros_args] if args.ros_args is not None else None
+        return play(args.log, args, ros_args)
+    if args.ros_args is not None:
+        raise UsageError('--ros-args only applies to --publish')
     from rsr_ros.apps.plots import report
     summary = report.analyse(args.log)
     rp = summary['replay']
@@ -41,6 +49,10 @@ def run(args: argparse.Namespace) -> int:
     if not rp['ok']:
         console.print(f'divergence: {rp["divergence"]}', markup=False)
         return 1
+    if not rp['checked']:
+        raise UsageError(f'{args.log}: nothing to check: no recorded /decision, /goal or '
+                         f'/active_strategy message' + (f' ({rp["problem"]})'
+                                                        if rp['problem'] else ''))
     console.print(f'replay: {rp["decisions"]} decisions reproduced ({rp["checked"]} recorded '
                   f'messages checked, mode {rp["mode"]})', markup=False)
     print(report.table(summary))

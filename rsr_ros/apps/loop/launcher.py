@@ -1,6 +1,9 @@
 """The multi-process ROS loop: sim_node, recorder, belief_node, switcher_node as processes.
 
-Localhost discovery and a ``ROS_DOMAIN_ID`` of its own (from the pid, 1..100).  Order:
+Discovery: the processes get ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (a demo stays on
+this machine) and the user's ``ROS_DOMAIN_ID`` if one is set — never overridden — else one
+of their own (from the pid, 1..100).  The log is never overwritten: a folder that already
+holds ``run.mcap`` is refused.  Order:
 sim_node (its /clock then runs), the recorder (``use_sim_time``: everything it logs has a
 sim-time stamp, so latched messages must arrive after the first /clock), then belief_node
 and switcher_node (``use_sim_time``).  Progress is read from the recorder's own file: it
@@ -38,10 +41,24 @@ WAIT_FOR_SUBSCRIBERS = ('/odom:2,/battery:2,/human_observation:3,/belief:2,/goal
 READY_TIMEOUT_S = 60.0
 EXIT_TIMEOUT_S = 15.0
 DRAIN_S = 1.0
+#: Largest ROS_DOMAIN_ID (ROS 2's documented range; Fast DDS ports allow up to 232).
+MAX_DOMAIN_ID = 232
 
 
 def domain_id() -> int:
-    return 1 + os.getpid() % 100
+    """The user's ``ROS_DOMAIN_ID`` if set, else one for this process (1..100)."""
+    text = os.environ.get('ROS_DOMAIN_ID', '').strip()
+    if not text:
+        return 1 + os.getpid() % 100
+    if not text.isdigit() or int(text) > MAX_DOMAIN_ID:
+        raise UsageError(f'ROS_DOMAIN_ID={text!r} must be an integer in 0..{MAX_DOMAIN_ID}')
+    return int(text)
+
+
+def loop_env() -> dict:
+    """The environment of the loop's processes: localhost discovery, :func:`domain_id`."""
+    return {**os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
+            'ROS_DOMAIN_ID': str(domain_id()), 'PYTHONUNBUFFERED': '1'}
 
 
 def node_command(node: str, params_file: str | None, params: dict) -> list[str]:
@@ -109,10 +126,9 @@ def run(folder: str, rounds: int, seed: int, rtf: float = REAL_TIME_FACTOR,
     cfg = config_dir or default_dir()
     os.makedirs(folder, exist_ok=True)
     mcap = os.path.join(folder, 'run.mcap')
-    if os.path.exists(mcap):
-        os.remove(mcap)
-    env = {**os.environ, 'ROS_AUTOMATIC_DISCOVERY_RANGE': 'LOCALHOST',
-           'ROS_DOMAIN_ID': str(domain_id()), 'PYTHONUNBUFFERED': '1'}
+    if os.path.lexists(mcap):
+        raise UsageError(f'{mcap} exists: refusing to overwrite a log (use a new --run-id)')
+    env = loop_env()
     specs = [
         ('sim_node', {'seed': seed, 'real_time_factor': float(rtf),
                       'missed_detection': 0.0, 'false_alarm': 0.0,
