@@ -97,6 +97,7 @@ def input_events(messages: dict) -> list:
     """The runtime inputs of a log, in log order: (t, topic, index, kind, args)."""
     events = []
     for topic, kind in INPUT_TOPICS.items():
+        topic = wire.log_topic(messages, topic)     # older logs: /odom, /battery
         for index, (t, msg) in enumerate(messages.get(topic, ())):
             if kind == 'pose':
                 args = wire.pose_xy(msg)
@@ -141,7 +142,8 @@ def consumption_order(events: list, decisions, messages: dict | None = None) -> 
         if 'consumed' not in rec:
             return events
         records.append(rec)
-    topic_of = {kind: topic for topic, kind in INPUT_TOPICS.items()}
+    topic_of = {kind: wire.log_topic(messages or {}, topic)
+                for topic, kind in INPUT_TOPICS.items()}
     by_kind: dict = {}
     for ev in events:
         by_kind.setdefault(ev[3], []).append(ev)
@@ -180,7 +182,8 @@ def consumption_order(events: list, decisions, messages: dict | None = None) -> 
 def _order(topic: str) -> int:
     # messages with the same log time: keep the recorder's file order per topic, and take
     # the topics in sim_node's publishing order (observation before odom/battery), then belief
-    return {'/human_observation': 0, '/odom': 1, '/battery': 2, '/belief': 3}[topic]
+    return {'/human_observation': 0, '/amcl_pose': 1, '/odom': 1, '/battery_state': 2,
+            '/battery': 2, '/belief': 3}[topic]
 
 
 def replay(path: str, runtime=None) -> ReplayResult:

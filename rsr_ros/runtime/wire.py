@@ -1,15 +1,19 @@
 """The wire formats of the loop, parsed in one place with one strictness.
 
 Beliefs (``std_msgs/Float64MultiArray`` with one dimension labelled "R1|R4|R8"),
-observations (``std_msgs/String`` "R4:seen" / "R4:not_seen"), ``/decision`` records (JSON
-in a ``std_msgs/String``) and the identities of input messages that decision records carry
+observations (``std_msgs/String``: the stamped JSON ``{"stamp", "room", "seen",
+"confidence"}``, or the older unstamped "R4:seen" / "R4:not_seen", both accepted),
+``/decision`` records (JSON in a ``std_msgs/String``) and the identities of input messages
+that decision records carry
 so that replay feeds the switcher's inputs in the order it consumed them.  The nodes,
 replay and the report all use these functions; messages are duck-typed (``msg.data``,
 ``msg.layout``, ``msg.header.stamp``) so this module needs no ROS import.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
 import json
+import math
 
 import numpy as np
 
@@ -24,11 +28,20 @@ SEEN = 'seen'
 NOT_SEEN = 'not_seen'
 #: Topic of the decision records.
 DECISION_TOPIC = '/decision'
-#: Input topics of the switcher, with the runtime's ``feed`` kinds.
-INPUT_TOPICS = {'/odom': 'pose', '/battery': 'battery', '/human_observation': 'observation',
-                '/belief': 'belief'}
+#: Input topics of the switcher (its default names: the map-frame pose of ``pose_source``
+#: amcl, REP 105), with the runtime's ``feed`` kinds.
+INPUT_TOPICS = {'/amcl_pose': 'pose', '/battery_state': 'battery',
+                '/human_observation': 'observation', '/belief': 'belief'}
 #: The input kinds of the runtime, in INPUT_TOPICS order.
 INPUT_KINDS = tuple(INPUT_TOPICS.values())
+#: Older names of input topics (logs from before issue 11: a map-frame ``/odom``, and
+#: ``/battery``), read where a log lacks the current one.
+LEGACY_INPUT_TOPICS = {'/amcl_pose': '/odom', '/battery_state': '/battery'}
+#: Keys of a stamped observation (JSON): stamp (s, ROS time of the look), room, seen
+#: (bool), confidence (0..1, the detector's; optional).
+OBSERVATION_KEYS = ('stamp', 'room', 'seen', 'confidence')
+#: Longest observation text parsed (a JSON observation is under 100 characters).
+MAX_OBSERVATION_CHARS = 1024
 #: A decision record nested deeper than this is rejected (it is flat: depth 3 at most).
 MAX_RECORD_DEPTH = 8
 #: Longest observation / record text quoted in an error message.
@@ -59,15 +72,76 @@ def room_labels(labels) -> tuple[str, ...]:
 
 
 # -- observations ---------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Observation:
+    """A look into a room: seen or not, when (s; None for the unstamped form), how sure."""
+
+    room: str
+    seen: bool
+    stamp: float | None = None
+    confidence: float | None = None
+
+
 def format_observation(room: str, seen: bool) -> str:
-    """The ``std_msgs/String`` data of an observation: "R4:seen" or "R4:not_seen"."""
+    """The unstamped observation text: "R4:seen" or "R4:not_seen" (still accepted)."""
     return f'{room}{OBSERVATION_SEPARATOR}{SEEN if seen else NOT_SEEN}'
 
 
-def parse_observation(text) -> tuple[str, bool]:
-    """(room, seen) from "ROOM:seen" / "ROOM:not_seen"; BeliefError naming the problem."""
+def format_stamped_observation(room: str, seen: bool, stamp: float,
+                               confidence: float = 1.0) -> str:
+    """The stamped observation (``std_msgs/String.data``): JSON with OBSERVATION_KEYS,
+    e.g. ``{"confidence": 0.95, "room": "R4", "seen": true, "stamp": 12.5}``."""
+    return json.dumps({'stamp': float(stamp), 'room': str(room), 'seen': bool(seen),
+                       'confidence': float(confidence)}, sort_keys=True, allow_nan=False)
+
+
+def _number(rec: dict, key: str, text: str, low: float, high: float) -> float | None:
+    value = rec.get(key)
+    if value is None:
+        return None
+    if isinstance(value, bool) or not isinstance(value, (int, float)) \
+            or not math.isfinite(value) or not low <= value <= high:
+        raise BeliefError(f'observation {text[:QUOTE]!r}: {key} must be a number in '
+                          f'[{low:g}, {high:g}], got {str(value)[:20]}')
+    return float(value)
+
+
+def parse_stamped_observation(text) -> Observation:
+    """An :class:`Observation` from the stamped JSON or the unstamped "ROOM:seen" form;
+    BeliefError naming the problem."""
     if not isinstance(text, str):
         raise BeliefError(f'observation must be a string, got {type(text).__name__}')
+    if len(text) > MAX_OBSERVATION_CHARS:
+        raise BeliefError(f'observation {text[:QUOTE]!r}… is longer than '
+                          f'{MAX_OBSERVATION_CHARS} characters')
+    if not text.lstrip().startswith('{'):
+        return Observation(*parse_observation(text))
+    if _depth(text) > 1:
+        raise BeliefError(f'observation {text[:QUOTE]!r} is not a flat JSON object')
+    try:
+        rec = json.loads(text)
+    except ValueError as exc:
+        raise BeliefError(f'observation {text[:QUOTE]!r} is not JSON: {exc}') from None
+    unknown = sorted(set(rec) - set(OBSERVATION_KEYS))
+    if unknown:
+        raise BeliefError(f'observation {text[:QUOTE]!r}: unknown key {unknown[0][:20]!r} '
+                          f'(keys: {", ".join(OBSERVATION_KEYS)})')
+    room, seen = rec.get('room'), rec.get('seen')
+    if not isinstance(room, str) or not room or not isinstance(seen, bool):
+        raise BeliefError(f'observation {text[:QUOTE]!r} needs "room" (a name) and "seen" '
+                          f'(true/false)')
+    return Observation(room, seen, _number(rec, 'stamp', text, 0.0, math.inf),
+                       _number(rec, 'confidence', text, 0.0, 1.0))
+
+
+def parse_observation(text) -> tuple[str, bool]:
+    """(room, seen) from "ROOM:seen" / "ROOM:not_seen" or the stamped JSON; BeliefError
+    naming the problem."""
+    if not isinstance(text, str):
+        raise BeliefError(f'observation must be a string, got {type(text).__name__}')
+    if text.lstrip().startswith('{'):
+        obs = parse_stamped_observation(text)
+        return obs.room, obs.seen
     parts = text.strip().split(OBSERVATION_SEPARATOR)
     if len(parts) != 2 or not parts[0]:
         raise BeliefError(f'observation {text[:QUOTE]!r} is not "ROOM:{SEEN}" or '
@@ -77,6 +151,13 @@ def parse_observation(text) -> tuple[str, bool]:
         raise BeliefError(f'observation {text[:QUOTE]!r}: outcome {outcome[:20]!r} is not '
                           f'{SEEN!r} or {NOT_SEEN!r}')
     return room, outcome == SEEN
+
+
+def log_topic(topics, topic: str) -> str:
+    """The topic a log (``topics``: its topic names) holds for input ``topic``: the topic
+    itself, else its LEGACY_INPUT_TOPICS name if the log has that one."""
+    legacy = LEGACY_INPUT_TOPICS.get(topic)
+    return legacy if topic not in topics and legacy in topics else topic
 
 
 # -- beliefs --------------------------------------------------------------------------------
@@ -129,7 +210,7 @@ def belief_values(msg) -> list[float]:
 
 # -- other inputs ---------------------------------------------------------------------------
 def pose_xy(msg) -> tuple[float, float]:
-    """(x, y) in metres of a ``nav_msgs/Odometry``."""
+    """(x, y) in metres of a ``nav_msgs/Odometry`` or ``PoseWithCovarianceStamped``."""
     p = msg.pose.pose.position
     return float(p.x), float(p.y)
 

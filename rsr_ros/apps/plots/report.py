@@ -31,8 +31,9 @@ def analyse(path: str, runtime=None, optimum=True) -> dict:
         except wire.BeliefError:
             continue                # the switcher and replay ignore it too
     truths = [(t, str(m.data)) for t, m in msgs.get('/human_truth', ())]
-    battery = [(t, wire.battery_percent(m)) for t, m in msgs.get('/battery', ())]
-    poses = [(t, *wire.pose_xy(m)) for t, m in msgs.get('/odom', ())]
+    battery = [(t, wire.battery_percent(m))
+               for t, m in msgs.get(wire.log_topic(msgs, '/battery_state'), ())]
+    poses = [(t, *wire.pose_xy(m)) for t, m in msgs.get(wire.log_topic(msgs, '/amcl_pose'), ())]
     dom = runtime.domain
     rounds = rounds_mod.split_rounds(res.decisions, obs, truths, dom.round_start, runtime.C,
                                      dom.labels, runtime.switcher.chooser.members,
