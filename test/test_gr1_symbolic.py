@@ -1,9 +1,11 @@
-"""Symbolic GR(1) backend: agreement with the explicit solver, strategies, independent check."""
+"""Symbolic GR(1) backend: agreement with the explicit solver, strategies, check, CLI."""
+import json
 import random
 
 import numpy as np
 import pytest
 
+from rsr_ros.apps.cli import main
 from rsr_ros.core import gr1
 from rsr_ros.core.gr1_symbolic import export_strategy, solve, SymbolicStrategy, synthesize
 from rsr_ros.core.symbolic_check import check_strategy
@@ -229,3 +231,79 @@ def test_too_large_for_explicit_is_a_usage_error():
     spec = SymbolicSpec(vars=tuple(Var(f'v{k}', 'env' if k % 2 else 'sys') for k in range(16)))
     with pytest.raises(UsageError, match='explicit game too large'):
         to_explicit(spec, max_entries=1000)
+
+
+ARBITER_SLUGSIN = """[INPUT]
+r0
+r1
+[OUTPUT]
+g0
+g1
+[ENV_TRANS]
+| ! & r0 ! g0 r0'
+| ! & r1 ! g1 r1'
+[SYS_INIT]
+! g0
+! g1
+[SYS_TRANS]
+! & g0' g1'
+[SYS_LIVENESS]
+| ! r0 g0
+| ! r1 g1
+"""
+
+COPYCAT_STRUCTURED = """[INPUT]
+r
+[OUTPUT]
+g
+[SYS_TRANS]
+g' <-> r'
+[SYS_LIVENESS]
+g
+"""
+
+
+def _cli(tmp_path, name, text, *argv, capsys):
+    path = tmp_path / name
+    path.write_text(text)
+    rc = main([argv[0], str(path), *argv[1:]])
+    out = capsys.readouterr()
+    return rc, out.out, out.err
+
+
+def test_cli_realizable_json_and_exit_codes(tmp_path, capsys):
+    rc, out, _ = _cli(tmp_path, 'arbiter.slugsin', ARBITER_SLUGSIN, 'realizable', '--json',
+                      capsys=capsys)
+    data = json.loads(out)
+    assert rc == 0 and data['realizable'] is True and data['variables'] == 4
+    assert data['winning_states'] == solve(arbiter(2)).num_winning_states
+    assert data['seconds'] >= 0
+    rc, out, _ = _cli(tmp_path, 'copy.structuredslugs', COPYCAT_STRUCTURED, 'realizable',
+                      capsys=capsys)
+    assert rc == 1 and out.startswith('unrealizable: the environment wins from initial input')
+    rc, _, err = _cli(tmp_path, 'bad.slugsin', '[INPUT]\nx\n[SYS_TRANS]\n& x\n', 'realizable',
+                      capsys=capsys)
+    assert rc == 2 and err.count('\n') == 1 and 'bad.slugsin:4:' in err
+    rc, _, err = _cli(tmp_path, 'arbiter.txt', ARBITER_SLUGSIN, 'realizable', '--format',
+                      'slugsin', capsys=capsys)
+    assert rc == 0
+
+
+def test_cli_strategy_writes_checked_json(tmp_path, capsys):
+    out_file = tmp_path / 'strategy.json'
+    rc, out, _ = _cli(tmp_path, 'arbiter.slugsin', ARBITER_SLUGSIN, 'strategy', '--out',
+                      str(out_file), capsys=capsys)
+    assert rc == 0 and 'checked' in out
+    data = json.loads(out_file.read_text())
+    assert data['goals'] == 2 and data['check']['symbolic_check'] == 'passed'
+    for node in data['nodes']:
+        s = node['state']
+        assert not (s['g0'] and s['g1'])
+        inputs = {(data['nodes'][k]['state']['r0'], data['nodes'][k]['state']['r1'])
+                  for k in node['successors']}
+        need = {(r0, r1) for r0 in (False, True) for r1 in (False, True)
+                if (r0 or not (s['r0'] and not s['g0'])) and (r1 or not (s['r1'] and not s['g1']))}
+        assert inputs == need
+    rc, _, err = _cli(tmp_path, 'copy.structuredslugs', COPYCAT_STRUCTURED, 'strategy', '--out',
+                      str(out_file), capsys=capsys)
+    assert rc == 1 and 'unrealizable' in err

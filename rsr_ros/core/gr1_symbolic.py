@@ -191,11 +191,12 @@ def synthesize(spec: SymbolicSpec, solution: SymbolicSolution | None = None,
                require_realizable: bool = True) -> SymbolicStrategy:
     """Extract the goal-counter strategy from the final rings (Bloem et al. 2012, §5).
 
-    At memory j in s ∈ Z after input x' (first applicable, per (s, x')):
-    1. a move satisfying F_j into Z (memory → j + 1);
-    2. from least ring r, a move into Y_j^{r-1};
-    3. from the lexicographically least (r, i) with s ∈ X_{j,r,i}, a move into X_{j,r,i}
-       off E_i (staying forever there violates GF E_i).
+    At memory j in s ∈ Z after input x': if some allowed move satisfies F_j into Z, take
+    one (memory → j + 1); otherwise any allowed move that either lowers the ring rank of
+    Y_j or, from the lexicographically least (r, i) with s ∈ X_{j,r,i}, stays in X_{j,r,i}
+    off E_i.  The measure (r, i) never increases and r strictly drops on a rank move, so a
+    play that never reaches F_j ends up staying off some E_i forever.  The non-goal moves
+    are left unprioritised (no per-ring quantification; any of them wins).
     """
     sol = solve(spec) if solution is None else solution
     if require_realizable and not sol.realizable:
@@ -205,7 +206,6 @@ def synthesize(spec: SymbolicSpec, solution: SymbolicSolution | None = None,
     z = sol.winning
     zp = enc.prime(z)
     rho_s = enc.sys_trans
-    yn = enc.sys_next
     goals = enc.sys_live or (bdd.true,)
     not_e = tuple(~e for e in enc.env_live) or (bdd.false,)
     relations, advance = [], []
@@ -214,27 +214,22 @@ def synthesize(spec: SymbolicSpec, solution: SymbolicSolution | None = None,
             relations.append(bdd.false)
             advance.append(bdd.false)
             continue
-        goal = rho_s & goals[j] & zp & z
-        has_goal = bdd.exist(yn, goal)
-        rel, covered = goal, has_goal
+        goal = goals[j] & zp
+        has_goal = and_exists(bdd, rho_s, goal, enc.sys_next)
+        progress = bdd.false                 # allowed moves lowering the rank or staying
         for r in range(1, len(p.rings)):
-            at_r = p.rings[r] & ~p.rings[r - 1] & z
-            if at_r == bdd.false:
-                continue
-            if r > 1:
-                down = rho_s & enc.prime(p.rings[r - 1]) & at_r & ~covered
-                rel |= down
-                covered |= bdd.exist(yn, down)
+            below = p.rings[r - 1]
+            at_r = p.rings[r] & ~below
+            allowed = at_r & rho_s           # small factors first: ρ_s bounds the sizes
+            moves = allowed & enc.prime(below) if r > 1 else bdd.false
             left = at_r
             for i, x in enumerate(p.xs[r]):
                 here = left & x
                 left &= ~x
-                if here == bdd.false or not_e[i] == bdd.false:
-                    continue
-                stay = rho_s & not_e[i] & enc.prime(x) & here & ~covered
-                rel |= stay
-                covered |= bdd.exist(yn, stay)
-        relations.append(rel)
+                if here != bdd.false and not_e[i] != bdd.false:
+                    moves |= (allowed & here & not_e[i]) & enc.prime(x)
+            progress |= moves
+        relations.append((progress & ~has_goal) | (rho_s & goal & z))
         advance.append(has_goal)
     init = enc.env_init & enc.sys_init & z
     return SymbolicStrategy(enc=enc, relations=tuple(relations), advance=tuple(advance),
