@@ -35,6 +35,7 @@ from mcap.stream_reader import breakup_chunk, StreamReader
 import yaml
 
 from rsr_ros.errors import UsageError
+from rsr_ros.logs import msgdefs
 
 MAGIC = b'\x89MCAP0\r\n'
 #: Smallest finalised file: magic, header record (≥ 9 + 8 bytes), footer record, magic.
@@ -149,6 +150,8 @@ class McapLog:
         self.stopped_at: int | None = None
         self.problem: str | None = None
         self._metadata: dict | None = None   # the 'rosbag2' metadata record, once read
+        self.damaged = False                 # the scan stopped at a corrupt record
+        self.skipped_types: set = set()      # types decoded(installed_only) skipped
 
     # -- opening -----------------------------------------------------------------------------
     def _read_header(self) -> tuple[str, str]:
@@ -233,6 +236,8 @@ class McapLog:
                     return self._stop(pos, 'truncated record header')
                 opcode, length = struct.unpack('<BQ', head)
                 name = Opcode(opcode).name if opcode in _KNOWN_OPCODES else f'opcode {opcode}'
+                if length > MAX_CHUNK_BYTES + 1024:
+                    return self._stop(pos, f'{name} record claims {length} bytes', True)
                 if pos + 9 + length > self.size:
                     return self._stop(pos, f'truncated {name} record ({self.size - pos} of '
                                            f'{9 + length} bytes present)')
@@ -240,14 +245,13 @@ class McapLog:
                     pos += 9 + length
                     handle.seek(pos)
                     continue
-                if length > MAX_CHUNK_BYTES + 1024:
-                    return self._stop(pos, f'{name} record of {length} bytes is too large')
                 body = handle.read(length)
                 try:
                     record = _parse_record(head + body)
                     inner = _chunk_records(record) if isinstance(record, Chunk) else [record]
                 except Exception as exc:  # noqa: BLE001 - corrupt bytes: stop, report offset
-                    return self._stop(pos, f'corrupt {name} record ({exc or type(exc).__name__})')
+                    return self._stop(pos, f'corrupt {name} record ({exc or type(exc).__name__})',
+                                      True)
                 for item in inner:
                     if isinstance(item, Schema):
                         schemas[item.id] = item
@@ -263,8 +267,8 @@ class McapLog:
                         return None
                 pos += 9 + length
 
-    def _stop(self, offset: int, reason: str) -> None:
-        self.stopped_at, self.problem = offset, reason
+    def _stop(self, offset: int, reason: str, damaged: bool = False) -> None:
+        self.stopped_at, self.problem, self.damaged = offset, reason, damaged
 
     def messages(self, topics: Iterable[str] | None = None) -> Iterator[RawMessage]:
         """Every message (of ``topics``, if given) as :class:`RawMessage`."""
@@ -290,12 +294,23 @@ class McapLog:
             found.setdefault(channel.topic, (info['type'], info['offered_qos_profiles']))
         return found
 
-    def decoded(self, topics: Iterable[str] | None = None) -> Iterator[DecodedMessage]:
-        """Every message decoded with ``mcap_ros2`` from the schema stored in the file."""
+    def decoded(self, topics: Iterable[str] | None = None,
+                installed_only: bool = False) -> Iterator[DecodedMessage]:
+        """Every message decoded with ``mcap_ros2`` from the schema stored in the file.
+
+        ``installed_only``: decode with the installed definition of the schema's type
+        instead, and skip (listing them in ``skipped_types``) messages whose type is not
+        from a declared message package — a crafted schema text never reaches the decoder.
+        """
         from mcap_ros2.decoder import DecoderFactory
         factory = DecoderFactory()
         wanted = None if topics is None else set(topics)
+        trusted: dict = {}
         for schema, channel, message in self._records(wanted):
+            if installed_only:
+                schema = self._installed_schema(schema, trusted)
+                if schema is None:
+                    continue
             decoder = factory.decoder_for(channel.message_encoding, schema)
             if decoder is None:
                 raise LogError(f'{self.path}: topic {channel.topic} has no ros2msg/cdr schema '
@@ -307,6 +322,25 @@ class McapLog:
                                f'{channel.topic} logged at {message.log_time} ns: {exc}') from None
             yield DecodedMessage(channel.topic, schema.name, message.log_time,
                                  message.publish_time, value)
+
+    def _installed_schema(self, schema: Schema | None, cache: dict) -> Schema | None:
+        name = schema.name if schema else ''
+        if name not in cache:
+            try:
+                msgdefs.allowed_type(name)
+                text = msgdefs.full_definition(name)
+                cache[name] = Schema(id=schema.id, name=name, encoding='ros2msg',
+                                     data=text.encode('utf-8'))
+            except UsageError:
+                cache[name] = None
+                self.skipped_types.add(name)
+        return cache[name]
+
+    def check_readable(self) -> None:
+        """Raise LogError when a damaged file yielded nothing: not a log, magic or not."""
+        if self.damaged and not self.intact and self.intact_messages == 0:
+            raise LogError(f'{self.path}: no readable message: {self.problem} at byte '
+                           f'{self.stopped_at}')
 
     # -- summary -----------------------------------------------------------------------------
     def bag_metadata(self) -> dict:
@@ -355,6 +389,7 @@ class McapLog:
                 end = message.log_time if end is None else max(end, message.log_time)
             start, end = (start or 0), (end or 0)
             compression, chunks = [], None
+            self.check_readable()
         bag = self.bag_metadata()
         distro = bag.get('ros_distro') if isinstance(bag, dict) else None
         return {

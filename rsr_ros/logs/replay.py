@@ -84,12 +84,13 @@ def read_run(path: str) -> tuple[dict, object]:
     log = open_log(path)
     messages: dict = {}
     try:
-        for m in log.decoded():
+        for m in log.decoded(installed_only=True):
             messages.setdefault(m.topic, []).append((_secs(m.log_time_ns), m.message))
     except LogError:
         raise
     except Exception as exc:  # noqa: BLE001 - an undecodable message: report, keep the rest
         log.problem = log.problem or f'undecodable message ({exc})'
+    log.check_readable()
     return messages, log
 
 
@@ -100,22 +101,32 @@ def input_events(messages: dict) -> list:
         topic = wire.log_topic(messages, topic)     # older logs: /odom, /battery
         for index, (t, msg) in enumerate(messages.get(topic, ())):
             if kind == 'pose':
-                args = wire.pose_xy(msg)
+                args = _field(wire.pose_xy, msg, topic, index, t)
             elif kind == 'battery':
-                args = (wire.battery_percent(msg),)
+                args = (_field(wire.battery_percent, msg, topic, index, t),)
             elif kind == 'observation':
                 try:
-                    args = wire.parse_observation(msg.data)
+                    args = wire.parse_observation(
+                        _field(lambda m: m.data, msg, topic, index, t))
                 except wire.BeliefError:
                     continue        # the switcher ignored it before the runtime saw it
             else:
                 try:
-                    args = (wire.decode_belief(msg),)
+                    args = (_field(wire.decode_belief, msg, topic, index, t),)
                 except wire.BeliefError:
                     continue        # likewise: never reached the runtime
             events.append((t, _order(topic), index, topic, kind, args))
     events.sort(key=lambda e: e[:3])
     return [(t, topic, index, kind, args) for t, _, index, topic, kind, args in events]
+
+
+def _field(read, msg, topic: str, index: int, t: float):
+    """``read(msg)``; a message of another type than the topic's is a bad log (LogError)."""
+    try:
+        return read(msg)
+    except (AttributeError, TypeError, ValueError) as exc:
+        raise LogError(f'{topic} message #{index} at t = {t:.3f} s: not the message type '
+                       f'replay reads there ({exc})') from None
 
 
 #: A belief reaches the recorder and the switcher at slightly different simulated times;
@@ -189,10 +200,10 @@ def _order(topic: str) -> int:
 def replay(path: str, runtime=None) -> ReplayResult:
     """Re-run ``runtime`` (default: a fresh MissionRuntime from the packaged domain and
     bundle) on the log's inputs and compare with its recorded decisions."""
+    messages, log = read_run(path)       # a bad file fails before the bundle is loaded
     if runtime is None:
         from rsr_ros.runtime.mission import MissionRuntime
         runtime = MissionRuntime.from_files()
-    messages, log = read_run(path)
     res = ReplayResult(log.path, 'decision' if DECISION_TOPIC in messages else 'outputs',
                        messages=messages)
     produced = [runtime.start.as_dict()]
@@ -271,7 +282,7 @@ def _compare_outputs(res: ReplayResult, messages: dict, produced: list, runtime,
     for topic, want, value, same in checks:
         k = -1
         for index, (t, m) in enumerate(messages.get(topic, ())):
-            v = value(m)
+            v = _field(value, m, topic, index, t)
             if k >= 0 and same(v, want[k]):
                 continue                 # latched topics may be re-sent
             k += 1

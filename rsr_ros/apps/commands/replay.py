@@ -15,6 +15,7 @@ import os
 
 from rsr_ros.apps.console import console
 from rsr_ros.errors import UsageError
+from rsr_ros.logs.reader import open_log
 from rsr_ros.logs.replay import add_play_args
 
 
@@ -41,6 +42,11 @@ def run(args: argparse.Namespace) -> int:
     if args.ros_args is not None:
         raise UsageError('--ros-args only applies to --publish')
     from rsr_ros.apps.plots import report
+    log = open_log(args.log)       # a file that is no log fails here, before the bundle loads
+    if not log.intact:
+        for _ in log.messages():
+            pass
+        log.check_readable()
     summary = report.analyse(args.log)
     rp = summary['replay']
     if rp['recovered']:
