@@ -148,8 +148,9 @@ def test_waits_for_arrival_observation_and_battery(loaded):
 
 
 def test_switch_only_after_every_goal_was_visited(loaded):
+    """The paper's literal θ (reset V also when τ keeps ρ_i)."""
     bundle, domain = loaded
-    rt = make(loaded)
+    rt = make(loaded, reset_on_stay=True)
     rt.on_belief(bundle.P[0], stamp=0.0)
     assert rt.active == 0
     drv = Driver(rt, 'R4')
@@ -314,3 +315,33 @@ def test_reveal_inputs_match_the_game(loaded):
     got = Driver(rt, 'R1').run(10)
     reveal = [d for d in got if d.a == rt.STAY]
     assert reveal and reveal[0].e == HERE and reveal[0].input_name == 'here'
+
+
+def test_default_theta_keeps_v_full_until_a_real_switch(loaded):
+    """Default θ: V stays full while τ keeps ρ_i, so a new belief acts at the next step;
+    every interval between two switches still visits the goal (the soundness argument)."""
+    bundle, domain = loaded
+    rt = make(loaded)
+    rt.on_belief(bundle.P[0], stamp=0.0)
+    drv = Driver(rt, 'R4')
+    drv.send('battery', 100.0)
+    drv.run(3)
+    assert rt.active == 0 and 'all goals still count as visited' in drv.decisions[-1].reason
+    n = len(drv.decisions)
+    drv.send('belief', list(bundle.P[2]))           # S_3 now: switch at the next step
+    drv.run(n + 1)
+    first = drv.decisions[n]
+    assert first.switched and first.active == 2 and 'switch to ρ3' in first.reason
+    found, seen_found, later = domain.found, False, []
+    while len(drv.decisions) < 200:
+        k = len(drv.decisions)
+        drv.answer()
+        if len(drv.decisions) % 40 == 0:           # keep changing the belief
+            drv.send('belief', list(bundle.P[len(drv.decisions) // 40 % 3]))
+        for d in drv.decisions[k:]:
+            if d.switched:
+                assert seen_found, f'switched before the goal was visited: {d.reason}'
+                later.append(d)
+                seen_found = False
+            seen_found |= bool(found[d.g])
+    assert later, 'the changing belief made no further switch'

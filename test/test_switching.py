@@ -12,6 +12,7 @@ from rsr_ros.core.verify_switching import demo
 F = [np.array([0, 1, 0, 0, 0], bool), np.array([0, 0, 1, 1, 0], bool)]
 W = [np.ones(5, bool), np.array([1, 1, 1, 0, 0], bool)]
 T = Tables(W, F)
+T_PAPER = Tables(W, F, reset_on_stay=True)
 FULL = 0b11
 
 
@@ -36,17 +37,21 @@ def test_visit_update_uses_source_state():
 
 def test_region_none_and_own_region():
     assert theta(SwitchState(FULL, 1), (4, 0, 0, 0), None, T) == SwitchState(FULL, 1)
-    # own region resets V (paper's first bullet has no j ≠ i) without changing i
-    assert theta(SwitchState(FULL, 1), (4, 0, 0, 0), 1, T) == SwitchState(0, 1)
+    # own region, the paper's literal reading: resets V (its first bullet has no j ≠ i)
+    # without changing i
+    assert theta(SwitchState(FULL, 1), (4, 0, 0, 0), 1, T_PAPER) == SwitchState(0, 1)
+    # default: V stays full until a real switch, so the next belief can act at once
+    assert theta(SwitchState(FULL, 1), (4, 0, 0, 0), 1, T) == SwitchState(FULL, 1)
+    assert theta(SwitchState(FULL, 1), (4, 0, 0, 0), 0, T) == SwitchState(0, 0)
 
 
 def test_vectorised_theta_equals_scalar():
     rng = np.random.default_rng(1)
-    for _ in range(5):
+    for trial in range(6):
         S, N, n = 7, 3, 3
         W_ = [rng.random(S) < 0.6 for _ in range(N)]
         F_ = [rng.random(S) < 0.4 for _ in range(n)]
-        tb = Tables(W_, F_)
+        tb = Tables(W_, F_, reset_on_stay=bool(trial % 2))
         k = 400
         V, i = rng.integers(0, 1 << n, k), rng.integers(0, N, k)
         V[::3] = tb.full
@@ -62,10 +67,10 @@ def test_vectorised_theta_equals_scalar():
                     assert (int(Vv[t]), int(iv[t])) == want
 
 
-def switcher(W_=W):
+def switcher(W_=W, reset_on_stay=False):
     C = np.array([[1.0, 9.0], [9.0, 1.0]])
     polys = pt.halfspaces(C, C.min(axis=0), 4.0)
-    return Switcher(polys, W_, F, C), C, polys
+    return Switcher(polys, W_, F, C, reset_on_stay=reset_on_stay), C, polys
 
 
 def test_tau_region_prefers_lowest_index_that_wins_from_g():
@@ -95,8 +100,9 @@ def test_no_strategy_wins_keeps_current():
     assert 'no strategy wins' in d.reason
 
 
-def test_reset_and_step_sequence_with_reasons():
-    sw, _, _ = switcher()
+@pytest.mark.parametrize('paper', [True, False])
+def test_reset_and_step_sequence_with_reasons(paper):
+    sw, _, _ = switcher(reset_on_stay=paper)
     d = sw.reset(0, [0.9, 0.1])
     assert (d.active, d.switched, d.region, d.visited) == (0, False, 0, frozenset({0, 1}))
     d = sw.step(0, 0, 0, 1, [0.1, 0.9])                  # V full at start: switch at once
@@ -109,9 +115,15 @@ def test_reset_and_step_sequence_with_reasons():
     assert d.visited == frozenset({0}) and not d.switched
     d = sw.step(2, 0, 0, 0, [0.9, 0.1])                  # g = 2 ∈ F2: now V is full
     assert d.visited == frozenset({0, 1}) and d.active == 1
-    d = sw.step(0, 0, 0, 0, [0.1, 0.9])                  # own region: reset V, keep ρ2
-    assert (d.active, d.switched, d.visited) == (1, False, frozenset())
-    assert 'restart visit tracking' in d.reason
+    d = sw.step(0, 0, 0, 0, [0.1, 0.9])                  # own region: keep ρ2
+    if paper:                                            # the paper resets V
+        assert (d.active, d.switched, d.visited) == (1, False, frozenset())
+        assert 'restart visit tracking' in d.reason
+    else:                                                # V stays full: τ can act next
+        assert (d.active, d.switched, d.visited) == (1, False, frozenset({0, 1}))
+        assert 'all goals still count as visited' in d.reason
+        d = sw.step(0, 0, 0, 0, [0.9, 0.1])
+        assert (d.active, d.switched) == (0, True)
 
 
 def test_step_agrees_with_pure_theta_and_tau():

@@ -120,8 +120,9 @@ def test_random_games_theta_always_verifies():
         start = np.logical_or.reduce(W)
         if not start.any():
             continue
-        loop = switched_loop(game, spec, strategies, W, init=start)
-        assert loop.ok, describe_lasso(game, spec, loop, loop.result.counterexample)
+        for paper in (False, True):     # both readings of θ's j = i case are sound
+            loop = switched_loop(game, spec, strategies, W, init=start, reset_on_stay=paper)
+            assert loop.ok, describe_lasso(game, spec, loop, loop.result.counterexample)
         checked += 1
         naive_failures += not switched_loop(game, spec, strategies, W, rule='naive',
                                             init=start).ok

@@ -10,8 +10,12 @@ and τ feeds θ the region i_j = min{i | p ∈ S_i and g' ∈ W_i}.  Reading of 
 cases (docs/switching.md): the visit update uses g, the *source* of the transition;
 on a reset the goals of g are dropped, which is harmless because V was already full,
 and the next interval starts counting at g', where the new strategy starts (in its
-initial memory).  j = i also resets V (the paper's first bullet has no j ≠ i) but is
-not a switch: the strategy keeps its memory.  When no S_i with g' ∈ W_i contains p,
+initial memory).  j = i: the paper's first bullet (no j ≠ i) resets V without a switch,
+so the belief is ignored until all goals are visited again; by default V instead stays
+full until a real switch (``reset_on_stay=False``), which is as sound — every interval
+between two switches still visits all goals, and without switches one winning strategy
+plays on — and lets the belief at the next decision point count.  ``reset_on_stay=True``
+is the paper's literal reading.  When no S_i with g' ∈ W_i contains p,
 τ falls back to the dominating strategy argmin C[i]·p among those with g' ∈ W_i (the
 paper uses N); any strategy winning from g' keeps φ, dominance only affects cost.
 
@@ -53,7 +57,8 @@ class SwitchDecision:
 class Tables:
     """θ's precomputed data: W_i as bool [N, S], the goal bitmask of each state, full V."""
 
-    def __init__(self, winning: Sequence[np.ndarray], guarantees: Sequence[np.ndarray]):
+    def __init__(self, winning: Sequence[np.ndarray], guarantees: Sequence[np.ndarray],
+                 reset_on_stay: bool = False):
         W = np.array([np.asarray(w, dtype=bool) for w in winning])
         F = np.array([np.asarray(f, dtype=bool) for f in guarantees])
         if W.ndim != 2 or W.shape[0] == 0:
@@ -72,13 +77,15 @@ class Tables:
         self._bits = self.goal_bits.tolist()
         self._win = [set(np.flatnonzero(w).tolist()) for w in W]
         self.winners = W.T.copy()                                # [S, N]: who wins from s
+        self.reset_on_stay = bool(reset_on_stay)                 # the paper's j = i reset
 
 
 def theta(state: SwitchState, transition, region: int | None, tables: Tables) -> SwitchState:
     """θ((V, i), ((g, e, a, g'), S_region)) of §IV-B; region None = p in no usable S_j."""
     V, i = state
     g, _e, _a, g_next = transition
-    if V == tables.full and region is not None and g_next in tables._win[region]:
+    if V == tables.full and region is not None and g_next in tables._win[region] \
+            and (region != i or tables.reset_on_stay):
         return SwitchState(0, int(region))                       # first bullet: reset, switch
     return SwitchState(V | tables._bits[g], i)                   # second bullet: record g
 
@@ -88,6 +95,8 @@ def theta_many(tables: Tables, V, i, g, g_next, region):
     V, i, g, g_next, region = (np.asarray(x, dtype=np.int64) for x in (V, i, g, g_next, region))
     has = region >= 0
     reset = (V == tables.full) & has & tables.winning[np.where(has, region, 0), g_next]
+    if not tables.reset_on_stay:
+        reset &= region != i
     return (np.where(reset, 0, V | tables.goal_bits[g]), np.where(reset, region, i))
 
 
@@ -159,8 +168,8 @@ class Switcher:
 
     def __init__(self, polytopes, winning, guarantees, costs=None, *,
                  tol: float = MEMBERSHIP_TOL, goal_names: Sequence[str] = (),
-                 chooser: Chooser | None = None):
-        self.tables = Tables(winning, guarantees)
+                 chooser: Chooser | None = None, reset_on_stay: bool = False):
+        self.tables = Tables(winning, guarantees, reset_on_stay)
         self.chooser = Chooser(polytopes, tol=tol) if chooser is None else chooser
         if self.chooser.N != self.tables.N:
             raise ValueError(f'{self.chooser.N} polytopes but {self.tables.N} winning regions')
@@ -259,7 +268,8 @@ class Switcher:
                        f"p in no S_i with g' ∈ W_i, dominating winner is ρ{j + 1}")
                 reason = (f'{done}; {why} → switch to ρ{j + 1}' if i2 != i else
                           f'{done}; {why}: already active → keep ρ{i + 1}, '
-                          f'restart visit tracking')
+                          + ('restart visit tracking' if self.tables.reset_on_stay else
+                             'all goals still count as visited'))
         else:
             vt = self._vtext[V2] if self._vtext is not None else self._set_text(V2)
             reason = (f'visited {vt} of {self.n} goals under ρ{i + 1}; '

@@ -61,7 +61,7 @@ class SwitchedLoop:
 
 def switched_loop(game: Game, spec: GR1, strategies: Sequence[Strategy],
                   winning: Sequence[np.ndarray], rule: str = 'theta',
-                  init: np.ndarray | None = None) -> SwitchedLoop:
+                  init: np.ndarray | None = None, reset_on_stay: bool = False) -> SwitchedLoop:
     """Explore the closed loop from the initial states and check it against φ.
 
     ``winning`` are the W_i the switcher believes (claimed regions: a wrong W_i shows up
@@ -70,7 +70,7 @@ def switched_loop(game: Game, spec: GR1, strategies: Sequence[Strategy],
     """
     spec.validate(game)
     S, E, A = game.delta.shape
-    tables = Tables(winning, spec.guarantees)
+    tables = Tables(winning, spec.guarantees, reset_on_stay)   # θ's j = i reading
     ctl = SwitchedController(strategies, tables, game)
     step_rule = RULES[rule]
     N, W2 = tables.N, 1 << tables.n

@@ -143,7 +143,8 @@ class MissionRuntime:
     """
 
     def __init__(self, bundle, domain, *, belief_timeout: float = BELIEF_TIMEOUT,
-                 arrival_tolerance: float = ARRIVAL_TOLERANCE, now: float = 0.0):
+                 arrival_tolerance: float = ARRIVAL_TOLERANCE, now: float = 0.0,
+                 reset_on_stay: bool = False):
         have, want = bundle['game'].get('fingerprint'), domain.fingerprint()
         if have != want:
             raise BundleError(f'bundle game.fingerprint {str(have)[:12]} does not match the '
@@ -155,7 +156,7 @@ class MissionRuntime:
         self.game, self.fp = domain.game, domain.floorplan
         self.labels = tuple(domain.labels)
         self.controller = SwitchedController.from_bundle(bundle, self.game, goal_names=tuple(
-            bundle['game'].get('guarantee_names') or ()))
+            bundle['game'].get('guarantee_names') or ()), reset_on_stay=reset_on_stay)
         self.C = bundle.C
         self.epsilon = bundle.get('epsilon') if bundle.get('assumption2', True) else None
         names = self.game.output_names
