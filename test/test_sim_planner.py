@@ -1,16 +1,23 @@
 """The simulator as a navigation test bed: planner, cmd_vel, injected failures, laser, map."""
+import json
 import math
+import os
 
 import numpy as np
 import pybullet as p
 import pytest
 
+from rsr_ros.apps.loop import launcher, record
+from rsr_ros.domains.config import config_dir
 from rsr_ros.errors import ConfigError
+from rsr_ros.nodes import recorder_node
+from rsr_ros.runtime import wire
 from rsr_ros.sim.config import SimConfig
 from rsr_ros.sim.failures import draw, FailureRates
 from rsr_ros.sim.mapgrid import OccupancyMap, OCCUPIED
 from rsr_ros.sim.pathnav import polyline_length
 from rsr_ros.sim.planner import GridPlanner, HARD_MARGIN
+from rsr_ros.sim.scan import Scan
 from rsr_ros.sim.simulation import DECISION_TOLERANCE, Simulation
 
 #: Nav2's default xy_goal_tolerance (m): the planner mode must end at least this close.
@@ -104,6 +111,22 @@ def test_replans_around_an_unmapped_obstacle_and_aborts_when_walled_in(config):
             sim.step()
         assert sim.nav_status == 'aborted'
         assert sim.pop_nav_events()[-1].reason
+
+
+def test_laser_marks_are_cleared_when_rays_pass_them(config):
+    with Simulation(config, seed=0) as sim:
+        nav = sim.navigator
+        n = 360
+        ranges = np.full(n, np.inf)
+        ranges[n // 2] = 1.0            # angle 0 from the dock, heading 0: a hit at (8, 3)
+        seen = Scan(0.0, (7.0, 3.0, 0.0), -math.pi, 2 * math.pi / n, ranges, 3.5)
+        assert nav.observe(seen, (7.0, 3.0), 0.0)
+        assert len(nav.grid.obstacles) == 1
+        assert nav.grid.clearance_at([8.0, 3.0]) < 0.05
+        empty = Scan(0.2, (7.0, 3.0, 0.0), -math.pi, 2 * math.pi / n, np.full(n, np.inf), 3.5)
+        assert nav.observe(empty, (7.0, 3.0), 0.2)
+        assert len(nav.grid.obstacles) == 0
+        assert nav.grid.clearance_at([8.0, 3.0]) > 0.4
 
 
 def test_cmd_vel_drives_the_robot_and_the_navigator_resumes(config):
@@ -232,3 +255,46 @@ def test_laser_scan_shape_and_ranges(config):
         first = scan.time
         sim.step_for(1.0)
         assert sim.scan.time == pytest.approx(first + 1.0)
+
+
+def test_navigation_status_wire_format():
+    text = wire.format_navigation_status(12.5, (9.4, 5.4), 'aborted', 'injected abort')
+    assert wire.parse_navigation_status(text) == {
+        'stamp': 12.5, 'goal': {'x': 9.4, 'y': 5.4}, 'status': 'aborted',
+        'reason': 'injected abort'}
+    for bad in ('{"status": "lost", "goal": {"x": 1, "y": 2}, "stamp": 0}', '[1]', 'x',
+                '{"status": "active", "goal": {"x": true, "y": 2}, "stamp": 0}'):
+        with pytest.raises(wire.BeliefError, match='navigation status'):
+            wire.parse_navigation_status(bad)
+    with pytest.raises(wire.BeliefError):
+        wire.format_navigation_status(0.0, (0, 0), 'lost')
+
+
+def layout_topics(layout: dict) -> set:
+    """Every topic a Foxglove layout's panels read."""
+    topics = set()
+    for panel, cfg in layout['configById'].items():
+        topics |= set(cfg.get('topics', {}))
+        topics |= {p['value'].split('.')[0] for p in cfg.get('paths', [])}
+        if 'topicPath' in cfg:
+            topics.add(cfg['topicPath'])
+    return topics
+
+
+def panels_in(tree) -> set:
+    if isinstance(tree, str):
+        return {tree}
+    return panels_in(tree['first']) | panels_in(tree['second'])
+
+
+def test_foxglove_layout_shows_what_the_demo_records():
+    with open(os.path.join(config_dir(), 'foxglove_layout.json'), encoding='utf-8') as f:
+        layout = json.load(f)
+    assert panels_in(layout['layout']) == set(layout['configById'])
+    shown = layout_topics(layout)
+    wanted = {'/map', '/map_markers', '/markers', '/amcl_pose', '/belief', '/active_strategy',
+              '/navigation_status', '/decision'}
+    assert wanted <= shown
+    assert wanted <= set(launcher.TOPICS)                    # the demo records them
+    assert wanted - {'/decision'} <= set(recorder_node.DEFAULT_TOPICS)
+    assert {'/map', '/map_markers', '/markers'} <= set(record.TOPICS)   # in-process log too

@@ -178,7 +178,7 @@ class PlannerNavigator:
         if marked == self._marked:
             return False
         self._marked = marked
-        cells = np.array(sorted(marked)).reshape(-1, 2)
+        cells = np.array(sorted(marked), dtype=int).reshape(-1, 2)
         g.set_obstacles(g.centres[cells[:, 0], cells[:, 1]])
         self.planner.invalidate()
         if self.status == ACTIVE and self.planner.blocked(xy, self.points[self._next:]):
