@@ -49,7 +49,9 @@ def committed_bundles_unchanged():
     """Fail the session when a test wrote to strategies/*/bundle.json (use a tmp copy)."""
     before = {path: path.read_bytes() for path in COMMITTED_BUNDLES}
     yield
-    assert sorted((REPO / 'strategies').glob('*/bundle.json')) == COMMITTED_BUNDLES
+    now = sorted((REPO / 'strategies').glob('*/bundle.json'))
+    assert now == COMMITTED_BUNDLES, \
+        f'bundles appeared or vanished under strategies/ during the tests: {now}'
     changed = [str(path.relative_to(REPO)) for path, data in before.items()
                if path.read_bytes() != data]
     assert not changed, f'the tests changed the committed bundles {changed}'
