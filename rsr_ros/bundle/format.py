@@ -180,8 +180,9 @@ def validate(data) -> Bundle:
         _matrix(data, 'vertex_optimum', n, None, '')
         if 'polytopes' in data:
             eps = data.get('epsilon')
-            if not isinstance(eps, (int, float)) or isinstance(eps, bool) or not eps >= 0:
-                raise BundleError(f'epsilon: must be a non-negative number, got {eps!r}')
+            if not isinstance(eps, (int, float)) or isinstance(eps, bool) \
+                    or not 0 <= eps < float('inf'):
+                raise BundleError(f'epsilon: must be a finite non-negative number, got {eps!r}')
             polys = data['polytopes']
             if not isinstance(polys, list) or len(polys) != N:
                 raise BundleError(f'polytopes: expected a list of {N} {{H, b}} objects')
@@ -248,8 +249,14 @@ def load(path: str) -> Bundle:
             data = json.load(f)
     except FileNotFoundError:
         raise BundleError(f'{path}: no such bundle (run `rsr synth` first)') from None
+    except IsADirectoryError:
+        raise BundleError(f'{path}: is a directory, not a bundle file') from None
+    except OSError as exc:
+        raise BundleError(f'{path}: cannot read: {exc.strerror}') from None
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise BundleError(f'{path}: not valid JSON ({exc})') from None
+    except RecursionError:
+        raise BundleError(f'{path}: nested too deeply to be a bundle') from None
     try:
         return validate(data)
     except BundleError as exc:

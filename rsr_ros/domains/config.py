@@ -5,6 +5,7 @@ Every reader checks its keys with ``need`` so that an error names the offending 
 """
 from __future__ import annotations
 
+import math
 import os
 
 import numpy as np
@@ -33,8 +34,16 @@ def load_yaml(path: str) -> dict:
             data = yaml.safe_load(f)
     except FileNotFoundError:
         raise ConfigError(f'{path}: no such config file') from None
+    except IsADirectoryError:
+        raise ConfigError(f'{path}: is a directory, not a config file') from None
+    except OSError as exc:
+        raise ConfigError(f'{path}: cannot read: {exc.strerror}') from None
+    except UnicodeDecodeError:
+        raise ConfigError(f'{path}: not a text file (invalid UTF-8)') from None
     except yaml.YAMLError as exc:
         raise ConfigError(f'{path}: not valid YAML ({exc.__class__.__name__})') from None
+    except RecursionError:
+        raise ConfigError(f'{path}: nested too deeply to be a config') from None
     if not isinstance(data, dict):
         raise ConfigError(f'{path}: expected a mapping at top level')
     return data
@@ -50,13 +59,16 @@ def need(cfg: dict, key: str, kind, where: str):
     if not isinstance(value, kind) or isinstance(value, bool) and kind is not bool:
         name = kind.__name__ if isinstance(kind, type) else '/'.join(k.__name__ for k in kind)
         raise ConfigError(f'config key {where}.{key} must be {name}, got {value!r}')
+    if isinstance(value, float) and not math.isfinite(value):
+        raise ConfigError(f'config key {where}.{key} must be a finite number, got {value!r}')
     return value
 
 
 def point(value, where: str) -> np.ndarray:
     """A 2-D point [x, y] from config."""
     if (not isinstance(value, (list, tuple)) or len(value) != 2
-            or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value)):
+            or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                       and math.isfinite(v) for v in value)):
         raise ConfigError(f'config key {where} must be [x, y] in metres, got {value!r}')
     return np.array(value, dtype=float)
 

@@ -125,6 +125,17 @@ def _has_parameters(entry: dict, depth: int = 0) -> bool:
         isinstance(v, dict) and _has_parameters(v, depth + 1) for v in entry.values())
 
 
+def non_ros_args(args) -> list[str]:
+    """``args`` without the ``--ros-args`` part (checked: a bad one is a UsageError)."""
+    for path in params_files(args):
+        check_params_file(path)
+    try:
+        return rclpy.utilities.remove_ros_args(args)
+    except (RuntimeError, ValueError) as exc:     # RCLInvalidROSArgsError
+        text = str(exc).splitlines()[0].split(', at /')[0] if str(exc) else type(exc).__name__
+        raise UsageError(f'bad --ros-args: {text}') from None
+
+
 def init(args=None, handle_signals: bool = True) -> None:
     """``rclpy.init`` with bad ``--ros-args`` as a one-line UsageError (exit 2)."""
     for path in params_files(sys.argv if args is None else args):

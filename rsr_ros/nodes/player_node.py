@@ -26,7 +26,7 @@ from rosgraph_msgs.msg import Clock
 from rsr_ros.errors import RsrError, UsageError
 from rsr_ros.logs.reader import open_log
 from rsr_ros.logs.replay import add_play_args, check_play_args, iter_schedule
-from rsr_ros.nodes.common import CLOCK_QOS, init, shutdown
+from rsr_ros.nodes.common import CLOCK_QOS, init, non_ros_args, shutdown
 from rsr_ros.nodes.recorder_node import import_message
 
 #: Name of the node in the graph.
@@ -160,8 +160,8 @@ def play(path: str, args, ros_args=None) -> int:
 def main(args=None) -> int:
     """Entry point: ``player_node LOG [--rate R] [--loop] ... [--ros-args ...]``."""
     argv = sys.argv if args is None else list(args)
-    options = parser().parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
     try:
+        options = parser().parse_args(non_ros_args(argv)[1:])
         return play(options.log, options, argv)
     except RsrError as exc:
         print(f'player_node: error: {exc}', file=sys.stderr)

@@ -1,7 +1,7 @@
 """``rsr partition``: draw the simplex partition (paper Fig. 3) from the bundle's C, ℓ, ε."""
 from __future__ import annotations
 
-from rsr_ros.apps.commands import add_domain_args
+from rsr_ros.apps.commands import add_domain_args, check_output
 from rsr_ros.apps.commands.table import load_linear_bundle
 from rsr_ros.apps.console import console
 from rsr_ros.apps.plots.partition import plot_partition
@@ -18,6 +18,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    check_output(args.out)
     b = load_linear_bundle(args)
     if len(b['labels']) != 3:
         raise UsageError(f'partition picture needs 3 components of p, domain '

@@ -4,7 +4,7 @@ from __future__ import annotations
 import argparse
 
 from rsr_ros import domains
-from rsr_ros.apps.commands import add_domain_args
+from rsr_ros.apps.commands import add_domain_args, check_output
 from rsr_ros.apps.console import console, print_bundle_summary
 from rsr_ros.bundle import format as bundles
 from rsr_ros.domains.synthesis import is_stale
@@ -24,7 +24,7 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     domain = domains.get(args.domain, args.config)
-    path = args.out or bundles.default_path(args.domain)
+    path = check_output(args.out or bundles.default_path(args.domain), create_parents=True)
     if args.if_stale:
         reason = is_stale(domain, path)
         if reason is None:

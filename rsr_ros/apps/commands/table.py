@@ -17,6 +17,7 @@ from rsr_ros.bundle import format as bundle_mod
 from rsr_ros.core.cover import ConcaveEnvelopeBound, TriangulationBound
 from rsr_ros.core.polytopes import bounds, Chooser, dominating
 from rsr_ros.core.simplex import parse_distribution
+from rsr_ros.domains.synthesis import config_digest
 from rsr_ros.errors import UsageError, VerificationError
 
 #: The query points of the paper's Table I (service robot, p over R1, R4, R8).
@@ -26,11 +27,26 @@ BOUND_CHECK_TOL = 1e-6
 
 
 def load_linear_bundle(args):
-    """The bundle for ``args``, checked to carry polytopes (Assumption 2 holds)."""
-    b = bundle_mod.load(args.bundle or bundle_mod.default_path(args.domain))
+    """The bundle for ``args``, checked to carry polytopes (Assumption 2 holds) and, for a
+    bundle of ``args.domain`` that records its game's fingerprint, to be current: its costs,
+    ℓ and ε describe the game the domain's config builds now (also with ``--no-exact``)."""
+    path = args.bundle or bundle_mod.default_path(args.domain)
+    b = bundle_mod.load(path)
     if not b.get('assumption2', True) or 'polytopes' not in b:
         raise UsageError(f'bundle for domain {b["domain"]!r} has no polytopes '
                          f'(Assumption 2 does not hold): no Theorem-1 bounds')
+    fingerprint = b['game'].get('fingerprint')
+    if fingerprint is not None and b['domain'] == args.domain:
+        try:
+            dom = domains.get(args.domain, getattr(args, 'config', None))
+        except ModuleNotFoundError:
+            return b                # no domain to compare with (an exported bundle)
+        if fingerprint != dom.fingerprint():
+            raise UsageError(f'{path}: stale bundle: its game fingerprint differs from the '
+                             f'game of the {args.domain} config (run `rsr synth`)')
+        if b.get('config_sha256', '') != config_digest(dom):
+            raise UsageError(f'{path}: stale bundle: the {args.domain} config changed since '
+                             f'it was synthesized (run `rsr synth`)')
     return b
 
 
