@@ -5,6 +5,8 @@ import xml.etree.ElementTree as ET
 
 from conftest import install_env, REPO
 
+from rsr_ros.logs import msgdefs
+
 EXECUTABLES = ('rsr', 'belief_node', 'switcher_node', 'sim_node', 'recorder_node', 'player_node')
 
 
@@ -35,6 +37,19 @@ def test_package_xml_is_format_3_and_declares_runtime_dependencies():
                 'python3-numpy', 'python3-scipy', 'python3-yaml'):
         assert dep in deps, dep
     assert root.find('export/build_type').text == 'ament_python'
+
+
+def test_package_xml_declares_the_message_packages_and_the_template_test_deps():
+    root = ET.parse(REPO / 'package.xml').getroot()
+    deps = {e.text for e in root.findall('exec_depend')}
+    messages = {d for d in deps if d.endswith(('_msgs', '_interfaces'))}
+    assert messages == set(msgdefs.MESSAGE_PACKAGES)
+    tests = {e.text for e in root.findall('test_depend')}
+    # what `ros2 pkg create --build-type ament_python` puts there, and the log tests' reader
+    assert {'ament_copyright', 'ament_flake8', 'ament_pep257', 'python3-pytest',
+            'python3-rosbags-pip'} <= tests
+    # rosdep keys that exist (rosdep/python.yaml): pip keys, not python3-filterpy etc.
+    assert {'python3-filterpy-pip', 'python3-pybullet-pip', 'mcap-ros2-support'} <= deps
 
 
 def test_requirements_are_pinned_and_setuptools_below_80():

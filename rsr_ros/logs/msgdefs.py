@@ -32,12 +32,11 @@ PRIMITIVES = frozenset({
     'int32', 'uint32', 'int64', 'uint64', 'string', 'wstring'})
 
 #: Message packages whose Python modules may be imported for a type named in a log or the
-#: graph (package.xml declares them; ROS's common_interfaces and the core interfaces).
+#: graph: exactly the message packages package.xml declares (test_package checks it).
 MESSAGE_PACKAGES = frozenset({
-    'std_msgs', 'geometry_msgs', 'nav_msgs', 'sensor_msgs', 'diagnostic_msgs',
-    'rosgraph_msgs', 'visualization_msgs', 'builtin_interfaces', 'tf2_msgs', 'rcl_interfaces',
-    'lifecycle_msgs', 'action_msgs', 'unique_identifier_msgs', 'shape_msgs',
-    'trajectory_msgs', 'stereo_msgs', 'statistics_msgs', 'nav2_msgs'})
+    'builtin_interfaces', 'diagnostic_msgs', 'geometry_msgs', 'lifecycle_msgs', 'nav_msgs',
+    'rcl_interfaces', 'rosgraph_msgs', 'sensor_msgs', 'std_msgs', 'tf2_msgs',
+    'visualization_msgs'})
 
 _TYPE_NAME = re.compile(r'^([A-Za-z][A-Za-z0-9_]*)/(?:(msg)/)?([A-Za-z][A-Za-z0-9_]*)$')
 
