@@ -3,7 +3,8 @@ from conftest import edge_levels, packaged_config, TEST_RESOLUTION, write_config
 import numpy as np
 import pytest
 
-from rsr_ros.domains.service_robot import FOUND, HERE, NONE, NOT_HERE, RETURN, SEARCH, ServiceRobot
+from rsr_ros.domains.service_robot import (FOUND, HERE, NONE, NOT_HERE, PremiseWarning, RETURN,
+                                           SEARCH, ServiceRobot)
 from rsr_ros.errors import ConfigError, UsageError
 
 
@@ -81,9 +82,11 @@ def test_premise_holds_with_the_packaged_geometry(robot):
 
 
 def test_premise_violations_raise_config_error(tmp_path):
-    # a huge battery (little drain): two rooms fit on one charge
-    with pytest.raises(ConfigError, match=r'R\d, R\d'):
-        ServiceRobot.from_config(write_config(tmp_path, 'huge.yaml', drain_per_metre=1.0))
+    # a huge battery (little drain): two rooms fit on one charge, a warning only (the
+    # method does not need the paper's premise)
+    with pytest.warns(PremiseWarning, match=r'R\d, R\d: dock'):
+        big = ServiceRobot.from_config(write_config(tmp_path, 'huge.yaml', drain_per_metre=1.0))
+    assert big.premise_warnings and big.win[big.round_start]
     # a tiny battery: dock → R1 → dock does not fit
     with pytest.raises(ConfigError, match=r'violated for R1'):
         ServiceRobot.from_config(write_config(tmp_path, 'tiny.yaml', drain_per_metre=9.0))

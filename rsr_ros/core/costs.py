@@ -3,13 +3,18 @@
 For a domain where the information vector p is a distribution over n fixed environment
 behaviours (the human sits in room j for the whole round), the play of a strategy ρ is
 determined by ρ and j, so C(ρ, p) = Σ_j q_j C(ρ, e_j) (Assumption 2 holds by
-construction) and C(ρ, e_j) is the cost of one executed play.
+construction) and C(ρ, e_j) is the cost of one executed play.  When behaviour j is itself
+random (a look misses the human with some probability), C(ρ, e_j) is the expected cost
+under it (:func:`expected_vertex_costs`, one Markov-chain solve) and Assumption 2 holds by
+the law of total expectation.
 """
 from __future__ import annotations
 
 import numpy as np
+from scipy.sparse import csr_matrix, identity
+from scipy.sparse.linalg import spsolve
 
-from rsr_ros.core.game import Game, GR1, play
+from rsr_ros.core.game import Game, GR1, NO_ACTION, play
 from rsr_ros.errors import VerificationError
 
 
@@ -58,3 +63,59 @@ def vertex_costs(game: Game, spec: GR1, strategy, cost: np.ndarray, start: int,
     """[C(ρ, e_1), …, C(ρ, e_n)]: one executed play per environment behaviour."""
     return np.array([play_cost(game, spec, strategy, cost, start, env, target)[0]
                      for env in env_inputs])
+
+
+def expected_cost(game: Game, strategy, cost: np.ndarray, start: int, env_prob: np.ndarray,
+                  target: np.ndarray) -> float:
+    """Expected total cost from ``start`` until ``target`` under a random environment.
+
+    ``env_prob[s, e]`` is P(input e | state s).  The chain runs over the (memory, state)
+    pairs reachable with positive probability; (I − M) x = r is solved exactly (sparse).
+    Raises VerificationError if the strategy is undefined on a reached pair or the target
+    is not reached with probability 1 (the system is then singular).
+    """
+    env_prob = np.asarray(env_prob, dtype=float)
+    target = np.asarray(target, dtype=bool)
+    S = game.num_states
+    start_node = strategy.initial_memory * S + int(start)
+    index, order, rows = {start_node: 0}, [start_node], []
+    k = 0
+    while k < len(order):
+        node = order[k]
+        m, s = divmod(node, S)
+        for e in np.flatnonzero(env_prob[s] > 0):
+            a = int(strategy.action[m, s, e])
+            if a == NO_ACTION:
+                raise VerificationError(f'the strategy is undefined at {game.state_name(s)} '
+                                        f'after input {game.input_names[e]}')
+            t = int(game.delta[s, e, a])
+            pr, c = float(env_prob[s, e]), float(cost[s, e, a])
+            nxt = -1
+            if not target[t]:
+                nxt_node = int(strategy.memory[m, s, e]) * S + t
+                if nxt_node not in index:
+                    index[nxt_node] = len(order)
+                    order.append(nxt_node)
+                nxt = index[nxt_node]
+            rows.append((k, nxt, pr, c))
+        k += 1
+    tr = np.array(rows, dtype=float).reshape(-1, 4)
+    src, dst = tr[:, 0].astype(np.int64), tr[:, 1].astype(np.int64)
+    n = len(order)
+    r = np.bincount(src, weights=tr[:, 2] * tr[:, 3], minlength=n)
+    keep = dst >= 0
+    M = csr_matrix((tr[keep, 2], (src[keep], dst[keep])), shape=(n, n))
+    with np.errstate(all='ignore'):
+        x = spsolve((identity(n, format='csc') - M).tocsc(), r)
+    value = float(np.atleast_1d(x)[0])
+    if not np.all(np.isfinite(x)) or value < 0:
+        raise VerificationError(f'the play from {game.state_name(start)} does not reach the '
+                                'target with probability 1')
+    return value
+
+
+def expected_vertex_costs(game: Game, strategy, cost: np.ndarray, start: int, env_probs,
+                          target: np.ndarray) -> np.ndarray:
+    """[C(ρ, e_1), …, C(ρ, e_n)] for random behaviours e_j, as expected costs."""
+    return np.array([expected_cost(game, strategy, cost, start, P, target)
+                     for P in env_probs])

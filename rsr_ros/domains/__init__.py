@@ -14,6 +14,7 @@ from rsr_ros.errors import UsageError
 #: domain name -> (module, Domain class)
 REGISTRY = {
     'service_robot': ('rsr_ros.domains.service_robot', 'ServiceRobot'),
+    'service_robot_robust': ('rsr_ros.domains.service_robot', 'ServiceRobotRobust'),
     'uam': ('rsr_ros.domains.uam', 'UAM'),
 }
 

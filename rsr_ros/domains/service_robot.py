@@ -15,6 +15,7 @@ from functools import cached_property
 import math
 import os
 import time
+import warnings
 
 import numpy as np
 from scipy.sparse import csr_matrix
@@ -29,6 +30,7 @@ from rsr_ros.core.optimal import optimal_strategy
 from rsr_ros.core.simplex import validate_distribution
 from rsr_ros.domains.config import config_dir, load_yaml, need
 from rsr_ros.domains.floorplan import FloorPlan
+from rsr_ros.domains.knowledge_dp import KnowledgeDP
 from rsr_ros.domains.protocol import LinearDomain, Progress
 from rsr_ros.domains.synthesis import config_digest, game_summary, verified_strategy
 from rsr_ros.errors import ConfigError, Unrealizable, UsageError
@@ -39,6 +41,18 @@ SEARCH, FOUND, RETURN = 'SEARCH', 'FOUND', 'RETURN'
 PHASES = (SEARCH, FOUND, RETURN)
 INPUTS = ('none', 'here', 'not_here')
 NONE, HERE, NOT_HERE = range(3)
+
+
+def _optional(cfg: dict, key: str, where: str, default: float = 0.0) -> float:
+    """An optional non-negative number ``cfg[key]`` (``default`` when absent)."""
+    value = need(cfg, key, float, where) if key in cfg else float(default)
+    if not value >= 0:
+        raise ConfigError(f'config key {where}.{key} must be >= 0, got {value}')
+    return value
+
+
+class PremiseWarning(UserWarning):
+    """The floor plan breaks the paper's premise that two candidate rooms need two charges."""
 
 
 class Battery:
@@ -52,6 +66,9 @@ class Battery:
         self.charge_per_second = need(cfg, 'charge_per_second', float, where)
         self.resolution = need(cfg, 'resolution', float, where)
         self.charge_step = need(cfg, 'charge_step', float, where)
+        # optional: 0 keeps the paper's model (Table I)
+        self.reserve = _optional(cfg, 'reserve', where)
+        self.idle_drain = _optional(cfg, 'idle_drain', where)
         self.nav_speed = nav_speed
         for key in ('capacity', 'resolution', 'charge_step', 'charge_per_second'):
             if getattr(self, key) <= 0:
@@ -62,7 +79,14 @@ class Battery:
             raise ConfigError(f'config key {where}.resolution {self.resolution} must divide '
                               f'capacity {self.capacity}')
         self.B = int(round(levels))
-        self.charge_levels = math.floor(self.charge_step * self.charge_per_second
+        #: The game's empty level: a move may not end at or below it (G(battery > reserve)).
+        self.empty = math.ceil(self.reserve / self.resolution - LEVEL_TOL)
+        if self.empty >= self.B - 1:
+            raise ConfigError(f'config key {where}.reserve {self.reserve} % leaves no usable '
+                              f'battery of {self.capacity} %')
+        # A charging step gains charge_per_second minus the electronics' idle drain.
+        self.charge_levels = math.floor(self.charge_step
+                                        * (self.charge_per_second - self.idle_drain)
                                         / self.resolution + LEVEL_TOL)
         if self.charge_levels < 1:
             raise ConfigError(f'config key {where}.charge_step {self.charge_step} s charges less '
@@ -74,19 +98,66 @@ class Battery:
         return max(1, math.ceil(percent / self.resolution - LEVEL_TOL)) if d > 0 else 0
 
 
+class Sensing:
+    """The look model: a look misses a present human with probability ``missed_detection``.
+
+    Environment assumption (docs/service_robot.md, "Sensing misses"): at most
+    ``max_misses`` = k misses per room and round, so the (k+1)-th look into the human's
+    room sees them.  Misses are i.i.d. otherwise (a truncated geometric), which makes the
+    per-room counts of not-seen looks an exact sufficient statistic of the search.
+    """
+
+    def __init__(self, cfg: dict, where: str = 'sensing'):
+        """Read ``cfg`` (the config's optional ``sensing`` mapping; empty = perfect)."""
+        self.missed = _optional(cfg, 'missed_detection', where)
+        k = cfg.get('max_misses', 0)
+        if isinstance(k, bool) or not isinstance(k, int) or k < 0:
+            raise ConfigError(f'config key {where}.max_misses must be an integer >= 0, '
+                              f'got {k!r}')
+        if not self.missed < 1:
+            raise ConfigError(f'config key {where}.missed_detection must be < 1, '
+                              f'got {self.missed}')
+        if self.missed > 0 and k < 1:
+            raise ConfigError(f'config key {where}.max_misses must be >= 1 when '
+                              f'missed_detection is {self.missed} > 0')
+        #: k: misses allowed per room and round (0: perfect sensing, the paper's model).
+        self.max_misses = k if self.missed > 0 else 0
+
+    def assumption_text(self) -> str:
+        """The miss assumption in words ('' for perfect sensing)."""
+        if not self.max_misses:
+            return ''
+        return (f', a look misses a present human w.p. {self.missed:g}, at most '
+                f'{self.max_misses} times per room and round')
+
+    def see(self, misses: int) -> float:
+        """P(seen | human present) at a look after ``misses`` earlier misses there."""
+        return 1.0 if misses >= self.max_misses else 1.0 - self.missed
+
+    def likelihood(self, misses: int) -> float:
+        """P(``misses`` not-seen looks | human present): m^n for n ≤ k, 0 beyond."""
+        return self.missed ** misses if misses <= self.max_misses else 0.0
+
+
 class ServiceRobot(LinearDomain):
     """The domain object: game, spec, cost arrays and cost-optimal synthesis for p."""
 
     name = 'service_robot'
-    spec_text = ('G(battery > 0) ∧ GF(found) under G(human in one candidate room, '
+    #: The packaged config file the domain is built from by default.
+    default_config = 'service_robot.yaml'
+    SPEC_TEXT = ('G(battery > {empty}) ∧ GF(found) under G(human in one candidate room, '
                  'fixed within a round)')
     #: A round's play is fixed by ρ and the human's room j: C(ρ, p) = Σ_j q_j C(ρ, e_j).
     assumption2 = True
     costs_meaning = ('costs[i][j] = C(rho_i, e_j), time from the round start until the '
                      'human is found in candidate room j')
 
-    def __init__(self, cfg: dict, config_path: str | None = None):
-        """Build the game from a parsed config (``config_path`` only names it)."""
+    def __init__(self, cfg: dict, config_path: str | None = None, *, build: bool = True):
+        """Build the game from a parsed config (``config_path`` only names it).
+
+        ``build=False`` reads and checks the config only (no explicit game): the knowledge
+        DP (``rsr_ros.domains.knowledge_dp``) works from the floor plan and battery.
+        """
         where = os.path.basename(config_path) if config_path else 'config'
         self.config_path = config_path
         self.floorplan = FloorPlan(need(cfg, 'floorplan', dict, where), 'floorplan')
@@ -112,18 +183,22 @@ class ServiceRobot(LinearDomain):
             except UsageError as exc:
                 raise ConfigError(f'config key {exc}') from None
         self.candidates = cand
+        self.sensing = Sensing(cfg.get('sensing') or {}, 'sensing')
+        empty = '0' if not self.battery.reserve else f'{self.battery.reserve:g} % reserve'
+        self.spec_text = self.SPEC_TEXT.format(empty=empty) + self.sensing.assumption_text()
         fp = self.floorplan
         self.dock = fp.node('dock')
         self.look = [fp.node(f'{r}_look') for r in self.labels]
         self.nbrs = [fp.neighbours(i) for i in range(len(fp.node_names))]
         self.degree = max(len(n) for n in self.nbrs)
         self.check_premise()
-        self._build()
+        if build:
+            self._build()
 
     @classmethod
     def from_config(cls, path: str | None = None) -> 'ServiceRobot':
         """Build from a YAML file (default: the packaged config/service_robot.yaml)."""
-        path = path or os.path.join(config_dir(), 'service_robot.yaml')
+        path = path or os.path.join(config_dir(), cls.default_config)
         return cls(load_yaml(path), path)
 
     # -- battery premise (§V-A) ---------------------------------------------------------
@@ -140,65 +215,91 @@ class ServiceRobot(LinearDomain):
         return dijkstra(csr_matrix((w, (src, dst)), shape=(n, n)))
 
     def check_premise(self) -> None:
-        """One candidate per charge: dock → r → dock fits, dock → a → b → dock does not."""
-        L, d, B = self.level_distance(), self.dock, self.battery.B
+        """Require dock → r → dock to fit on a charge (else ConfigError: no plan finds r).
+
+        The paper's second premise, that dock → a → b → dock does not fit for a ≠ b (so a
+        strategy's choice is the order of visits), is not needed by the method: breaking
+        it only warns (:class:`PremiseWarning`, also in ``premise_warnings``).
+        """
+        L, d, bat = self.level_distance(), self.dock, self.battery
+        usable = bat.B - 1 - bat.empty
         for r, x in zip(self.labels, self.look):
             need_lv = L[d, x] + L[x, d]
-            if need_lv > B - 1:
+            if need_lv > usable:
                 raise ConfigError(
                     f'battery premise violated for {r}: dock → {r} → dock needs {need_lv:.0f} '
-                    f'levels of {self.battery.resolution} % but a full battery allows {B - 1} '
-                    f'(battery > 0); lower battery.resolution or the drain')
+                    f'levels of {bat.resolution} % but a full battery allows {usable} '
+                    f'(battery > reserve {bat.reserve:g} %); lower battery.resolution, '
+                    'the drain or the reserve')
+        self.premise_warnings = []
         for a, xa in zip(self.labels, self.look):
             for b, xb in zip(self.labels, self.look):
-                if a != b and L[d, xa] + L[xa, xb] + L[xb, d] <= B - 1:
-                    raise ConfigError(
-                        f'battery premise violated for {a}, {b}: dock → {a} → {b} → dock fits '
-                        f'on one charge ({L[d, xa] + L[xa, xb] + L[xb, d]:.0f} of {B} levels); '
-                        'the battery must force a recharge between candidate rooms')
+                trip = L[d, xa] + L[xa, xb] + L[xb, d]
+                if a != b and trip <= usable:
+                    self.premise_warnings.append(
+                        f'{a}, {b}: dock → {a} → {b} → dock fits on one charge ({trip:.0f} of '
+                        f'{usable} levels), unlike the paper’s setup (the game stays exact)')
+        if self.premise_warnings:
+            warnings.warn(f'battery premise of §V-A not met for {len(self.premise_warnings)} '
+                          f'ordered room pairs, e.g. {self.premise_warnings[0]}',
+                          PremiseWarning, stacklevel=3)
 
     # -- the game -----------------------------------------------------------------------
-    def _canon(self, node, b, K, phase, reveal):
+    def _canon(self, node, b, n, phase, reveal):
         if phase == RETURN and node == self.dock and b == self.battery.B:
-            return (self.dock, b, frozenset(), SEARCH, 'none')   # the round restarts
-        return (node, b, K if phase == SEARCH else frozenset(), phase, reveal)
+            return (self.dock, b, self._zero, SEARCH, 'none')   # the round restarts
+        return (node, b, n if phase == SEARCH else self._zero, phase, reveal)
 
     def _reveal_room(self, key) -> int:
-        node, _, K, phase, reveal = key
+        node, _, n, phase, reveal = key
         if phase != SEARCH or reveal != 'none':
             return -1
+        k = self.sensing.max_misses
         for j, x in enumerate(self.look):
-            if node == x and self.labels[j] not in K:
+            if node == x and n[j] <= k:
                 return j
         return -1
 
+    def _last_look(self, n, j: int) -> bool:
+        """True iff a `not_here` at room j would clear the last room that may hold the human."""
+        k = self.sensing.max_misses
+        return n[j] == k and all(c > k for i, c in enumerate(n) if i != j)
+
     def _successors(self, key):
-        """[(e, a, successor key, cost)] for the allowed (input, output) pairs of a state."""
-        node, b, K, phase, reveal = key
+        """[(e, a, successor key, cost)] for the (input, output) pairs of a state.
+
+        At a look where a `not_here` would clear the last possible room (forbidden by the
+        environment assumption) and misses are modelled, δ still leads to the state with
+        the counts reset: the runtime follows it when the miss bound is exceeded.
+        """
+        node, b, n, phase, reveal = key
         bat, fp, D = self.battery, self.floorplan, self.degree
         j = self._reveal_room(key)
         if j >= 0:
-            out = [(HERE, D + 1, (node, b, K, FOUND, 'here'), 0.0)]
-            if len(self.labels) - len(K) > 1:   # the last unsearched room must reveal `here`
-                out.append((NOT_HERE, D + 1, (node, b, K | {self.labels[j]}, SEARCH,
-                                              'not_here'), 0.0))
+            out = [(HERE, D + 1, (node, b, n, FOUND, 'here'), 0.0)]
+            if not self._last_look(n, j):
+                n2 = n[:j] + (n[j] + 1,) + n[j + 1:]
+                out.append((NOT_HERE, D + 1, (node, b, n2, SEARCH, 'not_here'), 0.0))
+            elif self.sensing.max_misses:
+                out.append((NOT_HERE, D + 1, (node, b, self._zero, SEARCH, 'not_here'), 0.0))
             return out
         out = []
         nxt_phase = SEARCH if phase == SEARCH else RETURN
         for k, nb in enumerate(self.nbrs[node]):
             d = fp.edge_length(node, nb)
             b2 = b - bat.edge_levels(d)
-            if b2 >= 1:                                          # G(battery > 0)
-                out.append((NONE, k, self._canon(nb, b2, K, nxt_phase, 'none'),
+            if b2 > bat.empty:                                   # G(battery > reserve)
+                out.append((NONE, k, self._canon(nb, b2, n, nxt_phase, 'none'),
                             d / self.nav_speed))
         if node == self.dock:
             b2 = min(b + bat.charge_levels, bat.B)
-            out.append((NONE, D, self._canon(node, b2, K, phase, 'none'), bat.charge_step))
+            out.append((NONE, D, self._canon(node, b2, n, phase, 'none'), bat.charge_step))
         return out
 
     def _build(self) -> None:
         B, D = self.battery.B, self.degree
-        start = (self.dock, B, frozenset(), SEARCH, 'none')
+        self._zero = (0,) * len(self.labels)
+        start = (self.dock, B, self._zero, SEARCH, 'none')
         keys, index, edges = [start], {start: 0}, []
         queue = deque([start])
         while queue:
@@ -215,18 +316,20 @@ class ServiceRobot(LinearDomain):
         s_i, e_i, a_i, t_i = (tr[:, k].astype(np.int64) for k in range(4))
         delta = np.repeat(np.arange(S, dtype=np.int32), E * A).reshape(S, E, A)
         delta[s_i, e_i, a_i] = t_i
+        self.reveal_room = np.array([self._reveal_room(k) for k in keys])
+        reveal = self.reveal_room >= 0
+        last = np.array([r >= 0 and self._last_look(k[2], r)
+                         for k, r in zip(keys, self.reveal_room)])
+        # the environment's inputs do not depend on whether the agent has a legal output
+        env_safe = np.stack([~reveal, reveal, reveal & ~last], axis=1)
         sys_safe = np.zeros((S, E, A), dtype=bool)
         sys_safe[s_i, e_i, a_i] = True
-        # the environment's inputs do not depend on whether the agent has a legal output
-        reveal = np.array([self._reveal_room(k) >= 0 for k in keys])
-        last = np.array([len(k[2]) == len(self.labels) - 1 for k in keys])
-        env_safe = np.stack([~reveal, reveal, reveal & ~last], axis=1)
+        sys_safe &= env_safe[:, :, None]       # δ's assumption-violation edges are not moves
         self.cost = np.zeros((S, E, A))
         self.cost[s_i, e_i, a_i] = tr[:, 4]
         self._keys, self._index = keys, index
         self.round_start = 0
         self.found = np.array([k[3] == FOUND for k in keys])
-        self.reveal_room = np.array([self._reveal_room(k) for k in keys])
         names = tuple(self._state_name(k) for k in keys)
         outputs = tuple(f'move{k}' for k in range(D)) + ('charge', 'stay')
         init = np.zeros(S, dtype=bool)
@@ -235,36 +338,58 @@ class ServiceRobot(LinearDomain):
         self.spec = GR1(env_safe=env_safe, sys_safe=sys_safe, guarantees=(self.found,),
                         guarantee_names=('found',))
         self.spec.validate(self.game)
+        self._built = (self.game, self.spec)      # what the knowledge DP's region is of
 
     def _state_name(self, key) -> str:
-        node, b, K, phase, reveal = key
-        searched = ','.join(r for r in self.labels if r in K)
+        node, b, n, phase, reveal = key
+        k = self.sensing.max_misses
+        searched = ','.join(r if c > k else f'{r}:{c}' for r, c in zip(self.labels, n) if c)
         return f'{self.floorplan.node_names[node]}/b{b}/K{{{searched}}}/{phase}/{reveal}'
 
     @cached_property
     def win(self) -> np.ndarray:
-        """GR(1) winning region (``rsr_ros.core.gr1``), computed on first use and cached.
+        """GR(1) winning region, computed on first use and cached.
 
-        Raises Unrealizable naming the round start if the environment wins from it.
+        By the knowledge DP (``rsr_ros.domains.knowledge_dp``: 0.2 s instead of 6 s for the
+        paper's game, 0.4 s instead of ~60 s with misses); state by state equal to
+        ``rsr_ros.core.gr1.winning_region`` (tested), which ``gr1_winning_region`` runs.
+        A game or spec replaced after construction gets the generic fixpoint.  Raises
+        Unrealizable naming the round start if the environment wins from it.
         """
-        win = winning_region(self.game, self.spec)
+        if self.game is self._built[0] and self.spec is self._built[1]:
+            win = KnowledgeDP(self).winning(self._keys)
+        else:
+            win = self.gr1_winning_region()
         if not win[self.round_start]:
             raise Unrealizable(f'unrealizable: the environment wins from the initial state '
                                f'{self._state_name(self._keys[self.round_start])}')
         return win
 
+    def gr1_winning_region(self) -> np.ndarray:
+        """The winning region by the generic GR(1) fixpoint (``core.gr1``), uncached."""
+        return winning_region(self.game, self.spec)
+
     # -- state encoding -----------------------------------------------------------------
     def encode(self, node: int, battery_level: int, searched: frozenset[str], phase: str,
-               reveal: str) -> int | None:
-        """Return the state's index, None if it is not a state of the (reachable) game."""
-        key = (int(node), int(battery_level), frozenset(searched), phase, reveal)
+               reveal: str, misses: dict | None = None) -> int | None:
+        """Return the state's index, None if it is not a state of the (reachable) game.
+
+        ``searched``: rooms cleared this round (k + 1 not-seen looks; k = 0: one);
+        ``misses``: {room: not-seen looks} of rooms not yet cleared (misses modelled only).
+        """
+        k, misses = self.sensing.max_misses, misses or {}
+        n = tuple(k + 1 if r in searched else int(misses.get(r, 0)) for r in self.labels)
+        key = (int(node), int(battery_level), n, phase, reveal)
         return self._index.get(key)
 
     def decode(self, s: int) -> dict:
-        node, b, K, phase, reveal = self._keys[int(s)]
+        node, b, n, phase, reveal = self._keys[int(s)]
+        k = self.sensing.max_misses
         return {'node': self.floorplan.node_names[node], 'node_index': node,
-                'battery_level': b, 'searched': frozenset(K), 'phase': phase,
-                'reveal': reveal}
+                'battery_level': b,
+                'searched': frozenset(r for r, c in zip(self.labels, n) if c > k),
+                'misses': {r: c for r, c in zip(self.labels, n) if 0 < c <= k},
+                'phase': phase, 'reveal': reveal}
 
     def battery_level(self, percent: float) -> int:
         """The game level of a real battery reading: floor, so the game is conservative."""
@@ -273,22 +398,30 @@ class ServiceRobot(LinearDomain):
 
     # -- cost-optimal synthesis (§III, problem (2)) -------------------------------------
     def env_probabilities(self, p) -> np.ndarray:
-        """P(input | state): the reveal at room r given K is q(r) / q(U), U = unsearched.
+        """P(input | state): the posterior that the human is in r, times P(seen).
 
-        When q(U) = 0 (a boundary p and a K it cannot produce) U is uniform instead, so
-        the strategy still plans for every room; such states have probability 0.
+        With n_j not-seen looks into room j this round the posterior is ∝ q_j·m^{n_j} over
+        the rooms not cleared (m = missed_detection; perfect sensing: q_r / q(U), U the
+        unsearched rooms); `here` has that times ``Sensing.see(n_r)``.  When the weights
+        vanish (a boundary p and counts it cannot produce) the prior is uniform instead,
+        so the strategy still plans for every room; such states have probability 0.
         """
         q = self._validate(p)
+        sense = self.sensing
         S = self.game.num_states
         P = np.zeros((S, len(INPUTS)))
         P[:, NONE] = 1.0
         for s in np.flatnonzero(self.reveal_room >= 0):
-            K = self._keys[s][2]
-            U = [j for j, r in enumerate(self.labels) if r not in K]
-            mass = q[U].sum()
-            ph = q[self.reveal_room[s]] / mass if mass > 0 else 1.0 / len(U)
+            n = self._keys[s][2]
+            r = self.reveal_room[s]
+            lik = np.array([sense.likelihood(c) for c in n])
+            U = np.flatnonzero(lik > 0)
+            w = q * lik
+            mass = w[U].sum()
+            post = w[r] / mass if mass > 0 else lik[r] / lik[U].sum()
             if len(U) == 1:
-                ph = 1.0
+                post = 1.0
+            ph = post * sense.see(n[r])
             P[s] = (0.0, ph, 1.0 - ph)
         return P
 
@@ -311,18 +444,38 @@ class ServiceRobot(LinearDomain):
         return float(self._optimise(p)[1][self.round_start])
 
     def env_inputs(self, j: int) -> np.ndarray:
-        """The environment with the human in candidate room j: input per state."""
+        """The environment with the human in candidate room j, sensing perfect: input per state."""
         e = np.full(self.game.num_states, NONE)
         e[self.reveal_room >= 0] = NOT_HERE
         e[self.reveal_room == j] = HERE
         return e
 
+    def env_distribution(self, j: int) -> np.ndarray:
+        """P(input | state) with the human in room j: a look there sees w.p. ``see(n_j)``."""
+        P = np.zeros((self.game.num_states, len(INPUTS)))
+        P[self.reveal_room < 0, NONE] = 1.0
+        P[self.reveal_room >= 0, NOT_HERE] = 1.0
+        for s in np.flatnonzero(self.reveal_room == j):
+            ph = self.sensing.see(self._keys[s][2][j])
+            P[s] = (0.0, ph, 1.0 - ph)
+        return P
+
     def costs(self, strategy: Strategy) -> np.ndarray:
-        """C(ρ, e_j), j = 1..n: executed time from the round start until the human is found."""
-        return costs_mod.vertex_costs(self.game, self.spec, strategy, self.cost,
-                                      self.round_start,
-                                      [self.env_inputs(j) for j in range(len(self.labels))],
-                                      self.found)
+        """C(ρ, e_j): time from the round start until the human in room j is found.
+
+        Perfect sensing: one executed play.  With misses: the expected time under the
+        miss model (a Markov chain of ρ and the looks), so C(ρ, p) = Σ_j q_j C(ρ, e_j)
+        by total expectation and C*(p) = V(round start) stays exact.
+        """
+        n = len(self.labels)
+        if not self.sensing.max_misses:
+            return costs_mod.vertex_costs(self.game, self.spec, strategy, self.cost,
+                                          self.round_start,
+                                          [self.env_inputs(j) for j in range(n)], self.found)
+        return costs_mod.expected_vertex_costs(self.game, strategy, self.cost,
+                                               self.round_start,
+                                               [self.env_distribution(j) for j in range(n)],
+                                               self.found)
 
     def evaluate(self, strategy: Strategy, p) -> float:
         """C(ρ, p) = Σ_j q_j C(ρ, e_j) (Assumption 2 holds by construction)."""
@@ -339,11 +492,17 @@ class ServiceRobot(LinearDomain):
 
     # -- behaviour ----------------------------------------------------------------------
     def _worst_play(self, strategy: Strategy):
-        """The play in which every reveal but the last says `not_here`."""
-        last = len(self.labels) - 1
+        """The perfect-sensing play with the human in the room the strategy looks into last.
+
+        A reveal says `here` at the first look into the last room never looked into (or
+        where `not_here` is not allowed), else `not_here`; re-looks the strategy makes
+        after a `not_here` show in the play.
+        """
         env = np.full(self.game.num_states, NONE)
         for s in np.flatnonzero(self.reveal_room >= 0):
-            env[s] = HERE if len(self._keys[s][2]) == last else NOT_HERE
+            n, r = self._keys[s][2], self.reveal_room[s]
+            first_last = n[r] == 0 and all(c for i, c in enumerate(n) if i != r)
+            env[s] = HERE if first_last or self._last_look(n, r) else NOT_HERE
         return costs_mod.play_cost(self.game, self.spec, strategy, self.cost,
                                    self.round_start, env, self.found)[1]
 
@@ -411,3 +570,15 @@ class ServiceRobot(LinearDomain):
                              'seconds': round(time.perf_counter() - t0, 3),
                              'seconds_per_strategy': [round(t, 4) for t in times]},
         }
+
+
+class ServiceRobotRobust(ServiceRobot):
+    """The service robot with sensing misses, a battery reserve and idle drain.
+
+    The same game construction from ``config/service_robot_robust.yaml``; its own bundle
+    (``strategies/service_robot_robust/``), which ``rsr demo`` runs.  Table I and Fig. 3
+    stay on :class:`ServiceRobot` (perfect sensing, the paper's setup).
+    """
+
+    name = 'service_robot_robust'
+    default_config = 'service_robot_robust.yaml'

@@ -282,3 +282,74 @@ def parse_decision_record(text) -> dict:
     if not isinstance(rec, dict):
         raise BeliefError(f'decision record {text[:QUOTE]!r} is not a JSON object')
     return rec
+
+
+# -- navigation status ----------------------------------------------------------------------
+#: Topic on which a navigator reports its goals' outcomes (sim_node publishes it).
+NAVIGATION_STATUS_TOPIC = 'navigation_status'
+#: The statuses of a goal, as Nav2's NavigateToPose reports them (executing, succeeded,
+#: aborted).
+NAVIGATION_STATUSES = ('active', 'succeeded', 'aborted')
+
+
+def format_navigation_status(stamp: float, goal_xy, status: str, reason: str = '') -> str:
+    """JSON (std_msgs/String.data) ``{"stamp": s, "goal": {"x", "y"}, "status", "reason"}``
+    for a goal (m, map) becoming ``status`` at simulated/ROS time ``stamp`` (s)."""
+    if status not in NAVIGATION_STATUSES:
+        raise BeliefError(f'navigation status {status!r} is not one of {NAVIGATION_STATUSES}')
+    x, y = (float(v) for v in goal_xy)
+    return json.dumps({'stamp': float(stamp), 'goal': {'x': x, 'y': y}, 'status': status,
+                       'reason': str(reason)}, sort_keys=True, allow_nan=False)
+
+
+def parse_navigation_status(text) -> dict:
+    """The dict of a ``navigation_status`` text; BeliefError naming what is wrong."""
+    if not isinstance(text, str) or _depth(text) > MAX_RECORD_DEPTH:
+        raise BeliefError(f'navigation status {str(text)[:QUOTE]!r} is not a flat JSON text')
+    try:
+        rec = json.loads(text)
+    except ValueError as exc:
+        raise BeliefError(f'navigation status {text[:QUOTE]!r} is not JSON: {exc}') from None
+    goal = rec.get('goal') if isinstance(rec, dict) else None
+    if (not isinstance(rec, dict) or rec.get('status') not in NAVIGATION_STATUSES
+            or not isinstance(goal, dict)
+            or not all(isinstance(goal.get(k), (int, float)) and not isinstance(goal.get(k), bool)
+                       for k in 'xy')
+            or not isinstance(rec.get('stamp'), (int, float))):
+        raise BeliefError(f'navigation status {text[:QUOTE]!r} needs stamp, goal {{x, y}} '
+                          f'and status in {NAVIGATION_STATUSES}')
+    return rec
+
+
+# -- lock-step acknowledgements -------------------------------------------------------------
+def format_ack(node: str, counts: dict) -> str:
+    """The JSON text (std_msgs/String.data) of a lock-step acknowledgement: ``{"node",
+    "pose", "battery", "observation", "belief"}`` — how many pose / battery / observation
+    messages ``node`` has processed, and the sequence number of the last belief it
+    consumed (the switcher) or published (belief_node); absent keys are 0."""
+    if node not in LOCK_STEP_NODES:
+        raise BeliefError(f'lock-step node {node!r} is not one of {LOCK_STEP_NODES}')
+    rec = {'node': node}
+    for key in LOCK_STEP_KEYS:
+        value = counts.get(key, 0)
+        rec[key] = int(value) if isinstance(value, int) and not isinstance(value, bool) else 0
+    return json.dumps(rec, sort_keys=True)
+
+
+def parse_ack(text) -> dict:
+    """A lock-step acknowledgement as a dict (all LOCK_STEP_KEYS, ints >= 0, and node);
+    BeliefError naming what is wrong."""
+    if not isinstance(text, str) or len(text) > MAX_OBSERVATION_CHARS or _depth(text) > 1:
+        raise BeliefError(f'lock-step ack {str(text)[:QUOTE]!r} is not a flat JSON text')
+    try:
+        rec = json.loads(text)
+    except ValueError as exc:
+        raise BeliefError(f'lock-step ack {text[:QUOTE]!r} is not JSON: {exc}') from None
+    if not isinstance(rec, dict) or rec.get('node') not in LOCK_STEP_NODES:
+        raise BeliefError(f'lock-step ack {text[:QUOTE]!r} needs "node" in {LOCK_STEP_NODES}')
+    for key in LOCK_STEP_KEYS:
+        value = rec.setdefault(key, 0)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise BeliefError(f'lock-step ack {text[:QUOTE]!r}: {key} must be an integer '
+                              f'>= 0')
+    return rec

@@ -32,6 +32,9 @@ def register(sub) -> None:
     p.add_argument('--gr1', action='store_true',
                    help='only the GR(1) backends comparison (gr1_backends: explicit, symbolic, '
                         'omega on the spec families; plot bench/gr1_growth.png)')
+    p.add_argument('--scaling', action='store_true',
+                   help='only the service-robot scaling benchmark (scaling: knowledge DP vs '
+                        'the explicit game against candidate rooms; plot bench/scaling.png)')
     p.add_argument('--out', default=DEFAULT_OUT)
     p.set_defaults(func=run)
 
@@ -40,6 +43,8 @@ def run(args) -> int:
     names = topics() if not args.only else [t.strip() for t in args.only.split(',') if t.strip()]
     if args.gr1:
         names = ['gr1_backends']
+    if args.scaling:
+        names = ['scaling']
     unknown = sorted(set(names) - set(topics()))
     if unknown:
         known = ', '.join(topics())
