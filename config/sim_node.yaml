@@ -11,6 +11,16 @@ sim_node:
     missed_detection: 0.05          # P(not seen | human in view)
     false_alarm: 0.02               # P(seen | human not in view)
     sensing_range: 4.0              # m
+    navigation_mode: planner        # planner (free space, Nav2-like) | waypoints (graph)
+    fail_abort: 0.0                 # P(injected navigation abort) per goal (planner mode)
+    fail_detour: 0.0                # P(injected detour) per goal
+    fail_stall: 0.0                 # P(injected stall) per goal
+    stall_duration: 5.0             # s an injected stall lasts
+    scan_rate: 0.0                  # Hz (sim time) of /scan; 0 = no laser (the loop: speed)
+    cmd_vel_timeout: 0.5            # s (sim time) one cmd_vel message drives the robot
+    # REP 105 says `odom`; switcher_node still wants a map-frame odom (until its pose_source
+    # parameter lands), and the sim's odom frame coincides with map (identity map -> odom).
+    odom_frame: map
     # The human's true distribution over the candidate rooms [R1, R4, R8], per round:
     # YAML list of {from_round, p}; the last entry with from_round <= round applies.
     schedule: "[{from_round: 0, p: [0.7, 0.1, 0.2]}, {from_round: 10, p: [0.1, 0.7, 0.2]}, {from_round: 20, p: [0.2, 0.1, 0.7]}]"

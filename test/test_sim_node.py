@@ -6,14 +6,16 @@ import sys
 import time
 
 from conftest import read_until, RosHarness, SIGINT_EXIT_SECONDS
-from geometry_msgs.msg import PoseStamped
-from nav_msgs.msg import Odometry
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Twist, Vector3
+from nav_msgs.msg import OccupancyGrid, Odometry
 import pytest
 import rclpy
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
-from sensor_msgs.msg import BatteryState
-from std_msgs.msg import String
+from sensor_msgs.msg import BatteryState, LaserScan
+from std_msgs.msg import (Float64MultiArray, Int32, MultiArrayDimension, MultiArrayLayout,
+                          String)
+from visualization_msgs.msg import MarkerArray
 
 from rsr_ros.errors import ConfigError
 from rsr_ros.nodes.sim_node import (CLOCK_QOS, OBSERVATION_QOS, parse_waits, SimNode, STATE_QOS,
@@ -24,8 +26,9 @@ REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PARAMS_FILE = os.path.join(REPO, 'config', 'sim_node.yaml')
 #: Seconds to wait for discovery or for a message.
 WAIT_S = 20.0
-#: Odometry within this distance (m) of the goal waypoint counts as arrived.
-ARRIVED_M = 0.12
+#: Odometry within this distance (m) of the goal waypoint counts as arrived (the goal is
+#: 0.05 m off it; the planner stops within 0.08 m of the goal).
+ARRIVED_M = 0.15
 
 
 @pytest.fixture
@@ -65,7 +68,7 @@ def test_streams_and_goal(ros):
     times = [seconds(m.clock) for m in got['clock']]
     assert times == sorted(times) and times[-1] > times[0]
     odom, bat = got['odom'][-1], got['battery'][-1]
-    assert odom.header.frame_id == 'map' and odom.child_frame_id == 'base_link'
+    assert odom.header.frame_id == 'odom' and odom.child_frame_id == 'base_link'   # REP 105
     assert 0.0 < bat.percentage <= 1.0 and bat.present
     spin_until(lambda: got['human_truth'] and got['human_truth'][-1].data == 'R4', 'truth R4')
     # the probe's clock follows /clock (use_sim_time)
@@ -89,6 +92,65 @@ def test_streams_and_goal(ros):
     drained = [m.percentage for m in got['battery']]
     assert min(drained) < 1.0 and \
         got['battery'][-1].power_supply_status != BatteryState.POWER_SUPPLY_STATUS_CHARGING
+
+
+def test_map_scan_markers_status_and_cmd_vel(ros):
+    context, add, spin_until = ros
+    sim = add(SimNode(context=context, parameter_overrides=[
+        Parameter('seed', value=1), Parameter('fail_abort', value=1.0)]))
+    node = add(rclpy.create_node('bed_probe', context=context))
+    got = {k: [] for k in ('map', 'scan', 'amcl', 'status', 'static', 'markers')}
+    node.create_subscription(OccupancyGrid, 'map', got['map'].append, STATE_QOS)
+    node.create_subscription(LaserScan, 'scan', got['scan'].append, STREAM_QOS)
+    node.create_subscription(PoseWithCovarianceStamped, 'amcl_pose', got['amcl'].append,
+                             STATE_QOS)
+    node.create_subscription(String, wire.NAVIGATION_STATUS_TOPIC, got['status'].append,
+                             OBSERVATION_QOS)
+    node.create_subscription(MarkerArray, 'map_markers', got['static'].append, STATE_QOS)
+    node.create_subscription(MarkerArray, 'markers', got['markers'].append, STATE_QOS)
+    goal_pub = node.create_publisher(PoseStamped, 'goal', STATE_QOS)
+    cmd_pub = node.create_publisher(Twist, 'cmd_vel', 10)
+    belief_pub = node.create_publisher(Float64MultiArray, 'belief', 10)
+    strategy_pub = node.create_publisher(Int32, 'active_strategy', 10)
+    spin_until(lambda: got['map'] and got['static'] and got['scan'] and got['amcl'],
+               'latched map and markers, scan, amcl_pose')
+    grid = got['map'][0]
+    assert grid.header.frame_id == 'map' and len(grid.data) == grid.info.width * \
+        grid.info.height and 100 in grid.data and 0 in grid.data
+    scan = got['scan'][-1]
+    assert len(scan.ranges) == 360 and scan.range_max == pytest.approx(3.5)
+    assert got['amcl'][-1].header.frame_id == 'map'
+    assert {m.ns for m in got['static'][0].markers} >= {'rooms', 'waypoints', 'dock'}
+    # an injected abort (fail_abort 1) is reported on navigation_status
+    spin_until(lambda: goal_pub.get_subscription_count() > 0, 'discovery of goal')
+    goal = PoseStamped()
+    goal.header.frame_id = 'map'
+    goal.pose.position.x, goal.pose.position.y = 9.4, 5.4
+    goal_pub.publish(goal)
+    spin_until(lambda: any(wire.parse_navigation_status(m.data)['status'] == 'aborted'
+                           for m in got['status']), 'an aborted navigation status')
+    first = wire.parse_navigation_status(got['status'][0].data)
+    assert first['status'] == 'active' and first['goal'] == {'x': 9.4, 'y': 5.4}
+    # belief and strategy are drawn
+    spin_until(lambda: belief_pub.get_subscription_count() > 0 and
+               strategy_pub.get_subscription_count() > 0, 'discovery of belief, strategy')
+    belief_pub.publish(wire_belief([0.7, 0.1, 0.2]))
+    strategy_pub.publish(Int32(data=2))
+
+    def drawn():
+        texts = {m.text for a in got['markers'] for m in a.markers}
+        return 'R1 0.70' in texts and 'active strategy: ρ2' in texts
+    spin_until(drawn, 'belief and strategy markers')
+    # cmd_vel drives the (stopped) robot
+    x0 = sim.sim.true_pose.x
+    spin_until(lambda: cmd_pub.get_subscription_count() > 0, 'discovery of cmd_vel')
+    spin_until(lambda: cmd_pub.publish(Twist(linear=Vector3(x=-0.2))) or
+               abs(sim.sim.true_pose.x - x0) > 0.1, 'the robot moving on cmd_vel')
+
+
+def wire_belief(p):
+    dim = MultiArrayDimension(label=wire.encode_layout(['R1', 'R4', 'R8']), size=3, stride=3)
+    return Float64MultiArray(layout=MultiArrayLayout(dim=[dim]), data=[float(q) for q in p])
 
 
 def test_parameters_validated(ros):

@@ -42,7 +42,11 @@ from rsr_ros.nodes.common import init, shutdown
 
 #: The closed loop's topics (README topic table).
 DEFAULT_TOPICS = ['/clock', '/odom', '/battery', '/human_observation', '/belief', '/goal',
-                  '/goal_room', '/active_strategy', '/bounds', '/switch_event']
+                  '/goal_room', '/active_strategy', '/bounds', '/switch_event',
+                  # what a viewer shows (docs/sim.md): map, markers, map-frame pose, laser,
+                  # TF, the navigator's outcomes and an external controller's commands
+                  '/map', '/map_markers', '/markers', '/amcl_pose', '/scan', '/tf',
+                  '/tf_static', '/navigation_status', '/cmd_vel']
 #: Depth of the recorder's subscriptions (rosbag2's default request QoS depth).
 SUBSCRIPTION_DEPTH = 10
 #: Longest the main loop waits before looking at the stop flag again, seconds.

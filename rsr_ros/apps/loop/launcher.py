@@ -29,9 +29,10 @@ from rsr_ros.errors import UsageError
 #: (≈ 10 ms wall = 0.2 s sim) is far shorter than the ≥ 5 s sim between a sighting and the
 #: step that first uses the new p: latency cannot change a decision (docs/demo.md).
 REAL_TIME_FACTOR = 20.0
-#: Topics the recorder logs in the demo.
+#: Topics the recorder logs in the demo (not /scan: 1.4 kB at 5 Hz, ~20 MB per 30 rounds).
 TOPICS = ['/clock', '/odom', '/battery', '/human_observation', '/human_truth', '/belief',
-          '/goal', '/goal_room', '/active_strategy', '/bounds', '/switch_event', '/decision']
+          '/goal', '/goal_room', '/active_strategy', '/bounds', '/switch_event', '/decision',
+          '/map', '/map_markers', '/markers', '/amcl_pose', '/navigation_status']
 #: sim_node holds simulated time at 0 until these subscriptions exist: every input of the
 #: switcher has the switcher and the recorder on it, and the recorder has /decision, so the
 #: log holds the whole run from its first message (replay needs every input).

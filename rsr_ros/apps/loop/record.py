@@ -4,17 +4,22 @@ Messages are CDR-encoded from the ``.msg`` definitions (``mcap_ros2``'s dynamic 
 no rclpy is needed; log time = sim time, as the recorder's with ``use_sim_time``.  The outputs
 are written the way switcher_node publishes them: ``/goal`` (PoseStamped in ``map``) and
 ``/goal_room`` when the room goal changes, ``/active_strategy`` (Int32, ρ number) when the
-strategy changes, one ``/decision`` record per runtime decision.
+strategy changes, one ``/decision`` record per runtime decision.  For a viewer: ``/map``
+and ``/map_markers`` once at t = 0, ``/markers`` (goal, belief, strategy) on every change
+(rsr_ros.sim.mapgrid / markers, as sim_node publishes them).
 """
 from __future__ import annotations
 
 import functools
 import math
 
+from rsr_ros.domains.floorplan import FloorPlan
 from rsr_ros.logs import msgdefs
 from rsr_ros.logs.replay import ACTIVE_BASE
 from rsr_ros.logs.writer import McapWriter, qos_profile
 from rsr_ros.runtime.wire import decision_record, DECISION_TOPIC, encode_layout
+from rsr_ros.sim import markers
+from rsr_ros.sim.mapgrid import OccupancyMap
 
 LATCHED = [qos_profile(durability='transient_local', depth=1)]
 STREAM = [qos_profile(depth=10)]
@@ -30,6 +35,9 @@ TOPICS = {
     '/goal_room': ('std_msgs/msg/String', LATCHED),
     '/active_strategy': ('std_msgs/msg/Int32', LATCHED),
     DECISION_TOPIC: ('std_msgs/msg/String', [qos_profile(depth=100)]),
+    '/map': ('nav_msgs/msg/OccupancyGrid', LATCHED),
+    '/map_markers': ('visualization_msgs/msg/MarkerArray', LATCHED),
+    '/markers': ('visualization_msgs/msg/MarkerArray', LATCHED),
 }
 
 
@@ -45,15 +53,25 @@ def _stamp(t: float) -> dict:
     return {'sec': sec, 'nanosec': min(999_999_999, int(round((t - sec) * 1e9)))}
 
 
-def write_run(result, path: str) -> str:
+def write_run(result, path: str, floorplan: FloorPlan | None = None) -> str:
     """Write a switching-policy :class:`LoopResult` (its inputs, decisions, truths) to
-    ``path``; returns the path."""
+    ``path``; returns the path.  ``floorplan`` (default: the packaged one, the demo's)
+    draws the map and markers."""
+    fp = floorplan or FloorPlan.from_file()
     with McapWriter(path) as w:
         for topic, (type_name, qos) in TOPICS.items():
             w.add_topic(topic, type_name, qos)
 
         def put(topic, t, msg):
             w.write(topic, encoder(TOPICS[topic][0])(msg), int(round(t * 1e9)))
+        put('/map', 0.0, {'header': {'stamp': _stamp(0.0), 'frame_id': 'map'},
+                          **OccupancyMap(fp).grid_fields()})
+        put('/map_markers', 0.0, {'markers': markers.static_markers(fp)})
+        shown = {'goal': None, 'belief': None, 'strategy': None}
+
+        def draw(t, **changes):
+            shown.update(changes)
+            put('/markers', t, {'markers': markers.state_markers(fp, t, **shown)})
         truths = list(result.truths)
         decisions = iter(result.decisions)
         goal = active = None
@@ -68,9 +86,11 @@ def write_run(result, path: str) -> str:
                                  'pose': {'position': {'x': g['x'], 'y': g['y']},
                                           'orientation': {'w': 1.0}}})
                 put('/goal_room', t, {'data': g['room']})
+                draw(t, goal=goal)
             if active != d['active']:
                 active = d['active']
                 put('/active_strategy', t, {'data': active + ACTIVE_BASE})
+                draw(t, strategy=f'ρ{active + ACTIVE_BASE}')
         seq = 0
 
         def take(n, t):
@@ -100,5 +120,6 @@ def write_run(result, path: str) -> str:
                 put('/belief', t, {'layout': {'dim': [{'label': encode_layout(rooms),
                                                        'size': len(p), 'stride': len(p)}],
                                               'data_offset': 0}, 'data': list(p)})
+                draw(t, belief=dict(zip(rooms, (float(q) for q in p))))
             take(count, t)
     return path
