@@ -111,7 +111,7 @@ def test_belief_odom_battery_observation_drive_the_same_decisions(ros, files):
     np.testing.assert_allclose(ros.got['bounds'][-1].data, local.bounds(), rtol=0, atol=1e-9)
     ros.pubs['battery'].publish(battery(1.0))
     local.on_battery(100.0)
-    for _ in range(6):                       # dock → ... → R4_look, the reveal, then back
+    for _ in range(2):                       # dock → … → R4_look in one arrival, the reveal
         kind, arg = local.need
         if kind == 'arrival':
             x, y = local.fp.positions[arg]

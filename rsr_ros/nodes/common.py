@@ -1,12 +1,14 @@
 """What every rsr_ros node's ``main`` does: init, spin, clean shutdown, one-line errors."""
 from __future__ import annotations
 
+import signal
 import sys
 
 import rclpy
 from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.qos import DurabilityPolicy, QoSPolicyKind, QoSProfile, ReliabilityPolicy
+from rclpy.qos_overriding_options import QoSOverridingOptions
 from rclpy.signals import SignalHandlerOptions
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout
 import yaml
@@ -40,6 +42,27 @@ EVENT_QOS = _reliable(100)
 DECISION_QOS = _reliable(100, latched=True)
 #: /clock: RELIABLE depth 1 (compatible with rclpy's best-effort time source).
 CLOCK_QOS = _reliable(1)
+#: Sensor *subscriptions* (pose, battery): BEST_EFFORT + VOLATILE like SensorDataQoS
+#: (REP 2003), so best-effort sensor publishers (TurtleBot3's battery_state) and reliable
+#: ones (AMCL's amcl_pose, the sim) both match; depth 50 as STREAM_QOS, not SensorDataQoS's
+#: 5 (the simulator runs 20x real time).
+SENSOR_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.BEST_EFFORT,
+                        durability=DurabilityPolicy.VOLATILE)
+#: State *subscriptions* (belief, goal_pose): RELIABLE + VOLATILE, so a default-QoS
+#: (volatile) publisher matches as well as a latched one; a volatile reader gets no
+#: history, so the publishers re-publish (belief_node periodically, the switcher's goal
+#: on every new match and periodically).
+STATE_SUB_QOS = _reliable(1)
+#: The QoS policies every endpoint lets parameters override:
+#: ``qos_overrides./<topic>.<publisher|subscription>.<history|depth|reliability|durability>``.
+OVERRIDABLE_POLICIES = (QoSPolicyKind.HISTORY, QoSPolicyKind.DEPTH, QoSPolicyKind.RELIABILITY,
+                        QoSPolicyKind.DURABILITY)
+
+
+def qos_overrides(entity_id: str | None = None) -> QoSOverridingOptions:
+    """``QoSOverridingOptions`` for an endpoint (``entity_id`` tells two endpoints of one
+    topic in one node apart)."""
+    return QoSOverridingOptions(list(OVERRIDABLE_POLICIES), entity_id=entity_id)
 
 
 def declare_parameters(node, parameters: dict) -> None:
@@ -148,11 +171,22 @@ def init(args=None, handle_signals: bool = True) -> None:
         raise UsageError(f'bad --ros-args: {text}') from None
 
 
+def _quiet_signals() -> None:
+    """Ignore further SIGINT/SIGTERM: the node is stopping; a second signal during the
+    clean-up must not raise a KeyboardInterrupt traceback out of it."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        signal.signal(sig, signal.SIG_IGN)
+
+
 def spin_main(name: str, factory, args=None) -> int:
-    """Run the node ``factory()`` until SIGINT or external shutdown.
+    """Run the node ``factory()`` until SIGINT, SIGTERM or external shutdown.
 
     Returns 0 on a clean stop, 2 (with one line on stderr, no traceback) when the node
-    cannot start: an invalid parameter, bundle or config.
+    cannot start: an invalid parameter, bundle or config.  rclpy's signal handlers (SIGINT
+    and SIGTERM, installed even where SIGINT was inherited as ignored, as in a background
+    job of a script) shut the context down from another thread; a callback or the
+    executor that meets the dead context then raises rclpy's RCLError (a RuntimeError):
+    after a shutdown that is the stop asked for, not an error.
     """
     try:
         init(args)
@@ -161,16 +195,29 @@ def spin_main(name: str, factory, args=None) -> int:
         return exc.exit_code
     node = None
     code = 0
+    # the executor exists before the node: a signal while the node starts must not leave a
+    # half-made executor (rclpy.spin makes its own), whose __del__ prints a traceback
+    executor = SingleThreadedExecutor()
     try:
         node = factory()
-        rclpy.spin(node)
+        executor.add_node(node)
+        executor.spin()
     except (RsrError, ParameterException) as exc:
         print(f'{name}: error: {exc}', file=sys.stderr)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except RuntimeError:
+        if rclpy.ok():
+            raise                       # a real error, not the shutdown race
     finally:
-        if node is not None:
-            node.destroy_node()
+        _quiet_signals()
+        try:
+            executor.shutdown()
+            if node is not None:
+                node.destroy_node()
+        except RuntimeError:
+            if rclpy.ok():
+                raise
         shutdown()
     return code
