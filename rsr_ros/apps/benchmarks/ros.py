@@ -17,6 +17,8 @@ import time
 
 import numpy as np
 
+from rsr_ros.apps.loop.launcher import domain_id
+
 #: The belief → goal latency the switcher must stay below at the 99th percentile (ms).
 TARGET_P99_MS = 5.0
 #: Seconds to wait for discovery, node start-up or one answer.
@@ -74,7 +76,7 @@ def _step_times(bundle, domain, n: int) -> dict:
 def run(quick: bool = False) -> dict:
     """Median/p99 of belief→decision and belief→goal across two processes; step time."""
     os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    os.environ.setdefault('ROS_DOMAIN_ID', str(101 + os.getpid() % 100))
+    os.environ['ROS_DOMAIN_ID'] = str(domain_id())    # the user's, else 1..100 by pid
     from rsr_ros.bundle import format as bundles
     from rsr_ros.domains.service_robot import ServiceRobot
     from rsr_ros.nodes.probe import SwitcherProbe   # rclpy: imported only when run
