@@ -46,6 +46,9 @@ MAX_OBSERVATION_CHARS = 1024
 MAX_RECORD_DEPTH = 8
 #: Longest observation / record text quoted in an error message.
 QUOTE = 40
+#: Nodes whose acknowledgements gate the simulator in lock-step, and the counts they carry.
+LOCK_STEP_NODES = ('switcher_node', 'belief_node')
+LOCK_STEP_KEYS = ('pose', 'battery', 'observation', 'belief')
 
 
 class BeliefError(UsageError, ValueError):
