@@ -209,6 +209,29 @@ def test_each_failure_kind_does_what_it_says(config):
             <= XY_GOAL_TOLERANCE
 
 
+def test_a_resent_goal_keeps_its_plan_and_an_aborted_one_is_retried(config):
+    look = config.floorplan.positions[config.floorplan.node('R4_look')]
+    with Simulation(config.with_sim(fail_abort=0.5), seed=2) as sim:
+        kinds = []
+        for _ in range(6):                        # until an abort (seeded: reproducible)
+            sim.set_goal_xy(look)
+            sim.step_for(1.0)
+            first = sim.navigator.failure
+            sim.set_goal_xy(look)                 # re-sent while active: nothing changes
+            assert sim.navigator.failure is first and sim.nav_status == 'active'
+            while sim.nav_status == 'active':
+                sim.step()
+            kinds.append(first.kind)
+            if sim.nav_status == 'aborted':
+                break
+            sim.set_goal('dock')
+            while sim.nav_status == 'active':
+                sim.step()
+        assert kinds[-1] == 'abort'
+        sim.set_goal_xy(look)                     # the switcher re-sends after an abort
+        assert sim.nav_status == 'active' and sim.navigator.failure is not first
+
+
 def test_bad_failure_and_mode_parameters_are_rejected(config):
     with pytest.raises(ConfigError, match='fail_abort'):
         config.with_sim(fail_abort=1.5)

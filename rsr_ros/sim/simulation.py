@@ -33,6 +33,8 @@ SETTLE_STEPS = 10
 #: Arrival within this distance (m) of a look pose or the dock counts as being there
 #: (Nav2's default xy_goal_tolerance).
 DECISION_TOLERANCE = 0.25
+#: Goals closer than this (m) to the active one are the same goal.
+SAME_GOAL = 1e-3
 
 
 @dataclass(frozen=True)
@@ -143,10 +145,15 @@ class Simulation:
 
     def set_goal_xy(self, xy) -> None:
         """Navigate to a position (m, map): the exact point in planner mode, the waypoint
-        it means (``goal_from_xy``) in waypoint mode."""
+        it means (``goal_from_xy``) in waypoint mode.  The goal being driven to, sent
+        again, changes nothing; sent after it was aborted, it is tried again."""
         if not self.planner_mode:
             self.set_goal(self.goal_from_xy(xy))
             return
+        goal = self.navigator.goal
+        if (self._nav_status == ACTIVE and goal is not None
+                and np.hypot(*(np.asarray(xy, float) - goal)) < SAME_GOAL):
+            return      # a re-sent goal (a latched topic, a periodic re-publish): keep going
         status = self.navigator.set_goal(xy, self.pose.xy, self.time)
         self._nav_event(ACTIVE)
         if status == ABORTED:
