@@ -10,8 +10,10 @@ import pytest
 from rsr_ros.apps.loop import launcher, record
 from rsr_ros.domains.config import config_dir
 from rsr_ros.errors import ConfigError
+from rsr_ros.logs import msgdefs
 from rsr_ros.nodes import recorder_node
 from rsr_ros.runtime import wire
+from rsr_ros.sim import markers
 from rsr_ros.sim.config import SimConfig
 from rsr_ros.sim.failures import draw, FailureRates
 from rsr_ros.sim.mapgrid import OccupancyMap, OCCUPIED
@@ -321,3 +323,17 @@ def test_foxglove_layout_shows_what_the_demo_records():
     assert wanted <= set(launcher.TOPICS)                    # the demo records them
     assert wanted - {'/decision'} <= set(recorder_node.DEFAULT_TOPICS)
     assert {'/map', '/map_markers', '/markers'} <= set(record.TOPICS)   # in-process log too
+
+
+def test_the_logs_know_the_new_message_definitions():
+    for type_name in ('nav_msgs/msg/OccupancyGrid', 'sensor_msgs/msg/LaserScan',
+                      'visualization_msgs/msg/MarkerArray', 'geometry_msgs/msg/Twist',
+                      'geometry_msgs/msg/PoseWithCovarianceStamped'):
+        text = msgdefs.full_definition(type_name)
+        stamped = not type_name.endswith('Twist')
+        assert text and ('MSG: std_msgs/Header' in text) == stamped, type_name
+    # the in-process writer encodes what sim.markers builds
+    fp = SimConfig.load().floorplan
+    encode = record.encoder('visualization_msgs/msg/MarkerArray')
+    assert encode({'markers': markers.state_markers(fp, 1.0, (1.0, 3.0), [(7, 3), (1, 3)],
+                                                    {'R1': 0.5}, 'ρ1')})
