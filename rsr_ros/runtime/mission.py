@@ -179,6 +179,7 @@ class MissionRuntime:
         self.battery: float | None = None          # percent
         self.battery_level: int | None = None      # game level of the reading
         self.pending: dict[str, _Pending] = {}
+        self.miss_bound_exceeded = 0   # looks the miss assumption forbids (counts reset)
         self.steps = 0
         self.waiting = ''          # what the next step waits for, in words
         self.need: tuple = ()      # the same as data: ('arrival', node), ('observation',
@@ -288,6 +289,10 @@ class MissionRuntime:
         a = strategy.move(self.memory, self.g, NONE)[0] if e == NONE else NO_ACTION
         nxt = self.g if a == NO_ACTION else int(self.game.delta[self.g, NONE, a])
         self.next_waypoint = self._goal(int(self.node_of[nxt]))
+        if s != self.g and self.node_of[s] == self.node_of[self.g]:
+            # a look again after a miss: the robot must leave the look pose and come back
+            # (a look is made on arrival), so the goal is the way out first
+            self.goal = self.next_waypoint
         self._goals[key] = (self.goal, self.next_waypoint, self.goal_time)
 
     def _record(self, kind, g, e, a, g_next, previous, switched, reason, p) -> Decision:
@@ -465,6 +470,8 @@ class MissionRuntime:
                     self.need = ('observation', self.labels[room])
                     break
                 e = HERE if obs.seen else NOT_HERE
+                if not self.domain.spec.env_safe[g, e] and self._miss_bound_exceeded(out, g, e):
+                    continue
             else:
                 e = NONE
             a, _ = self.controller.peek(g, e)
@@ -491,6 +498,20 @@ class MissionRuntime:
             if g_next == g:     # a self-loop (charging when full): one step per input
                 break
         return out
+
+    def _miss_bound_exceeded(self, out: list, g: int, e: int) -> bool:
+        """A `not_here` the game's miss assumption forbids (the last room that may hold the
+        human missed more than ``max_misses`` times): follow δ's reset edge to the same pose
+        with this round's look counts cleared and restart θ/τ there (a ``start`` record
+        inside the round, counted in ``miss_bound_exceeded``).  False if the game has no
+        such edge (perfect sensing) or its target is not winning."""
+        s = int(self.game.delta[g, e, self.STAY])
+        if s == g or not self.domain.win[s]:
+            return False
+        self.pending.pop(self.labels[int(self.reveal_room[g])], None)
+        self.miss_bound_exceeded += 1
+        out.append(self.reset(s))
+        return True
 
     def _step(self, g, e) -> Decision:
         if e != NONE:

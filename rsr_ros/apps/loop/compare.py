@@ -11,15 +11,24 @@ import json
 import os
 import time
 
+from rsr_ros import domains
 from rsr_ros.apps.console import console
 from rsr_ros.apps.loop import engine as eng
 from rsr_ros.apps.loop import launcher
 from rsr_ros.apps.loop.record import write_run
 from rsr_ros.apps.plots import report
+from rsr_ros.bundle import format as bundles
+from rsr_ros.runtime.mission import MissionRuntime
 
 #: Labels of the comparison table.
 POLICY_NAMES = {'switching': '(a) switching θ/τ', 'fixed': '(b) fixed uninformed (GR(1))',
                 'resynth': '(c) exact re-synthesis per round'}
+
+
+def demo_runtime() -> MissionRuntime:
+    """A fresh runtime of the demo's domain and bundle (replay of a demo log)."""
+    domain = domains.get(eng.DEMO_DOMAIN)
+    return MissionRuntime(bundles.load(bundles.default_path(domain.name)), domain)
 
 
 def run_id(seed: int) -> str:
@@ -30,7 +39,7 @@ def run_loop(folder: str, rounds: int, seed: int, in_process: bool = False,
              rtf: float | None = None) -> dict:
     """Run the loop into ``folder/run.mcap``; returns what the launcher / engine says."""
     if in_process:
-        result = eng.Engine('switching', seed, rounds).run()
+        result = eng.Engine('switching', seed, rounds, domain=domains.get(eng.DEMO_DOMAIN)).run()
         os.makedirs(folder, exist_ok=True)
         mcap = write_run(result, os.path.join(folder, 'run.mcap'))
         return {'mcap': mcap, 'wall_time': result.wall_time, 'mode': 'in-process'}
@@ -52,7 +61,7 @@ def _progress():
 
 def _one(args):
     policy, seed, rounds = args
-    r = eng.Engine(policy, seed, rounds).run()
+    r = eng.Engine(policy, seed, rounds, domain=domains.get(eng.DEMO_DOMAIN)).run()
     return policy, r.summary()
 
 
@@ -93,7 +102,7 @@ def run_demo(args) -> int:
                       f'{args.seed} → {folder}')
         info = run_loop(folder, args.rounds, args.seed, args.in_process, args.rtf)
         console.print(f'loop finished in {info["wall_time"]:.1f} s wall; replaying the log')
-        summary = report.analyse(info['mcap'])
+        summary = report.analyse(info['mcap'], demo_runtime())
         extra['loop'] = {k: v for k, v in info.items() if k != 'mcap'}
         if args.only != 'loop':
             cmp = compare(args.seed, args.rounds)

@@ -36,10 +36,13 @@ from rsr_ros.domains.config import config_dir as default_dir
 POLICIES = ('switching', 'fixed', 'resynth')
 #: Simulated seconds between pose/battery readings (sim_node's publish_rate 20 Hz).
 PUBLISH_PERIOD = 0.05
-#: The demo's sensing is perfect: the game's environment assumption (the last unsearched
-#: candidate room reveals the human, docs/service_robot.md) holds only if a look into the
-#: human's room always sees them.  A miss would leave the runtime with no game successor.
-DEMO_SENSOR = {'missed_detection': 0.0, 'false_alarm': 0.0}
+#: The simulated sensor misses a present human as often as the domain's game assumes
+#: (``sensing.missed_detection``: 0 for the paper's config, 0.2 for the robust one the demo
+#: runs, docs/service_robot.md "Sensing misses") and never sees an absent one (the game has
+#: no false alarms: a report `seen` ends the round).
+DEMO_FALSE_ALARM = 0.0
+#: The domain ``rsr demo`` runs: misses, a battery reserve and idle drain in the game.
+DEMO_DOMAIN = 'service_robot_robust'
 #: A run stops (liveness violation) when a round exceeds its bound by this factor.
 STALL_FACTOR = 2.0
 
@@ -113,7 +116,9 @@ class Engine:
             None if config_dir is None else os.path.join(config_dir, 'service_robot.yaml'))
         self.bundle = bundle or bundles.load(bundles.default_path(self.domain.name))
         self.config_dir = config_dir
-        self.sim_overrides = {**DEMO_SENSOR, **(sim_overrides or {})}
+        sensor = {'missed_detection': float(self.domain.sensing.missed),
+                  'false_alarm': DEMO_FALSE_ALARM}
+        self.sim_overrides = {**sensor, **(sim_overrides or {})}
         self.period = float(publish_period)
 
     # -- set-up ----------------------------------------------------------------------------
@@ -133,8 +138,9 @@ class Engine:
         # belief_node republishes p at publish_rate (sim time); without it the runtime's
         # belief_timeout would expire between sightings.  Only the switching policy uses p.
         self.belief_period = 1.0 / rate if rate > 0 and self.policy == 'switching' else 0.0
+        missed = self.domain.sensing.missed       # the game's miss model, when it has one
         return BeliefFilter(labels=tuple(self.domain.labels),
-                            p_detect=params.get('p_detect', 0.95),
+                            p_detect=1.0 - missed if missed else params.get('p_detect', 0.95),
                             p_false_alarm=params.get('p_false_alarm', 0.02),
                             forgetting=params.get('forgetting', 0.9),
                             pseudo_count=params.get('pseudo_count', 0.1))
