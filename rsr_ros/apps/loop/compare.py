@@ -44,7 +44,8 @@ def run_loop(folder: str, rounds: int, seed: int, in_process: bool = False,
         mcap = write_run(result, os.path.join(folder, 'run.mcap'))
         return {'mcap': mcap, 'wall_time': result.wall_time, 'mode': 'in-process'}
     info = launcher.run(folder, rounds, seed, rtf or launcher.REAL_TIME_FACTOR,
-                        progress=_progress())
+                        progress=_progress(),
+                        game=launcher.game_params(domains.get(eng.DEMO_DOMAIN)))
     info['mode'] = 'ros'
     return info
 

@@ -21,6 +21,7 @@ import subprocess
 import sys
 import time
 
+from rsr_ros.bundle import format as bundles
 from rsr_ros.domains.config import config_dir as default_dir
 from rsr_ros.errors import UsageError
 
@@ -120,9 +121,20 @@ class LogTail:
         self.offset += pos
 
 
+def game_params(domain) -> dict:
+    """Per-node parameters that make the loop's nodes play ``domain``'s game: its config
+    (floor plan, battery, miss model), its bundle, a simulated sensor that misses as often
+    as the game assumes and a belief filter with p_detect = 1 − missed_detection."""
+    missed = float(domain.sensing.missed)
+    return {'sim_node': {'config': domain.config_path, 'missed_detection': missed},
+            'belief_node': {'p_detect': 1.0 - missed} if missed else {},
+            'switcher_node': {'config': domain.config_path,
+                              'bundle': bundles.default_path(domain.name)}}
+
+
 def run(folder: str, rounds: int, seed: int, rtf: float = REAL_TIME_FACTOR,
         config_dir: str | None = None, timeout_s: float | None = None,
-        progress=None) -> dict:
+        progress=None, game: dict | None = None) -> dict:
     """Run the loop until ``rounds`` sightings; returns {mcap, wall_time, exit codes}."""
     cfg = config_dir or default_dir()
     os.makedirs(folder, exist_ok=True)
@@ -145,6 +157,7 @@ def run(folder: str, rounds: int, seed: int, rtf: float = REAL_TIME_FACTOR,
     try:
         for node, params in specs:
             yaml_file = os.path.join(cfg, f'{node}.yaml')
+            params = {**params, **(game or {}).get(node, {})}      # game_params(domain)
             cmd = node_command(node, yaml_file if os.path.exists(yaml_file) else None, params)
             logs[node] = open(os.path.join(folder, f'{node}.log'), 'w', encoding='utf-8')
             procs[node] = subprocess.Popen(cmd, env=env, stdout=logs[node],
