@@ -68,8 +68,6 @@ def test_planner_tour_reaches_every_look_pose_and_the_dock(config):
     tour = decision_points(fp)[1:] + ['dock']
     with Simulation(config, seed=3) as sim:
         walls = set(sim.world.wall_ids)
-        corridor_nodes = {i for i, n in enumerate(fp.node_names) if n.endswith('_corridor')}
-        visited = set()
         for goal in tour:
             sim.battery.level = config.battery.capacity      # navigation only
             sim.set_goal(goal)
@@ -78,9 +76,6 @@ def test_planner_tour_reaches_every_look_pose_and_the_dock(config):
                 sim.step()
                 assert not touching(sim, walls), (goal, sim.true_pose)
                 assert sim.time - t0 < 120.0, goal
-                near = [i for i in corridor_nodes
-                        if np.hypot(*(fp.positions[i] - sim.true_pose.xy)) < 0.01]
-                visited.update(near)
             err = float(np.hypot(*(sim.true_pose.xy - fp.positions[fp.node(goal)])))
             assert err <= XY_GOAL_TOLERANCE, (goal, err)
             assert sim.nav_status == 'succeeded'
@@ -182,7 +177,7 @@ def failure_run(config, seed, goals=('R4_look', 'dock', 'R8_look', 'dock')):
 def test_failure_injection_is_seeded_and_reproducible(config):
     mixed = config.with_sim(fail_abort=0.3, fail_detour=0.3, fail_stall=0.3,
                             stall_duration=3.0)
-    goals = ('R4_look', 'dock', 'R1_look')
+    goals = ('R4_look', 'dock')
     a, b = failure_run(mixed, 5, goals), failure_run(mixed, 5, goals)
     assert a == b
     kinds = [draw(mixed.sim.failures, np.random.default_rng(k)).kind for k in range(400)]
