@@ -3,9 +3,11 @@ candidate rooms, the knowledge DP (``rsr_ros.domains.knowledge_dp``) beside the 
 dense game (``ServiceRobot`` + ``core.gr1`` + ``core.optimal``).
 
 Each (method, c) runs in its own subprocess, so its peak resident memory
-(``resource.getrusage``, ``ru_maxrss``) is its own; the time is build + solve of C*(p) at the
-uniform p (one strategy).  Rooms: ``rsr_ros.domains.apartment.scaling_config`` (the
-packaged plan up to c = 8, a generated 10-room plan beyond).  Where both methods run, their
+(``resource.getrusage``, ``ru_maxrss``; ``baseline_rss_mb`` is the interpreter with the
+imports, before the work) is its own; the time is build + solve of C*(p) at the uniform p
+(one strategy); the explicit method computes its winning region with ``core.gr1``.
+Rooms: ``rsr_ros.domains.apartment.scaling_config`` (the packaged plan up to c = 8, a
+generated 10-room plan beyond).  Where both methods run, their
 C* must agree bit for bit.  Plot: bench/scaling.png.
 """
 from __future__ import annotations
@@ -48,6 +50,7 @@ def measure(method: str, c: int) -> dict:
                                   'graph_vertices': res.vertices, 'sweeps': res.sweeps}
     else:
         robot = ServiceRobot(cfg, f'scaling c={c}')
+        robot.__dict__['win'] = robot.gr1_winning_region()     # the generic fixpoint
         value = robot.optimum(p)
         size = {'game_states': robot.game.num_states, 'winning_states': int(robot.win.sum())}
     seconds = time.perf_counter() - t0

@@ -8,7 +8,7 @@ matplotlib.use('Agg')
 
 #: Colours and labels per method of ``rsr_ros.apps.benchmarks.scaling``.
 STYLE = {'dp': ('tab:blue', 'knowledge DP (domains.knowledge_dp)'),
-         'explicit': ('tab:red', 'explicit dense game (gr1 + optimal)')}
+         'explicit': ('tab:red', 'explicit dense game (core.gr1 + core.optimal)')}
 
 
 def plot(rows: list, path: str) -> str:
