@@ -156,13 +156,17 @@ def test_random_specs_agree_and_strategies_check():
     assert outcomes == {True, False}
 
 
-def test_recycling_and_plain_fixpoint_agree():
+def test_recycling_plain_and_early_decision_agree():
     rng = random.Random(3)
     for _ in range(20):
         spec = random_spec(rng)
         a, b = solve(spec), solve(spec, recycle=False)
         assert a.num_winning_states == b.num_winning_states
         assert a.realizable == b.realizable
+        early = solve(spec, stop_when_lost=True)
+        assert early.realizable == a.realizable
+        assert early.num_winning_states >= a.num_winning_states
+        assert early.exact or not early.realizable
 
 
 def test_unrealizable_summary_names_an_initial_input():
@@ -178,23 +182,22 @@ def test_unrealizable_summary_names_an_initial_input():
 def test_check_rejects_broken_strategies():
     spec = arbiter(2)
     good = synthesize(spec)
-    bdd = good.enc.bdd
+    enc = good.enc
+    bdd = enc.bdd
     g0n, g1n = bdd.var("g0'"), bdd.var("g1'")
-    unsafe = SymbolicStrategy(enc=good.enc, relations=tuple(r | (g0n & g1n)
-                                                            for r in good.relations),
-                              advance=good.advance, init=good.init)
+
+    def variant(pieces, advance=good.advance):
+        return SymbolicStrategy(enc=enc, pieces=pieces, advance=advance, init=good.init)
+
+    check_strategy(variant(tuple((good.relation(j),) for j in range(good.n))))
     with pytest.raises(VerificationError, match='violates the system safety'):
-        check_strategy(unsafe)
-    lazy = SymbolicStrategy(enc=good.enc,
-                            relations=tuple(good.enc.sys_trans & ~g0n & ~g1n
-                                            for _ in good.relations),
-                            advance=tuple(bdd.false for _ in good.relations), init=good.init)
+        check_strategy(variant(tuple(p + (g0n & g1n,) for p in good.pieces)))
     with pytest.raises(VerificationError, match='never reach goal'):
-        check_strategy(lazy)
-    stuck = SymbolicStrategy(enc=good.enc, relations=(bdd.false, bdd.false),
-                             advance=good.advance, init=good.init)
+        check_strategy(variant(((enc.sys_trans & ~g0n & ~g1n,),) * 2, (bdd.false,) * 2))
     with pytest.raises(VerificationError, match='no allowed answer'):
-        check_strategy(stuck)
+        check_strategy(variant(((), ())))
+    with pytest.raises(VerificationError, match='misses goal'):
+        check_strategy(variant(good.pieces, (bdd.true, bdd.true)))
 
 
 def test_explicit_export_follows_the_spec():

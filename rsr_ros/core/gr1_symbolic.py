@@ -24,7 +24,8 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import time
 
-from rsr_ros.core.symbolic_encode import and_exists, decode, encode, Encoding, or_forall
+from rsr_ros.core.symbolic_encode import (and_exists, decode, encode, Encoding, freeze_order,
+                                          or_forall)
 from rsr_ros.core.symbolic_spec import SymbolicSpec
 from rsr_ros.errors import Unrealizable, UsageError
 
@@ -55,6 +56,7 @@ class SymbolicSolution:
     passes: list = field(repr=False, default_factory=list)
     goal_passes: int = 0              # μY computations (all goals, all Z iterations)
     seconds: float = 0.0
+    exact: bool = True                # False: decided unrealizable early, Z over-approximated
 
     @property
     def spec(self) -> SymbolicSpec:
@@ -137,8 +139,17 @@ class _Solver:
                 return x
             x = x_next
 
-    def run(self):
-        """Gauss–Seidel outer ν: returns (Z, final pass per goal)."""
+    def losing_inputs(self, z):
+        """θ_e(x) ∧ ¬∃y. θ_s ∧ Z: initial inputs with no winning system initial value."""
+        enc = self.enc
+        return enc.env_init & ~and_exists(self.bdd, enc.sys_init, z, enc.sys_bits)
+
+    def run(self, stop_when_lost: bool = False):
+        """Gauss–Seidel outer ν: returns (Z, final pass per goal, exact).
+
+        Z only shrinks, so once an initial input is lost it stays lost: with
+        ``stop_when_lost`` the loop ends there (exact = False, Z an over-approximation).
+        """
         bdd = self.bdd
         n = len(self.goals)
         passes: list[_GoalPass | None] = [None] * n
@@ -146,45 +157,62 @@ class _Solver:
         j = 0
         while True:
             if all(p is not None and p.z == z for p in passes) or z == bdd.false:
-                return z, passes
+                return z, passes, True
             if passes[j] is None or passes[j].z != z:
                 passes[j] = self.goal_pass(j, z, passes[j])
-                z = z & passes[j].rings[-1]
+                z_next = z & passes[j].rings[-1]
+                if (stop_when_lost and z_next != z
+                        and self.losing_inputs(z_next) != bdd.false):
+                    return z_next, passes, False
+                z = z_next
             j = (j + 1) % n
 
 
-def solve(spec: SymbolicSpec, enc: Encoding | None = None,
-          recycle: bool = True) -> SymbolicSolution:
-    """Winning region and realizability (slugs' initial-state semantics) of ``spec``."""
+def solve(spec: SymbolicSpec, enc: Encoding | None = None, recycle: bool = True,
+          stop_when_lost: bool = False) -> SymbolicSolution:
+    """Winning region and realizability (slugs' initial-state semantics) of ``spec``.
+
+    ``seconds`` covers encoding and fixpoint.  With ``stop_when_lost`` an unrealizable spec
+    is decided as soon as an initial input is lost (then ``exact`` is False and
+    ``winning``/``num_winning_states`` over-approximate Z).
+    """
     t0 = time.perf_counter()
     enc = encode(spec) if enc is None else enc
     solver = _Solver(enc, recycle=recycle)
-    z, passes = solver.run()
-    bdd = enc.bdd
-    sys_ok = and_exists(bdd, enc.sys_init, z, enc.sys_bits)
-    losing = enc.env_init & ~sys_ok
+    z, passes, exact = solver.run(stop_when_lost)
+    losing = solver.losing_inputs(z)
     seconds = time.perf_counter() - t0
-    return SymbolicSolution(enc=enc, winning=z, realizable=losing == bdd.false,
+    return SymbolicSolution(enc=enc, winning=z, realizable=losing == enc.bdd.false,
                             num_winning_states=enc.count(z & enc.domain),
                             num_states=enc.count(enc.domain), losing_inputs=losing,
-                            passes=passes, goal_passes=solver.goal_passes, seconds=seconds)
+                            passes=passes, goal_passes=solver.goal_passes, seconds=seconds,
+                            exact=exact)
 
 
 @dataclass
 class SymbolicStrategy:
-    """A goal-counter strategy: at memory j, the relation R_j(x, y, x', y') ⊆ ρ_s of allowed
-    moves and A_j(x, y, x') (the move reaches goal j: memory becomes j + 1 mod n).
-    ``init`` = θ_e ∧ θ_s ∧ Z: the system's allowed initial states (memory 0)."""
+    """A goal-counter strategy.  At memory j the allowed moves are R_j(x, y, x', y') ⊆ ρ_s,
+    kept as ``pieces[j]``, a tuple of BDDs whose union is R_j (one per ring: their union is
+    a rank comparison between s and s', far larger than the pieces); ``advance[j]`` =
+    A_j(x, y, x'): the move reaches goal j, memory becomes j + 1 mod n.  ``init`` =
+    θ_e ∧ θ_s ∧ Z: the system's allowed initial states (memory 0)."""
 
     enc: Encoding
-    relations: tuple
+    pieces: tuple
     advance: tuple
     init: object
     solution: SymbolicSolution = field(repr=False, default=None)
 
     @property
     def n(self) -> int:
-        return len(self.relations)
+        return len(self.pieces)
+
+    def relation(self, j: int):
+        """R_j as one BDD (for small specs: the union can be large)."""
+        out = self.enc.bdd.false
+        for piece in self.pieces[j]:
+            out |= piece
+        return out
 
 
 def synthesize(spec: SymbolicSpec, solution: SymbolicSolution | None = None,
@@ -202,25 +230,35 @@ def synthesize(spec: SymbolicSpec, solution: SymbolicSolution | None = None,
     if require_realizable and not sol.realizable:
         raise Unrealizable(f'{spec.source or spec.name or "spec"}: {sol.counter_summary()}')
     enc = sol.enc
+    freeze_order(enc)
+    pieces, advance = _extract(sol)
+    init = enc.env_init & enc.sys_init & sol.winning
+    return SymbolicStrategy(enc=enc, pieces=tuple(pieces), advance=tuple(advance),
+                            init=init, solution=sol)
+
+
+def _extract(sol: SymbolicSolution) -> tuple[list, list]:
+    """Per goal j: the pieces of R_j and the advance flag A_j (see synthesize)."""
+    enc = sol.enc
     bdd = enc.bdd
     z = sol.winning
     zp = enc.prime(z)
     rho_s = enc.sys_trans
     goals = enc.sys_live or (bdd.true,)
     not_e = tuple(~e for e in enc.env_live) or (bdd.false,)
-    relations, advance = [], []
+    pieces, advance = [], []
     for j, p in enumerate(sol.passes):
         if p is None or z == bdd.false:
-            relations.append(bdd.false)
+            pieces.append(())
             advance.append(bdd.false)
             continue
         goal = goals[j] & zp
         has_goal = and_exists(bdd, rho_s, goal, enc.sys_next)
-        progress = bdd.false                 # allowed moves lowering the rank or staying
+        parts = [rho_s & (z & goal)]
         for r in range(1, len(p.rings)):
             below = p.rings[r - 1]
             at_r = p.rings[r] & ~below
-            allowed = at_r & rho_s           # small factors first: ρ_s bounds the sizes
+            allowed = (at_r & ~has_goal) & rho_s     # small factors first
             moves = allowed & enc.prime(below) if r > 1 else bdd.false
             left = at_r
             for i, x in enumerate(p.xs[r]):
@@ -228,12 +266,11 @@ def synthesize(spec: SymbolicSpec, solution: SymbolicSolution | None = None,
                 left &= ~x
                 if here != bdd.false and not_e[i] != bdd.false:
                     moves |= (allowed & here & not_e[i]) & enc.prime(x)
-            progress |= moves
-        relations.append((progress & ~has_goal) | (rho_s & goal & z))
+            if moves != bdd.false:
+                parts.append(moves)
+        pieces.append(tuple(parts))
         advance.append(has_goal)
-    init = enc.env_init & enc.sys_init & z
-    return SymbolicStrategy(enc=enc, relations=tuple(relations), advance=tuple(advance),
-                            init=init, solution=sol)
+    return pieces, advance
 
 
 def _cofactor(bdd, u, assignment: dict):
@@ -279,12 +316,17 @@ def export_strategy(strategy: SymbolicStrategy,
         initial.append(node({**x, **y}, 0))
     while frontier:
         bits, j, k = frontier.pop()
-        rel_s = _cofactor(bdd, strategy.relations[j], bits)
+        rel_s = [_cofactor(bdd, piece, bits) for piece in strategy.pieces[j]]
+        rel_s = [piece for piece in rel_s if piece != bdd.false]
         adv_s = _cofactor(bdd, strategy.advance[j], bits)
         inputs = _cofactor(bdd, enc.env_trans, bits)
         succ = []
         for x in bdd.pick_iter(inputs, care_vars=xn):
-            y = bdd.pick(_cofactor(bdd, rel_s, x), care_vars=yn)
+            y = None
+            for piece in rel_s:
+                y = bdd.pick(_cofactor(bdd, piece, x), care_vars=yn)
+                if y is not None:
+                    break
             if y is None:
                 raise Unrealizable(f'{enc.spec.source or "spec"}: strategy has no move at '
                                    f'{decode(enc, bits)} for input {decode(enc, x, "env", True)}')

@@ -1,7 +1,7 @@
 """Independent symbolic check of a goal-counter strategy (no code shared with the solver).
 
-It uses only the spec's encoding and the strategy's relations R_j(x, y, x', y') and
-advance flags A_j(x, y, x') — never the solver's Z, rings or fixpoints — and checks:
+It uses only the spec's encoding and the strategy's moves R_j(x, y, x', y') (a union of
+pieces) and advance flags A_j(x, y, x') — never the solver's Z, rings or fixpoints — and checks:
 1. every move of R_j is allowed by ρ_s, and every advancing move satisfies F_j;
 2. the strategy's initial states satisfy θ_e ∧ θ_s and give every θ_e input one;
 3. closed-loop reachability over (state, memory): at every reachable (s, j) the strategy
@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from rsr_ros.core.gr1_symbolic import SymbolicStrategy
-from rsr_ros.core.symbolic_encode import decode
+from rsr_ros.core.symbolic_encode import and_exists, decode, freeze_order
 from rsr_ros.errors import VerificationError
 
 
@@ -30,6 +30,11 @@ class CheckReport:
 
 def check_strategy(strategy: SymbolicStrategy) -> CheckReport:
     """Raise VerificationError (naming a witness state) unless the strategy wins."""
+    freeze_order(strategy.enc)
+    return _check(strategy)
+
+
+def _check(strategy: SymbolicStrategy) -> CheckReport:
     enc = strategy.enc
     bdd = enc.bdd
     spec = enc.spec
@@ -47,18 +52,24 @@ def check_strategy(strategy: SymbolicStrategy) -> CheckReport:
         pick = bdd.pick(states, care_vars=cur)
         raise VerificationError(f'{where}: {msg} (e.g. at {decode(enc, pick or {})})')
 
-    moves = []
+    stay, step = [], []                  # per memory: non-advancing / advancing pieces
     for j in range(n):
-        rel = strategy.relations[j] & rho_e
-        bad = rel & ~rho_s
-        if bad != bdd.false:
-            fail(f'memory {j}: a strategy move violates the system safety', bdd.exist(nxt, bad))
-        adv = rel & strategy.advance[j]
-        miss = adv & ~goals[j]
-        if miss != bdd.false:
-            fail(f'memory {j}: the counter advances on a move that misses goal {j}',
-                 bdd.exist(nxt, miss))
-        moves.append(rel)
+        stay_j, step_j = [], []
+        for piece in strategy.pieces[j]:
+            rel = piece & rho_e
+            bad = rel & ~rho_s
+            if bad != bdd.false:
+                fail(f'memory {j}: a strategy move violates the system safety',
+                     bdd.exist(nxt, bad))
+            adv = rel & strategy.advance[j]
+            miss = adv & ~goals[j]
+            if miss != bdd.false:
+                fail(f'memory {j}: the counter advances on a move that misses goal {j}',
+                     bdd.exist(nxt, miss))
+            stay_j += [u for u in (rel & ~strategy.advance[j],) if u != bdd.false]
+            step_j += [u for u in (adv,) if u != bdd.false]
+        stay.append(stay_j)
+        step.append(step_j)
     init = strategy.init
     outside = init & ~(enc.env_init & enc.sys_init)
     if outside != bdd.false:
@@ -67,11 +78,21 @@ def check_strategy(strategy: SymbolicStrategy) -> CheckReport:
     if uncovered != bdd.false:
         fail('an initial input has no initial system value', uncovered)
 
-    # closed-loop reachability over (state, memory)
-    def post(states, rel):
-        img = bdd.exist(cur, states & rel)
+    def post(states, rels):
+        """Successor states (unprimed) of ``states`` under the union of ``rels``."""
+        img = bdd.false
+        for rel in rels:
+            img |= and_exists(bdd, states, rel, cur)
         return enc.unprime(img)
 
+    def pre(target, rels):
+        """States with a move in the union of ``rels`` into ``target`` (x, y, x', y')."""
+        out = bdd.false
+        for rel in rels:
+            out |= and_exists(bdd, rel, target, nxt)
+        return out
+
+    # closed-loop reachability over (state, memory)
     reach = [init] + [bdd.false] * (n - 1)
     frontier = list(reach)
     iterations = 0
@@ -79,18 +100,17 @@ def check_strategy(strategy: SymbolicStrategy) -> CheckReport:
         iterations += 1
         new = [bdd.false] * n
         for j in range(n):
-            if frontier[j] == bdd.false:
-                continue
-            stay = moves[j] & ~strategy.advance[j]
-            step = moves[j] & strategy.advance[j]
-            new[j] |= post(frontier[j], stay)
-            new[(j + 1) % n] |= post(frontier[j], step)
+            if frontier[j] != bdd.false:
+                new[j] |= post(frontier[j], stay[j])
+                new[(j + 1) % n] |= post(frontier[j], step[j])
         frontier = [new[j] & ~reach[j] for j in range(n)]
         reach = [reach[j] | frontier[j] for j in range(n)]
 
     # every reachable (s, j) answers every allowed input
     for j in range(n):
-        answered = bdd.exist(yn, moves[j])
+        answered = bdd.false
+        for rel in stay[j] + step[j]:
+            answered |= bdd.exist(yn, rel)
         stuck = reach[j] & bdd.exist(xn, rho_e & ~answered)
         if stuck != bdd.false:
             fail(f'memory {j}: an allowed input gets no allowed answer', stuck)
@@ -98,7 +118,6 @@ def check_strategy(strategy: SymbolicStrategy) -> CheckReport:
     # no fair cycle without advancing (Emerson–Lei)
     lives = enc.env_live or (bdd.true,)
     for j in range(n):
-        t = moves[j] & ~strategy.advance[j]
         w = reach[j]
         while True:
             w_next = w
@@ -106,7 +125,7 @@ def check_strategy(strategy: SymbolicStrategy) -> CheckReport:
             for e in lives:
                 u = bdd.false
                 while True:
-                    u_next = w & bdd.exist(nxt, t & wp & (e | enc.prime(u)))
+                    u_next = w & pre(wp & (e | enc.prime(u)), stay[j])
                     if u_next == u:
                         break
                     u = u_next

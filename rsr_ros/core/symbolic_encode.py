@@ -169,9 +169,17 @@ def encode(spec: SymbolicSpec, reorder: bool = True) -> Encoding:
     enc.sys_trans = comp.boolean(spec.sys_safety) & sys_lim & sys_lim_next
     enc.env_live = tuple(comp.boolean(e) for e in spec.env_liveness)
     enc.sys_live = tuple(comp.boolean(e) for e in spec.sys_liveness)
-    if reorder and BACKEND == 'cudd':
-        bdd.configure(reordering=True, min_hit=CACHE_MIN_HIT)
+    if BACKEND == 'cudd':
+        bdd.configure(reordering=reorder, min_hit=CACHE_MIN_HIT)
     return enc
+
+
+def freeze_order(enc: Encoding) -> None:
+    """Turn dynamic reordering off for good, as slugs does before strategy extraction: the
+    fixpoint gains from sifting, but once the large strategy relations exist, the next
+    automatic reordering would sift all of them (70 s of 76 on an 8x8 grid evasion)."""
+    if BACKEND == 'cudd':
+        enc.bdd.configure(reordering=False)
 
 
 class Compiler:
