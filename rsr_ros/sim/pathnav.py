@@ -9,6 +9,8 @@ made no progress.  Injected failures (``failures.draw``) abort, stall or detour 
 """
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from rsr_ros.sim.failures import draw, Failure, FailureRates
@@ -76,7 +78,9 @@ class PlannerNavigator:
             self.points, self.status, self.reason = [], ABORTED, reason
             return self.status
         self.points, self._next, self.status, self.reason = path, 0, ACTIVE, ''
-        self._length = polyline_length(path)
+        seg = [float(np.hypot(*(b - a))) for a, b in zip(path, path[1:])] + [0.0]
+        self._suffix = np.cumsum(seg[::-1])[::-1].tolist()  # vertex i → goal along the plan
+        self._length = self._suffix[0]
         self._best, self._best_t = self.remaining(path[0]), t
         return self.status
 
@@ -111,7 +115,8 @@ class PlannerNavigator:
         """Distance (m) still to drive along the plan, 0 when not active."""
         if self.status != ACTIVE:
             return 0.0
-        return polyline_length([np.asarray(xy, float)] + self.points[self._next:])
+        q = self.points[self._next]
+        return math.hypot(float(xy[0]) - q[0], float(xy[1]) - q[1]) + self._suffix[self._next]
 
     def replan(self, xy, t: float, why: str) -> str:
         """Plan again from xy; ABORTED after MAX_REPLANS in a row without progress."""
