@@ -58,8 +58,17 @@ class Driver:
         if kind == 'observation':
             return self.send('observation', arg, arg == self.human)
         if kind == 'battery':
-            return self.send('battery', float(arg) * self.rt.domain.battery.resolution)
+            return self.charge(float(arg) * self.rt.domain.battery.resolution)
         raise AssertionError(f'runtime stuck: {self.rt.waiting}')
+
+    def charge(self, percent: float):
+        """Charge to ``percent`` as a real dock does: the rise takes its time at
+        charge_per_second, and two consistent docked readings certify it."""
+        last = self.rt.gate.last
+        rise = 0.0 if last is None else max(0.0, percent - last.raw)
+        self.t += rise / self.rt.domain.battery.charge_per_second
+        self.send('battery', percent)
+        return self.send('battery', percent)
 
     def run(self, steps: int):
         while len(self.decisions) < steps:
@@ -143,8 +152,11 @@ def test_waits_for_arrival_observation_and_battery(loaded):
     while rt.need[0] != 'battery':
         drv.answer()
     level = rt.need[1]
-    assert rt.on_battery((level - 1) * TEST_RESOLUTION).decisions == ()
-    assert len(rt.on_battery(level * TEST_RESOLUTION).decisions) >= 1
+    t = drv.t + 10.0
+    assert rt.on_battery((level - 1) * TEST_RESOLUTION, now=t).decisions == ()
+    assert rt.on_battery((level - 1) * TEST_RESOLUTION, now=t + 1).decisions == ()
+    assert rt.on_battery(level * TEST_RESOLUTION, now=t + 2).decisions == ()   # one alone
+    assert len(rt.on_battery(level * TEST_RESOLUTION, now=t + 3).decisions) >= 1
 
 
 def test_switch_only_after_every_goal_was_visited(loaded):

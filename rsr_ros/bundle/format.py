@@ -18,6 +18,10 @@ Schema (``schema_version`` 1; other tools read these names)::
                      "shape": [M, S, E], "data": base64}; winning = the state indices W_i
     game             {num_states, num_inputs, num_outputs, m, n, spec, fingerprint,
                       initial: [state indices], guarantees: n lists of state indices, ...}
+    recovery         optional (service robot; an additive key, so schema 1 still holds):
+                     {target, resolution, levels, nodes, fingerprint, min_level, memory,
+                      initial_memory, action, next_memory, winning}: the dock-reaching
+                     strategy of ``rsr_ros.domains.recovery``, tables as for strategies
 
 ``load`` validates everything and raises :class:`BundleError` naming the bad field.
 """
@@ -230,7 +234,34 @@ def validate(data) -> Bundle:
         if not isinstance(s['initial_memory'], int) or not 0 <= s['initial_memory'] < M:
             raise BundleError(f'{where}.initial_memory: must be an integer in 0..{M - 1}')
         _indices(s['winning'], S, f'{where}.winning')
+    if 'recovery' in data:
+        _validate_recovery(data['recovery'])
     return b
+
+
+def _validate_recovery(r) -> None:
+    """The optional ``recovery`` entry: keys, table shapes and ranges (its game is checked
+    against the domain by ``rsr_ros.domains.recovery.load_recovery``)."""
+    if not isinstance(r, dict):
+        raise BundleError('recovery: must be an object')
+    for key in ('fingerprint', 'levels', 'nodes', 'action', 'next_memory', 'initial_memory',
+                'winning'):
+        if key not in r:
+            raise BundleError(f'recovery: missing key {key!r}')
+    act = decode_table(r['action'], 'recovery.action')
+    mem = decode_table(r['next_memory'], 'recovery.next_memory')
+    if mem.shape != act.shape:
+        raise BundleError(f'recovery.next_memory: shape {mem.shape} differs from '
+                          f'recovery.action {act.shape}')
+    M, S = act.shape[0], act.shape[1]
+    if not isinstance(r['levels'], int) or not isinstance(r['nodes'], list) \
+            or r['levels'] * len(r['nodes']) != S:
+        raise BundleError(f'recovery: {S} states is not levels × nodes')
+    if act.min() < -1 or mem.min() < 0 or mem.max() >= M:
+        raise BundleError('recovery.action / next_memory: values out of range')
+    if not isinstance(r['initial_memory'], int) or not 0 <= r['initial_memory'] < M:
+        raise BundleError(f'recovery.initial_memory: must be an integer in 0..{M - 1}')
+    _indices(r['winning'], S, 'recovery.winning')
 
 
 def _indices(values, S: int, field: str) -> None:

@@ -19,7 +19,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from rsr_ros.core.game import Game, NO_ACTION, Strategy
-from rsr_ros.core.switching import SwitchDecision, Switcher, Tables, theta_many
+from rsr_ros.core.switching import SwitchDecision, Switcher, SwitchState, Tables, theta_many
 
 
 def restart_on_switch(active, new_active, next_memory, initial_memory):
@@ -115,6 +115,22 @@ class SwitchedController:
         self.active = d.active
         self.memory = int(self.initial[self.active])
         return d
+
+    def switch_to(self, j: int, reason: str) -> SwitchDecision:
+        """Make ρ_j active in its initial memory, θ restarted at q = (full V, j).
+
+        The runtime's recovery switch (docs/robot_contract.md): after the game state was
+        re-anchored to a measured g ∈ W_j, ρ_j wins from g in its initial memory (the old
+        memory belongs to another state), exactly as after a θ switch or at a start.
+        """
+        j = int(j)
+        if not 0 <= j < len(self.strategies):
+            raise ValueError(f'no strategy ρ{j + 1} (have {len(self.strategies)})')
+        previous = self.active
+        self.active, self.memory = j, int(self.initial[j])
+        if self.switcher is not None and not self.fixed:
+            self.switcher.state = SwitchState(self.tables.full, j)
+        return SwitchDecision(j, j != previous, reason, j, frozenset(range(self.tables.n)))
 
     def peek(self, g: int, e: int) -> tuple[int, int]:
         """(a, m') the active strategy plays at (m, g, e); a = NO_ACTION outside its domain."""

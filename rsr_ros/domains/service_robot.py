@@ -32,6 +32,7 @@ from rsr_ros.domains.config import config_dir, load_yaml, need
 from rsr_ros.domains.floorplan import FloorPlan
 from rsr_ros.domains.knowledge_dp import KnowledgeDP
 from rsr_ros.domains.protocol import LinearDomain, Progress
+from rsr_ros.domains.recovery import build_recovery
 from rsr_ros.domains.synthesis import config_digest, game_summary, verified_strategy
 from rsr_ros.errors import ConfigError, Unrealizable, UsageError
 
@@ -566,6 +567,7 @@ class ServiceRobot(LinearDomain):
             'polytopes': [{'H': H.tolist(), 'b': b.tolist()} for H, b in polys],
             'strategies': entries, 'game': game_summary(self),
             'config_sha256': config_digest(self),
+            'recovery': build_recovery(self),
             'generated_by': {'command': 'rsr synth',
                              'seconds': round(time.perf_counter() - t0, 3),
                              'seconds_per_strategy': [round(t, 4) for t in times]},

@@ -13,6 +13,7 @@ import numpy as np
 
 from rsr_ros.bundle import format as bundles
 from rsr_ros.core.check import check_strategy, strategy_region
+from rsr_ros.domains.integrity import check_bundle, missing
 from rsr_ros.domains.protocol import Domain
 from rsr_ros.errors import VerificationError
 
@@ -40,7 +41,11 @@ def is_stale(domain: Domain, path: str) -> str | None:
         return 'the config changed'
     if not np.allclose(b.P, np.asarray(domain.candidates, dtype=float)):
         return 'the candidates changed'
-    return None
+    try:
+        check_bundle(domain, b)
+    except bundles.BundleError as exc:
+        return f'it fails the integrity check ({exc})'
+    return missing(domain, b)
 
 
 def verified_strategy(domain: Domain, p, index: int):

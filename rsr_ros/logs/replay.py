@@ -102,8 +102,9 @@ def input_events(messages: dict) -> list:
         for index, (t, msg) in enumerate(messages.get(topic, ())):
             if kind == 'pose':
                 args = _field(wire.pose_xy, msg, topic, index, t)
-            elif kind == 'battery':
-                args = (_field(wire.battery_percent, msg, topic, index, t),)
+            elif kind == 'battery':     # with its stamp, as switcher_node feeds it
+                args = (_field(wire.battery_percent, msg, topic, index, t),
+                        _field(wire.battery_stamp, msg, topic, index, t))
             elif kind == 'observation':
                 try:
                     args = wire.parse_observation(
@@ -129,6 +130,8 @@ def _field(read, msg, topic: str, index: int, t: float):
                        f'replay reads there ({exc})') from None
 
 
+#: Input kinds keyed by header stamp (``wire.message_key``): their keys rise in a log.
+STAMPED_KINDS = ('pose', 'battery')
 #: A belief reaches the recorder and the switcher at slightly different simulated times;
 #: the one a decision used is the latest with its values logged up to this much after it.
 BELIEF_SLACK_S = 0.5
@@ -173,6 +176,10 @@ def consumption_order(events: list, decisions, messages: dict | None = None) -> 
             if want in (None, 0):
                 continue
             match = [j for j in range(pos[kind], len(evs)) if key(evs[j]) == want]
+            if not match and kind in STAMPED_KINDS:
+                # the recorder missed that reading of a fast stream: the ones logged
+                # before it (stamps rise) were consumed before the decision all the same
+                match = [j for j in range(pos[kind], len(evs)) if key(evs[j]) < want][-1:]
             if not match:
                 continue            # not in the log (yet): the comparison will tell
             j = match[0]
@@ -185,9 +192,8 @@ def consumption_order(events: list, decisions, messages: dict | None = None) -> 
                 last = evs[j]
         batch.sort(key=lambda e: (e is last, e[0]))
         out += batch
-    for kind, evs in by_kind.items():      # what came after the last decision
-        out += evs[pos[kind]:]
-    return out
+    tail = [ev for kind, evs in by_kind.items() for ev in evs[pos[kind]:]]
+    return out + sorted(tail, key=lambda e: e[0])      # what came after the last decision
 
 
 def _order(topic: str) -> int:

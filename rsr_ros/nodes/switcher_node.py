@@ -4,8 +4,9 @@ A thin adapter around :class:`rsr_ros.runtime.mission.MissionRuntime` (θ/τ of 
 game-state tracking): it parses ``belief`` (labelled Float64MultiArray), ``odom``,
 ``battery`` and ``human_observation``, feeds the runtime, and publishes ``goal``
 (PoseStamped in ``map``), ``goal_room``, ``active_strategy`` (1-based), ``bounds``
-(Theorem 1 [lower, upper], empty outside every S_i), ``switch_event`` and ``decision``
-(JSON).  Topics, QoS and parameters are tabled in docs/ros.md.
+(Theorem 1 [lower, upper], empty outside every S_i), ``switch_event``, ``decision``
+(JSON) and ``/diagnostics`` (the robot contract: battery input, abstraction monitor, safety
+alarm; docs/robot_contract.md).  Topics, QoS and parameters are tabled in docs/ros.md.
 """
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ import json
 import math
 import sys
 
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
@@ -27,13 +29,20 @@ from rsr_ros.nodes.common import (DECISION_QOS, declare_parameters, EVENT_QOS, l
                                   OBSERVATION_QOS, parameter_values, spin_main, STATE_QOS,
                                   STREAM_QOS)
 from rsr_ros.runtime import wire
+from rsr_ros.runtime.battery import BATTERY_TIMEOUT
 from rsr_ros.runtime.mission import ARRIVAL_TOLERANCE, BELIEF_TIMEOUT, MissionRuntime
+from rsr_ros.runtime.monitor import BREACH_TOLERANCE
 
 #: Minimum seconds between two warnings of one kind (belief, odom, battery, observation):
 #: rclpy's ``throttle_duration_sec`` logging filter, on the steady clock.
 WARN_THROTTLE_S = 5.0
 #: Seconds (node clock) between belief-timeout checks.
 TICK_PERIOD_S = 0.5
+#: Seconds (node clock) between two /diagnostics arrays when nothing changed.
+DIAGNOSTICS_PERIOD_S = 1.0
+#: DiagnosticStatus level per runtime level name.
+DIAGNOSTIC_LEVELS = {'OK': DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN,
+                     'ERROR': DiagnosticStatus.ERROR}
 
 
 #: name → (default, descriptor).  ``use_sim_time`` is rclpy's own parameter.
@@ -48,6 +57,14 @@ PARAMETERS = {
         description='s; a belief older than this counts as absent (0 = never)')),
     'arrival_tolerance': (ARRIVAL_TOLERANCE, ParameterDescriptor(
         description='m; the robot is at a waypoint within this distance (> 0)')),
+    'battery_timeout': (BATTERY_TIMEOUT, ParameterDescriptor(
+        description='s; a battery reading older than this counts as absent (> 0)')),
+    'full_reading': (100.0, ParameterDescriptor(
+        description='percent a full battery reports (robots that never report 100 %); '
+                    'readings at or above it count as full', read_only=True)),
+    'breach_tolerance': (BREACH_TOLERANCE, ParameterDescriptor(
+        description="percent the measured battery may be below the game's level at a "
+                    'completed move (>= 0, below one level)', read_only=True)),
     'frame_id': ('map', ParameterDescriptor(
         description='frame of the floor plan: goals are stamped with it, odom must use it')),
 }
@@ -60,6 +77,14 @@ def check_parameters(values: dict) -> None:
         raise ConfigError(f'belief_timeout must be a finite number >= 0 s, got {t!r}')
     if not 0.0 < tol < math.inf:
         raise ConfigError(f'arrival_tolerance must be a finite number > 0 m, got {tol!r}')
+    if not 0.0 < values['battery_timeout'] < math.inf:
+        raise ConfigError(f'battery_timeout must be a finite number > 0 s, got '
+                          f'{values["battery_timeout"]!r}')
+    if not 0.0 < values['full_reading'] <= 100.0:
+        raise ConfigError(f'full_reading must be in (0, 100] %, got {values["full_reading"]!r}')
+    if not 0.0 <= values['breach_tolerance'] < math.inf:
+        raise ConfigError(f'breach_tolerance must be a finite number >= 0 %, got '
+                          f'{values["breach_tolerance"]!r}')
     if not values['frame_id'].strip():
         raise ConfigError('frame_id must not be empty')
 
@@ -85,10 +110,11 @@ class SwitcherNode(Node):
         self.frame_id = values['frame_id']
         if runtime is None:
             runtime = MissionRuntime.from_files(
-                values['bundle'] or None, values['config'] or None, now=self._now())
-        runtime.belief_timeout = float(values['belief_timeout'])
-        runtime.arrival_tolerance = float(values['arrival_tolerance'])
+                values['bundle'] or None, values['config'] or None, now=self._now(),
+                full_reading=values['full_reading'],
+                breach_tolerance=values['breach_tolerance'])
         self.runtime = runtime
+        self._apply(())
         #: inputs rejected so far, per kind (belief, odom, battery, observation, tick)
         self.rejected: Counter[str] = Counter()
         self._warn_loggers = {}
@@ -103,6 +129,9 @@ class SwitcherNode(Node):
         self._bounds_pub = pub(Float64MultiArray, 'bounds', STATE_QOS)
         self._switch_pub = pub(String, 'switch_event', EVENT_QOS)
         self._decision_pub = pub(String, 'decision', DECISION_QOS)
+        self._diagnostics_pub = pub(DiagnosticArray, '/diagnostics', EVENT_QOS)
+        self._diagnosed: tuple | None = None
+        self._diagnosed_at = -math.inf
         self._seq = 0
         # per input kind (wire.INPUT_KINDS), the last message received, valid or not,
         # as wire.message_key: each decision record carries them, so a replay feeds the
@@ -124,6 +153,7 @@ class SwitcherNode(Node):
             f'goal {rt.goal.name}')
         self._publish_decision(rt.start)
         self._publish_state()
+        self._publish_diagnostics()
 
     # -- parameters ---------------------------------------------------------------------
     def _values(self, overrides=()) -> dict:
@@ -144,6 +174,7 @@ class SwitcherNode(Node):
         values = self._values()
         self.runtime.belief_timeout = float(values['belief_timeout'])
         self.runtime.arrival_tolerance = float(values['arrival_tolerance'])
+        self.runtime.gate.timeout = float(values['battery_timeout'])
         self.frame_id = values['frame_id']
 
     # -- inputs -----------------------------------------------------------------------
@@ -170,7 +201,8 @@ class SwitcherNode(Node):
 
     def _on_battery(self, msg: BatteryState) -> None:
         self._count('battery', msg)
-        self._handle('battery', self.runtime.on_battery(wire.battery_percent(msg), self._now()))
+        self._handle('battery', self.runtime.on_battery(wire.battery_percent(msg), self._now(),
+                                                        wire.battery_stamp(msg)))
 
     def _on_observation(self, msg: String) -> None:
         self._count('observation', msg)
@@ -214,6 +246,8 @@ class SwitcherNode(Node):
             self._warn(kind, f'ignoring {kind}: {update.rejected}')
         if update.notice:
             self.get_logger().info(update.notice)
+        if update.warning:              # one per breach episode or alarm (the runtime's rule)
+            self.get_logger().warning(update.warning)
         self._publish_state()           # state first: the goal is what the robot waits for
         for d in update.decisions:
             self._publish_decision(d)
@@ -226,6 +260,27 @@ class SwitcherNode(Node):
             else:
                 self.get_logger().debug(f'{d.state} --{d.input_name}/{d.output_name}--> '
                                         f'{d.state_next}: {d.reason}')
+        self._publish_diagnostics()
+
+    def _publish_diagnostics(self) -> None:
+        """``/diagnostics``: one status per robot-contract concern (battery input,
+        abstraction monitor, safety, wait) with the runtime's counters; on change, else at
+        most every DIAGNOSTICS_PERIOD_S."""
+        rt = self.runtime
+        statuses = rt.diagnostics()
+        now = self._steady.now().nanoseconds * 1e-9
+        key = tuple((name, level, text) for name, level, text in statuses)
+        if key == self._diagnosed and now - self._diagnosed_at < DIAGNOSTICS_PERIOD_S:
+            return
+        self._diagnosed, self._diagnosed_at = key, now
+        counts = [KeyValue(key=k, value=str(v)) for k, v in rt.counts.items()]
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.status = [DiagnosticStatus(level=DIAGNOSTIC_LEVELS[level],
+                                       name=f'{self.get_name()}: {name}', message=text,
+                                       hardware_id=rt.domain.name, values=counts)
+                      for name, level, text in statuses]
+        self._diagnostics_pub.publish(msg)
 
     def _publish_state(self) -> None:
         """Publish goal, goal room, active strategy and bounds when any of them changed."""

@@ -26,6 +26,14 @@ Each step runs the :class:`~rsr_ros.core.controller.SwitchedController` (θ/τ; 
 the new strategy starts in its initial memory at g').  Without a (fresh) belief, τ has no
 region: θ keeps the active strategy and only records visits.  Bad inputs never raise: they
 come back as ``Update.rejected``.
+
+The robot contract (docs/robot_contract.md): battery readings pass the
+:class:`~rsr_ros.runtime.battery.BatteryGate` (expiry, physics; a charge is certified only
+by consistent docked readings); the :class:`~rsr_ros.runtime.monitor.AbstractionMonitor`
+checks every completed move.  On a breach the game state is *re-anchored* to the measured
+level: if some W_j contains it, ρ_j continues (a recovery switch, ``kind == 'reanchor'``);
+else a safety alarm starts the bundle's recovery strategy to the dock (``kind ==
+'recovery'`` steps) until a re-anchored dock state lies in some W_j again.
 """
 from __future__ import annotations
 
@@ -38,8 +46,12 @@ from rsr_ros.core import polytopes
 from rsr_ros.core.controller import SwitchedController
 from rsr_ros.core.game import NO_ACTION
 from rsr_ros.core.simplex import validate_distribution
+from rsr_ros.domains.integrity import check_bundle
+from rsr_ros.domains.recovery import load_recovery, TARGET
 from rsr_ros.domains.service_robot import HERE, NONE, NOT_HERE
 from rsr_ros.errors import BundleError, UsageError
+from rsr_ros.runtime.battery import BATTERY_TIMEOUT, BatteryGate, READING_TOL
+from rsr_ros.runtime.monitor import AbstractionMonitor, BREACH_TOLERANCE
 
 #: Nav2's default ``xy_goal_tolerance`` (m): nav2_controller's SimpleGoalChecker reports a
 #: goal reached this far from it, so the runtime must accept arrivals at least this far.
@@ -53,8 +65,6 @@ WAIT_FACTOR = 1.5
 WAIT_SLACK = 10.0
 #: Default age (s) after which a belief counts as absent (0 = beliefs never expire).
 BELIEF_TIMEOUT = 10.0
-#: A battery reading may exceed the capacity by this much (percent) before it is rejected.
-BATTERY_SLACK = 1.0
 
 
 @dataclass(frozen=True)
@@ -127,6 +137,7 @@ class Update:
     decisions: tuple = ()
     rejected: str | None = None     # the input was invalid and ignored (node: warning)
     notice: str | None = None       # something worth an info log (belief absent, ...)
+    warning: str | None = None      # a breach episode began or an alarm (node: one warning)
 
 
 @dataclass
@@ -144,17 +155,16 @@ class MissionRuntime:
 
     def __init__(self, bundle, domain, *, belief_timeout: float = BELIEF_TIMEOUT,
                  arrival_tolerance: float = ARRIVAL_TOLERANCE, now: float = 0.0,
-                 reset_on_stay: bool = False):
-        have, want = bundle['game'].get('fingerprint'), domain.fingerprint()
-        if have != want:
-            raise BundleError(f'bundle game.fingerprint {str(have)[:12]} does not match the '
-                              f'domain game {want[:12]} (re-run `rsr synth`)')
+                 battery_timeout: float = BATTERY_TIMEOUT, full_reading: float | None = None,
+                 breach_tolerance: float = BREACH_TOLERANCE, reset_on_stay: bool = False):
+        check_bundle(domain, bundle)        # fingerprint, every strategy re-checked
         if list(bundle['labels']) != list(domain.labels):
             raise BundleError(f'bundle labels {bundle["labels"]} differ from the domain\'s '
                               f'candidate rooms {domain.labels}')
         self.domain, self.bundle = domain, bundle
         self.game, self.fp = domain.game, domain.floorplan
         self.labels = tuple(domain.labels)
+        # reset_on_stay: θ's literal j = i reset (paper); default V stays full until a switch
         self.controller = SwitchedController.from_bundle(bundle, self.game, goal_names=tuple(
             bundle['game'].get('guarantee_names') or ()), reset_on_stay=reset_on_stay)
         self.C = bundle.C
@@ -179,6 +189,23 @@ class MissionRuntime:
         self.battery: float | None = None          # percent
         self.battery_level: int | None = None      # game level of the reading
         self.pending: dict[str, _Pending] = {}
+        self.gate = BatteryGate(self.capacity, domain.battery.charge_per_second,
+                                domain.battery_level, timeout=battery_timeout,
+                                full_reading=full_reading)
+        self.monitor = AbstractionMonitor(tolerance=breach_tolerance)
+        #: the recovery game and strategy (None: a bundle older than the recovery key)
+        self.recovery, self.recovery_strategy, self.recovery_win = \
+            load_recovery(domain, bundle['recovery']) if 'recovery' in bundle else (None,) * 3
+        self.recovering: int | None = None       # the waypoint recovery plays from, or None
+        self.alarm: str | None = None            # why the safety alarm is raised
+        self._anchor = {}                        # (node, rest of the state) -> {level: s}
+        for s_, d in enumerate(info):
+            self._anchor.setdefault(self._rest(d, d['node_index']), {})[d['battery_level']] = s_
+        self._move_key = None
+        self._warnings: list[str] = []
+        self._battery_stale_warned = False
+        self._records = 0          # decisions recorded so far (keys the move under way)
+        self.recovery_level = 0    # the recovery game's predicted level while recovering
         self.miss_bound_exceeded = 0   # looks the miss assumption forbids (counts reset)
         self.steps = 0
         self.waiting = ''          # what the next step waits for, in words
@@ -200,6 +227,30 @@ class MissionRuntime:
         return cls(b, domain, **kw)
 
     # -- state ---------------------------------------------------------------------------
+    @staticmethod
+    def _rest(d: dict, node: int) -> tuple:
+        """A decoded state without its battery level, at waypoint ``node``."""
+        return (int(node),) + tuple(sorted((k, _hashable(v)) for k, v in d.items()
+                                           if k not in ('node', 'node_index', 'battery_level')))
+
+    @property
+    def counts(self) -> dict:
+        """Breaches, re-anchors, recovery switches, alarms, recoveries, rejected readings."""
+        c = dict(self.monitor.counts)
+        c['rejected_readings'] = self.gate.rejected
+        return c
+
+    def diagnostics(self) -> list[tuple[str, str, str]]:
+        """(name, 'OK' | 'WARN' | 'ERROR', why) for the battery input, the abstraction
+        monitor and safety (ERROR while the alarm holds), for ``/diagnostics``."""
+        safety = ('ERROR', f'SAFETY ALARM: {self.alarm}; recovery: {self.waiting}') \
+            if self.alarm else ('OK', f'ρ{self.active + 1} at {self._state_text()}')
+        w = self.wait
+        wait = ('WARN' if w.overdue(self.now) else 'OK',
+                f'{w.text} for {self.now - w.since:.1f} s (game: {w.expected:.1f} s)')
+        return [('battery input', *self.gate.status(self.now)),
+                ('abstraction', *self.monitor.status()), ('safety', *safety), ('wait', *wait)]
+
     @property
     def switcher(self):
         """θ/τ (:class:`~rsr_ros.core.switching.Switcher`) of the controller."""
@@ -269,6 +320,9 @@ class MissionRuntime:
 
     def _refresh(self) -> None:
         """Recompute the room goal and the next waypoint from (g, m, active) (memoised)."""
+        if self.recovering is not None:
+            self._refresh_recovery()
+            return
         key = (self.active, self.g, self.memory)
         if key in self._goals:
             self.goal, self.next_waypoint, self.goal_time = self._goals[key]
@@ -295,8 +349,18 @@ class MissionRuntime:
             self.goal = self.next_waypoint
         self._goals[key] = (self.goal, self.next_waypoint, self.goal_time)
 
+    def _refresh_recovery(self) -> None:
+        """While recovering: the goal is the dock, the next waypoint the strategy's move."""
+        rg = self.recovery
+        self.goal, self.goal_time = self._goal(rg.dock), 0.0
+        plays = None if self.recovering == rg.dock else \
+            self._recovery_path(self.recovering, self.recovery_level)
+        nxt = plays[0][2] // (rg.top + 1) if plays else self.recovering
+        self.next_waypoint = self._goal(nxt)
+
     def _record(self, kind, g, e, a, g_next, previous, switched, reason, p) -> Decision:
         names = self.game
+        self._records += 1
         return Decision(
             self.now, kind, int(g), int(e), int(a), int(g_next), names.state_name(g),
             names.input_names[e] if e >= 0 else '', names.output_names[a] if a >= 0 else '',
@@ -316,6 +380,8 @@ class MissionRuntime:
         if room >= 0:
             name = self.labels[room]
             return Wait('observation', name, f'observation of {name}', since, 0.0)
+        if self.recovering is not None:
+            return Wait('arrival', TARGET, self.waiting, since, self.goal_time)
         a, _ = self.controller.peek(g, NONE)
         if a == NO_ACTION:
             return Wait('stuck', self.game.state_name(g), f'nothing: ρ{self.active + 1} has '
@@ -375,7 +441,7 @@ class MissionRuntime:
         if self.started_without_belief and self.steps == 0:
             decisions.append(self.reset(self.g))        # τ's real start choice
         decisions += self._advance()
-        return Update(tuple(decisions), notice=notice)
+        return self._update(decisions, notice=notice)
 
     def on_pose(self, x: float, y: float, now: float | None = None) -> Update:
         """The robot's position in the map frame (m)."""
@@ -389,24 +455,22 @@ class MissionRuntime:
         if self.fp.region_of((x, y)) is None:
             return Update(rejected=f'pose ({x:.2f}, {y:.2f}) m is outside the floor plan')
         self.pose = (x, y)
-        return Update(tuple(self._advance()))
+        decisions = self._advance()
+        return self._update(decisions, self.monitor.progress(self.now, self.pose,
+                                                             self._state_text()))
 
-    def on_battery(self, percent: float, now: float | None = None) -> Update:
-        """A battery reading in percent of capacity (0..100)."""
+    def on_battery(self, percent: float, now: float | None = None,
+                   stamp: float | None = None) -> Update:
+        """A battery reading in percent of capacity (0..100); ``stamp``: the reading's own
+        time (its header), for the charge-rate check (default: the receive time)."""
         self._time(now)
-        try:
-            percent = float(percent)
-        except (TypeError, ValueError):
-            return Update(rejected=f'battery {percent!r} is not a number')
-        if not math.isfinite(percent) or not 0.0 <= percent <= self.capacity + BATTERY_SLACK:
-            return Update(rejected=f'battery {percent} % is not in 0..{self.capacity:g} %')
-        self.battery, self.battery_level = percent, self.domain.battery_level(percent)
-        decisions = tuple(self._advance())
-        game = int(self.level_of[self.g])
-        if self.battery_level < game and not decisions:
-            return Update(notice=f'measured battery level {self.battery_level} is below the '
-                                 f"game's {game} (the abstraction should be conservative)")
-        return Update(decisions)
+        reason = self.gate.offer(percent, self.now, stamp, docked=self._at(self.domain.dock))
+        if reason is not None:
+            return Update(rejected=reason)
+        r = self.gate.last
+        self.battery, self.battery_level = r.percent, self.gate.level(r.percent)
+        self._battery_stale_warned = False
+        return self._update(self._advance())
 
     def on_observation(self, room: str, seen: bool, now: float | None = None) -> Update:
         """A look into ``room``: the human seen there or not (the reveal of the game)."""
@@ -422,17 +486,38 @@ class MissionRuntime:
             return Update(rejected=f'observation of {room} ignored: already searched '
                                    f'this round')
         self.pending[room] = _Pending(bool(seen), self.now)
-        return Update(tuple(self._advance()))
+        return self._update(self._advance())
 
     def tick(self, now: float) -> Update:
-        """Advance the clock: a belief older than ``belief_timeout`` becomes absent."""
+        """Advance the clock: a belief older than ``belief_timeout`` becomes absent; a move
+        is checked against its progress timeout."""
         self._time(now)
+        breaches = self.monitor.progress(self.now, None, self._state_text())
+        stale = self.gate.stale_for(self.now)
+        if stale is not None and not self._battery_stale_warned:
+            self._battery_stale_warned = True
+            self._warnings.append(
+                f'battery reading expired ({self.gate.timeout:g} s battery_timeout): no '
+                f'charge is certified and no move checked until fresh readings arrive')
         if self.p is not None and self.current_p() is None and not self._stale_noticed:
             self._stale_noticed = True
-            return Update(notice=f'belief is {self.now - self.p_stamp:.1f} s old '
-                                 f'(> belief_timeout {self.belief_timeout:g} s): '
-                                 f'treated as absent, keeping ρ{self.active + 1}')
-        return Update()
+            return self._update((), breaches, notice=(
+                f'belief is {self.now - self.p_stamp:.1f} s old '
+                f'(> belief_timeout {self.belief_timeout:g} s): '
+                f'treated as absent, keeping ρ{self.active + 1}'))
+        return self._update((), breaches)
+
+    def _update(self, decisions, breaches=(), notice=None) -> Update:
+        """An Update with one warning per newly opened breach episode (and the alarm)."""
+        warn = [f'{b.kind} breach: {b.reason}' for b in breaches if b.new_episode]
+        warn += self._warnings
+        self._warnings = []
+        return Update(tuple(decisions), notice=notice, warning='; '.join(warn) or None)
+
+    def _state_text(self) -> str:
+        if self.recovering is not None:
+            return f'{self.fp.node_names[self.recovering]} (recovery)'
+        return self.game.state_name(self.g)
 
     def feed(self, kind: str, now: float, *args) -> Update:
         """Dispatch a logged input: ('belief', t, p[, labels]), ('pose', t, x, y),
@@ -442,7 +527,7 @@ class MissionRuntime:
         if kind == 'pose':
             return self.on_pose(*args, now=now)
         if kind == 'battery':
-            return self.on_battery(*args, now=now)
+            return self.on_battery(args[0], now, *args[1:])
         if kind == 'observation':
             return self.on_observation(*args, now=now)
         if kind == 'tick':
@@ -461,13 +546,19 @@ class MissionRuntime:
         """Take every step the inputs so far allow; return their decisions."""
         out = []
         for _ in range(self.game.num_states):
+            if self.recovering is not None:
+                if not self._recover(out):
+                    break
+                continue
+            if self.alarm and self.recovery is None:
+                break                   # no recovery strategy: the alarm holds the robot
             g = self.g
             room = int(self.reveal_room[g])
             if room >= 0:
                 obs = self.pending.get(self.labels[room])
                 if obs is None:
                     self.waiting = f'observation of {self.labels[room]}'
-                    self.need = ('observation', self.labels[room])
+                    self._wait(('observation', self.labels[room]))
                     break
                 e = HERE if obs.seen else NOT_HERE
                 if not self.domain.spec.env_safe[g, e] and self._miss_bound_exceeded(out, g, e):
@@ -476,28 +567,235 @@ class MissionRuntime:
                 e = NONE
             a, _ = self.controller.peek(g, e)
             if a == NO_ACTION:
+                if self.need != ('stuck', g) and self._on_stuck(out, g):
+                    continue
                 self.waiting = (f'nothing: ρ{self.active + 1} has no action at '
                                 f'{self.game.state_name(g)} (not in its winning region)')
-                self.need = ('stuck', g)
+                self._wait(('stuck', g))
                 break
             g_next = int(self.game.delta[g, e, a])
             if a == self.CHARGE:
                 need = int(self.level_of[g_next])
-                if self.battery_level is None or self.battery_level < need:
+                certified = self.gate.certified_level(self.now)
+                if certified is None or certified < need:
                     percent = need * self.domain.battery.resolution
-                    self.waiting = f'battery level {need} ({percent:g} %)'
-                    self.need = ('battery', need)
+                    self.waiting = (f'battery level {need} ({percent:g} %), certified by '
+                                    f'consistent docked readings')
+                    self._wait(('battery', need))
                     break
             elif a != self.STAY:
                 node = self.goal.node       # a decision point: every move up to it steps
                 if not self._at(node):      # on arrival there (passing waypoints: optional)
                     self.waiting = f'arrival at {self.fp.node_names[node]}'
-                    self.need = ('arrival', node)
+                    self._wait(('arrival', node), int(self.node_of[g]), self.goal_time)
                     break
             out.append(self._step(g, e))
+            if a not in (self.CHARGE, self.STAY) and self.node_of[g_next] == node:
+                self._check_arrival(out)    # the move to the decision point completed
             if g_next == g:     # a self-loop (charging when full): one step per input
                 break
         return out
+
+    def _wait(self, need: tuple, src: int | None = None, expected: float = 0.0) -> None:
+        """Record what the next step waits for; a move to wait for starts its clock."""
+        self.need = need
+        if need[0] != 'arrival':
+            self.monitor.end_move()
+            self._move_key = None
+            return
+        key = (self._records, need[1])
+        if key != self._move_key:
+            self._move_key = key
+            self.monitor.begin_move(self.now, self.fp.positions[self.fp.path(src, need[1])],
+                                    expected)
+
+    # -- the robot contract: monitor, re-anchor, recovery ------------------------------------
+    def _check_arrival(self, out: list) -> None:
+        """A move completed: measured battery ≥ the game's level of g' (the monitor)."""
+        r = self.gate.measured(self.now)
+        game = float(self.level_of[self.g]) * self.domain.battery.resolution
+        b = self.monitor.arrival(self.now, self.game.state_name(self.g), game,
+                                 None if r is None else r.percent)
+        if b is None:
+            return
+        if b.new_episode:
+            self._warnings.append(f'battery breach: {b.reason}')
+        # the record names levels, not the reading: a replay has the same level at the
+        # arrival, not always the same last reading
+        level = self.gate.level(r.percent)
+        self._reanchor(out, level, (f'battery breach: measured level {level} < game level '
+                                    f'{self.level_of[self.g]} at '
+                                    f'{self.game.state_name(self.g)}'))
+
+    def _on_stuck(self, out: list, g: int) -> bool:
+        """The active strategy has no action at g: a breach; re-anchor or raise the alarm."""
+        why = (f'ρ{self.active + 1} has no action at {self.game.state_name(g)} (outside its '
+               f'winning region)')
+        b = self.monitor.stuck(self.now, self.game.state_name(g), why)
+        if b.new_episode:
+            self._warnings.append(f'stuck: {why}')
+        level = int(self.level_of[g])
+        measured = self.gate.measured_level(self.now)
+        return self._reanchor(out, level if measured is None else min(level, measured),
+                              f'stuck: {why}')
+
+    def _anchored(self, rest: tuple, level: int) -> int | None:
+        """The game state with ``rest`` at the highest level ≤ ``level`` (real ≥ game)."""
+        levels = self._anchor.get(rest, {})
+        below = [lv for lv in levels if lv <= level]
+        return levels[max(below)] if below else None
+
+    def _winners(self, s: int) -> list[int]:
+        """The strategies whose W_j contains s (a fixed controller: the game's W)."""
+        if self.controller.fixed:
+            return [0] if self.domain.win[s] else []
+        return [int(j) for j in np.flatnonzero(self.switcher.tables.winners[s])]
+
+    def _choose(self, s: int, wins: list[int]) -> int:
+        """The strategy to continue with at s: the active one if it wins, else τ's."""
+        if self.active in wins:
+            return self.active
+        p = self.current_p()
+        if p is not None and not self.controller.fixed:
+            j, _ = self.switcher.region(s, p)
+            if j is not None:
+                return int(j)
+        return wins[0]
+
+    def _switch(self, out: list, s: int, j: int, kind: str, reason: str) -> None:
+        g, previous = self.g, self.active
+        self.g = s
+        d = self.controller.switch_to(j, reason)
+        self.monitor.unstuck()
+        self._refresh()
+        out.append(self._record(kind, g, -1, -1, s, previous, d.switched, reason,
+                                self.current_p()))
+
+    def _reanchor(self, out: list, level: int, why: str) -> bool:
+        """Move g to the measured level; continue with a ρ_j winning there (a recovery
+        switch) or raise the safety alarm and start the recovery strategy.  True if the
+        runtime's state changed."""
+        d = self.domain.decode(self.g)
+        s = self._anchored(self._rest(d, d['node_index']), level)
+        wins = [] if s is None else self._winners(s)
+        self.monitor.counts['reanchors'] += 1
+        if wins:
+            j = self._choose(s, wins)
+            self.monitor.counts['recovery_switches'] += 1
+            self._switch(out, s, j, 'reanchor', (
+                f'{why}; re-anchored to {self.game.state_name(s)} ∈ W_{j + 1}: recovery '
+                f'switch to ρ{j + 1} (initial memory)'))
+            return True
+        where = 'no game state' if s is None else f'{self.game.state_name(s)} in no W_j'
+        self.alarm = f'{why}; re-anchored at level {level}: {where}'
+        self.monitor.counts['alarms'] += 1
+        self._warnings.append(f'SAFETY ALARM: {self.alarm}; playing the recovery strategy '
+                              f'to the dock')
+        node = int(self.node_of[self.g])
+        if self.recovery is None:
+            self.waiting = ('nothing: the bundle has no recovery strategy (re-run `rsr '
+                            'synth`): holding position')
+            self._wait(('stuck', self.g))
+            out.append(self._record('alarm', self.g, -1, -1, self.g, self.active, False,
+                                    f'SAFETY ALARM: {self.alarm}', self.current_p()))
+            return False
+        self.recovering = node
+        self.recovery_level = self.recovery.top
+        self.recovery_level = min(self._physical_level(), int(level))
+        self._refresh()
+        out.append(self._record('alarm', self.g, -1, -1, self.g, self.active, False,
+                                f'SAFETY ALARM: {self.alarm}', self.current_p()))
+        return True
+
+    def _physical_level(self) -> int:
+        """The recovery game's level at a waypoint: the fresh reading (floor), never above
+        the prediction ``recovery_level``."""
+        r = self.gate.measured(self.now)
+        if r is None:
+            return self.recovery_level
+        res = self.recovery.resolution
+        return min(self.recovery_level, math.floor((r.percent + READING_TOL) / res))
+
+    def _recovery_path(self, node: int, level: int) -> list[tuple[int, int, int]]:
+        """The recovery strategy's play from (node, level) to the dock: [(r, a, r')];
+        None if it has no action on the way (outside the dock attractor)."""
+        rg, st = self.recovery, self.recovery_strategy
+        r, out = rg.state(node, level), []
+        for _ in range(len(rg.names)):
+            if r // (rg.top + 1) == rg.dock:
+                return out
+            a = int(st.action[st.initial_memory, r, 0])
+            if a == NO_ACTION:
+                return None
+            r2 = int(rg.game.delta[r, 0, a])
+            out.append((r, a, r2))
+            r = r2
+        return None
+
+    def _recover(self, out: list) -> bool:
+        """Recovery steps toward the dock (on arrival at any waypoint of the recovery path),
+        or the end of recovery at the dock; False: waiting."""
+        rg, node = self.recovery, self.recovering
+        if node == rg.dock:
+            if self._resume(out):
+                return True
+            self.waiting = ('recovery: docked, charging until the measured state lies in a '
+                            "mission strategy's winning region")
+            self._wait(('battery', int(self.level_of[self.domain.round_start])))
+            return False
+        level = self.recovery_level         # at ``node``: re-anchored on arrival there
+        plays = self._recovery_path(node, level)
+        if not plays:
+            self.waiting = (f'nothing: recovery has no safe way to the dock from '
+                            f'{rg.game.state_name(rg.state(node, level))} (outside its '
+                            f'attractor)')
+            self._wait(('stuck', self.g))
+            return False
+        L = rg.top + 1
+        nodes = [r2 // L for _, _, r2 in plays]
+        reached = [k for k, n in enumerate(nodes) if self._at(n)]
+        if not reached:
+            self.waiting = f'arrival at {TARGET} (recovery)'
+            self.goal_time = sum(self.fp.edge_length(r // L, r2 // L)
+                                 for r, _, r2 in plays) / self.domain.nav_speed
+            self._wait(('arrival', rg.dock), node, self.goal_time)
+            return False
+        for r, a, r2 in plays[:reached[-1] + 1]:
+            self.recovering, self.recovery_level = r2 // L, r2 % L
+            if r2 == plays[reached[-1]][2]:
+                self.recovery_level = self._physical_level()    # re-anchored on arrival
+            self.steps += 1
+            self._refresh()
+            out.append(self._record('recovery', self.g, -1, a, self.g, self.active, False,
+                                    f'recovery: {rg.game.state_name(r)} → '
+                                    f'{rg.game.state_name(r2)} (attractor to the dock)',
+                                    self.current_p()))
+        self.monitor.arrival(self.now, rg.game.state_name(r2), 0.0, None)
+        return True
+
+    def _resume(self, out: list) -> bool:
+        """At the dock: re-anchor into the mission game with the certified level when a
+        W_j contains the state (this round's knowledge kept, else a fresh round)."""
+        level = self.gate.certified_level(self.now)
+        if level is None:
+            return False
+        dock = self.domain.dock
+        d = dict(self.domain.decode(self.g))
+        if 'reveal' in d:
+            d['reveal'] = 'none'
+        for rest in (self._rest(d, dock),
+                     self._rest(self.domain.decode(self.domain.round_start), dock)):
+            s = self._anchored(rest, level)
+            wins = [] if s is None else self._winners(s)
+            if wins:
+                j = self._choose(s, wins)
+                self.recovering, alarm, self.alarm = None, self.alarm, None
+                self.monitor.counts['recoveries'] += 1
+                self._switch(out, s, j, 'reanchor', (
+                    f'recovery complete at the dock (alarm: {alarm}); re-anchored to '
+                    f'{self.game.state_name(s)} ∈ W_{j + 1}: ρ{j + 1} (initial memory)'))
+                return True
+        return False
 
     def _miss_bound_exceeded(self, out: list, g: int, e: int) -> bool:
         """A `not_here` the game's miss assumption forbids (the last room that may hold the
@@ -527,6 +825,17 @@ class MissionRuntime:
             self.pending.clear()        # a round ended: no observation carries over
         self._refresh()
         return self._record('step', g, e, a, g_next, previous, switched, reason, p)
+
+
+def _hashable(v):
+    """A decoded state field as a hashable value (dicts and lists become sorted tuples)."""
+    if isinstance(v, dict):
+        return tuple(sorted((k, _hashable(x)) for k, x in v.items()))
+    if isinstance(v, (list, tuple)):
+        return tuple(_hashable(x) for x in v)
+    if isinstance(v, set):
+        return frozenset(v)
+    return v
 
 
 def _fmt(values, labels) -> str:

@@ -228,6 +228,12 @@ def stamp_ns(msg) -> int:
     return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
 
 
+def battery_stamp(msg) -> float | None:
+    """A ``BatteryState``'s own time (s) for the runtime's charge-rate check; None when
+    unstamped (the runtime then uses the receive time)."""
+    return stamp_ns(msg) * 1e-9 or None
+
+
 def message_key(kind: str, msg, count: int):
     """What identifies an input message in both the node and the log (JSON-able).
 

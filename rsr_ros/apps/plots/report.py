@@ -73,6 +73,9 @@ def analyse(path: str, runtime=None, optimum=True) -> dict:
         'per_round': [r.as_dict() for r in rounds],
         'beliefs': [(t, wire.belief_values(m)) for t, m in msgs.get('/belief', ())],
         'sim_time': end,
+        # the robot contract (docs/robot_contract.md): breaches, re-anchors, recovery
+        # switches, alarms, recoveries and rejected battery readings of the replayed run
+        'robot_contract': runtime.counts,
     }
 
 
@@ -161,6 +164,12 @@ def table(summary: dict) -> str:
     lines.append(f'rounds {summary["rounds"]}, mean time to find '
                  f'{_f(summary["mean_time_to_find"])} s, switches {summary["switches"]}, '
                  f'violations {summary["violations"]["total"]}')
+    rc = summary.get('robot_contract') or {}
+    if rc:
+        lines.append(f'robot contract: {rc["breaches"]} breaches, {rc["reanchors"]} '
+                     f're-anchors ({rc["recovery_switches"]} recovery switches), '
+                     f'{rc["alarms"]} alarms, {rc["recoveries"]} recoveries, '
+                     f'{rc["rejected_readings"]} rejected battery readings')
     lines.append(f'Theorem 1 over {th["rounds_with_bounds"]} bounded rounds: mean '
                  f'[{_f(th["mean_lower"])}, {_f(th["mean_upper"])}] ∋ C*(p) mean '
                  f'{_f(th["mean_optimum"])}; achieved {_f(th["mean_achieved"])} s')

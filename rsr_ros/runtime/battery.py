@@ -1,0 +1,166 @@
+"""Battery readings that cannot lie alone: expiry, physics consistency, docked certification.
+
+The game's battery is an abstraction (paper §V-A: levels of ``resolution`` percent, real ≥
+game); the runtime maps readings onto it, so one bad reading must not move the game.  The
+:class:`BatteryGate` keeps the readings it accepted and answers two questions:
+
+* ``measured(now)`` — the latest accepted reading younger than ``timeout`` s (else None):
+  what the abstraction monitor compares with the game.
+* ``certified_level(now)`` — the level a ``charge`` step may claim: the lowest level of the
+  last :data:`CONFIRMATIONS` accepted readings, all received while docked and all fresh.
+  A single reading (a spoof, a stalled driver's last message) never certifies a charge.
+
+A reading is rejected (with the reason) when it rises above the last accepted one by more
+than the physics allows: more than ``charge_per_second`` × Δt while docked, any rise beyond
+:data:`NOISE_TOL` while not docked.  A fall is always accepted: a lower reading can only make
+the runtime more careful (the monitor then re-anchors, :mod:`rsr_ros.runtime.monitor`).
+Δt is measured on the reading's own stamp when it has one (a burst of queued readings keeps
+its true spacing), else on the receive time.
+"""
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass
+import math
+from typing import Callable
+
+#: Default age (s, receive time) after which a reading counts as absent.
+BATTERY_TIMEOUT = 2.0
+#: ``BatteryState.percentage`` is a float32: 0.95 arrives as 94.99999761581421 %.  Levels
+#: and the ``full_reading`` threshold are compared with this slack (percent); float32 is
+#: exact to ~6e-6 % on 0..100 %, so the slack never lifts a reading by a real level.
+READING_TOL = 1e-3
+#: A rise of at most this much (percent) is sensor noise or the last sample before the
+#: charger connected, not charge: accepted anywhere, never certifying more than it shows.
+NOISE_TOL = 0.5
+#: A reading may exceed the capacity by this much (percent) before it is rejected.
+BATTERY_SLACK = 1.0
+#: Accepted docked readings that must agree before a charge is certified.
+CONFIRMATIONS = 2
+
+
+@dataclass(frozen=True)
+class Reading:
+    """One accepted reading: raw percent, percent of capacity after ``full_reading``,
+    the physics time (its stamp, else receive time), the receive time, docked or not."""
+
+    raw: float
+    percent: float
+    stamp: float
+    received: float
+    docked: bool
+
+
+class BatteryGate:
+    """Accepts or rejects battery readings; certifies charge only by consistent docked ones.
+
+    ``level_of(percent)`` maps a percent of capacity to the game's level (the domain's
+    ``battery_level``); the gate adds :data:`READING_TOL` before it.  ``full_reading``
+    (percent, default the capacity): a robot whose battery never reports more than this
+    when full; readings at or above it count as the full capacity.
+    """
+
+    def __init__(self, capacity: float, charge_per_second: float,
+                 level_of: Callable[[float], int], *, timeout: float = BATTERY_TIMEOUT,
+                 full_reading: float | None = None, noise: float = NOISE_TOL):
+        self.capacity = float(capacity)
+        self.charge_per_second = float(charge_per_second)
+        self.level_of = level_of
+        self.timeout = float(timeout)
+        self.full_reading = self.capacity if full_reading is None else float(full_reading)
+        self.noise = float(noise)
+        self.history: deque[Reading] = deque(maxlen=CONFIRMATIONS)
+        self.accepted = 0
+        self.rejected = 0
+        self.last_rejection: tuple[float, str] | None = None    # (receive time, reason)
+
+    @property
+    def last(self) -> Reading | None:
+        """The last accepted reading (fresh or not)."""
+        return self.history[-1] if self.history else None
+
+    def normalise(self, raw: float) -> float:
+        """Percent of capacity: a reading at ``full_reading`` (within READING_TOL) is full."""
+        if raw >= self.full_reading - READING_TOL:
+            return self.capacity
+        return min(raw, self.capacity)
+
+    def level(self, percent: float) -> int:
+        """The game level of a percent of capacity, float32 rounding forgiven."""
+        return int(self.level_of(percent + READING_TOL))
+
+    def offer(self, raw, received: float, stamp: float | None = None,
+              docked: bool = False) -> str | None:
+        """Consider one reading; return why it is rejected, or None when accepted."""
+        try:
+            raw = float(raw)
+        except (TypeError, ValueError):
+            return self._reject(received, f'battery {raw!r} is not a number')
+        if not math.isfinite(raw) or not 0.0 <= raw <= self.capacity + BATTERY_SLACK:
+            return self._reject(received, f'battery {raw} % is not in 0..{self.capacity:g} %')
+        t = float(received) if stamp is None or not math.isfinite(stamp) else float(stamp)
+        last = self.last
+        if last is not None:
+            rise = raw - last.raw
+            if rise > self.noise and not docked:
+                return self._reject(received, f'battery {raw:.2f} % rose {rise:.2f} % above '
+                                              f'the last accepted {last.raw:.2f} % while not '
+                                              f'docked')
+            dt = t - last.stamp
+            if rise > self.charge_per_second * max(dt, 0.0) + self.noise:
+                return self._reject(received, f'battery {raw:.2f} % rose {rise:.2f} % in '
+                                              f'{dt:.2f} s: more than charge_per_second '
+                                              f'{self.charge_per_second:g} %/s allows')
+        if not docked:
+            self.history.clear()        # a docked certification needs an unbroken run
+        self.history.append(Reading(raw, self.normalise(raw), t, float(received),
+                                    bool(docked)))
+        self.accepted += 1
+        return None
+
+    def _reject(self, received: float, reason: str) -> str:
+        self.rejected += 1
+        self.last_rejection = (float(received), reason)
+        return reason
+
+    def _fresh(self, r: Reading, now: float) -> bool:
+        return self.timeout <= 0 or now - r.received <= self.timeout
+
+    def measured(self, now: float) -> Reading | None:
+        """The latest accepted reading if it is fresh, else None (expired or none yet)."""
+        r = self.last
+        return r if r is not None and self._fresh(r, now) else None
+
+    def measured_level(self, now: float) -> int | None:
+        """The game level of :meth:`measured`, or None."""
+        r = self.measured(now)
+        return None if r is None else self.level(r.percent)
+
+    def certified_level(self, now: float) -> int | None:
+        """The level a charge step may claim now: the lowest of the last CONFIRMATIONS
+        accepted readings, all docked and fresh; None if there are not that many."""
+        if len(self.history) < CONFIRMATIONS:
+            return None
+        if not all(r.docked and self._fresh(r, now) for r in self.history):
+            return None
+        return min(self.level(r.percent) for r in self.history)
+
+    def status(self, now: float) -> tuple[str, str]:
+        """('OK' | 'WARN', why) for /diagnostics: WARN without a fresh reading or after a
+        rejection within the last ``timeout`` s."""
+        r = self.last
+        if r is None:
+            return 'WARN', 'no battery reading yet'
+        if not self._fresh(r, now):
+            return 'WARN', (f'battery reading {now - r.received:.1f} s old (> battery_timeout '
+                            f'{self.timeout:g} s): no charge certified')
+        if self.last_rejection and now - self.last_rejection[0] <= max(self.timeout, 0.0):
+            return 'WARN', f'rejected: {self.last_rejection[1]}'
+        return 'OK', f'{r.percent:.1f} % ({self.accepted} accepted, {self.rejected} rejected)'
+
+    def stale_for(self, now: float) -> float | None:
+        """Seconds since the last accepted reading expired, None while fresh or never read."""
+        r = self.last
+        if r is None or self._fresh(r, now):
+            return None
+        return now - r.received - self.timeout

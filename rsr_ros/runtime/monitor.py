@@ -1,0 +1,163 @@
+"""The abstraction monitor: at every completed move, is the robot still where the game says?
+
+The guarantees of the strategies are theorems about the game (paper §II, §IV); they hold on
+the robot while the measured state refines the game state: battery ≥ the game's level of g'
+(the game is conservative, real ≥ game), the move g → g' completed in about the game's
+edge time, along the edge.  The monitor checks exactly that and reports a :class:`Breach`:
+
+* ``battery``: at a completed move, the measured battery is more than ``tolerance`` percent
+  below the game's level of g' (``tolerance`` < one level, so a game level ≥ 1 still means a
+  real battery > 0 within the tolerance);
+* ``progress``: a move not completed within ``factor`` × the game's time for it + ``slack``
+  s (the runtime passes its wait limits, ``WAIT_FACTOR`` and ``WAIT_SLACK``);
+* ``path``: the robot is farther than ``path_tolerance`` m from the floor-plan path of its
+  move (the waypoints from where it started to its goal);
+* ``stuck``: the active strategy has no action at g (g outside its winning region).
+
+It counts every breach and runs *episodes*: a breach of a kind opens an episode (one
+warning); further breaches of that kind in the open episode are counted, not re-announced;
+the episode closes when a check of that kind passes.  What the runtime does on a breach
+(re-anchor, recovery switch, safety alarm) is :mod:`rsr_ros.runtime.mission`'s business.
+"""
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Percent the measured battery may be below the game's level of g' at a completed move
+#: (float32 readings, an arrival counted ``arrival_tolerance`` early).  Below one level.
+BREACH_TOLERANCE = 0.5
+#: A move is late after PROGRESS_FACTOR × the game's time for it + PROGRESS_SLACK s.
+PROGRESS_FACTOR = 1.5
+PROGRESS_SLACK = 10.0
+#: Metres the robot may be from the floor-plan path of its move (navigator detours).
+PATH_TOLERANCE = 1.0
+#: The counters the runtime exposes (``MissionRuntime.counts``, summary.json, /diagnostics).
+COUNTERS = ('breaches', 'battery_breaches', 'progress_breaches', 'path_breaches',
+            'stuck_breaches', 'reanchors', 'recovery_switches', 'alarms', 'recoveries',
+            'rejected_readings')
+
+
+@dataclass(frozen=True)
+class Breach:
+    """One detected breach of the abstraction: its kind, when, where, why."""
+
+    kind: str           # 'battery', 'progress', 'path' or 'stuck'
+    time: float
+    state: str          # the game state's name
+    reason: str
+    new_episode: bool   # the first breach of this kind since its last passing check
+
+
+@dataclass
+class _Move:
+    start: float
+    path: np.ndarray        # [K, 2] waypoint positions, start to goal
+    expected: float
+    late: bool = False
+    off: bool = False
+
+
+def path_distance(p, path) -> float:
+    """Distance (m) from point p to a polyline of waypoints ([K, 2], K >= 1)."""
+    path = np.asarray(path, dtype=float).reshape(-1, 2)
+    if len(path) == 1:
+        return float(np.hypot(*(np.asarray(p, float) - path[0])))
+    return min(segment_distance(p, a, b) for a, b in zip(path[:-1], path[1:]))
+
+
+def segment_distance(p, a, b) -> float:
+    """Distance (m) from point p to the segment a–b."""
+    p, a, b = (np.asarray(v, dtype=float) for v in (p, a, b))
+    ab = b - a
+    den = float(ab @ ab)
+    t = 0.0 if den == 0 else min(1.0, max(0.0, float((p - a) @ ab) / den))
+    return float(np.hypot(*(p - (a + t * ab))))
+
+
+class AbstractionMonitor:
+    """Checks completed moves, move progress and path against the game; counts breaches."""
+
+    def __init__(self, *, tolerance: float = BREACH_TOLERANCE,
+                 factor: float = PROGRESS_FACTOR, slack: float = PROGRESS_SLACK,
+                 path_tolerance: float = PATH_TOLERANCE):
+        self.tolerance, self.factor, self.slack = float(tolerance), float(factor), float(slack)
+        self.path_tolerance = float(path_tolerance)
+        self.counts: Counter[str] = Counter(dict.fromkeys(COUNTERS, 0))
+        self.open: dict[str, Breach] = {}       # kind -> the breach that opened its episode
+        self.last: Breach | None = None
+        self.move: _Move | None = None
+
+    def _breach(self, kind: str, time: float, state: str, reason: str) -> Breach:
+        b = Breach(kind, float(time), state, reason, kind not in self.open)
+        if b.new_episode:
+            self.open[kind] = b
+        self.counts['breaches'] += 1
+        self.counts[f'{kind}_breaches'] += 1
+        self.last = b
+        return b
+
+    def _pass(self, kind: str) -> None:
+        self.open.pop(kind, None)
+
+    # -- checks ----------------------------------------------------------------------------
+    def arrival(self, time: float, state: str, game_percent: float,
+                measured_percent: float | None) -> Breach | None:
+        """A move completed into a state whose game battery is ``game_percent``."""
+        self.move = None
+        self._pass('progress')
+        self._pass('path')
+        if measured_percent is None:
+            return None             # no fresh reading: nothing to compare (see the gate)
+        if measured_percent < game_percent - self.tolerance:
+            return self._breach('battery', time, state, (
+                f"measured battery {measured_percent:.2f} % is below the game's "
+                f'{game_percent:g} % at {state} (tolerance {self.tolerance:g} %)'))
+        self._pass('battery')
+        return None
+
+    def begin_move(self, time: float, path, expected: float) -> None:
+        """A move along ``path`` (waypoint positions, [K, 2]) with the game's time
+        ``expected`` s for it starts."""
+        self.move = _Move(float(time), np.asarray(path, float).reshape(-1, 2), float(expected))
+
+    def end_move(self) -> None:
+        """No move is under way (charging, waiting for an observation, recovery at rest)."""
+        self.move = None
+
+    def stuck(self, time: float, state: str, reason: str) -> Breach:
+        """The active strategy has no action at the state."""
+        return self._breach('stuck', time, state, reason)
+
+    def unstuck(self) -> None:
+        """The runtime left a stuck state (re-anchored or recovering)."""
+        self._pass('stuck')
+
+    def progress(self, time: float, pose, state: str) -> list[Breach]:
+        """Check the move under way against the clock and the pose (once per move each)."""
+        m, out = self.move, []
+        if m is None:
+            return out
+        limit = self.factor * m.expected + self.slack
+        if not m.late and time - m.start > limit:
+            m.late = True
+            out.append(self._breach('progress', time, state, (
+                f'move to ({m.path[-1][0]:.2f}, {m.path[-1][1]:.2f}) not completed after '
+                f'{time - m.start:.1f} s (game edge time {m.expected:.1f} s × '
+                f'{self.factor:g} + {self.slack:g} s)')))
+        if pose is not None and not m.off:
+            d = path_distance(pose, m.path)
+            if d > self.path_tolerance:
+                m.off = True
+                out.append(self._breach('path', time, state, (
+                    f"robot at ({pose[0]:.2f}, {pose[1]:.2f}) is {d:.2f} m from its move's "
+                    f'path (> {self.path_tolerance:g} m)')))
+        return out
+
+    def status(self) -> tuple[str, str]:
+        """('OK' | 'WARN', the reason): WARN while an episode is open."""
+        if not self.open:
+            return 'OK', 'the measured state refines the game state'
+        return 'WARN', '; '.join(b.reason for b in self.open.values())

@@ -1,0 +1,103 @@
+"""Over ROS: a spoofed or stale BatteryState does not make switcher_node certify a charge.
+
+Issue 10, finding 2, end to end through the node's subscription (header stamps as the
+battery's clock), its runtime and its ``/diagnostics``; then two consistent docked readings
+do certify the charge, so the test tells the two apart.
+"""
+import json
+
+from conftest import RosHarness
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from nav_msgs.msg import Odometry
+import pytest
+import rclpy
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import BatteryState
+from std_msgs.msg import String
+
+from rsr_ros.nodes.common import EVENT_QOS, OBSERVATION_QOS, STREAM_QOS
+from rsr_ros.nodes.switcher_node import SwitcherNode
+from rsr_ros.runtime import wire
+
+#: Seconds to wait for discovery or a message.
+WAIT_S = 15.0
+#: battery_timeout of the node under test (s, wall clock).
+TIMEOUT_S = 1.0
+
+
+@pytest.fixture
+def ros(files):
+    r = RosHarness(WAIT_S)
+    config, bundle = files
+    params = {'bundle': bundle, 'config': config, 'belief_timeout': 0.0,
+              'battery_timeout': TIMEOUT_S, 'pose_source': 'map'}
+    r.node = r.add(SwitcherNode(context=r.context, parameter_overrides=[
+        Parameter(k, value=v) for k, v in params.items()]))
+    probe = r.add(rclpy.create_node('battery_probe', context=r.context))
+    r.decisions, r.diagnostics = [], []
+    probe.create_subscription(String, 'decision', lambda m: r.decisions.append(
+        json.loads(m.data)), EVENT_QOS)
+    probe.create_subscription(DiagnosticArray, '/diagnostics', r.diagnostics.append,
+                              EVENT_QOS)
+    r.odom = probe.create_publisher(Odometry, 'odom', STREAM_QOS)
+    r.battery = probe.create_publisher(BatteryState, 'battery', STREAM_QOS)
+    r.obs = probe.create_publisher(String, 'human_observation', OBSERVATION_QOS)
+    r.spin_until(lambda: all(p.get_subscription_count() > 0
+                             for p in (r.odom, r.battery, r.obs)), 'discovery')
+    yield r
+    r.close()
+
+
+def reading(percent: float, stamp_s: float) -> BatteryState:
+    msg = BatteryState()
+    msg.percentage = percent / 100.0
+    msg.header.stamp.sec = int(stamp_s)
+    msg.header.stamp.nanosec = int(round((stamp_s - int(stamp_s)) * 1e9))
+    return msg
+
+
+def charges(ros) -> int:
+    return sum(d.get('output_name') == 'charge' for d in ros.decisions)
+
+
+def drive_to_charge_need(ros):
+    """Poses and looks over ROS until the node waits to charge at the dock."""
+    rt = ros.node.runtime
+    for _ in range(50):
+        kind, arg = rt.need
+        if kind == 'battery':
+            return
+        n = len(ros.decisions)
+        if kind == 'arrival':
+            msg = Odometry()
+            msg.header.frame_id = 'map'
+            msg.pose.pose.position.x, msg.pose.pose.position.y = \
+                (float(v) for v in rt.fp.positions[arg])
+            ros.odom.publish(msg)
+        else:
+            assert kind == 'observation', rt.waiting
+            ros.obs.publish(String(data=wire.format_observation(arg, False)))
+        ros.spin_until(lambda: len(ros.decisions) > n, f'a step after {kind}')
+    raise AssertionError('no charge need')
+
+
+def test_spoofed_and_stale_readings_certify_no_charge_over_ros(ros):
+    drive_to_charge_need(ros)
+    rt = ros.node.runtime
+    need = rt.need[1] * rt.domain.battery.resolution
+    real = float(rt.level_of[rt.g]) * rt.domain.battery.resolution
+    base = 1000.0                                   # the battery driver's clock (s)
+    ros.battery.publish(reading(real, base))
+    ros.battery.publish(reading(100.0, base + 0.1))             # 4 %/s cannot do that
+    ros.spin_until(lambda: ros.node.rejected['battery'] >= 1, 'the spoof rejected')
+    ros.battery.publish(reading(100.0, base + 60.0))            # possible, but alone
+    ros.spin_until(lambda: rt.gate.accepted >= 2, 'the lone reading')
+    ros.spin_until(lambda: rt.gate.measured(rt.now) is None, 'the reading expired')
+    assert charges(ros) == 0 and rt.need[0] == 'battery'
+    ros.spin_until(lambda: any(
+        s.name.endswith('battery input') and s.level == DiagnosticStatus.WARN
+        for a in ros.diagnostics for s in a.status), 'a WARN on /diagnostics')
+    # the same charge, certified the way a real dock reports it: two consistent readings
+    ros.battery.publish(reading(need + 0.5, base + 61.0))
+    ros.battery.publish(reading(need + 0.5, base + 61.5))
+    ros.spin_until(lambda: charges(ros) >= 1, 'a certified charge step')
