@@ -1,0 +1,321 @@
+"""Exactly optimal UAM strategies: bounded-wait safety games and their occupation LPs.
+
+"Every vertiport is granted within d minutes" is a safety game on the product of the hub
+game with per-vertiport wait counters c_i (minutes since the goal F_i last held) capped at
+d_i; a strategy that wins it meets every GR(1) goal, so liveness becomes safety.  On its
+sure-winning region the request MDP's occupation-measure LP (Puterman 1994, §8.8;
+Altman 1999 for the max-of-expectations constraint form) gives the least expected cost
+max_i (L_i + q_i·P(full)·H) of the domain's reading; its optimal vertex is derandomised
+(max-probability action) and turned into a finite-memory strategy whose memory is the
+counters' excess over the hub's age cap.  See docs/uam.md ("Exact synthesis").
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.optimize import linprog
+from scipy.sparse import coo_matrix, vstack
+
+from rsr_ros.core.check import strategy_loop
+from rsr_ros.core.game import NO_ACTION, Strategy
+from rsr_ros.domains.uam_game import HOLD, NONE
+
+#: LP occupation below this counts as "the LP never goes there".
+SUPPORT_TOL = 1e-10
+
+
+@dataclass
+class Product:
+    """The hub game × wait counters: node v = (hub state s, counters c), safe edges only."""
+
+    bounds: np.ndarray      # int [3]: d_i
+    state: np.ndarray       # int [V]: hub state of node v
+    excess: np.ndarray      # int [V, 3]: c_i - a_i(s) (> 0 only where a_i is capped)
+    succ: np.ndarray        # int [V, E, A]: successor node, -1 where a counter exceeds d
+    index: dict             # excess tuple -> int [S] node of (s, that excess) or -1
+    win: np.ndarray         # bool [V]: the sure-winning region of the safety game
+    ok: np.ndarray          # bool [V, E, A]: sys-safe and stays in ``win``
+
+
+def _excess_tuples(bounds, K):
+    r = [range(max(int(d) - K, 0) + 1) for d in bounds]
+    return [(x, y, z) for x in r[0] for y in r[1] for z in r[2]]
+
+
+def build_product(game, spec, fields, hub, bounds) -> Product:
+    """The product game with counters bounded by ``bounds`` and its safety fixpoint."""
+    bounds = np.asarray(bounds, dtype=np.int64)
+    K, a = hub.K, fields['a']
+    S, E, A = game.delta.shape
+    index, st, ex = {}, [], []
+    count = 0
+    for x in _excess_tuples(bounds, K):
+        xv = np.array(x)
+        valid = np.all((xv == 0) | (a == K), axis=1) & np.all(a + xv <= bounds, axis=1)
+        idx = np.full(S, -1, dtype=np.int64)
+        k = np.flatnonzero(valid)
+        idx[k] = count + np.arange(len(k))
+        count += len(k)
+        index[x] = idx
+        st.append(k)
+        ex.append(np.broadcast_to(xv, (len(k), 3)))
+    state, excess = np.concatenate(st), np.concatenate(ex)
+    c = fields['a'][state] + excess                                  # [V, 3]
+    s2 = game.delta[state]                                           # [V, E, A]
+    a2 = fields['a'][s2]                                             # [V, E, A, 3]
+    c2 = np.where(a2 == 0, 0, c[:, None, None, :] + 1)
+    safe = np.all(c2 <= bounds, axis=3)
+    x2 = np.where(safe[..., None], c2 - a2, 0)
+    radix = np.array([(b + 1) for b in np.maximum(bounds - K, 0)])
+    code2 = (x2[..., 0] * radix[1] + x2[..., 1]) * radix[2] + x2[..., 2]
+    table = np.stack([index[x] for x in _excess_tuples(bounds, K)])   # [X, S]
+    succ = np.where(safe, table[code2, s2], -1)
+    sys_ok = spec.sys_safe[state]
+    win = np.ones(len(state), dtype=bool)
+    while True:                                   # greatest fixpoint: ν W. Cpre(W)
+        ok = sys_ok & (succ >= 0) & win[np.maximum(succ, 0)]
+        new = win & np.all(~spec.env_safe[state] | ok.any(axis=2), axis=1)
+        if (new == win).all():
+            break
+        win = new
+    return Product(bounds, state, excess, succ, index, win, ok & win[:, None, None])
+
+
+def init_node(game, product: Product) -> int:
+    """The product node of the empty hub with zero counters (-1 if it loses)."""
+    v = int(product.index[(0, 0, 0)][int(np.flatnonzero(game.init)[0])])
+    return v if v >= 0 and product.win[v] else -1
+
+
+def effective_q(spec, p) -> np.ndarray:
+    """q(e | s) [S, E]: the request distribution, a request at a full hub turned away."""
+    q = np.where(spec.env_safe, p[None, :], 0.0)
+    q[:, NONE] += np.where(spec.env_safe, 0.0, p[None, :]).sum(1)
+    return q
+
+
+def product_lp(game, spec, fields, hub, product: Product, p):
+    """Solve min max_i E_x[n_i + q_i·H·1(full)] over occupation measures on the safe region.
+
+    Returns (value, y [V, E, A] occupation) or (inf, None) where the empty hub loses.
+    """
+    p = np.asarray(p, dtype=float)
+    v0 = init_node(game, product)
+    if v0 < 0:
+        return float('inf'), None
+    V, E, A = product.succ.shape
+    q = effective_q(spec, p)[product.state]                          # [V, E]
+    mask = product.ok & (q > 0)[:, :, None]
+    v_i, e_i, a_i = np.nonzero(mask)
+    n = len(v_i)
+    dst = product.succ[v_i, e_i, a_i]
+    # variables: x(v, e, a) (n of them), then μ(v) (the node's occupation), then t.
+    # rows 0..V-1: μ(v) - Σ_{edges into v} x = 0; then per (v, e): Σ_a x - q(e|v) μ(v) = 0
+    de_v, de_e = np.nonzero((q > 0) & product.win[:, None])
+    row_of = np.full((V, E), -1)
+    row_of[de_v, de_e] = V + np.arange(len(de_v))
+    rows = np.concatenate([np.arange(V), dst, row_of[v_i, e_i], row_of[de_v, de_e]])
+    cols = np.concatenate([n + np.arange(V), np.arange(n), np.arange(n), n + de_v])
+    vals = np.concatenate([np.ones(V), -np.ones(n), np.ones(n), -q[de_v, de_e]])
+    A_eq = coo_matrix((vals, (rows, cols)), shape=(V + len(de_v), n + V + 1))
+    total = coo_matrix(np.r_[np.zeros(n), np.ones(V), 0.0][None, :])
+    nq = fields['n'][product.state[v_i]]
+    full = (nq.sum(1) >= hub.R).astype(float)
+    term = nq.T + np.outer(p[:3] * hub.H, full)
+    A_ub = coo_matrix(np.c_[term, np.zeros((3, V)), -np.ones(3)])
+    c = np.zeros(n + V + 1)
+    c[-1] = 1.0
+    res = linprog(c, A_ub=A_ub, b_ub=np.zeros(3), A_eq=vstack([A_eq, total]),
+                  b_eq=np.r_[np.zeros(V + len(de_v)), 1.0], bounds=(0, None),
+                  method='highs-ipm')
+    if res.status != 0:
+        raise ValueError(f'internal: bounded-wait LP failed at d = {product.bounds.tolist()} '
+                         f'({res.message})')
+    y = np.zeros((V, E, A))
+    y[v_i, e_i, a_i] = res.x[:n]
+    return float(res.fun), y
+
+
+def derandomise(spec, fields, product: Product, y) -> tuple[np.ndarray, int]:
+    """A deterministic policy [V, E]: the LP's most used action; elsewhere the most urgent.
+
+    Returns (policy, number of (node, input) pairs where the LP randomises).  Off the LP's
+    support a safe grant to the vertiport with the largest counter is played (hold last).
+    """
+    mass = y.sum(axis=2)
+    support = mass > SUPPORT_TOL
+    mixed = int(((y > SUPPORT_TOL * np.maximum(mass, 1e-300)[:, :, None]).sum(2) > 1)
+                [support].sum())
+    c = fields['a'][product.state] + product.excess                  # [V, 3]
+    urgency = np.concatenate([c + 1, np.zeros((len(c), 1))], axis=1)  # hold scores 0
+    score = np.where(product.ok, urgency[:, None, :], -1.0)
+    policy = np.where(support, y.argmax(axis=2), score.argmax(axis=2))
+    has = product.ok.any(axis=2)
+    return np.where(has, policy, NO_ACTION).astype(np.int64), mixed
+
+
+def to_strategy(game, spec, fields, hub, product: Product, policy, fallback,
+                meta: dict) -> Strategy:
+    """The hub-game strategy of a product policy: memory = counter excess, plus fallback.
+
+    Memory 0 means "counters = the hub's ages"; a winning node plays ``policy``.  From a
+    losing node (only after a switch into this strategy) it plays the GR(1)-winning
+    ``fallback`` table in a last memory value until the hub's ages are exact again (all
+    below the cap) at a winning node.  The checker verifies the result.
+    """
+    S, E = spec.env_safe.shape
+    starts = product.index[(0, 0, 0)]
+    starts = starts[(starts >= 0)]
+    starts = starts[product.win[starts]]
+    seen = np.zeros(len(product.state), dtype=bool)
+    seen[starts] = True
+    frontier = starts
+    while len(frontier):                        # nodes the policy reaches from memory 0
+        pol = policy[frontier]
+        nxt = product.succ[frontier[:, None], np.arange(E)[None, :], np.maximum(pol, 0)]
+        nxt = nxt[spec.env_safe[product.state[frontier]] & (pol >= 0)]
+        nxt = np.unique(nxt[nxt >= 0])
+        frontier = nxt[~seen[nxt]]
+        seen[frontier] = True
+    used = sorted({tuple(x) for x in product.excess[seen].tolist()} | {(0, 0, 0)})
+    used.remove((0, 0, 0))
+    used = [(0, 0, 0)] + used
+    mem_of = {x: m for m, x in enumerate(used)}
+    FB = len(used)
+    action = np.full((FB + 1, S, E), NO_ACTION, dtype=np.int64)
+    memory = np.zeros((FB + 1, S, E), dtype=np.int64)
+    s_all = np.arange(S)
+    back = product.index[(0, 0, 0)]
+    exact = np.all(fields['a'] < hub.K, axis=1) & (back >= 0)
+    exact[exact] = product.win[back[exact]]
+
+    def fallback_rows(m, rows):
+        act = fallback[rows]
+        action[m, rows] = act
+        s2 = game.delta[rows[:, None], np.arange(E)[None, :], np.where(act >= 0, act, HOLD)]
+        memory[m, rows] = np.where(exact[s2], 0, FB)
+
+    for m, x in enumerate(used):
+        v = product.index[x]
+        good = (v >= 0)
+        good[good] = product.win[v[good]]
+        rows = s_all[good]
+        pol = policy[v[rows]]
+        action[m, rows] = pol
+        nxt = product.succ[v[rows][:, None], np.arange(E)[None, :], np.maximum(pol, 0)]
+        ex = product.excess[np.maximum(nxt, 0)]
+        code = np.array([mem_of.get(tuple(r), FB) for r in ex.reshape(-1, 3).tolist()])
+        memory[m, rows] = np.where(nxt >= 0, code.reshape(nxt.shape), FB)
+        fallback_rows(m, s_all[~good])
+    fallback_rows(FB, s_all)
+    action = np.where(spec.env_safe[None], action, NO_ACTION)
+    memory = np.where(spec.env_safe[None], memory, 0)
+    return Strategy(action.astype(np.int32), memory.astype(np.int32), 0, meta=meta)
+
+
+# -- the two readings' synthesis -----------------------------------------------------------
+def bounded_wait_search(game, spec, fields, hub, p, lower_bound: float, fallback,
+                        d_start: int, d_max: int, tol: float, evaluate):
+    """Raise d from ``d_start`` until the LP value meets ``lower_bound`` or stops improving.
+
+    ``evaluate(strategy)`` is the exact Markov-chain cost.  Returns (the cheapest derandomised
+    strategy by exact cost, the per-d trace [{d, lp, exact, mixed, memory}]).
+    """
+    best, trace, prev = None, [], float('inf')
+    for d in range(d_start, d_max + 1):
+        product = build_product(game, spec, fields, hub, [d] * 3)
+        val, y = product_lp(game, spec, fields, hub, product, p)
+        if y is None:
+            trace.append({'d': d, 'lp': None})
+            continue
+        policy, mixed = derandomise(spec, fields, product, y)
+        st = to_strategy(game, spec, fields, hub, product, policy, fallback,
+                         {'kind': 'bounded-wait-lp', 'd': d})
+        exact = float(evaluate(st))
+        trace.append({'d': d, 'lp': val, 'exact': exact, 'mixed': mixed,
+                      'memory': st.num_memory})
+        if best is None or exact < best[0] - tol * max(exact, 1e-12):
+            best = (exact, st, val)
+        if val <= lower_bound * (1 + tol) or prev - val <= tol * val:
+            break
+        prev = val
+    if best is None:
+        raise ValueError(f'no bound d in {d_start}..{d_max} is realizable from the empty hub')
+    exact, st, val = best
+    st.meta.update({'lp_value': val, 'lower_bound': float(lower_bound),
+                    'relative_gap': (exact - lower_bound) / lower_bound if lower_bound > 0
+                    else 0.0})
+    return st, trace
+
+
+def worst_waits(game, spec, strategy: Strategy) -> np.ndarray:
+    """Compute d_i(ρ), the most consecutive minutes F_i fails on a play from the empty hub.
+
+    Longest paths in the closed loop's F_i-free part (a DAG when ρ wins); inf if unbounded.
+    """
+    node_state, src, dst, _bad, node_memory = strategy_loop(game, spec, strategy)
+    N = len(node_state)
+    start = np.flatnonzero(game.init[node_state] & (node_memory == strategy.initial_memory))
+    reach = np.zeros(N, dtype=bool)
+    reach[start] = True
+    while True:
+        new = reach.copy()
+        new[dst[reach[src]]] = True
+        if (new == reach).all():
+            break
+        reach = new
+    out = np.zeros(3)
+    for i, F in enumerate(spec.guarantees):
+        off = reach & ~F[node_state]
+        e = off[src] & off[dst]
+        s_e, d_e = src[e], dst[e]
+        length = off.astype(np.int64)
+        for _ in range(N + 1):
+            new = length.copy()
+            np.maximum.at(new, d_e, length[s_e] + 1)
+            if (new == length).all():
+                break
+            length = new
+        else:
+            out[i] = np.inf
+            continue
+        out[i] = float(length.max()) if off.any() else 0.0
+    return out
+
+
+def worst_case_search(game, spec, fields, hub, p, fallback, d_cap: int):
+    """Find min over strategies of max_i q_i·d_i (the paper's worst-case reading).
+
+    Binary search over the value T, each T a safety game with bounds d_i = floor(T / q_i)
+    (capped at ``d_cap``); its winner plays the most urgent safe grant.
+
+    Returns (strategy, value T*, bounds).
+    """
+    q = np.asarray(p, dtype=float)[:3]
+    values = sorted({float(qi * k) for qi in q if qi > 0 for k in range(d_cap + 1)})
+
+    def bounds_for(T):
+        return np.array([min(int(np.floor(T / qi + 1e-9)), d_cap) if qi > 0 else d_cap
+                         for qi in q])
+
+    def wins(T):
+        pr = build_product(game, spec, fields, hub, bounds_for(T))
+        return pr if init_node(game, pr) >= 0 else None
+
+    lo, hi = 0, len(values) - 1
+    if wins(values[hi]) is None:
+        raise ValueError(f'no strategy bounds every wait by {d_cap} minutes')
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if wins(values[mid]) is not None:
+            hi = mid
+        else:
+            lo = mid + 1
+    T = values[lo]
+    pr = wins(T)
+    policy, _ = derandomise(spec, fields, pr, np.zeros(pr.succ.shape))
+    b = bounds_for(T)
+    st = to_strategy(game, spec, fields, hub, pr, policy, fallback,
+                     {'kind': 'worst-case', 'bounds': b.tolist(), 'value': T})
+    return st, T, b

@@ -1,0 +1,157 @@
+"""Exact UAM synthesis (rsr_ros.domains.uam_lp): bounded-wait LP against brute force, the
+LP value against the exact chain of its derandomised strategy, the checker, and the
+worst-case reading against enumeration — on tiny hubs so that it all runs in seconds."""
+import itertools
+
+import numpy as np
+import pytest
+
+from rsr_ros.core.check import check_strategy, strategy_region
+from rsr_ros.core.game import Strategy
+from rsr_ros.domains import uam_lp as L
+from rsr_ros.domains.uam import fifo_table, performance
+from rsr_ros.domains.uam_game import build_game, Hub, NONE
+
+#: Costs computed two ways agree this closely.
+TOL = 1e-7
+#: Squarings of the lazy chain in the brute force (P^(2^k) reaches its limit).
+SQUARINGS = 14
+TINY = {'max_requests': 2, 'max_landings': 1, 'landing_minutes': 1, 'age_cap': 1,
+        'diversion_minutes': 5}
+SMALL = {'max_requests': 2, 'max_landings': 1, 'landing_minutes': 2, 'age_cap': 2,
+         'diversion_minutes': 15}
+P_TINY = np.array([0.45, 0.25, 0.1, 0.2])
+
+
+def _hub(cfg):
+    hub = Hub(cfg)
+    game, spec, fields = build_game(hub)
+    return hub, game, spec, fields
+
+
+def brute_force(hub, game, spec, fields, product, p):
+    """Enumerate every deterministic product policy: min of max_i (L_i + q_i P(full) H).
+
+    By the limit of the lazy chain from the initial node (dense, batched), no LP.
+    """
+    q = L.effective_q(spec, p)[product.state]
+    slots = [(v, e) for v in np.flatnonzero(product.win) for e in range(4) if q[v, e] > 0]
+    options = [np.flatnonzero(product.ok[v, e]) for v, e in slots]
+    V = len(product.state)
+    choices = np.array(list(itertools.product(*options)))            # [N, slots]
+    P = np.zeros((len(choices), V, V))
+    for k, (v, e) in enumerate(slots):
+        np.add.at(P, (np.arange(len(choices)), v, product.succ[v, e, choices[:, k]]), q[v, e])
+    P = 0.5 * (P + np.eye(V))
+    for _ in range(SQUARINGS):
+        P = P @ P
+    pi = P[:, L.init_node(game, product)]                             # [N, V]
+    n = fields['n'][product.state]
+    full = (n.sum(1) >= hub.R).astype(float)
+    cost = (pi @ n + np.outer(pi @ full, p[:3] * hub.H)).max(axis=1)
+    return float(cost.min())
+
+
+def test_lp_matches_brute_force_and_its_derandomised_strategy():
+    hub, game, spec, fields = _hub(TINY)
+    product = L.build_product(game, spec, fields, hub, [1, 1, 1])
+    val, y = L.product_lp(game, spec, fields, hub, product, P_TINY)
+    brute = brute_force(hub, game, spec, fields, product, P_TINY)
+    assert val <= brute + TOL
+    policy, mixed = L.derandomise(spec, fields, product, y)
+    st = L.to_strategy(game, spec, fields, hub, product, policy, fifo_table(spec, fields), {})
+    exact = performance(game, spec, fields, hub, st, P_TINY)['cost']
+    assert mixed == 0 and abs(exact - val) < TOL and abs(exact - brute) < TOL
+    assert L.worst_waits(game, spec, st).max() <= 1
+
+
+@pytest.mark.parametrize('p', [[0.2, 0.2, 0.2, 0.4], [0.45, 0.1, 0.1, 0.35]])
+def test_bounded_wait_strategy_is_exact_verified_and_above_the_bound(p):
+    hub, game, spec, fields = _hub(SMALL)
+    p = np.asarray(p)
+    fifo = fifo_table(spec, fields)
+    prev = np.inf
+    for d in (3, 4, 5, 6):
+        product = L.build_product(game, spec, fields, hub, [d] * 3)
+        val, y = L.product_lp(game, spec, fields, hub, product, p)
+        assert val <= prev + TOL                      # a looser bound never costs more
+        prev = val
+        policy, mixed = L.derandomise(spec, fields, product, y)
+        st = L.to_strategy(game, spec, fields, hub, product, policy, fifo, {})
+        exact = performance(game, spec, fields, hub, st, p)['cost']
+        assert exact >= val - TOL
+        if mixed == 0:
+            assert abs(exact - val) < 1e-6           # the LP vertex is the strategy
+        assert check_strategy(game, spec, st, game.init).ok
+        assert strategy_region(game, spec, st).all()  # the FIFO fallback: wins everywhere
+        assert (L.worst_waits(game, spec, st) <= d).all()
+
+
+def _realizable(hub, game, spec, fields, bounds):
+    """Independent safety solver on explicit (state, counters) tuples (sets, no arrays)."""
+    S, E, A = game.delta.shape
+    a = fields['a']
+    nodes = set()
+    todo = [(int(np.flatnonzero(game.init)[0]), (0, 0, 0))]
+    edges = {}
+    while todo:
+        node = todo.pop()
+        if node in nodes:
+            continue
+        nodes.add(node)
+        s, c = node
+        for e in range(E):
+            if not spec.env_safe[s, e]:
+                continue
+            for act in range(A):
+                if not spec.sys_safe[s, e, act]:
+                    continue
+                s2 = int(game.delta[s, e, act])
+                c2 = tuple(0 if a[s2, i] == 0 else c[i] + 1 for i in range(3))
+                if all(c2[i] <= bounds[i] for i in range(3)):
+                    edges.setdefault((node, e), []).append((s2, c2))
+                    todo.append((s2, c2))
+    win = set(nodes)
+    while True:
+        keep = {v for v in win if all(
+            any(w in win for w in edges.get((v, e), []))
+            for e in range(E) if spec.env_safe[v[0], e])}
+        if keep == win:
+            return (int(np.flatnonzero(game.init)[0]), (0, 0, 0)) in win
+        win = keep
+
+
+def test_worst_case_reading_matches_enumeration():
+    hub, game, spec, fields = _hub(SMALL)
+    cap = 4
+    for p in ([0.2, 0.2, 0.2, 0.4], [0.45, 0.1, 0.1, 0.35], [0.1, 0.6, 0.05, 0.25]):
+        p = np.asarray(p)
+        best = min(max(p[i] * b[i] for i in range(3))
+                   for b in itertools.product(range(cap + 1), repeat=3)
+                   if _realizable(hub, game, spec, fields, b))
+        st, value, bounds = L.worst_case_search(game, spec, fields, hub, p,
+                                                fifo_table(spec, fields), cap)
+        assert abs(value - best) < TOL
+        waits = L.worst_waits(game, spec, st)
+        assert abs((p[:3] * waits).max() - best) < TOL and (waits <= bounds).all()
+        assert check_strategy(game, spec, st, game.init).ok
+
+
+def test_worst_waits_of_fifo_match_a_bounded_search():
+    """worst_waits against an exhaustive walk over every input sequence of length 12."""
+    hub, game, spec, fields = _hub(TINY)
+    fifo = fifo_table(spec, fields)
+    st = Strategy.memoryless(fifo)
+    longest = np.zeros(3)
+    frontier = {(int(np.flatnonzero(game.init)[0]), (0, 0, 0))}
+    for _ in range(12):
+        nxt = set()
+        for s, c in frontier:
+            for e in range(4):
+                if spec.env_safe[s, e] or e == NONE:
+                    s2 = int(game.delta[s, e, fifo[s, e]])
+                    c2 = tuple(0 if fields['a'][s2, i] == 0 else c[i] + 1 for i in range(3))
+                    longest = np.maximum(longest, c2)
+                    nxt.add((s2, c2))
+        frontier = nxt
+    assert (L.worst_waits(game, spec, st) == longest).all()
