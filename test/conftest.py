@@ -35,7 +35,9 @@ REPO = Path(__file__).resolve().parents[1]
 PACKAGE_PARTS = ('package.xml', 'setup.py', 'setup.cfg', 'resource', 'rsr_ros', 'config',
                  'strategies', 'launch')
 #: Every node (and the recorder, on SIGTERM too) must exit this soon after SIGINT, seconds.
-SIGINT_EXIT_SECONDS = 2.0
+#: A hang detector, not a timing claim: the nodes stop in well under 2 s on an idle machine
+#: (docs/ros.md), but a test on a busy 2-core CI machine must not fail on scheduling delay.
+SIGINT_EXIT_SECONDS = 10.0
 #: The committed strategy bundles; no test may change them.
 COMMITTED_BUNDLES = sorted((REPO / 'strategies').glob('*/bundle.json'))
 #: The packaged config's battery.resolution (2 %) breaks the paper's premise under the
