@@ -62,7 +62,8 @@ def test_belief_and_switcher_processes_follow_the_core(colcon_install, files, tm
     procs = {'belief_node': start(colcon_install, 'belief_node', log=logs['belief_node']),
              'switcher_node': start(colcon_install, 'switcher_node', '-p',
                                     f'bundle:={bundle_path}', '-p', f'config:={config}',
-                                    '-p', 'belief_timeout:=0.0', '-r', 'belief:=belief_relay',
+                                    '-p', 'belief_timeout:=0.0', '-p', 'pose_source:=map',
+                                    '-r', 'belief:=belief_relay',
                                     log=logs['switcher_node'])}
     context = rclpy.Context()
     rclpy.init(context=context)
@@ -70,13 +71,13 @@ def test_belief_and_switcher_processes_follow_the_core(colcon_install, files, tm
     node = rclpy.create_node('multiprocess_probe', context=context)
     executor.add_node(node)
     got = {'goal': [], 'decision': [], 'belief': []}
-    node.create_subscription(PoseStamped, 'goal', got['goal'].append, GOALS_QOS)
+    node.create_subscription(PoseStamped, 'goal_pose', got['goal'].append, GOALS_QOS)
     node.create_subscription(String, 'decision', got['decision'].append, EVENTS_QOS)
     node.create_subscription(Float64MultiArray, 'belief', got['belief'].append, GOALS_QOS)
     stream = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
     odom_pub = node.create_publisher(Odometry, 'odom', stream)
-    battery_pub = node.create_publisher(BatteryState, 'battery', stream)
+    battery_pub = node.create_publisher(BatteryState, 'battery_state', stream)
     obs_pub = node.create_publisher(String, 'human_observation', EVENTS_QOS)
     relay_pub = node.create_publisher(Float64MultiArray, 'belief_relay', RELAY_QOS)
 
@@ -160,7 +161,8 @@ def test_belief_and_switcher_processes_follow_the_core(colcon_install, files, tm
         # the relay orders each new p after the sighting that caused it, as here: τ's
         # aside "(τ prefers ρj)" is the same too
         assert [d['reason'] for d in published] == [d.reason for d in expected]
-        received = [(g.pose.position.x, g.pose.position.y) for g in got['goal']]
+        # the switcher re-sends its goal (new subscriber, period): repeats are one goal
+        received = dedupe([(g.pose.position.x, g.pose.position.y) for g in got['goal']])
         want = [(g.x, g.y) for g in dedupe(goals)]
         if len(received) == len(want) + 1:  # the start choice moved strategy 1's goal
             assert received[0] == (before.x, before.y)

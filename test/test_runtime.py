@@ -348,7 +348,8 @@ def test_default_theta_keeps_v_full_until_a_real_switch(loaded):
     while len(drv.decisions) < 200:
         k = len(drv.decisions)
         drv.answer()
-        if len(drv.decisions) % 40 == 0:           # keep changing the belief
+        if len(drv.decisions) // 40 > k // 40:     # keep changing the belief (every 40
+            #                                        decisions; one arrival steps several)
             drv.send('belief', list(bundle.P[len(drv.decisions) // 40 % 3]))
         for d in drv.decisions[k:]:
             if d.switched:

@@ -44,11 +44,11 @@ def probe(context, add):
     got = {k: [] for k in ('clock', 'odom', 'battery', 'human_observation', 'human_truth')}
     node.create_subscription(Clock, '/clock', got['clock'].append, CLOCK_QOS)
     node.create_subscription(Odometry, 'odom', got['odom'].append, STREAM_QOS)
-    node.create_subscription(BatteryState, 'battery', got['battery'].append, STREAM_QOS)
+    node.create_subscription(BatteryState, 'battery_state', got['battery'].append, STREAM_QOS)
     node.create_subscription(String, 'human_observation', got['human_observation'].append,
                              OBSERVATION_QOS)
     node.create_subscription(String, 'human_truth', got['human_truth'].append, STATE_QOS)
-    goal = node.create_publisher(PoseStamped, 'goal', STATE_QOS)
+    goal = node.create_publisher(PoseStamped, 'goal_pose', STATE_QOS)
     return node, got, goal
 
 
@@ -88,8 +88,10 @@ def test_streams_and_goal(ros):
 
     spin_until(at_goal, 'odometry at R4_look')
     spin_until(lambda: got['human_observation'], 'an observation at R4_look')
-    assert wire.parse_observation(got['human_observation'][0].data) == ('R4', True)
+    obs = wire.parse_stamped_observation(got['human_observation'][0].data)
+    assert (obs.room, obs.seen) and obs.stamp > 0.0       # stamped with simulated time
     drained = [m.percentage for m in got['battery']]
+    assert all(m.current < 0.0 for m in got['battery'])   # not charging: current < 0
     assert min(drained) < 1.0 and \
         got['battery'][-1].power_supply_status != BatteryState.POWER_SUPPLY_STATUS_CHARGING
 
@@ -108,7 +110,7 @@ def test_map_scan_markers_status_and_cmd_vel(ros):
                              OBSERVATION_QOS)
     node.create_subscription(MarkerArray, 'map_markers', got['static'].append, STATE_QOS)
     node.create_subscription(MarkerArray, 'markers', got['markers'].append, STATE_QOS)
-    goal_pub = node.create_publisher(PoseStamped, 'goal', STATE_QOS)
+    goal_pub = node.create_publisher(PoseStamped, 'goal_pose', STATE_QOS)
     cmd_pub = node.create_publisher(Twist, 'cmd_vel', 10)
     belief_pub = node.create_publisher(Float64MultiArray, 'belief', 10)
     strategy_pub = node.create_publisher(Int32, 'active_strategy', 10)

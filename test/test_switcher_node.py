@@ -19,8 +19,8 @@ from std_msgs.msg import Float64MultiArray, Int32, String
 from rsr_ros.bundle import format as bundles
 from rsr_ros.domains.service_robot import ServiceRobot
 from rsr_ros.nodes.belief_node import to_msg
-from rsr_ros.nodes.switcher_node import (EVENT_QOS, OBSERVATION_QOS, STATE_QOS, STREAM_QOS,
-                                         SwitcherNode)
+from rsr_ros.nodes.common import EVENT_QOS, OBSERVATION_QOS, STATE_QOS, STREAM_QOS
+from rsr_ros.nodes.switcher_node import SwitcherNode
 from rsr_ros.runtime.mission import MissionRuntime
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -37,7 +37,8 @@ class Ros(RosHarness):
         self.config, self.bundle = files
 
     def switcher(self, **params):
-        values = {'bundle': self.bundle, 'config': self.config, 'belief_timeout': 0.0, **params}
+        values = {'bundle': self.bundle, 'config': self.config, 'belief_timeout': 0.0,
+                  'pose_source': 'map', **params}      # this probe sends map-frame Odometry
         overrides = [Parameter(k, value=v) for k, v in values.items()]
         return self.add(SwitcherNode(context=self.context, parameter_overrides=overrides))
 
@@ -49,10 +50,12 @@ class Ros(RosHarness):
                  'bounds': Float64MultiArray, 'switch_event': String, 'decision': String}
         for topic, kind in types.items():
             qos = EVENT_QOS if topic in ('switch_event', 'decision') else STATE_QOS
-            node.create_subscription(kind, topic, lambda m, t=topic: self.got[t].append(m), qos)
+            name = 'goal_pose' if topic == 'goal' else topic
+            node.create_subscription(kind, name, lambda m, t=topic: self.got[t].append(m), qos)
         self.pubs = {'belief': node.create_publisher(Float64MultiArray, 'belief', STATE_QOS),
                      'odom': node.create_publisher(Odometry, 'odom', STREAM_QOS),
-                     'battery': node.create_publisher(BatteryState, 'battery', STREAM_QOS),
+                     'battery': node.create_publisher(BatteryState, 'battery_state',
+                                                      STREAM_QOS),
                      'obs': node.create_publisher(String, 'human_observation',
                                                   OBSERVATION_QOS)}
         self.spin_until(lambda: all(p.get_subscription_count() > 0

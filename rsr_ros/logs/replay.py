@@ -27,7 +27,9 @@ from rsr_ros.runtime import wire
 from rsr_ros.runtime.wire import DECISION_TOPIC, INPUT_TOPICS
 
 #: Output topics checked when no /decision record exists.
-OUTPUT_TOPICS = ('/goal', '/active_strategy')
+OUTPUT_TOPICS = ('/goal_pose', '/active_strategy')
+#: The goal topic of logs from before issue 11.
+LEGACY_GOAL_TOPIC = '/goal'
 #: /active_strategy carries the paper's 1-based strategy number ρ_i.
 ACTIVE_BASE = 1
 #: Goal positions are compared to this many metres (the runtime publishes waypoint
@@ -282,7 +284,8 @@ def _compare_outputs(res: ReplayResult, messages: dict, produced: list, runtime,
     """
     goals = _changes([(d['goal']['x'], d['goal']['y']) for d in produced])
     active = _changes([d['active'] + ACTIVE_BASE for d in produced])
-    checks = (('/goal', goals, lambda m: (m.pose.position.x, m.pose.position.y),
+    goal_topic = OUTPUT_TOPICS[0] if OUTPUT_TOPICS[0] in messages else LEGACY_GOAL_TOPIC
+    checks = ((goal_topic, goals, lambda m: (m.pose.position.x, m.pose.position.y),
                lambda a, b: math.dist(a, b) <= GOAL_TOL),
               ('/active_strategy', active, lambda m: int(m.data), lambda a, b: a == b))
     for topic, want, value, same in checks:

@@ -34,13 +34,13 @@ class SwitcherProbe:
         self.node = rclpy.create_node(name, context=self.context)
         self.executor.add_node(self.node)
         self.arrived = {'goal': [], 'decision': []}
-        self.node.create_subscription(PoseStamped, 'goal', self._stamp('goal'), STATE_QOS)
+        self.node.create_subscription(PoseStamped, 'goal_pose', self._stamp('goal'), STATE_QOS)
         self.node.create_subscription(String, 'decision', self._stamp('decision'), EVENT_QOS)
         self.pubs = {
             'belief': self.node.create_publisher(type(to_msg(['a'], [1.0])), 'belief',
                                                  STATE_QOS),
             'odom': self.node.create_publisher(Odometry, 'odom', STREAM_QOS),
-            'battery': self.node.create_publisher(BatteryState, 'battery', STREAM_QOS),
+            'battery': self.node.create_publisher(BatteryState, 'battery_state', STREAM_QOS),
             'obs': self.node.create_publisher(String, 'human_observation', OBSERVATION_QOS)}
 
     def _stamp(self, topic):

@@ -41,7 +41,8 @@ from rsr_ros.logs.writer import (COMPRESSIONS, DEFAULT_CHUNK_SIZE, default_outpu
 from rsr_ros.nodes.common import init, shutdown
 
 #: The closed loop's topics (README topic table).
-DEFAULT_TOPICS = ['/clock', '/odom', '/battery', '/human_observation', '/belief', '/goal',
+DEFAULT_TOPICS = ['/clock', '/odom', '/battery_state', '/human_observation', '/belief',
+                  '/goal_pose',
                   '/goal_room', '/active_strategy', '/bounds', '/switch_event',
                   # what a viewer shows (docs/sim.md): map, markers, map-frame pose, laser,
                   # TF, the navigator's outcomes and an external controller's commands

@@ -30,7 +30,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from rsr_ros.errors import ConfigError, UsageError
 from rsr_ros.nodes.common import (CLOCK_QOS, declare_parameters, OBSERVATION_QOS, parameter_values,
-                                  spin_main, STATE_QOS, STREAM_QOS)
+                                  spin_main, STATE_QOS, STATE_SUB_QOS, STREAM_QOS)
 from rsr_ros.runtime import wire
 from rsr_ros.sim import markers
 from rsr_ros.sim.config import NAVIGATION_MODES, parse_schedule, SimConfig
@@ -49,6 +49,10 @@ TICK_S = 0.01
 BATCH_WALL_S = 0.02
 #: At real_time_factor > 0, at most this many steps per callback (no catch-up spiral).
 MAX_STEPS_PER_TICK = 500
+#: BatteryState.current (A; ROS: > 0 charging, < 0 discharging): Nav2's docking detects
+#: charging by current > charging_threshold (0.5 A by default).
+CHARGING_CURRENT_A = 1.0
+DISCHARGING_CURRENT_A = -0.5
 #: Variance (m², rad²) reported on amcl_pose: the sim localises by ground truth, 1 cm / 0.01 rad.
 POSE_VARIANCE, YAW_VARIANCE = 1e-4, 1e-4
 #: State markers are rebuilt at most this often (simulated s).
@@ -174,10 +178,11 @@ class SimNode(Node):
         self.add_post_set_parameters_callback(self._apply)
         self._clock_pub = self.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
         self._odom_pub = self.create_publisher(Odometry, 'odom', STREAM_QOS)
-        self._battery_pub = self.create_publisher(BatteryState, 'battery', STREAM_QOS)
+        self._battery_pub = self.create_publisher(BatteryState, 'battery_state', STREAM_QOS)
         self._obs_pub = self.create_publisher(String, 'human_observation', OBSERVATION_QOS)
         self._truth_pub = self.create_publisher(String, 'human_truth', STATE_QOS)
-        self.create_subscription(PoseStamped, 'goal', self._on_goal, STATE_QOS)
+        self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, STATE_SUB_QOS)
+        self._goal_xy = None            # the last goal taken: a re-sent equal one is a no-op
         self._amcl_pub = self.create_publisher(PoseWithCovarianceStamped, 'amcl_pose',
                                                STATE_QOS)
         self._scan_pub = self.create_publisher(LaserScan, 'scan', STREAM_QOS)
@@ -250,6 +255,9 @@ class SimNode(Node):
         if not all(math.isfinite(v) for v in xy):
             self.get_logger().warning(f'ignoring goal at non-finite position {xy}')
             return
+        if xy == self._goal_xy and self.sim.nav_status != 'aborted':
+            return                      # the switcher re-sent its goal: keep driving
+        self._goal_xy = xy
         if self.sim.planner_mode:
             self.sim.set_goal_xy(xy)
             self.get_logger().info(f'goal ({xy[0]:.2f}, {xy[1]:.2f}): {self.sim.nav_status}')
@@ -306,7 +314,8 @@ class SimNode(Node):
         rooms = self.sim.config.candidate_rooms
         for obs in self.sim.pop_observations():
             if obs.room in rooms:    # belief_node knows the candidate rooms only
-                self._obs_pub.publish(String(data=wire.format_observation(obs.room, obs.seen)))
+                self._obs_pub.publish(String(data=wire.format_stamped_observation(
+                    obs.room, obs.seen, self.sim.time)))
         for ev in self.sim.pop_nav_events():
             self._nav_pub.publish(String(data=wire.format_navigation_status(
                 ev.time, ev.goal, ev.status, ev.reason)))
@@ -359,9 +368,9 @@ class SimNode(Node):
             msg.power_supply_status = BatteryState.POWER_SUPPLY_STATUS_FULL
         else:
             msg.power_supply_status = BatteryState.POWER_SUPPLY_STATUS_DISCHARGING
-        for field in ('voltage', 'current', 'charge', 'capacity', 'design_capacity',
-                      'temperature'):
+        for field in ('voltage', 'charge', 'capacity', 'design_capacity', 'temperature'):
             setattr(msg, field, math.nan)
+        msg.current = CHARGING_CURRENT_A if bat.charging else DISCHARGING_CURRENT_A
         self._battery_pub.publish(msg)
         if bat.empty_at is not None and not self._warned_empty:
             self._warned_empty = True

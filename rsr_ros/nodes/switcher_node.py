@@ -16,18 +16,19 @@ import math
 import sys
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.node import Node
 from sensor_msgs.msg import BatteryState
 from std_msgs.msg import Float64MultiArray, Int32, String
 
 from rsr_ros.errors import ConfigError
 from rsr_ros.nodes.common import (DECISION_QOS, declare_parameters, EVENT_QOS, labelled_array,
-                                  OBSERVATION_QOS, parameter_values, spin_main, STATE_QOS,
-                                  STREAM_QOS)
+                                  OBSERVATION_QOS, parameter_values, qos_overrides, SENSOR_QOS,
+                                  spin_main, STATE_QOS, STATE_SUB_QOS)
 from rsr_ros.runtime import wire
 from rsr_ros.runtime.battery import BATTERY_TIMEOUT
 from rsr_ros.runtime.mission import ARRIVAL_TOLERANCE, BELIEF_TIMEOUT, MissionRuntime
@@ -38,6 +39,11 @@ from rsr_ros.runtime.monitor import BREACH_TOLERANCE
 WARN_THROTTLE_S = 5.0
 #: Seconds (node clock) between belief-timeout checks.
 TICK_PERIOD_S = 0.5
+#: Where the pose comes from (REP 105): ``amcl`` PoseWithCovarianceStamped on ``amcl_pose``
+#: in ``frame_id``; ``odom`` nav_msgs/Odometry on ``odom`` in ``odom_frame`` (moved into
+#: ``frame_id`` by the fixed ``map_to_odom`` transform) or already in ``frame_id``; ``map``
+#: Odometry on ``odom`` in ``frame_id`` (a map-frame pose source remapped onto ``odom``).
+POSE_SOURCES = ('amcl', 'odom', 'map')
 #: Seconds (node clock) between two /diagnostics arrays when nothing changed.
 DIAGNOSTICS_PERIOD_S = 1.0
 #: DiagnosticStatus level per runtime level name.
@@ -66,7 +72,21 @@ PARAMETERS = {
         description="percent the measured battery may be below the game's level at a "
                     'completed move (>= 0, below one level)', read_only=True)),
     'frame_id': ('map', ParameterDescriptor(
-        description='frame of the floor plan: goals are stamped with it, odom must use it')),
+        description='frame of the floor plan: goals are stamped with it, poses must be in '
+                    'it (or in odom_frame with pose_source odom)')),
+    'pose_source': ('amcl', ParameterDescriptor(
+        description='amcl: PoseWithCovarianceStamped on amcl_pose (map frame); odom: '
+                    'Odometry on odom in odom_frame, map_to_odom applied; map: Odometry on '
+                    'odom in frame_id', read_only=True)),
+    'odom_frame': ('odom', ParameterDescriptor(
+        description='frame of odom poses with pose_source odom (REP 105)', read_only=True)),
+    'map_to_odom': ([0.0, 0.0, 0.0], ParameterDescriptor(
+        description='[x m, y m, yaw rad]: the fixed pose of odom_frame in frame_id '
+                    '(pose_source odom)', read_only=True)),
+    'goal_period': (5.0, ParameterDescriptor(
+        description='wall s between re-sends of the current goal (a navigator that missed '
+                    'it, a volatile goal_pose subscriber); 0 = only on change, new '
+                    'subscribers, aborts and overdue arrivals')),
 }
 
 
@@ -87,6 +107,32 @@ def check_parameters(values: dict) -> None:
                           f'{values["breach_tolerance"]!r}')
     if not values['frame_id'].strip():
         raise ConfigError('frame_id must not be empty')
+    if values['pose_source'] not in POSE_SOURCES:
+        raise ConfigError(f'pose_source must be one of {", ".join(POSE_SOURCES)}, got '
+                          f'{values["pose_source"]!r}')
+    tf = list(values['map_to_odom'])
+    if len(tf) != 3 or not all(isinstance(v, float) and math.isfinite(v) for v in tf):
+        raise ConfigError(f'map_to_odom must be three finite doubles [x, y, yaw], got {tf!r}')
+    if not 0.0 <= values['goal_period'] < math.inf:
+        raise ConfigError(f'goal_period must be a finite number >= 0 s, got '
+                          f'{values["goal_period"]!r}')
+
+
+def goal_yaw(fp, node: int) -> float:
+    """Heading (rad) at a goal waypoint: from its first neighbour in the waypoint graph
+    towards it, i.e. from the door into the room at a look pose."""
+    nbrs = list(fp.neighbours(node))
+    if not nbrs:
+        return 0.0
+    dx, dy = fp.positions[node] - fp.positions[nbrs[0]]
+    return math.atan2(float(dy), float(dx))
+
+
+def odom_to_map(tf, x: float, y: float) -> tuple[float, float]:
+    """(x, y) of ``odom_frame`` in ``frame_id`` through the fixed [x, y, yaw] transform."""
+    tx, ty, yaw = tf
+    c, s = math.cos(yaw), math.sin(yaw)
+    return tx + c * x - s * y, ty + s * x + c * y
 
 
 def bounds_msg(bounds) -> Float64MultiArray:
@@ -122,8 +168,17 @@ class SwitcherNode(Node):
         self._published = None
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._apply)
-        pub = self.create_publisher
-        self._goal_pub = pub(PoseStamped, 'goal', STATE_QOS)
+        self.pose_source, self.odom_frame = values['pose_source'], values['odom_frame']
+        self.map_to_odom = tuple(values['map_to_odom'])
+        self._goal_msg = None               # the goal last sent (re-sent as it is)
+        self._resent_for = None             # the wait whose overdue arrival re-sent it
+        self.resends: Counter[str] = Counter()   # goal re-sends per reason
+
+        def pub(kind, topic, qos, **kw):
+            return self.create_publisher(kind, topic, qos, qos_overriding_options=qos_overrides(),
+                                         **kw)
+        self._goal_pub = pub(PoseStamped, 'goal_pose', STATE_QOS,
+                             event_callbacks=PublisherEventCallbacks(matched=self._on_matched))
         self._room_pub = pub(String, 'goal_room', STATE_QOS)
         self._active_pub = pub(Int32, 'active_strategy', STATE_QOS)
         self._bounds_pub = pub(Float64MultiArray, 'bounds', STATE_QOS)
@@ -140,12 +195,22 @@ class SwitcherNode(Node):
         self._consumed = dict.fromkeys(wire.INPUT_KINDS, 0)
         self._received = dict.fromkeys(wire.INPUT_KINDS, 0)
         self._trigger = 'start'
-        sub = self.create_subscription
-        sub(Float64MultiArray, 'belief', self._on_belief, STATE_QOS)
-        sub(Odometry, 'odom', self._on_odom, STREAM_QOS)
-        sub(BatteryState, 'battery', self._on_battery, STREAM_QOS)
+
+        def sub(kind, topic, callback, qos):
+            return self.create_subscription(kind, topic, callback, qos,
+                                            qos_overriding_options=qos_overrides())
+        sub(Float64MultiArray, 'belief', self._on_belief, STATE_SUB_QOS)
+        if self.pose_source == 'amcl':
+            sub(PoseWithCovarianceStamped, 'amcl_pose', self._on_odom, SENSOR_QOS)
+        else:
+            sub(Odometry, 'odom', self._on_odom, SENSOR_QOS)
+        sub(BatteryState, 'battery_state', self._on_battery, SENSOR_QOS)
         sub(String, 'human_observation', self._on_observation, OBSERVATION_QOS)
+        sub(String, wire.NAVIGATION_STATUS_TOPIC, self._on_navigation, OBSERVATION_QOS)
         self.create_timer(TICK_PERIOD_S, self._on_tick)
+        if values['goal_period'] > 0.0:
+            self.create_timer(values['goal_period'], lambda: self._resend('period'),
+                              clock=self._steady)
         rt = self.runtime
         self.get_logger().info(
             f'switcher_node ready: {len(rt.strategies)} strategies over '
@@ -190,14 +255,58 @@ class SwitcherNode(Node):
             return
         self._handle('belief', self.runtime.on_belief(p, self._now()))
 
-    def _on_odom(self, msg: Odometry) -> None:
+    def _on_odom(self, msg) -> None:
+        """A pose (Odometry or PoseWithCovarianceStamped, by ``pose_source``)."""
         self._count('pose', msg)
         frame = msg.header.frame_id
-        if frame not in (self.frame_id, ''):
-            self._warn('odom', f'ignoring odom in frame {frame!r}: expected {self.frame_id!r} '
-                               '(remap a map-frame pose source onto odom)')
+        x, y = wire.pose_xy(msg)
+        if self.pose_source == 'odom' and frame == self.odom_frame:
+            x, y = odom_to_map(self.map_to_odom, x, y)
+        elif frame not in (self.frame_id, ''):
+            want = (f'{self.frame_id!r} or {self.odom_frame!r}' if self.pose_source == 'odom'
+                    else repr(self.frame_id))
+            self._warn('odom', f'ignoring a pose in frame {frame!r}: expected {want} '
+                               f'(pose_source {self.pose_source})')
             return
-        self._handle('odom', self.runtime.on_pose(*wire.pose_xy(msg), now=self._now()))
+        self._handle('odom', self.runtime.on_pose(x, y, now=self._now()))
+
+    def _on_navigation(self, msg: String) -> None:
+        """``navigation_status``: an abort of the current goal re-sends it (and warns)."""
+        try:
+            rec = wire.parse_navigation_status(msg.data)
+        except wire.BeliefError as exc:
+            self._warn('navigation', f'ignoring navigation status: {exc}')
+            return
+        goal = self.runtime.goal
+        if rec['status'] == 'aborted' and math.hypot(rec['goal']['x'] - goal.x,
+                                                     rec['goal']['y'] - goal.y) < 1e-6:
+            self.get_logger().warning(f'navigation to {goal.name} aborted '
+                                      f'({rec.get("reason") or "no reason"}): re-sending it')
+            self._resend('abort')
+
+    def _on_matched(self, info) -> None:
+        """A new goal_pose subscriber (Nav2's is volatile: it gets no latched goal)."""
+        if info.current_count_change > 0:
+            self._resend('subscriber')
+
+    def _resend(self, reason: str) -> None:
+        """Publish the current goal again, freshly stamped."""
+        if self._goal_msg is None:
+            return
+        self._goal_msg.header.stamp = self.get_clock().now().to_msg()
+        self._goal_pub.publish(self._goal_msg)
+        self.resends[reason] += 1
+
+    def _check_progress(self) -> None:
+        """An arrival overdue by the game's time (mission.Wait.overdue): warn once per
+        wait and re-send the goal (a navigator that lost it, or stuck)."""
+        w = self.runtime.wait
+        if w.kind == 'arrival' and w.overdue(self._now()) and self._resent_for != w:
+            self._resent_for = w
+            self.get_logger().warning(
+                f'{w.text} overdue: {self._now() - w.since:.1f} s > {w.limit():.1f} s '
+                f"(the game's {w.expected:.1f} s): re-sending the goal")
+            self._resend('overdue')
 
     def _on_battery(self, msg: BatteryState) -> None:
         self._count('battery', msg)
@@ -214,6 +323,7 @@ class SwitcherNode(Node):
         self._handle('observation', self.runtime.on_observation(room, seen, self._now()))
 
     def _on_tick(self) -> None:
+        self._check_progress()
         self._trigger = 'tick'
         self._handle('tick', self.runtime.tick(self._now()))
 
@@ -292,8 +402,10 @@ class SwitcherNode(Node):
             msg.header.stamp = self.get_clock().now().to_msg()
             msg.header.frame_id = self.frame_id
             msg.pose.position.x, msg.pose.position.y = goal.x, goal.y
-            msg.pose.orientation.w = 1.0
+            yaw = goal_yaw(rt.fp, goal.node)
+            msg.pose.orientation.z, msg.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
             self._goal_pub.publish(msg)
+            self._goal_msg = msg
             self._room_pub.publish(String(data=goal.room))
             self.get_logger().info(f'goal {goal.name} ({goal.room}) at ({goal.x:.2f}, '
                                    f'{goal.y:.2f}) m, strategy {active + 1}')

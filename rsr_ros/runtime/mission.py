@@ -438,8 +438,11 @@ class MissionRuntime:
         self.p, self.p_stamp = values, self.now
         self._stale_noticed = False
         decisions = []
-        if self.started_without_belief and self.steps == 0:
-            decisions.append(self.reset(self.g))        # τ's real start choice
+        if self.started_without_belief and self.steps == 0 and (
+                self.pose is None or self._at(int(self.node_of[self.g]))):
+            # τ's real start choice, while the robot is still where the round starts (it
+            # may be driving to strategy 1's first room already: no step is taken before)
+            decisions.append(self.reset(self.g))
         decisions += self._advance()
         return self._update(decisions, notice=notice)
 

@@ -24,6 +24,7 @@ import time
 from rsr_ros.bundle import format as bundles
 from rsr_ros.domains.config import config_dir as default_dir
 from rsr_ros.errors import UsageError
+from rsr_ros.runtime import wire
 
 #: Simulated seconds per wall second.  At 20× a waypoint passes within the runtime's
 #: arrival tolerance for ≥ 2 s sim = 100 ms wall (40 odometry messages), and a belief hop
@@ -31,13 +32,14 @@ from rsr_ros.errors import UsageError
 #: step that first uses the new p: latency cannot change a decision (docs/demo.md).
 REAL_TIME_FACTOR = 20.0
 #: Topics the recorder logs in the demo (not /scan: 1.4 kB at 5 Hz, ~20 MB per 30 rounds).
-TOPICS = ['/clock', '/odom', '/battery', '/human_observation', '/human_truth', '/belief',
-          '/goal', '/goal_room', '/active_strategy', '/bounds', '/switch_event', '/decision',
+TOPICS = ['/clock', '/odom', '/battery_state', '/human_observation', '/human_truth', '/belief',
+          '/goal_pose', '/goal_room', '/active_strategy', '/bounds', '/switch_event', '/decision',
           '/map', '/map_markers', '/markers', '/amcl_pose', '/navigation_status']
 #: sim_node holds simulated time at 0 until these subscriptions exist: every input of the
 #: switcher has the switcher and the recorder on it, and the recorder has /decision, so the
 #: log holds the whole run from its first message (replay needs every input).
-WAIT_FOR_SUBSCRIBERS = ('/odom:2,/battery:2,/human_observation:3,/belief:2,/goal:2,'
+WAIT_FOR_SUBSCRIBERS = ('/amcl_pose:2,/battery_state:2,/human_observation:3,/belief:2,'
+                        '/goal_pose:2,'
                         '/decision:1,/active_strategy:1')
 #: Wall seconds to wait for a process to be ready / to exit after SIGINT.
 READY_TIMEOUT_S = 60.0
@@ -45,6 +47,17 @@ EXIT_TIMEOUT_S = 15.0
 DRAIN_S = 1.0
 #: Largest ROS_DOMAIN_ID (ROS 2's documented range; Fast DDS ports allow up to 232).
 MAX_DOMAIN_ID = 232
+
+
+def _seen(cdr: bytes) -> bool:
+    """Whether a CDR std_msgs/String observation (little-endian) says "seen"."""
+    if len(cdr) < 8:
+        return False
+    n = struct.unpack_from('<I', cdr, 4)[0]
+    try:
+        return wire.parse_observation(cdr[8:8 + n].rstrip(b'\0').decode('utf-8'))[1]
+    except (UnicodeDecodeError, wire.BeliefError):
+        return False
 
 
 def domain_id() -> int:
@@ -114,8 +127,7 @@ class LogTail:
                     topic = self.channels.get(item.channel_id)
                     self.messages += 1
                     self.topics.add(topic)
-                    if topic == '/human_observation' and item.data.rstrip(b'\0').endswith(
-                            b':seen'):
+                    if topic == '/human_observation' and _seen(item.data):
                         self.seen += 1
             pos += 9 + length
         self.offset += pos
@@ -165,7 +177,8 @@ def run(folder: str, rounds: int, seed: int, rtf: float = REAL_TIME_FACTOR,
             if node == 'recorder_node':     # wait until it logs /clock (it has sim time)
                 _wait(lambda: (tail.poll(), '/clock' in tail.topics)[1], procs,
                       'recorder writing /clock')
-        _wait(lambda: (tail.poll(), '/goal' in tail.topics)[1], procs, 'the first /goal')
+        _wait(lambda: (tail.poll(), '/goal_pose' in tail.topics)[1], procs,
+              'the first /goal_pose')
         limit = timeout_s or READY_TIMEOUT_S + rounds * 600.0 / rtf
         while tail.seen < rounds:
             _alive(procs)
