@@ -6,5 +6,11 @@ switcher_node:
     bundle: ""               # strategy bundle; "" = share/rsr_ros/strategies/service_robot/bundle.json
     config: ""               # domain config (floor plan, battery); "" = packaged service_robot.yaml
     belief_timeout: 10.0     # s; an older belief counts as absent (0 = never); belief_node republishes at 1 Hz
-    arrival_tolerance: 0.25  # m; the robot is at a waypoint within this (> the navigator's 0.10 m)
-    frame_id: map            # frame of the floor plan; goals are stamped with it, odom must use it
+    arrival_tolerance: 0.35  # m; arrived at the goal (decision point) within this: Nav2's xy_goal_tolerance 0.25 + 0.10
+    frame_id: map            # frame of the floor plan; goals are stamped with it, poses must be in it
+    pose_source: amcl        # amcl: amcl_pose (map); odom: Odometry on odom in odom_frame + map_to_odom; map: Odometry on odom in map
+    odom_frame: odom         # frame of odom poses with pose_source odom (REP 105)
+    map_to_odom: [0.0, 0.0, 0.0]  # [x m, y m, yaw rad]: fixed pose of odom_frame in frame_id (pose_source odom)
+    goal_period: 5.0         # wall s between re-sends of the current goal (0 = on change, new subscriber, abort, overdue only)
+    # every endpoint's QoS can be overridden, e.g. a reliable battery subscription:
+    # qos_overrides./battery_state.subscription.reliability: reliable

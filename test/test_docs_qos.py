@@ -18,7 +18,7 @@ CLAIMS = [
     ('docs/ros.md', r'"events" = RELIABLE \+ VOLATILE, depth (\d+)', EVENT_QOS),
     ('docs/ros.md', r'"observations" = RELIABLE \+ VOLATILE, depth (\d+)', OBSERVATION_QOS),
     ('docs/sim.md', r'\| `odom` \| [^|]+ \| RELIABLE, VOLATILE, depth (\d+)', STREAM_QOS),
-    ('docs/sim.md', r'\| `battery` \| [^|]+ \| RELIABLE, VOLATILE, depth (\d+)', STREAM_QOS),
+    ('docs/sim.md', r'\| `battery_state` \| [^|]+ \| RELIABLE, VOLATILE, depth (\d+)', STREAM_QOS),
     ('docs/sim.md', r'\| `human_observation` \| [^|]+ \| RELIABLE, VOLATILE, depth (\d+)',
      OBSERVATION_QOS),
     ('docs/belief.md', r'\| `/human_observation` \| [^|]+ \| RELIABLE, VOLATILE, depth (\d+)',
