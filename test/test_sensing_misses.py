@@ -6,11 +6,13 @@ import numpy as np
 import pytest
 import yaml
 
+from rsr_ros.bundle import format as bundles
 from rsr_ros.domains.config import config_dir
 from rsr_ros.domains.knowledge_dp import KnowledgeDP
 from rsr_ros.domains.service_robot import HERE, NOT_HERE, SEARCH, ServiceRobot
 from rsr_ros.errors import ConfigError
 from rsr_ros.runtime.belief import BeliefFilter
+from rsr_ros.runtime.mission import MissionRuntime
 
 MISSED, K = 0.2, 1
 
@@ -104,3 +106,50 @@ def test_sensing_config_errors(tmp_path):
         ServiceRobot.from_config(small_config(tmp_path, max_misses=0))
     with pytest.raises(ConfigError, match='missed_detection'):
         ServiceRobot.from_config(small_config(tmp_path, missed_detection=1.0))
+
+
+@pytest.fixture(scope='module')
+def small_runtime(small, tmp_path_factory):
+    path = os.path.join(str(tmp_path_factory.mktemp('miss_bundle')), 'bundle.json')
+    bundles.save(path, small.build_bundle())
+    return lambda: MissionRuntime(bundles.load(path), small)
+
+
+def _next_look(robot, strategy, s) -> int | None:
+    """The look pose the strategy's next reveal is at, rolling forward with input none."""
+    for _ in range(robot.game.num_states):
+        if robot.reveal_room[s] >= 0:
+            return robot.decode(s)['node_index']
+        a = strategy.move(0, s, 0)[0]
+        if a < 0 or a >= robot.degree:                   # charging or stuck: no move
+            return None
+        s = int(robot.game.delta[s, 0, a])
+    return None
+
+
+def test_runtime_leaves_the_look_pose_to_look_again(small, small_runtime):
+    rt = small_runtime()
+    r4 = small.floorplan.node('R4_look')
+    states = [int(s) for s in np.flatnonzero(small.win)
+              if small.decode(s)['node_index'] == r4 and small.decode(s)['reveal'] == 'not_here'
+              and small.decode(s)['misses'] == {'R4': 1}]
+    again = [(st, s) for st in rt.strategies for s in states if _next_look(small, st, s) == r4]
+    assert again                                         # a miss in R4: look into it again
+    strategy, s = again[0]
+    rt.reset(s)
+    rt.use_strategy(strategy)                            # play that strategy from s
+    assert rt.goal.node != r4 and rt.goal.node == rt.next_waypoint.node   # the way out
+
+
+def test_runtime_follows_the_reset_edge_when_the_miss_bound_is_exceeded(small, small_runtime):
+    rt = small_runtime()
+    r4 = small.floorplan.node('R4_look')
+    last = next(s for s in range(small.game.num_states)
+                if small.decode(s)['node_index'] == r4 and small.reveal_room[s] == 0
+                and small.decode(s)['searched'] == {'R8'}
+                and small.decode(s)['misses'] == {'R4': 1} and small.win[s])
+    rt.reset(last)
+    update = rt.on_observation('R4', False)              # a third miss: more than k = 1
+    assert rt.miss_bound_exceeded == 1 and update.decisions
+    st = rt.state
+    assert (st['node_index'], st['searched'], st['misses']) == (r4, frozenset(), {})
