@@ -4,7 +4,7 @@ Truncated, random and length-bombed MCAP files, a YAML alias bomb in the channel
 chunk that claims a terabyte, messages whose type is not the topic's, a /decision record
 nested 100 000 deep: each gives exit 0 (a recovered prefix) or one line on stderr with
 exit 2, never a traceback, and the process that runs them all peaks under
-:data:`MAX_RSS_MB` (``resource.getrusage`` in that subprocess).
+:data:`MAX_RSS_MB` (``resource.getrusage`` of its parent, a bare Python that forks it).
 """
 import io
 import json
@@ -32,7 +32,7 @@ MAGIC = b'\x89MCAP0\r\n'
 NO_LOG = ('random', 'magic_random', 'header_random', 'chunk_bomb', 'many_chunks', 'cut_0')
 
 WORKER = r"""
-import contextlib, io, json, resource, sys, traceback
+import contextlib, io, json, sys, traceback
 from rsr_ros.apps.cli import main
 out = []
 for path, commands in json.loads(sys.argv[1]):
@@ -44,8 +44,18 @@ for path, commands in json.loads(sys.argv[1]):
         except BaseException:
             rc, err = 'raised', io.StringIO(traceback.format_exc())
         out.append([path, command, rc, err.getvalue()])
-rss_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-print(json.dumps({'results': out, 'rss_mb': rss_mb}))
+print(json.dumps(out))
+"""
+#: Runs WORKER and reports its peak RSS.  getrusage's ru_maxrss survives exec, so a worker
+#: forked straight from pytest would count pytest's own memory: this small process forks it.
+MEASURE = r"""
+import json, resource, subprocess, sys
+run = subprocess.run([sys.executable, '-c', sys.argv[1], sys.argv[2]], capture_output=True,
+                     text=True)
+sys.stderr.write(run.stderr)
+rss_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+print(json.dumps({'rc': run.returncode, 'results': json.loads(run.stdout.splitlines()[-1])
+                  if run.returncode == 0 else [], 'rss_mb': rss_mb}))
 """
 
 
@@ -151,10 +161,10 @@ def test_every_bad_file_is_one_line_exit_2_in_bounded_memory(fuzz_files):
     jobs = [[str(path), ['info --json'] + (['replay --no-plot'] if k % 3 == 0 or not
                                            name.startswith(('cut_', 'length_bomb_')) else [])]
             for k, (name, path) in enumerate(fuzz_files.items())]
-    run = subprocess.run([sys.executable, '-c', WORKER, json.dumps(jobs)], capture_output=True,
-                         text=True, timeout=RUN_TIMEOUT_S)
-    assert run.returncode == 0, run.stderr[-3000:]
+    run = subprocess.run([sys.executable, '-c', MEASURE, WORKER, json.dumps(jobs)],
+                         capture_output=True, text=True, timeout=RUN_TIMEOUT_S)
     report = json.loads(run.stdout.splitlines()[-1])
+    assert run.returncode == 0 and report['rc'] == 0, run.stderr[-3000:]
     failures = []
     for path, command, rc, err in report['results']:
         name = path.rsplit('/', 1)[-1][:-len('.mcap')]

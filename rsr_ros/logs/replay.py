@@ -24,7 +24,7 @@ import math
 from rsr_ros.errors import UsageError
 from rsr_ros.logs.reader import LogError, open_log
 from rsr_ros.runtime import wire
-from rsr_ros.runtime.wire import DECISION_TOPIC, INPUT_TOPICS
+from rsr_ros.runtime.wire import DECISION_TOPIC, INPUT_TOPICS, LEGACY_INPUT_TOPICS
 
 #: Output topics checked when no /decision record exists.
 OUTPUT_TOPICS = ('/goal_pose', '/active_strategy')
@@ -81,12 +81,19 @@ def _secs(ns: int) -> float:
     return ns * 1e-9
 
 
-def read_run(path: str) -> tuple[dict, object]:
-    """Decode every message of a loop log: ({topic: [(t, msg)]}, the McapLog)."""
+#: The topics replay and its report read; only these are decoded (a demo log's /clock,
+#: /markers and /map are more than half of its messages and none of its decisions).
+REPLAY_TOPICS = frozenset({*INPUT_TOPICS, *LEGACY_INPUT_TOPICS.values(), DECISION_TOPIC,
+                           *OUTPUT_TOPICS, LEGACY_GOAL_TOPIC, '/goal_room', '/human_truth'})
+
+
+def read_run(path: str, topics=REPLAY_TOPICS) -> tuple[dict, object]:
+    """Decode the messages of ``topics`` (None: all) of a loop log: ({topic: [(t, msg)]},
+    the McapLog)."""
     log = open_log(path)
     messages: dict = {}
     try:
-        for m in log.decoded(installed_only=True):
+        for m in log.decoded(topics, installed_only=True):
             messages.setdefault(m.topic, []).append((_secs(m.log_time_ns), m.message))
     except LogError:
         raise
