@@ -2,7 +2,8 @@
 #   recorder_node --ros-args --params-file config/recorder_node.yaml [-p output:=runs/x.mcap]
 recorder:
   ros__parameters:
-    output: runs/run.mcap          # a .mcap path, or a directory (gets run.mcap + metadata.yaml)
+    output: ''                     # '' = a new rosbag2_<date>-<time>/ bag in the working folder;
+                                   # or a new .mcap path / bag directory (an existing log is refused)
     topics:                        # absolute names; types and QoS are discovered from the graph
       - /clock
       - /odom
