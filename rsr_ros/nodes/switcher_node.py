@@ -21,11 +21,11 @@ from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.event_handler import PublisherEventCallbacks
-from rclpy.node import Node
+from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import BatteryState
 from std_msgs.msg import Float64MultiArray, Int32, String
 
-from rsr_ros.errors import ConfigError
+from rsr_ros.errors import ConfigError, RsrError
 from rsr_ros.nodes.common import (DECISION_QOS, declare_parameters, EVENT_QOS, labelled_array,
                                   OBSERVATION_QOS, parameter_values, qos_overrides, SENSOR_QOS,
                                   spin_main, STATE_QOS, STATE_SUB_QOS)
@@ -83,6 +83,10 @@ PARAMETERS = {
     'map_to_odom': ([0.0, 0.0, 0.0], ParameterDescriptor(
         description='[x m, y m, yaw rad]: the fixed pose of odom_frame in frame_id '
                     '(pose_source odom)', read_only=True)),
+    'autostart': (True, ParameterDescriptor(
+        description='configure and activate at start (as nav2_lifecycle_manager autostart); '
+                    'false: wait for lifecycle transitions (ros2 lifecycle set ...)',
+        read_only=True)),
     'goal_period': (5.0, ParameterDescriptor(
         description='wall s between re-sends of the current goal (a navigator that missed '
                     'it, a volatile goal_pose subscriber); 0 = only on change, new '
@@ -140,8 +144,14 @@ def bounds_msg(bounds) -> Float64MultiArray:
     return labelled_array('lower|upper', [] if bounds is None else bounds)
 
 
-class SwitcherNode(Node):
+class SwitcherNode(LifecycleNode):
     """Runs the mission runtime on ROS inputs; publishes goals, strategy, bounds, events.
+
+    A lifecycle node (REP 2005-style managed node, ``rclpy.lifecycle``): *configure* loads
+    and verifies the bundle (a bad one fails the transition, naming the problem);
+    *activate* subscribes the inputs and publishes the goal; *deactivate* unsubscribes, so
+    nothing is published; *cleanup* drops the runtime.  ``autostart`` (default) runs
+    configure + activate in the constructor; a failed configure then raises its error.
 
     ``runtime``: a :class:`MissionRuntime` built by the caller (a larger node, a behaviour
     tree); then the ``bundle``/``config`` parameters are not read, while ``belief_timeout``
@@ -154,13 +164,10 @@ class SwitcherNode(Node):
         values = self._values()
         check_parameters(values)
         self.frame_id = values['frame_id']
-        if runtime is None:
-            runtime = MissionRuntime.from_files(
-                values['bundle'] or None, values['config'] or None, now=self._now(),
-                full_reading=values['full_reading'],
-                breach_tolerance=values['breach_tolerance'])
-        self.runtime = runtime
-        self._apply(())
+        self._injected, self.runtime, self.active = runtime, None, False
+        self.configure_error: RsrError | None = None    # why the last configure failed
+        self._inputs: list = []     # subscriptions, while active
+        self._timers: list = []     # timers, while active
         #: inputs rejected so far, per kind (belief, odom, battery, observation, tick)
         self.rejected: Counter[str] = Counter()
         self._warn_loggers = {}
@@ -195,10 +202,36 @@ class SwitcherNode(Node):
         self._consumed = dict.fromkeys(wire.INPUT_KINDS, 0)
         self._received = dict.fromkeys(wire.INPUT_KINDS, 0)
         self._trigger = 'start'
+        if values['autostart']:
+            if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
+                raise self.configure_error or ConfigError('switcher_node: configure failed')
+            self.trigger_activate()
+
+    # -- lifecycle ----------------------------------------------------------------------
+    def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Load and verify the bundle against the config (or take the injected runtime)."""
+        values = self._values()
+        try:
+            self.runtime = self._injected or MissionRuntime.from_files(
+                values['bundle'] or None, values['config'] or None, now=self._now(),
+                full_reading=values['full_reading'],
+                breach_tolerance=values['breach_tolerance'])
+        except RsrError as exc:
+            self.configure_error = exc
+            if not values['autostart']:     # else main prints it, once (exit 2)
+                self.get_logger().error(f'configure failed: {exc}')
+            return TransitionCallbackReturn.FAILURE
+        self.configure_error = None
+        self._apply(())
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Subscribe the inputs; publish the start record (once), the goal and state."""
+        values = self._values()
 
         def sub(kind, topic, callback, qos):
-            return self.create_subscription(kind, topic, callback, qos,
-                                            qos_overriding_options=qos_overrides())
+            self._inputs.append(self.create_subscription(
+                kind, topic, callback, qos, qos_overriding_options=qos_overrides()))
         sub(Float64MultiArray, 'belief', self._on_belief, STATE_SUB_QOS)
         if self.pose_source == 'amcl':
             sub(PoseWithCovarianceStamped, 'amcl_pose', self._on_odom, SENSOR_QOS)
@@ -207,18 +240,39 @@ class SwitcherNode(Node):
         sub(BatteryState, 'battery_state', self._on_battery, SENSOR_QOS)
         sub(String, 'human_observation', self._on_observation, OBSERVATION_QOS)
         sub(String, wire.NAVIGATION_STATUS_TOPIC, self._on_navigation, OBSERVATION_QOS)
-        self.create_timer(TICK_PERIOD_S, self._on_tick)
+        self._timers.append(self.create_timer(TICK_PERIOD_S, self._on_tick))
         if values['goal_period'] > 0.0:
-            self.create_timer(values['goal_period'], lambda: self._resend('period'),
-                              clock=self._steady)
+            self._timers.append(self.create_timer(
+                values['goal_period'], lambda: self._resend('period'), clock=self._steady))
+        self.active = True
         rt = self.runtime
         self.get_logger().info(
             f'switcher_node ready: {len(rt.strategies)} strategies over '
             f'{"|".join(rt.labels)}, {rt.game.num_states} game states; {rt.start.reason}; '
             f'goal {rt.goal.name}')
-        self._publish_decision(rt.start)
+        if self._seq == 0:
+            self._publish_decision(rt.start)
+        self._published = None          # publish the goal and state again
         self._publish_state()
         self._publish_diagnostics()
+        return super().on_activate(state)
+
+    def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Unsubscribe the inputs: no step, no goal is published until activated again."""
+        self.active = False
+        for subscription in self._inputs:
+            self.destroy_subscription(subscription)
+        for timer in self._timers:
+            self.destroy_timer(timer)
+        self._inputs.clear()
+        self._timers.clear()
+        self.get_logger().info('switcher_node inactive: no goals published')
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
+        """Drop the runtime (a new configure loads the bundle again)."""
+        self.runtime = None
+        return TransitionCallbackReturn.SUCCESS
 
     # -- parameters ---------------------------------------------------------------------
     def _values(self, overrides=()) -> dict:
@@ -237,6 +291,9 @@ class SwitcherNode(Node):
 
     def _apply(self, parameters) -> None:
         values = self._values()
+        self.frame_id = values['frame_id']
+        if self.runtime is None:
+            return                      # unconfigured: configure applies them
         self.runtime.belief_timeout = float(values['belief_timeout'])
         self.runtime.arrival_tolerance = float(values['arrival_tolerance'])
         self.runtime.gate.timeout = float(values['battery_timeout'])
@@ -291,7 +348,7 @@ class SwitcherNode(Node):
 
     def _resend(self, reason: str) -> None:
         """Publish the current goal again, freshly stamped."""
-        if self._goal_msg is None:
+        if self._goal_msg is None or not self.active:
             return
         self._goal_msg.header.stamp = self.get_clock().now().to_msg()
         self._goal_pub.publish(self._goal_msg)
