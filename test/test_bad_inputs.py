@@ -160,3 +160,13 @@ def test_stale_fingerprint_with_no_exact(tmp_path, capsys, command):
     shutil.copy(BUNDLE, tmp_path / 'current.json')
     assert os.path.exists(config)
     assert rsr([command, '--no-exact', '--bundle', str(tmp_path / 'current.json')]) == 0
+
+
+@pytest.mark.parametrize('run_id', ['../x', '..', 'a/b', '/tmp/x', ''])
+def test_demo_run_id_outside_the_runs_dir(tmp_path, capsys, run_id):
+    with pytest.raises(SystemExit) as exit_info:
+        rsr(['demo', '--runs-dir', str(tmp_path / 'runs'), '--run-id', run_id])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and '--run-id' in err, err
+    assert not (tmp_path / 'runs').exists() and not (tmp_path / 'x').exists()
