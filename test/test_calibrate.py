@@ -70,7 +70,7 @@ def test_fit_recovers_the_physics(log):
     assert cal.drain_per_metre == pytest.approx(K_D, rel=1e-3)
     assert cal.drain_per_second == pytest.approx(K_T, rel=2e-2)
     assert cal.charge_per_second == pytest.approx(K_C, rel=1e-3)
-    assert cal.model_error.max < 0.05                 # float32 readings only
+    assert cal.model_error.worst < 0.05                 # float32 readings only
     assert cal.model_error.n >= 4
 
 

@@ -36,12 +36,12 @@ MIN_SAMPLES = 10
 
 @dataclass
 class Stats:
-    """Median, 99th percentile and maximum of a set of values (percent)."""
+    """Median, 99th percentile and maximum (``worst``) of a set of values (percent)."""
 
     n: int
     median: float
     p99: float
-    max: float
+    worst: float                          # the maximum
 
     @classmethod
     def of(cls, values) -> 'Stats':

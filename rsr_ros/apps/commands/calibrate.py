@@ -35,7 +35,7 @@ def run(args) -> int:
     for name, st in (('fitted model error |measured − predicted|', cal.model_error),
                      ("game's margin (charged − measured)", cal.game_margin)):
         console.print(f'{name} over {st.n} traversals: median {st.median:.3f} %, '
-                      f'p99 {st.p99:.3f} %, max {st.max:.3f} %')
+                      f'p99 {st.p99:.3f} %, max {st.worst:.3f} %')
     console.print(f'worst trip shortfall of the game: {cal.worst_trip_shortfall:.3f} %; '
                   f'recommended battery.reserve: {cal.recommended_reserve:g} %')
     return 0
