@@ -16,7 +16,7 @@ from std_msgs.msg import Float64MultiArray, String
 
 from rsr_ros.errors import ConfigError
 from rsr_ros.nodes.common import (declare_parameters, labelled_array, OBSERVATION_QOS,
-                                  parameter_values, spin_main)
+                                  parameter_values, qos_overrides, spin_main)
 from rsr_ros.nodes.common import STATE_QOS as BELIEF_QOS
 from rsr_ros.runtime import belief, wire
 
@@ -84,11 +84,13 @@ class BeliefNode(Node):
         self._timer = None
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._apply)
-        self._belief_pub = self.create_publisher(Float64MultiArray, 'belief', BELIEF_QOS)
+        self._belief_pub = self.create_publisher(Float64MultiArray, 'belief', BELIEF_QOS,
+                                                 qos_overriding_options=qos_overrides())
         self._posterior_pub = self.create_publisher(
-            Float64MultiArray, 'belief_posterior', BELIEF_QOS)
+            Float64MultiArray, 'belief_posterior', BELIEF_QOS,
+            qos_overriding_options=qos_overrides())
         self.create_subscription(String, 'human_observation', self._on_observation,
-                                 OBSERVATION_QOS)
+                                 OBSERVATION_QOS, qos_overriding_options=qos_overrides())
         self._set_timer(values['publish_rate'])
         self.publish()
         self.get_logger().info(
