@@ -116,8 +116,25 @@ def test_belief_and_switcher_processes_follow_the_core(colcon_install, files, tm
                                             got['goal'][-1].pose.position.y)
                    == (local.goal.x, local.goal.y), 'the goal of the start choice')
         expected = []
-        battery_pub.publish(BatteryState(percentage=1.0))
-        expected += local.on_battery(100.0).decisions
+        clock = {'t': 0.0, 'last': 100.0}       # the battery's own stamps (s)
+
+        def reading(fraction):
+            """Two stamped readings, as a docked charger gives them: the rise takes its time
+            at charge_per_second (the switcher's battery gate certifies nothing faster)."""
+            percent = 100.0 * float(np.float32(fraction))
+            rise = max(0.0, percent - clock['last'])
+            clock['t'] += rise / local.domain.battery.charge_per_second + 0.1
+            out = []
+            for dt in (0.0, 0.05):
+                msg = BatteryState(percentage=fraction)
+                stamp = clock['t'] + dt
+                msg.header.stamp.sec, msg.header.stamp.nanosec = int(stamp), \
+                    int(round((stamp - int(stamp)) * 1e9)) % 1_000_000_000
+                battery_pub.publish(msg)
+                out += local.on_battery(percent, stamp=wire.battery_stamp(msg)).decisions
+            clock['last'] = percent
+            return out
+        expected += reading(1.0)
         goals = [local.goal]
         for human in HUMANS:
             rounds = sum(d.g_next == local.domain.round_start for d in expected)
@@ -133,8 +150,7 @@ def test_belief_and_switcher_processes_follow_the_core(colcon_install, files, tm
                 elif kind == 'battery':
                     # half a level above the need: float32 rounding keeps the level
                     fraction = (arg + 0.5) * local.domain.battery.resolution / 100
-                    battery_pub.publish(BatteryState(percentage=fraction))
-                    new = local.on_battery(100.0 * float(np.float32(fraction))).decisions
+                    new = reading(fraction)
                 else:
                     assert kind == 'observation', local.waiting
                     seen = arg == human
