@@ -39,7 +39,7 @@ def new_manager():
                       '(much slower)', RuntimeWarning, stacklevel=2)
         return _bdd_module.BDD()
     bdd = _bdd_module.BDD()
-    bdd.configure(reordering=False)
+    bdd.configure(reordering=False)       # until the (v, v') groups exist (encode)
     return bdd
 
 
@@ -153,6 +153,9 @@ def encode(spec: SymbolicSpec, reorder: bool = True) -> Encoding:
     bdd.declare(*order)
     if BACKEND == 'cudd':
         bdd.group({b: 2 for v in spec.vars for b in v.bits})
+        # on while compiling too: declaration order can be poor (slugsin lists all inputs
+        # before all outputs; the arbiter's ρ_e was 118 k nodes at 10 clients without it)
+        bdd.configure(reordering=reorder, min_hit=CACHE_MIN_HIT)
     enc = Encoding(spec=spec, bdd=bdd,
                    env_bits=tuple(b for v in spec.env_vars for b in v.bits),
                    sys_bits=tuple(b for v in spec.sys_vars for b in v.bits))
@@ -169,8 +172,6 @@ def encode(spec: SymbolicSpec, reorder: bool = True) -> Encoding:
     enc.sys_trans = comp.boolean(spec.sys_safety) & sys_lim & sys_lim_next
     enc.env_live = tuple(comp.boolean(e) for e in spec.env_liveness)
     enc.sys_live = tuple(comp.boolean(e) for e in spec.sys_liveness)
-    if BACKEND == 'cudd':
-        bdd.configure(reordering=reorder, min_hit=CACHE_MIN_HIT)
     return enc
 
 
