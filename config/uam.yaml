@@ -22,6 +22,20 @@ search:
   scores: [count, age]   # priority score w_i * queue length, or w_i * head waiting time
   cost_grid: 0.05        # tau evaluates C(rho_i, p_hat) exactly at p_hat rounded to this grid
 
+# Which reading of the paper's cost max_i q_i·delay_i the strategies minimise (docs/uam.md):
+# expected = stationary expected delay (diversions charged H), worst_case = the paper's
+# worst case over environment plays, delay_i = the longest run of minutes V_i is unserved.
+cost: expected
+
+# Exact synthesis (docs/uam.md, "Exact synthesis"): the bounded-wait safety game with
+# counters capped at d, its occupation LP, d raised from d_start to d_max until the value
+# meets the liveness-free bound or improves by less than tolerance (relative).
+exact:
+  d_start: 8
+  d_max: 10
+  tolerance: 0.001
+  worst_case_cap: 16     # worst_case: every bound d_i is searched in 0..this
+
 # The Fig.-4 experiment (`rsr uam`).
 experiment:
   minutes: 600

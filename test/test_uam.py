@@ -24,6 +24,7 @@ candidates:
   - [0.45, 0.1, 0.1, 0.35]
   - [0.1, 0.1, 0.5, 0.3]
 search: {weight_step: 0.25, patience: [1, 2], scores: [count, age], cost_grid: 0.1}
+exact: {d_start: 3, d_max: 8, tolerance: 0.001, worst_case_cap: 8}
 experiment: {minutes: 90, runs: 6, seed: 7, initial: 0, change_at: 30,
              changed: [0.05, 0.5, 0.15, 0.3], return_at: 60, forgetting: 0.9,
              prior: [0.5, 0.5, 0.5, 0.5], window: 5}
@@ -38,20 +39,23 @@ def small(tmp_path_factory):
 
 
 def power_cost(d, st, p, steps=20000):
-    """Independent exact cost: power iteration on the lazy chain, built state by state."""
-    S = d.game.num_states
-    nxt = np.zeros((S, S))
-    for s in range(S):
-        for e in range(4):
-            if p[e] == 0:
-                continue
-            e_eff = e if d.spec.env_safe[s, e] else NONE
-            nxt[s, d.game.delta[s, e_eff, st.action[0, s, e_eff]]] += p[e]
-    pi = np.zeros(S)
-    pi[np.flatnonzero(d.game.init)[0]] = 1.0
+    """Independent exact cost: power iteration on the lazy chain over (memory, state),
+    built node by node."""
+    S, M = d.game.num_states, st.num_memory
+    nxt = np.zeros((M * S, M * S))
+    for m in range(M):
+        for s in range(S):
+            for e in range(4):
+                if p[e] == 0:
+                    continue
+                e_eff = e if d.spec.env_safe[s, e] else NONE
+                a, m2 = st.action[m, s, e_eff], st.memory[m, s, e_eff]
+                nxt[m * S + s, m2 * S + d.game.delta[s, e_eff, a]] += p[e]
+    pi = np.zeros(M * S)
+    pi[st.initial_memory * S + np.flatnonzero(d.game.init)[0]] = 1.0
     for _ in range(steps):                   # lazy (π + πP)/2: aperiodic, same fixpoint
         pi = 0.5 * (pi + pi @ nxt)
-    avg = pi
+    avg = pi.reshape(M, S).sum(0)
     L = avg @ d.fields['n']
     full = avg @ (d.fields['n'].sum(1) >= d.hub.R)
     return float((L + np.asarray(p[:3]) * full * d.hub.H).max())
@@ -90,20 +94,32 @@ def test_cost_matches_independent_evaluations(small):
 
 
 def test_each_candidate_optimal_at_its_own_p(small):
-    """Exhaustive over the family with an independent evaluator; LP bound below; and the
-    sharp case: at a single-vertiport p the LP bound is attained (provably optimal)."""
+    """Exact synthesis beats every member of the priority family (independent evaluator),
+    is verified, and sits between the LP bound and its d-trace; at a single-vertiport p the
+    liveness-free bound is attained (provably optimal)."""
     fam = small.family()
     assert fam and all(check_strategy(small.game, small.spec, s, small.win).ok for s in fam)
     for p in small.candidates:
-        st, costs = small.synthesize(p, with_costs=True)
+        st, trace = small.synthesize(p, with_costs=True)
         brute = min(power_cost(small, s, p) for s in fam)
         assert st.meta['cost'] <= brute + EXACT_TOL
-        assert abs(costs.min() - st.meta['cost']) < EXACT_TOL
+        assert abs(power_cost(small, st, p) - st.meta['cost']) < 1e-6
+        assert min(t['exact'] for t in trace if t.get('lp') is not None) == st.meta['cost']
         assert small.lower_bound(p) <= st.meta['cost'] + EXACT_TOL
         assert check_strategy(small.game, small.spec, st, small.win).ok
     for p in ([0.5, 0, 0, 0.5], [0, 0.3, 0, 0.7]):
         st = small.synthesize(p)
         assert abs(st.meta['cost'] - small.lower_bound(p)) < 1e-6
+
+
+def _padded(strategies):
+    """Action and memory tables of strategies stacked to a common memory size."""
+    M = max(s.num_memory for s in strategies)
+
+    def pad(t):
+        return np.concatenate([t, np.repeat(t[:1], M - len(t), axis=0)])
+    return (np.stack([pad(s.action) for s in strategies]),
+            np.stack([pad(s.memory) for s in strategies]))
 
 
 def test_theta_never_starves_under_adversarial_switching(small):
@@ -125,8 +141,7 @@ def test_theta_never_starves_under_adversarial_switching(small):
     g = np.full(runs, int(np.flatnonzero(small.game.init)[0]))
     V, i = np.full(runs, tables.full), rng.integers(0, 6, runs)
     m = np.array([mix[k].initial_memory for k in i])
-    act = np.stack([np.broadcast_to(s.action, rotations[0].action.shape) for s in mix])
-    mem = np.stack([np.broadcast_to(s.memory, rotations[0].memory.shape) for s in mix])
+    act, mem = _padded(mix)
     unmet, worst = np.zeros((runs, 3), int), np.zeros(3, int)
     F = np.array(small.spec.guarantees)
     for _ in range(T):

@@ -12,20 +12,19 @@ import hashlib
 import os
 
 import numpy as np
-from scipy.optimize import linprog
-from scipy.sparse import coo_matrix, csr_matrix, identity, vstack
+from scipy.sparse import csr_matrix, identity, vstack
 from scipy.sparse.csgraph import breadth_first_order
 from scipy.sparse.linalg import spsolve
 
 from rsr_ros.core.check import check_strategy
 from rsr_ros.core.game import Game, GR1, NO_ACTION, Strategy
 from rsr_ros.core.gr1 import synthesize as gr1_synthesize, winning_region
-from rsr_ros.domains import uam_bundle
+from rsr_ros.domains import uam_bundle, uam_lp
 from rsr_ros.domains.config import config_dir, load_yaml, need
 from rsr_ros.domains.protocol import Domain, Progress
 from rsr_ros.domains.uam_game import (build_game, HOLD, Hub, LABELS, NONE, probability,
                                       VERTIPORTS)
-from rsr_ros.errors import ConfigError, UsageError
+from rsr_ros.errors import ConfigError, UsageError, VerificationError
 
 
 # -- the closed loop as a Markov chain ---------------------------------------------------
@@ -106,73 +105,6 @@ def performance(game: Game, spec: GR1, fields: dict, hub: Hub, strategy: Strateg
             'landing_rate': float((1 - full) * p[:3].sum())}
 
 
-def occupation_lp(game: Game, spec: GR1, fields: dict, hub: Hub, p):
-    """The least cost over all strategies, by an LP over occupation measures.
-
-    Minimises max_i (L_i + q_i·P(full)·H) over every stationary randomised policy of the
-    MDP (safety only, liveness dropped); both terms are linear in the occupation measure
-    x(s, e, a).  For this average-cost MDP such policies are as good as history-dependent
-    ones, so the value is a lower bound on C(ρ, p) for every strategy ρ.
-    Returns (value, x [S, E, A]).
-    """
-    p = np.asarray(p, dtype=float)
-    S, E = spec.env_safe.shape
-    q_eff = np.where(spec.env_safe, p[None, :], 0.0)
-    q_eff[:, NONE] += np.where(spec.env_safe, 0.0, p[None, :]).sum(1)   # turned away
-    s_i, e_i, a_i = np.nonzero(spec.sys_safe & (q_eff > 0)[:, :, None])
-    V = len(s_i)
-    dst = game.delta[s_i, e_i, a_i]
-    de = np.flatnonzero(q_eff.reshape(-1) > 0)             # decision nodes (s, e)
-    row_of = np.full(S * E, -1)
-    row_of[de] = np.arange(len(de))
-    # balance per decision node (s', e'): Σ_a x(s',e',a) - q(e'|s') Σ_{→s'} x = 0
-    in_s, in_e = np.repeat(dst, E), np.tile(np.arange(E), V)
-    in_w = q_eff[in_s, in_e]
-    ok = in_w > 0
-    rows = np.concatenate([row_of[s_i * E + e_i], row_of[in_s * E + in_e][ok]])
-    cols = np.concatenate([np.arange(V), np.repeat(np.arange(V), E)[ok]])
-    vals = np.concatenate([np.ones(V), -in_w[ok]])
-    A_eq = coo_matrix((vals, (rows, cols)), shape=(len(de), V + 1))
-    total = coo_matrix(np.r_[np.ones(V), 0.0][None, :])
-    b_eq = np.r_[np.zeros(len(de)), 1.0]
-    full = (fields['n'][s_i].sum(1) >= hub.R).astype(float)
-    term = fields['n'][s_i].T + np.outer(p[:3] * hub.H, full)       # [3, V]
-    A_ub = coo_matrix(np.c_[term, -np.ones(3)])                      # term_i·x - t ≤ 0
-    c = np.zeros(V + 1)
-    c[-1] = 1.0
-    res = linprog(c, A_ub=A_ub, b_ub=np.zeros(3), A_eq=vstack([A_eq, total]), b_eq=b_eq,
-                  bounds=(0, None), method='highs-ipm')
-    if res.status != 0:
-        raise ValueError(f'internal: lower-bound LP failed ({res.message})')
-    x = np.zeros(spec.sys_safe.shape)
-    x[s_i, e_i, a_i] = res.x[:V]
-    return float(res.fun), x
-
-
-#: Occupation below this (relative to the largest) counts as "the LP never does this".
-LP_SUPPORT_TOL = 1e-9
-
-
-def lp_table(spec: GR1, fields: dict, y: np.ndarray, fallback: np.ndarray, cap: int):
-    """A deterministic strategy from the LP: its most used output, made live.
-
-    Where the LP policy never goes, play ``fallback``; wherever a vertiport has waited
-    ``cap`` minutes (its age is capped) and a pad is free, serve it (longest wait, then
-    A, B, C) — this repair is what makes the rounded LP policy winning for φ.
-    """
-    mass = y.sum(axis=2)
-    table = np.where(mass > LP_SUPPORT_TOL * max(mass.max(), 1.0), y.argmax(axis=2), fallback)
-    arrive = np.eye(3, 4, dtype=np.int64).T
-    n = fields['n'][:, None, :] + arrive[None] * spec.env_safe[:, :, None]
-    capped = (np.broadcast_to(fields['a'][:, None, :], n.shape) >= cap) & (n >= 1)
-    S, E = mass.shape
-    pick = capped.argmax(axis=2)
-    free = spec.sys_safe[np.arange(S)[:, None], np.arange(E)[None, :], pick]
-    keep = np.take_along_axis(capped, np.clip(table, 0, 2)[:, :, None], 2)[:, :, 0] & (table < 3)
-    table = np.where(capped.any(axis=2) & free & ~keep, pick, table)
-    return np.where(spec.env_safe, table, NO_ACTION).astype(np.int32)
-
-
 # -- the documented strategy family -------------------------------------------------------
 SCORES = ('count', 'age')
 
@@ -234,6 +166,32 @@ class Search:
         return cls(step, patience, scores, grid)
 
 
+COSTS = ('expected', 'worst_case')
+
+
+class Exact:
+    """The exact synthesis (config ``exact``): d_start..d_max, tolerance, worst-case cap."""
+
+    def __init__(self, cfg: dict, where: str):
+        """Read and validate ``cfg`` (the config's ``exact`` mapping)."""
+        self.d_start = need(cfg, 'd_start', int, where)
+        self.d_max = need(cfg, 'd_max', int, where)
+        self.tol = need(cfg, 'tolerance', float, where)
+        self.d_cap = need(cfg, 'worst_case_cap', int, where)
+        if not 1 <= self.d_start <= self.d_max <= 20 or not 1 <= self.d_cap <= 20:
+            raise ConfigError(f'config keys {where}.d_start <= d_max and worst_case_cap '
+                              f'must be in 1..20, got {self.d_start}, {self.d_max}, '
+                              f'{self.d_cap}')
+        if not 0 <= self.tol < 0.1:
+            raise ConfigError(f'config key {where}.tolerance must be in [0, 0.1), '
+                              f'got {self.tol}')
+
+    def as_dict(self) -> dict:
+        """The parameters under their config names (for the bundle)."""
+        return {'d_start': self.d_start, 'd_max': self.d_max, 'tolerance': self.tol,
+                'worst_case_cap': self.d_cap}
+
+
 def config_path_default() -> str:
     """The packaged config/uam.yaml."""
     return os.path.join(config_dir(), 'uam.yaml')
@@ -261,6 +219,11 @@ class UAM(Domain):
         self.search = Search.from_config(need(cfg, 'search', dict, where), f'{where}.search',
                                          self.hub)
         self.experiment_cfg = need(cfg, 'experiment', dict, where)
+        self.cost = cfg.get('cost', 'expected')
+        if self.cost not in COSTS:
+            raise ConfigError(f'config key {where}.cost must be one of {list(COSTS)}, '
+                              f'got {self.cost!r}')
+        self.exact = Exact(need(cfg, 'exact', dict, where), f'{where}.exact')
         self.game, self.spec, self.fields = build_game(self.hub)
         self.round_start = int(np.flatnonzero(self.game.init)[0])     # the empty hub
         self.spec_text = (f'G(requests < {self.hub.R}) -> G(landing < {self.hub.M}) & '
@@ -269,6 +232,7 @@ class UAM(Domain):
         self._win = None
         self._family = None
         self._lp = {}
+        self._worst = {}
 
     @classmethod
     def from_config(cls, path: str | None = None) -> 'UAM':
@@ -289,14 +253,26 @@ class UAM(Domain):
         return performance(self.game, self.spec, self.fields, self.hub, strategy, p)
 
     def evaluate(self, strategy: Strategy, p) -> float:
-        """C(ρ, p) = max_i delay(V_i, ρ)·q_i (eq. cost_UAM), exactly, by the Markov chain."""
+        """C(ρ, p) = max_i delay(V_i, ρ)·q_i (eq. cost_UAM), exactly, in the configured
+        reading: the stationary expected delay (Markov chain) or the worst-case wait."""
+        if self.cost == 'worst_case':
+            return float(np.max(np.asarray(p, dtype=float)[:3] * self.worst_waits(strategy)))
         return self.performance(strategy, p)['cost']
+
+    def worst_waits(self, strategy: Strategy) -> np.ndarray:
+        """d_i(ρ): most consecutive minutes V_i's goal fails from the empty hub (cached)."""
+        key = hashlib.sha1(strategy.action.tobytes() + strategy.memory.tobytes()).hexdigest()
+        if key not in self._worst:
+            self._worst[key] = uam_lp.worst_waits(self.game, self.spec, strategy)
+        return self._worst[key]
 
     def lp(self, p):
         """(lower bound, occupation measure) at p, cached (the LP takes seconds)."""
         key = tuple(np.round(np.asarray(p, dtype=float), 12))
         if key not in self._lp:
-            self._lp[key] = occupation_lp(self.game, self.spec, self.fields, self.hub, p)
+            self._lp[key] = uam_lp.product_lp(self.game, self.spec, self.fields, self.hub,
+                                              uam_lp.free_product(self.game, self.spec,
+                                                                  self.hub), p)
         return self._lp[key]
 
     def costs(self, strategy: Strategy) -> np.ndarray:
@@ -304,7 +280,13 @@ class UAM(Domain):
         return np.array([self.evaluate(strategy, q) for q in self.candidates])
 
     def lower_bound(self, p) -> float:
-        """A lower bound on C(ρ, p) over all strategies ρ: the occupation-measure LP."""
+        """A lower bound on C(ρ, p) over all strategies ρ: the liveness-free occupation LP
+        (expected reading) or the exact optimum T* (worst-case reading)."""
+        if self.cost == 'worst_case':
+            fifo = fifo_table(self.spec, self.fields)
+            return uam_lp.worst_case_search(self.game, self.spec, self.fields, self.hub,
+                                            np.asarray(p, dtype=float), fifo,
+                                            self.exact.d_cap)[1]
         return self.lp(p)[0]
 
     # -- strategies -------------------------------------------------------------------
@@ -334,24 +316,30 @@ class UAM(Domain):
         return self._family
 
     def synthesize(self, p, with_costs: bool = False):
-        """The least-cost verified strategy of the documented search at p (first on ties).
+        """The optimal verified strategy at p under the configured cost (``uam_lp``).
 
-        Candidates: every family member, and the rounded, repaired LP strategy built on
-        the best member (kept only if the checker accepts it).  With ``with_costs``:
-        (strategy, costs of all candidates) for the gap report.
+        expected: the bounded-wait LP raised in d, derandomised; worst_case: the least
+        max_i q_i·d_i by binary search over safety games.  Off the strategy's safety region
+        (only after a switch) it plays FIFO.  With ``with_costs``: (strategy, trace).
         """
-        fam = self.family()
-        costs = [self.evaluate(st, p) for st in fam]
-        best = fam[int(np.argmin(costs))]
-        table = lp_table(self.spec, self.fields, self.lp(p)[1], best.action[0], self.hub.K)
-        lp_st = Strategy.memoryless(table, meta={'kind': 'lp', 'base': best.meta})
-        if check_strategy(self.game, self.spec, lp_st, self.win).ok:
-            fam, costs = fam + [lp_st], costs + [self.evaluate(lp_st, p)]
-        k = int(np.argmin(costs))
-        out = Strategy(fam[k].action, fam[k].memory, fam[k].initial_memory,
-                       meta={**fam[k].meta, 'p': [float(x) for x in p],
-                             'cost': float(costs[k])})
-        return (out, np.array(costs)) if with_costs else out
+        p = np.asarray(p, dtype=float)
+        fifo = fifo_table(self.spec, self.fields)
+        if self.cost == 'worst_case':
+            st, value, bounds = uam_lp.worst_case_search(self.game, self.spec, self.fields,
+                                                         self.hub, p, fifo, self.exact.d_cap)
+            trace = [{'value': value, 'bounds': bounds.tolist()}]
+        else:
+            st, trace = uam_lp.bounded_wait_search(
+                self.game, self.spec, self.fields, self.hub, p, self.lower_bound(p), fifo,
+                self.exact.d_start, self.exact.d_max, self.exact.tol,
+                lambda s: self.evaluate(s, p))
+        res = check_strategy(self.game, self.spec, st, self.game.init)
+        if not res.ok:
+            raise VerificationError(f'exact UAM strategy at p = {p.tolist()} fails the '
+                                    f'checker: {res.message}')
+        st.meta.update({'p': [float(x) for x in p], 'cost': float(self.evaluate(st, p)),
+                        'reading': self.cost})
+        return (st, trace) if with_costs else st
 
     def uninformed(self) -> Strategy:
         """The p-independent strategy standard GR(1) synthesis gives (goal counter)."""
@@ -368,14 +356,22 @@ class UAM(Domain):
         if m.get('kind') == 'lp':
             return (f'rounded LP occupation policy, serve after {self.hub.K} min waiting '
                     f'(elsewhere: {self.describe(m["base"])})')
+        if m.get('kind') == 'bounded-wait-lp':
+            return (f'optimal LP policy of the {m["d"]}-minute bounded-wait game, derandomised '
+                    f'(LP {m["lp_value"]:.5g}, bound {m["lower_bound"]:.5g}, gap '
+                    f'{100 * m["relative_gap"]:.2f} %)')
+        if m.get('kind') == 'worst-case':
+            return (f'worst-case optimal: waits bounded by {m["bounds"]} min, '
+                    f'max_i q_i d_i = {m["value"]:.4g}; most urgent grant')
         if m.get('kind') == 'gr1-counter':
             return 'GR(1) goal-counter strategy (round robin over A, B, C), p-independent'
         return str(m.get('kind', 'strategy'))
 
     def details(self, strategy: Strategy) -> dict:
-        """The priority parameters of a family member (empty for other strategies)."""
-        return {'params': {k: strategy.meta[k] for k in ('weights', 'patience', 'score')
-                           if k in strategy.meta}}
+        """The parameters of a strategy: priority weights, or the bound d and LP value."""
+        keys = ('weights', 'patience', 'score', 'd', 'lp_value', 'bounds', 'value')
+        return {'params': {k: (round(v, 9) if isinstance(v, float) else v)
+                           for k, v in strategy.meta.items() if k in keys}}
 
     def build_bundle(self, epsilon: float | None = None,
                      progress: Progress | None = None) -> dict:

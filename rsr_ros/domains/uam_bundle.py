@@ -32,8 +32,11 @@ def verified(domain: Domain, strategy: Strategy, what: str) -> np.ndarray:
 
 
 def _rounded(d: dict) -> dict:
-    return {k: (round(v, DECIMALS) if isinstance(v, float) else [round(x, DECIMALS) for x in v])
-            for k, v in d.items()}
+    def one(v):
+        if isinstance(v, float):
+            return round(v, DECIMALS)
+        return [one(x) for x in v] if isinstance(v, list) else v
+    return {k: one(v) for k, v in d.items()}
 
 
 def _row(costs) -> list[float]:
@@ -49,19 +52,20 @@ def build_bundle(domain, progress: Progress | None = None) -> dict:
     cand = np.asarray(domain.candidates, dtype=float)
     strategies, entries = [], []
     for i, p in enumerate(cand):
-        say(f'strategy {i + 1}/{len(cand)}: search of {len(domain.family())} verified '
-            f'members at p = {p.tolist()}')
-        st, costs = domain.synthesize(p, with_costs=True)
+        say(f'strategy {i + 1}/{len(cand)}: exact synthesis ({domain.cost} reading) at '
+            f'p = {p.tolist()}')
+        st, trace = domain.synthesize(p, with_costs=True)
         win = verified(domain, st, f'strategy {i + 1}')
         lb = domain.lower_bound(p)
         perf = domain.performance(st, p)
+        cost = domain.evaluate(st, p)
         strategies.append(st)
         entries.append(bundles.strategy_entry(
             i, p, st, win, describe=domain.describe(st), **domain.details(st),
-            performance=_rounded(perf), lower_bound=round(lb, DECIMALS),
-            gap=round(perf['cost'] - lb, DECIMALS), relative_gap=round(1 - lb / perf['cost'], 6),
-            family_size=int(len(costs)),
-            family_median_cost=round(float(np.median(costs)), DECIMALS)))
+            performance=_rounded(perf), cost=round(cost, DECIMALS),
+            lower_bound=round(lb, DECIMALS), gap=round(cost - lb, DECIMALS),
+            relative_gap=round(cost / lb - 1, 6) if lb > 0 else 0.0,
+            synthesis_trace=[_rounded(t) for t in trace]))
     say('uninformed strategy (plain GR(1) synthesis)')
     uni = domain.uninformed()
     uni_win = verified(domain, uni, 'the uninformed strategy')
@@ -85,7 +89,6 @@ def build_bundle(domain, progress: Progress | None = None) -> dict:
                        'costs': _row(domain.costs(uni))},
         'switched_loop': {'ok': True, 'nodes': loop.num_nodes, 'edges': loop.num_edges,
                           'message': loop.result.message},
-        'search': {'weight_step': domain.search.weight_step, 'patience': domain.search.patience,
-                   'scores': domain.search.scores, 'members': len(domain.family())},
+        'cost': domain.cost, 'exact': domain.exact.as_dict(),
         'game': game, 'config_sha256': config_digest(domain),
     }

@@ -82,6 +82,17 @@ def build_product(game, spec, fields, hub, bounds) -> Product:
     return Product(bounds, state, excess, succ, index, win, ok & win[:, None, None])
 
 
+def free_product(game, spec, hub) -> Product:
+    """The plain hub game as a product without counters: every state safe (no liveness).
+
+    Its LP is the liveness-free lower bound: no strategy at all beats it.
+    """
+    S = game.num_states
+    return Product(np.full(3, hub.K), np.arange(S), np.zeros((S, 3), dtype=np.int64),
+                   game.delta.astype(np.int64), {(0, 0, 0): np.arange(S)},
+                   np.ones(S, dtype=bool), spec.sys_safe.copy())
+
+
 def init_node(game, product: Product) -> int:
     """The product node of the empty hub with zero counters (-1 if it loses)."""
     v = int(product.index[(0, 0, 0)][int(np.flatnonzero(game.init)[0])])
