@@ -68,7 +68,8 @@ def test_beliefs_equal_the_core_filter_step_by_step(ros):
                               parameter_overrides=[Parameter('publish_rate', value=0.0)]))
     pub, got = connect(ros, node)
     first = got['belief'][0]
-    assert len(first.layout.dim) == 1
+    assert len(first.layout.dim) == 2       # rooms, then the identity "seq:N" (size 1)
+    assert wire.belief_seq(first) >= 1
     dim = first.layout.dim[0]
     assert (dim.label, dim.size, dim.stride, first.layout.data_offset) == ('R1|R4|R8', 3, 3, 0)
     core = belief.BeliefFilter(['R1', 'R4', 'R8'])  # same defaults as the node

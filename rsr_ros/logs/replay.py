@@ -192,7 +192,8 @@ def consumption_order(events: list, decisions, messages: dict | None = None) -> 
             if not match:
                 continue            # not in the log (yet): the comparison will tell
             j = match[0]
-            if kind == 'belief':    # equal values repeat (periodic republish): the latest
+            if kind == 'belief' and len(match) > 1:     # keyed by values (older logs): equal
+                # values repeat (periodic republish); the latest
                 before = [m for m in match if evs[m][0] <= rec.get('stamp', 0.0) + BELIEF_SLACK_S]
                 j = before[-1] if before else j
             batch += evs[pos[kind]:j + 1]

@@ -11,13 +11,15 @@ from __future__ import annotations
 import sys
 
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray, String
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
 from rsr_ros.errors import ConfigError
 from rsr_ros.nodes.common import (declare_parameters, labelled_array, OBSERVATION_QOS,
                                   parameter_values, qos_overrides, spin_main)
 from rsr_ros.nodes.common import STATE_QOS as BELIEF_QOS
+from rsr_ros.nodes.lock_step import ACK_QOS, Acker, RESEND_S
 from rsr_ros.runtime import belief, wire
 
 #: Minimum seconds between two warnings about malformed observations.
@@ -47,6 +49,11 @@ PARAMETERS = {
         description='habit pseudo-count alpha > 0 added to every room (keeps p > 0)')),
     'publish_rate': (1.0, ParameterDescriptor(
         description='Hz; periodic republishing of both beliefs (0 = on change only)')),
+    'lock_step': (False, ParameterDescriptor(
+        description='acknowledge every observation on /lock_step, and publish the belief a '
+                    'sighting causes only once switcher_node has processed the sighting '
+                    '(the order of the in-process loop; docs/demo.md "Lock-step")',
+        read_only=True)),
 }
 
 
@@ -65,9 +72,14 @@ def check_parameters(values: dict) -> None:
                           f'{MIN_PUBLISH_RATE:g} Hz, got {rate!r}')
 
 
-def to_msg(labels, values) -> Float64MultiArray:
-    """A labelled Float64MultiArray: one dimension, label "R1|R4|R8", size = stride = n."""
-    return labelled_array(wire.encode_layout(labels), values)
+def to_msg(labels, values, seq: int | None = None) -> Float64MultiArray:
+    """A labelled Float64MultiArray: one dimension, label "R1|R4|R8", size = stride = n;
+    with ``seq`` a second one, "seq:N" size 1 stride 1, that identifies the message
+    (wire.belief_seq: decision records name the belief they used by it)."""
+    msg = labelled_array(wire.encode_layout(labels), values)
+    if seq is not None:
+        msg.layout.dim.append(MultiArrayDimension(**wire.belief_seq_dimension(seq)))
+    return msg
 
 
 class BeliefNode(Node):
@@ -81,6 +93,11 @@ class BeliefNode(Node):
         self.filter = self._make_filter(values)
         #: Observations ignored because they were malformed or inconsistent.
         self.ignored = 0
+        #: Observations received, beliefs published (the last one's sequence number).
+        self.received = self.seq = 0
+        self._pending = None        # lock-step: the sighting whose belief waits
+        self._acker = Acker(self, 'belief_node') if values['lock_step'] else None
+        self._belief_msg, self._switcher_belief = None, 0
         self._timer = None
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._apply)
@@ -91,8 +108,13 @@ class BeliefNode(Node):
             qos_overriding_options=qos_overrides())
         self.create_subscription(String, 'human_observation', self._on_observation,
                                  OBSERVATION_QOS, qos_overriding_options=qos_overrides())
+        if self._acker is not None:
+            self.create_subscription(String, wire.LOCK_STEP_TOPIC, self._on_ack, ACK_QOS)
+            self.create_timer(RESEND_S, self._resend,
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._set_timer(values['publish_rate'])
         self.publish()
+        self._ack()
         self.get_logger().info(
             f'belief_node ready: rooms {wire.encode_layout(self.filter.labels)}, '
             f'p = {self._fmt(self.filter.p)}')
@@ -143,6 +165,7 @@ class BeliefNode(Node):
 
     # -- data flow ----------------------------------------------------------------------
     def _on_observation(self, msg: String) -> None:
+        self.received += 1
         try:
             room, seen = wire.parse_observation(msg.data)
             self.filter.observe(room, seen)
@@ -151,20 +174,54 @@ class BeliefNode(Node):
             self.get_logger().warning(
                 f'ignoring observation {msg.data[:SHOWN_CHARS]!r}: {exc}',
                 throttle_duration_sec=WARN_THROTTLE_S)
+            self._ack()
             return
         if seen:  # the human is found: the round ends, p (habit) changes
             self.filter.end_round(room)
             self.get_logger().info(
                 f'human found in {room} (round {self.filter.rounds}): '
                 f'p = {self._fmt(self.filter.p)}')
+            if self._acker is not None:     # after the switcher has consumed the sighting
+                self._pending = self.received
+                return
             self.publish()
         else:
             self._posterior_pub.publish(to_msg(self.filter.labels, self.filter.posterior))
+        self._ack()
+
+    def _on_ack(self, msg: String) -> None:
+        """Lock-step: publish a sighting's belief once the switcher has processed it."""
+        try:
+            ack = wire.parse_ack(msg.data)
+        except wire.BeliefError:
+            return              # sim_node warns about bad acknowledgements
+        if ack['node'] == 'switcher_node':
+            self._switcher_belief = ack['belief']
+        if (self._pending is not None and ack['node'] == 'switcher_node'
+                and ack['observation'] >= self._pending):
+            self._pending = None
+            self.publish()
+            self._ack()
+
+    def _resend(self) -> None:
+        """Lock-step: the last belief again (same sequence number) while the switcher's
+        acknowledgements say it lacks it (a volatile subscriber gets no latched message)."""
+        if self._pending is None and self._belief_msg is not None \
+                and self._switcher_belief < self.seq:
+            self._belief_pub.publish(self._belief_msg)
+
+    def _ack(self) -> None:
+        """Lock-step: observations processed and the last belief's sequence number; a
+        sighting's belief still waiting holds the acknowledgement back."""
+        if self._acker is not None and self._pending is None:
+            self._acker.ack({'observation': self.received, 'belief': self.seq})
 
     def publish(self) -> None:
         """Publish p on ``belief`` and the round posterior on ``belief_posterior``."""
         labels = self.filter.labels
-        self._belief_pub.publish(to_msg(labels, self.filter.p))
+        self.seq += 1
+        self._belief_msg = to_msg(labels, self.filter.p, self.seq)
+        self._belief_pub.publish(self._belief_msg)
         self._posterior_pub.publish(to_msg(labels, self.filter.posterior))
 
     def _fmt(self, values) -> str:

@@ -31,6 +31,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from rsr_ros.errors import ConfigError, UsageError
 from rsr_ros.nodes.common import (CLOCK_QOS, declare_parameters, OBSERVATION_QOS, parameter_values,
                                   spin_main, STATE_QOS, STATE_SUB_QOS, STREAM_QOS)
+from rsr_ros.nodes.lock_step import Barrier
 from rsr_ros.runtime import wire
 from rsr_ros.sim import markers
 from rsr_ros.sim.config import NAVIGATION_MODES, parse_schedule, SimConfig
@@ -104,6 +105,11 @@ PARAMETERS = {
         description='"topic:count,..." — hold simulated time at 0 (publishing only /clock) '
                     'until each topic has that many subscribers in the graph, so a recorder '
                     'sees the run from its first message; empty = start at once',
+        read_only=True)),
+    'lock_step': (False, ParameterDescriptor(
+        description='step on only when switcher_node and belief_node have acknowledged '
+                    'the last outputs on /lock_step (decisions independent of CPU load; '
+                    'real_time_factor is then ignored: as fast as the loop consumes)',
         read_only=True)),
 }
 
@@ -212,9 +218,14 @@ class SimNode(Node):
         self._anchor = (time.monotonic(), self.sim.time)
         self._warned_empty = False
         self._waits = parse_waits(values['wait_for_subscribers'])
+        #: for the lock-step barrier: the last reading's stamp (ns), observations sent
+        self._sent = {'stamp': None, 'observation': 0}
+        self._lock = Barrier(self, self._lock_tick, self._sent) if values['lock_step'] else None
+        self._starting = bool(self._waits) or self._lock is not None
+        self._outputs_due = False
         self._timer = self.create_timer(TICK_S, self._tick,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
-        if not self._waits:
+        if not self._starting:
             self._publish_state()
         self.get_logger().info(
             f'sim_node ready: seed {values["seed"]}, dt {self.sim.dt} s, '
@@ -259,8 +270,11 @@ class SimNode(Node):
             return                      # the switcher re-sent its goal: keep driving
         self._goal_xy = xy
         if self.sim.planner_mode:
+            events = len(self.sim.nav_events)
             self.sim.set_goal_xy(xy)
-            self.get_logger().info(f'goal ({xy[0]:.2f}, {xy[1]:.2f}): {self.sim.nav_status}')
+            if len(self.sim.nav_events) > events:     # not a re-sent active goal
+                self.get_logger().info(f'goal ({xy[0]:.2f}, {xy[1]:.2f}): '
+                                       f'{self.sim.nav_status}')
             return
         node = self.sim.goal_from_xy(xy)
         try:
@@ -288,14 +302,19 @@ class SimNode(Node):
 
     def _tick(self) -> None:
         """Step the simulation (as fast as possible, or to keep real_time_factor)."""
-        if self._waits:
-            self._waits = [(t, k) for t, k in self._waits if self.count_subscribers(t) < k]
+        if self._starting:
+            self._waits = [(t, k) for t, k in self._waits if self._subscribers(t) < k]
             self._clock_pub.publish(ClockMsg(clock=stamp(self.sim.time)))
-            if self._waits:
+            if self._waits or (self._lock is not None
+                               and set(self._lock.acks) < set(wire.LOCK_STEP_NODES)):
                 return
             self.get_logger().info('all awaited subscribers present: starting')
+            self._starting = False
             self._anchor = (time.monotonic(), self.sim.time)
             self._publish_state()
+        if self._lock is not None:
+            self._lock_tick()
+            return
         now = time.monotonic()
         if self.rtf > 0.0:
             target = self._anchor[1] + self.rtf * (now - self._anchor[0])
@@ -314,8 +333,39 @@ class SimNode(Node):
         rooms = self.sim.config.candidate_rooms
         for obs in self.sim.pop_observations():
             if obs.room in rooms:    # belief_node knows the candidate rooms only
+                self._sent['observation'] += 1
                 self._obs_pub.publish(String(data=wire.format_stamped_observation(
                     obs.room, obs.seen, self.sim.time)))
+        if self._lock is None:
+            self._publish_outputs()
+
+    def _subscribers(self, topic: str) -> int:
+        """Subscriptions matched to this node's publisher of ``topic`` (what will really
+        receive the next message), else the graph's count for the topic."""
+        for pub in self.publishers:
+            if pub.topic_name == topic:
+                return pub.get_subscription_count()
+        return self.count_subscribers(topic)
+
+    def _lock_tick(self) -> None:
+        """Lock-step: the next phase (a physics step with its observations, then the
+        step's other outputs) whenever every consumer acknowledged the last one."""
+        for _ in range(MAX_STEPS_PER_TICK):
+            if self._starting:
+                return
+            if not self._lock.ready():
+                if self._lock.resend_due():
+                    self._publish_state()       # the same reading again (best effort)
+                return
+            if self._outputs_due:
+                self._outputs_due = False
+                self._publish_outputs()
+            else:
+                self._step()
+                self._outputs_due = True
+
+    def _publish_outputs(self) -> None:
+        """A step's outputs after its observations: navigation events, scan, state."""
         for ev in self.sim.pop_nav_events():
             self._nav_pub.publish(String(data=wire.format_navigation_status(
                 ev.time, ev.goal, ev.status, ev.reason)))
@@ -331,6 +381,7 @@ class SimNode(Node):
 
     def _publish_state(self) -> None:
         sim, t = self.sim, stamp(self.sim.time)
+        self._sent['stamp'] = t.sec * 1_000_000_000 + t.nanosec
         pose, (v, w) = sim.pose, sim.velocity
         odom = Odometry()
         odom.header.stamp, odom.child_frame_id = t, 'base_link'

@@ -29,6 +29,7 @@ from rsr_ros.errors import ConfigError, RsrError
 from rsr_ros.nodes.common import (DECISION_QOS, declare_parameters, EVENT_QOS, labelled_array,
                                   OBSERVATION_QOS, parameter_values, qos_overrides, SENSOR_QOS,
                                   spin_main, STATE_QOS, STATE_SUB_QOS)
+from rsr_ros.nodes.lock_step import Acker
 from rsr_ros.runtime import wire
 from rsr_ros.runtime.battery import BATTERY_TIMEOUT
 from rsr_ros.runtime.mission import ARRIVAL_TOLERANCE, BELIEF_TIMEOUT, MissionRuntime
@@ -202,6 +203,7 @@ class SwitcherNode(LifecycleNode):
         self._consumed = dict.fromkeys(wire.INPUT_KINDS, 0)
         self._received = dict.fromkeys(wire.INPUT_KINDS, 0)
         self._trigger = 'start'
+        self._acker = Acker(self, 'switcher_node')     # lock-step (rsr_ros.nodes.lock_step)
         if values['autostart']:
             if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
                 raise self.configure_error or ConfigError('switcher_node: configure failed')
@@ -273,6 +275,7 @@ class SwitcherNode(LifecycleNode):
         """Drop the runtime (a new configure loads the bundle again)."""
         self.runtime = None
         return TransitionCallbackReturn.SUCCESS
+        self._ack()
 
     # -- parameters ---------------------------------------------------------------------
     def _values(self, overrides=()) -> dict:
@@ -397,10 +400,22 @@ class SwitcherNode(LifecycleNode):
         (``switcher_node.odom``, ...): a flood of bad odometry cannot hide a bad belief.
         """
         self.rejected[kind] += 1
+        self._ack()
         if kind not in self._warn_loggers:
             self._warn_loggers[kind] = self.get_logger().get_child(kind)
         self._warn_loggers[kind].warning(text, throttle_duration_sec=WARN_THROTTLE_S,
                                          throttle_time_source_type=self._steady)
+
+    def _ack(self) -> None:
+        """Lock-step: the last pose and battery reading processed (1 + stamp ns, 0 for
+        none), observations processed, and the sequence number of the last belief consumed
+        (sent after the goal they caused went out)."""
+        c, n = self._consumed, self._received
+        belief = c['belief']
+        self._acker.ack({'pose': c['pose'] + 1 if n['pose'] else 0,
+                         'battery': c['battery'] + 1 if n['battery'] else 0,
+                         'observation': n['observation'],
+                         'belief': belief if isinstance(belief, int) else 0})
 
     def _publish_decision(self, d) -> None:
         """``/decision``: the runtime's record of one decision, numbered for replay."""
@@ -428,6 +443,7 @@ class SwitcherNode(LifecycleNode):
                 self.get_logger().debug(f'{d.state} --{d.input_name}/{d.output_name}--> '
                                         f'{d.state_next}: {d.reason}')
         self._publish_diagnostics()
+        self._ack()
 
     def _publish_diagnostics(self) -> None:
         """``/diagnostics``: one status per robot-contract concern (battery input,

@@ -46,6 +46,12 @@ MAX_OBSERVATION_CHARS = 1024
 MAX_RECORD_DEPTH = 8
 #: Longest observation / record text quoted in an error message.
 QUOTE = 40
+#: Label prefix of a belief's identity dimension: "seq:17" (belief_node's publication count).
+BELIEF_SEQ_PREFIX = 'seq:'
+#: A sequence number has at most this many digits (int64).
+MAX_SEQ_DIGITS = 18
+#: Topic of the lock-step acknowledgements (docs/demo.md "Lock-step").
+LOCK_STEP_TOPIC = '/lock_step'
 #: Nodes whose acknowledgements gate the simulator in lock-step, and the counts they carry.
 LOCK_STEP_NODES = ('switcher_node', 'belief_node')
 LOCK_STEP_KEYS = ('pose', 'battery', 'observation', 'belief')
@@ -189,8 +195,11 @@ def decode_belief(msg) -> dict[str, float]:
     Checks one dimension, size = stride = #rooms = len(data), offset 0, and a probability
     vector by :func:`rsr_ros.core.simplex.validate_distribution` (the runtime's test)."""
     dims = list(msg.layout.dim)
-    if len(dims) != 1:
-        raise BeliefError(f'belief layout must have exactly one dimension, got {len(dims)}')
+    if len(dims) == 2:
+        belief_seq(msg)             # the identity dimension: checked, not a value
+    elif len(dims) != 1:
+        raise BeliefError(f'belief layout must have one dimension (rooms) and optionally a '
+                          f'second "{BELIEF_SEQ_PREFIX}N" one, got {len(dims)}')
     dim = dims[0]
     labels = decode_layout(dim.label, dim.size)
     if dim.stride != dim.size or msg.layout.data_offset != 0:
@@ -204,6 +213,32 @@ def decode_belief(msg) -> dict[str, float]:
     except UsageError as exc:
         raise BeliefError(f'belief is not a probability vector: {exc}') from None
     return dict(zip(labels, (float(v) for v in values)))
+
+
+def belief_seq_dimension(seq: int) -> dict:
+    """The fields of the belief's identity dimension: label "seq:N", size 1, stride 1 (a
+    trailing size-1 dimension: the array's shape [rooms, 1] is the same data)."""
+    if isinstance(seq, bool) or not isinstance(seq, int) or seq < 1:
+        raise BeliefError(f'belief sequence number must be an integer >= 1, got {seq!r}')
+    return {'label': f'{BELIEF_SEQ_PREFIX}{seq}', 'size': 1, 'stride': 1}
+
+
+def belief_seq(msg) -> int | None:
+    """The sequence number belief_node carries in a belief's second layout dimension
+    ("seq:N", size 1, stride 1); None for a belief with only the rooms dimension."""
+    dims = list(msg.layout.dim)
+    if len(dims) < 2:
+        return None
+    dim = dims[1]
+    label = dim.label if isinstance(dim.label, str) else ''
+    digits = label[len(BELIEF_SEQ_PREFIX):]
+    if (len(dims) != 2 or not label.startswith(BELIEF_SEQ_PREFIX) or not digits.isdigit()
+            or len(digits) > MAX_SEQ_DIGITS or dim.size != 1 or dim.stride != 1
+            or int(digits) < 1):
+        raise BeliefError(f'belief identity dimension {label[:QUOTE]!r} (size {dim.size}, '
+                          f'stride {dim.stride}) is not "{BELIEF_SEQ_PREFIX}N" with N >= 1, '
+                          f'size 1, stride 1')
+    return int(digits)
 
 
 def belief_values(msg) -> list[float]:
@@ -239,13 +274,16 @@ def message_key(kind: str, msg, count: int):
 
     Odometry and battery readings by their header stamp (ns; the recorder may miss a
     reading of a fast stream, so counts would not do), observations by their count (a
-    reliable low-rate event stream), beliefs by their values.
+    reliable low-rate event stream), beliefs by the sequence number belief_node carries
+    in them (:func:`belief_seq`; equal values repeat, so values do not identify one),
+    by their values for a belief without one (older logs, other publishers).
     """
     if kind in ('pose', 'battery'):
         return stamp_ns(msg)
     if kind == 'observation':
         return int(count)
-    return belief_values(msg)
+    seq = belief_seq(msg)
+    return belief_values(msg) if seq is None else seq
 
 
 # -- decision records -----------------------------------------------------------------------
@@ -333,9 +371,10 @@ def parse_navigation_status(text) -> dict:
 # -- lock-step acknowledgements -------------------------------------------------------------
 def format_ack(node: str, counts: dict) -> str:
     """The JSON text (std_msgs/String.data) of a lock-step acknowledgement: ``{"node",
-    "pose", "battery", "observation", "belief"}`` — how many pose / battery / observation
-    messages ``node`` has processed, and the sequence number of the last belief it
-    consumed (the switcher) or published (belief_node); absent keys are 0."""
+    "pose", "battery", "observation", "belief"}`` — the last pose / battery reading
+    ``node`` has processed (1 + its header stamp in ns; 0: none), how many observations,
+    and the sequence number of the last belief it consumed (the switcher) or published
+    (belief_node); absent keys are 0."""
     if node not in LOCK_STEP_NODES:
         raise BeliefError(f'lock-step node {node!r} is not one of {LOCK_STEP_NODES}')
     rec = {'node': node}

@@ -44,7 +44,8 @@ def register(sub) -> None:
     p.add_argument('--in-process', action='store_true',
                    help='run the loop in one process (no ROS) instead of four ROS nodes')
     p.add_argument('--rtf', type=float, default=None,
-                   help='sim_node real_time_factor (default 20)')
+                   help='free-running at this sim_node real_time_factor (default: lock-step, '
+                        'as fast as the loop consumes; docs/demo.md)')
     p.add_argument('--no-loop', action='store_true', help='only the bundle summary')
     p.add_argument('--runs-dir', default='runs')
     p.add_argument('--run-id', default=None, type=run_id,

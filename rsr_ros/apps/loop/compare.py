@@ -43,8 +43,7 @@ def run_loop(folder: str, rounds: int, seed: int, in_process: bool = False,
         os.makedirs(folder, exist_ok=True)
         mcap = write_run(result, os.path.join(folder, 'run.mcap'))
         return {'mcap': mcap, 'wall_time': result.wall_time, 'mode': 'in-process'}
-    info = launcher.run(folder, rounds, seed, rtf or launcher.REAL_TIME_FACTOR,
-                        progress=_progress(),
+    info = launcher.run(folder, rounds, seed, rtf, progress=_progress(),   # None: lock-step
                         game=launcher.game_params(domains.get(eng.DEMO_DOMAIN)))
     info['mode'] = 'ros'
     return info

@@ -26,11 +26,20 @@ from rsr_ros.domains.config import config_dir as default_dir
 from rsr_ros.errors import UsageError
 from rsr_ros.runtime import wire
 
-#: Simulated seconds per wall second.  At 20× a waypoint passes within the runtime's
-#: arrival tolerance for ≥ 2 s sim = 100 ms wall (40 odometry messages), and a belief hop
-#: (≈ 10 ms wall = 0.2 s sim) is far shorter than the ≥ 5 s sim between a sighting and the
-#: step that first uses the new p: latency cannot change a decision (docs/demo.md).
+#: Simulated seconds per wall second of the free-running loop (``rtf`` given).  The
+#: default is lock-step (rsr_ros.nodes.lock_step): sim_node steps on only when switcher_node
+#: and belief_node have acknowledged its last outputs, so the decisions and the times to
+#: find do not depend on CPU load (docs/demo.md "Lock-step").
 REAL_TIME_FACTOR = 20.0
+#: Lock-step: wall seconds a round may take before the run counts as stuck (a round is
+#: ≈ 110 s sim; lock-step runs ≈ 10-30× on an idle-to-busy 2-core machine).
+LOCK_STEP_WALL_PER_ROUND_S = 120.0
+#: In lock-step belief_node holds a sighting's belief until the switcher has processed the
+#: sighting (its periodic re-publication stays: it only refreshes the same p), and the
+#: switcher re-sends its goal on change only (a wall-clock re-send would reach the sim at
+#: load-dependent sim times).
+LOCK_STEP_BELIEF = {'lock_step': True}
+LOCK_STEP_SWITCHER = {'goal_period': 0.0}
 #: Topics the recorder logs in the demo (not /scan: 1.4 kB at 5 Hz, ~20 MB per 30 rounds).
 TOPICS = ['/clock', '/odom', '/battery_state', '/human_observation', '/human_truth', '/belief',
           '/goal_pose', '/goal_room', '/active_strategy', '/bounds', '/switch_event', '/decision',
@@ -144,10 +153,14 @@ def game_params(domain) -> dict:
                               'bundle': bundles.default_path(domain.name)}}
 
 
-def run(folder: str, rounds: int, seed: int, rtf: float = REAL_TIME_FACTOR,
+def run(folder: str, rounds: int, seed: int, rtf: float | None = None,
         config_dir: str | None = None, timeout_s: float | None = None,
         progress=None, game: dict | None = None) -> dict:
-    """Run the loop until ``rounds`` sightings; returns {mcap, wall_time, exit codes}."""
+    """Run the loop until ``rounds`` sightings; returns {mcap, wall_time, exit codes}.
+
+    ``rtf`` None: lock-step (the default); a number: free-running at that real-time factor.
+    """
+    lock = rtf is None
     cfg = config_dir or default_dir()
     os.makedirs(folder, exist_ok=True)
     mcap = os.path.join(folder, 'run.mcap')
@@ -155,13 +168,13 @@ def run(folder: str, rounds: int, seed: int, rtf: float = REAL_TIME_FACTOR,
         raise UsageError(f'{mcap} exists: refusing to overwrite a log (use a new --run-id)')
     env = loop_env()
     specs = [
-        ('sim_node', {'seed': seed, 'real_time_factor': float(rtf),
-                      'missed_detection': 0.0, 'false_alarm': 0.0,
+        ('sim_node', {'seed': seed, 'real_time_factor': 0.0 if lock else float(rtf),
+                      'missed_detection': 0.0, 'false_alarm': 0.0, 'lock_step': lock,
                       'wait_for_subscribers': WAIT_FOR_SUBSCRIBERS}),
         ('recorder_node', {'output': mcap, 'use_sim_time': True, 'topics': TOPICS,
                            'flush_period': 0.5}),
-        ('belief_node', {'use_sim_time': True}),
-        ('switcher_node', {'use_sim_time': True}),
+        ('belief_node', {'use_sim_time': True, **(LOCK_STEP_BELIEF if lock else {})}),
+        ('switcher_node', {'use_sim_time': True, **(LOCK_STEP_SWITCHER if lock else {})}),
     ]
     procs, logs = {}, {}
     wall0 = time.monotonic()
@@ -179,7 +192,8 @@ def run(folder: str, rounds: int, seed: int, rtf: float = REAL_TIME_FACTOR,
                       'recorder writing /clock')
         _wait(lambda: (tail.poll(), '/goal_pose' in tail.topics)[1], procs,
               'the first /goal_pose')
-        limit = timeout_s or READY_TIMEOUT_S + rounds * 600.0 / rtf
+        limit = timeout_s or READY_TIMEOUT_S + rounds * (
+            LOCK_STEP_WALL_PER_ROUND_S if lock else 600.0 / rtf)
         while tail.seen < rounds:
             _alive(procs)
             if time.monotonic() - wall0 > limit:
@@ -201,7 +215,8 @@ def run(folder: str, rounds: int, seed: int, rtf: float = REAL_TIME_FACTOR,
     if bad:
         raise UsageError(f'loop: processes did not exit cleanly: {bad} (see {folder}/*.log)')
     return {'mcap': mcap, 'wall_time': time.monotonic() - wall0, 'exit_codes': codes,
-            'real_time_factor': rtf, 'domain_id': int(env['ROS_DOMAIN_ID'])}
+            'real_time_factor': rtf, 'lock_step': lock,
+            'domain_id': int(env['ROS_DOMAIN_ID'])}
 
 
 def _alive(procs) -> None:

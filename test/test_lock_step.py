@@ -1,0 +1,59 @@
+"""Lock-step wire formats: beliefs identified by a sequence number, acknowledgements."""
+from types import SimpleNamespace as NS
+
+import pytest
+
+from rsr_ros.logs import replay
+from rsr_ros.runtime import wire
+
+
+def belief(values, seq=None):
+    dims = [NS(label='R1|R4|R8', size=3, stride=3)]
+    if seq is not None:
+        dims.append(NS(**wire.belief_seq_dimension(seq)))
+    return NS(layout=NS(dim=dims, data_offset=0), data=list(values))
+
+
+def test_equal_beliefs_are_told_apart_by_their_sequence_number():
+    """Finding 1: a periodic re-publication has the values of the belief a decision used;
+    keyed by values, replay could feed the wrong one.  Keyed by seq, each is unique."""
+    p = [0.5, 0.25, 0.25]
+    first, again = belief(p, 7), belief(p, 8)
+    assert wire.decode_belief(first) == wire.decode_belief(again)
+    assert wire.message_key('belief', first, 1) == 7
+    assert wire.message_key('belief', again, 2) == 8
+    assert wire.message_key('belief', belief(p), 1) == p      # older logs: by values
+
+
+@pytest.mark.parametrize('label,size,stride', [('seq:0', 1, 1), ('seq:x', 1, 1),
+                                               ('rooms', 1, 1), ('seq:3', 2, 1),
+                                               ('seq:3', 1, 2)])
+def test_a_bad_identity_dimension_is_refused(label, size, stride):
+    msg = belief([0.5, 0.25, 0.25])
+    msg.layout.dim.append(NS(label=label, size=size, stride=stride))
+    with pytest.raises(wire.BeliefError, match='identity dimension'):
+        wire.decode_belief(msg)
+
+
+def test_replay_feeds_the_belief_the_decision_names():
+    """Two beliefs with equal values; the decision consumed the second (seq 2)."""
+    p = [0.5, 0.25, 0.25]
+    messages = {'/belief': [(1.0, belief(p, 1)), (2.0, belief(p, 2))]}
+    events = [(1.0, '/belief', 0, 'belief', (dict(zip('abc', p)),)),
+              (2.0, '/belief', 1, 'belief', (dict(zip('abc', p)),))]
+    rec = NS(data=wire.decision_record({'time': 2.0, 'kind': 'k'}, 1,
+                                       consumed={'belief': 2}, trigger='belief'))
+    order = replay.consumption_order(events, [(2.0, rec)], messages)
+    assert [e[2] for e in order] == [0, 1]
+
+
+def test_ack_round_trip_and_refusals():
+    text = wire.format_ack('switcher_node', {'pose': 5, 'observation': 2, 'belief': 3})
+    rec = wire.parse_ack(text)
+    assert rec == {'node': 'switcher_node', 'pose': 5, 'battery': 0, 'observation': 2,
+                   'belief': 3}
+    for bad in ('{"node": "nav2"}', '{"node": "belief_node", "pose": -1}', '[1]', 'x'):
+        with pytest.raises(wire.BeliefError):
+            wire.parse_ack(bad)
+    with pytest.raises(wire.BeliefError):
+        wire.format_ack('other', {})
