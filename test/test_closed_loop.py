@@ -74,7 +74,7 @@ def test_bad_policy_is_a_usage_error():
 
 def test_ros_multi_process_loop(tmp_path):
     """Four processes, two rounds: clean exits, an MCAP every reader decodes, replay exact."""
-    info = launcher.run(str(tmp_path), rounds=2, seed=4, timeout_s=80.0)
+    info = launcher.run(str(tmp_path), rounds=2, seed=4, timeout_s=240.0)   # lock-step
     assert set(info['exit_codes'].values()) == {0}
     path = info['mcap']
     with AnyReader([Path(path)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as r:
