@@ -2,11 +2,12 @@
 import json
 import random
 
+import dd.autoref
 import numpy as np
 import pytest
 
 from rsr_ros.apps.cli import main
-from rsr_ros.core import gr1
+from rsr_ros.core import gr1, symbolic_encode
 from rsr_ros.core.gr1_symbolic import export_strategy, solve, SymbolicStrategy, synthesize
 from rsr_ros.core.symbolic_check import check_strategy
 from rsr_ros.core.symbolic_encode import encode, signed_width
@@ -310,3 +311,22 @@ def test_cli_strategy_writes_checked_json(tmp_path, capsys):
     rc, _, err = _cli(tmp_path, 'copy.structuredslugs', COPYCAT_STRUCTURED, 'strategy', '--out',
                       str(out_file), capsys=capsys)
     assert rc == 1 and 'unrealizable' in err
+
+
+def test_initial_states_follow_slugs_default_semantics():
+    """As slugs' examples/semantics_diference.slugsin: G bit0 with a free initial output is
+    realizable (the system starts with bit0), though a θ_e ∧ θ_s state loses."""
+    spec = SymbolicSpec(vars=(Var('person', 'env'), Var('bit0', 'sys')), sys_safety=_r('bit0'),
+                        env_liveness=(_r('person'), Not(_r('person'))))
+    sol = _agree(spec)
+    assert sol.realizable and sol.num_winning_states == 2 < sol.num_states
+    check_strategy(synthesize(spec, sol))
+
+
+def test_pure_python_fallback_warns_and_agrees(monkeypatch):
+    monkeypatch.setattr(symbolic_encode, 'BACKEND', 'autoref')
+    monkeypatch.setattr(symbolic_encode, '_bdd_module', dd.autoref)
+    for spec in (counter(), chase()):
+        with pytest.warns(RuntimeWarning, match='dd.cudd is not importable'):
+            sol = _agree(spec)
+        check_strategy(synthesize(spec, sol))
