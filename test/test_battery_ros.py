@@ -40,7 +40,7 @@ def ros(files):
     probe.create_subscription(DiagnosticArray, '/diagnostics', r.diagnostics.append,
                               EVENT_QOS)
     r.odom = probe.create_publisher(Odometry, 'odom', STREAM_QOS)
-    r.battery = probe.create_publisher(BatteryState, 'battery', STREAM_QOS)
+    r.battery = probe.create_publisher(BatteryState, 'battery_state', STREAM_QOS)
     r.obs = probe.create_publisher(String, 'human_observation', OBSERVATION_QOS)
     r.spin_until(lambda: all(p.get_subscription_count() > 0
                              for p in (r.odom, r.battery, r.obs)), 'discovery')

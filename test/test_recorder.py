@@ -22,6 +22,11 @@ from rsr_ros.nodes import recorder_node
 DISCOVERY_TIMEOUT = 15.0   # s; the 2-core machine is shared (also: to see messages flushed)
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
+#: The odom stream of these tests keeps its samples for a late-matching reader: a reliable
+#: volatile writer may drop the first samples while the reader's side of the match is still
+#: being set up (DDS discovery is not symmetric), which a loaded machine makes likely.
+STREAM_KEPT = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 @pytest.fixture
@@ -89,7 +94,7 @@ def test_signal_finalises_a_file_rosbags_opens(tmp_path, ros, sig):
     node, executor = ros
     goal = node.create_publisher(String, '/goal_room', LATCHED)
     goal.publish(String(data='R4'))            # latched before the recorder exists
-    odom = node.create_publisher(Odometry, '/odom', 10)
+    odom = node.create_publisher(Odometry, '/odom', STREAM_KEPT)
     out = tmp_path / 'run.mcap'
     proc = start_recorder(out, 'flush_period:=0.1')
     wait_for_subscribers(executor, [goal, odom], proc)
@@ -113,7 +118,7 @@ def test_signal_finalises_a_file_rosbags_opens(tmp_path, ros, sig):
 
 def test_sigkill_keeps_everything_before_the_last_flush(tmp_path, ros):
     node, executor = ros
-    odom = node.create_publisher(Odometry, '/odom', 10)
+    odom = node.create_publisher(Odometry, '/odom', STREAM_KEPT)
     out = tmp_path / 'run.mcap'
     proc = start_recorder(out, 'flush_period:=0.2')
     wait_for_subscribers(executor, [odom], proc)
