@@ -74,7 +74,10 @@ def compare(seed: int, rounds: int, workers: int | None = None) -> dict:
             out = dict(pool.map(_one, jobs))
     else:
         out = dict(map(_one, jobs))
-    humans = {tuple(s['humans'][:rounds]) for s in out.values()}
+    # a policy that stops early (a stall or a violation ends its run) met fewer rounds:
+    # the placements must agree on the rounds every policy played (the table says how many)
+    common = min(len(s['humans'][:rounds]) for s in out.values())
+    humans = {tuple(s['humans'][:common]) for s in out.values()}
     if len(humans) != 1:
         raise RuntimeError(f'policies met different human placements: {humans}')
     return out
