@@ -28,6 +28,9 @@ except ImportError:  # pragma: no cover - the pinned wheel ships dd.cudd
 #: CUDD cache: grow the computed table when at least 1 % of lookups hit (default 30 %);
 #: the fixpoint re-derives many equal sub-results, so a larger cache pays off.
 CACHE_MIN_HIT = 1
+#: Compile with the declaration order until a safety section's running conjunction has
+#: this many nodes, then with dynamic reordering (Compiler.conjunction).
+COMPILE_REORDER_NODES = 20_000
 #: Suffix of the next-state copy of a boolean variable.
 PRIME = "'"
 
@@ -153,9 +156,7 @@ def encode(spec: SymbolicSpec, reorder: bool = True) -> Encoding:
     bdd.declare(*order)
     if BACKEND == 'cudd':
         bdd.group({b: 2 for v in spec.vars for b in v.bits})
-        # on while compiling too: declaration order can be poor (slugsin lists all inputs
-        # before all outputs; the arbiter's ρ_e was 118 k nodes at 10 clients without it)
-        bdd.configure(reordering=reorder, min_hit=CACHE_MIN_HIT)
+        bdd.configure(min_hit=CACHE_MIN_HIT)
     enc = Encoding(spec=spec, bdd=bdd,
                    env_bits=tuple(b for v in spec.env_vars for b in v.bits),
                    sys_bits=tuple(b for v in spec.sys_vars for b in v.bits))
@@ -168,10 +169,12 @@ def encode(spec: SymbolicSpec, reorder: bool = True) -> Encoding:
     enc.domain = env_lim & sys_lim
     enc.env_init = comp.boolean(spec.env_init) & env_lim
     enc.sys_init = comp.boolean(spec.sys_init) & sys_lim
-    enc.env_trans = comp.boolean(spec.env_safety) & env_lim & env_lim_next
-    enc.sys_trans = comp.boolean(spec.sys_safety) & sys_lim & sys_lim_next
+    enc.env_trans = comp.conjunction(spec.env_safety, reorder) & env_lim & env_lim_next
+    enc.sys_trans = comp.conjunction(spec.sys_safety, reorder) & sys_lim & sys_lim_next
     enc.env_live = tuple(comp.boolean(e) for e in spec.env_liveness)
     enc.sys_live = tuple(comp.boolean(e) for e in spec.sys_liveness)
+    if BACKEND == 'cudd':
+        bdd.configure(reordering=reorder)
     return enc
 
 
@@ -244,6 +247,26 @@ class Compiler:
         if isinstance(node, Xor):
             return bdd.apply('xor', vals[0], vals[1])
         raise TypeError(f'not a boolean expression: {node!r}')
+
+    def conjunction(self, expr, reorder: bool = True):
+        """A section's conjunction, line by line, switching dynamic reordering on for good
+        once the running conjunction passes COMPILE_REORDER_NODES.
+
+        The declaration order is kept while it is harmless: an order sifted for the spec's
+        formulas is a poor start for the fixpoint (slugs' basicEvasion: 51 s CPU from it,
+        18 s from the declaration order, whose spec BDDs are 4x larger at 8.7 k nodes).
+        But it can blow up (slugsin lists all inputs before all outputs: the arbiter's ρ_e
+        had 118 k nodes at 10 clients, 230 once sifted).
+        """
+        if not isinstance(expr, And) or BACKEND != 'cudd' or not reorder:
+            return self.boolean(expr)
+        out = self.bdd.true
+        for arg in expr.args:
+            out &= self.boolean(arg)
+            if (not self.bdd.configure()['reordering']
+                    and out.dag_size > COMPILE_REORDER_NODES):
+                self.bdd.configure(reordering=True)
+        return out
 
     # --- integers ----------------------------------------------------------------------
 
