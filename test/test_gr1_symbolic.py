@@ -15,6 +15,7 @@ from rsr_ros.core.symbolic_explicit import explicit_mask, explicit_realizable, t
 from rsr_ros.core.symbolic_spec import (Add, And, Cmp, Const, Iff, Implies, IntConst, IntRef,
                                         Mul, Not, Or, Ref, Sub, SymbolicSpec, Var, Xor)
 from rsr_ros.errors import Unrealizable, UsageError, VerificationError
+from rsr_ros.specs import families
 
 
 def _r(name, primed=False):
@@ -330,3 +331,11 @@ def test_pure_python_fallback_warns_and_agrees(monkeypatch):
         with pytest.warns(RuntimeWarning, match='dd.cudd is not importable'):
             sol = _agree(spec)
         check_strategy(synthesize(spec, sol))
+
+
+def test_cli_answers_on_a_26_variable_spec(tmp_path, capsys):
+    rc, out, _ = _cli(tmp_path, 'arbiter13.slugsin', families.arbiter(13), 'realizable',
+                      '--json', capsys=capsys)
+    data = json.loads(out)
+    assert rc == 0 and data['variables'] == 26 and data['realizable'] is True
+    assert data['winning_states'] == 2 ** 13 * 14     # any requests, at most one grant
