@@ -158,13 +158,14 @@ def test_random_specs_agree_and_strategies_check():
     assert outcomes == {True, False}
 
 
-def test_recycling_plain_and_early_decision_agree():
+def test_optimisations_off_and_early_decision_agree():
     rng = random.Random(3)
     for _ in range(20):
         spec = random_spec(rng)
-        a, b = solve(spec), solve(spec, recycle=False)
-        assert a.num_winning_states == b.num_winning_states
-        assert a.realizable == b.realizable
+        a = solve(spec)
+        for b in (solve(spec, recycle=False), solve(spec, safety_first=False),
+                  solve(spec, recycle=False, safety_first=False)):
+            assert (a.num_winning_states, a.realizable) == (b.num_winning_states, b.realizable)
         early = solve(spec, stop_when_lost=True)
         assert early.realizable == a.realizable
         assert early.num_winning_states >= a.num_winning_states

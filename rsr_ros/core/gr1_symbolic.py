@@ -14,8 +14,10 @@ Optimisations (each sound, see docs/gr1_symbolic.md):
   operation each, no ρ_s ∧ T or implication built;  S(F_j ∧ Z') once per Z, S(Y') once per Y.
 - Gauss–Seidel on Z: goal j uses Z already cut by goals < j; a goal is recomputed only when
   Z changed since its last pass; the outer loop stops when every goal saw the current Z.
+- Safety first: the outer ν starts from the safety region νW. cox(W') ⊇ Z, and a fresh νX
+  from it too (every X, Y lies inside it), not from TRUE.
 - Fixpoint recycling: νX for (j, ring r, i) starts from its value in the previous pass
-  (an upper bound that is a post-fixpoint, since Z only shrinks), not from TRUE.
+  (an upper bound that is a post-fixpoint, since Z only shrinks).
 - μY stops once Y ⊇ Z (the goal cannot cut Z further; the rings already cover Z).
 Initial states follow slugs' default: realizable iff ∀x. θ_e(x) → ∃y. θ_s(x, y) ∧ Z(x, y).
 """
@@ -78,7 +80,7 @@ class SymbolicSolution:
 class _Solver:
     """The fixpoint on one encoding (state kept between goal passes for recycling)."""
 
-    def __init__(self, enc: Encoding, recycle: bool = True):
+    def __init__(self, enc: Encoding, recycle: bool = True, safety_first: bool = True):
         self.enc = enc
         self.bdd = enc.bdd
         self.not_rho_e = ~enc.env_trans
@@ -87,6 +89,8 @@ class _Solver:
         self.assumptions = enc.env_live
         self.not_e = tuple(~e for e in self.assumptions)
         self.recycle = recycle
+        self.safety_first = safety_first
+        self.top = enc.bdd.true          # upper bound for fresh νX: TRUE or the safety region
         self.goal_passes = 0
 
     def s(self, t):
@@ -126,10 +130,10 @@ class _Solver:
     def _start(self, prev: _GoalPass | None, r: int, i: int):
         """Recycled upper bound for X_{r,i}: its value at the previous (larger) Z."""
         if not self.recycle or prev is None:
-            return self.bdd.true
+            return self.top
         if r < len(prev.xs):
             return prev.xs[r][i]
-        return prev.tail[i] if prev.tail is not None else self.bdd.true
+        return prev.tail[i] if prev.tail is not None else self.top
 
     def _nu_x(self, base, i: int, x):
         not_e = self.not_e[i]
@@ -138,6 +142,22 @@ class _Solver:
             if x_next == x:
                 return x
             x = x_next
+
+    def safety_region(self):
+        """νW. cox(W'): where the system can keep ρ_s while the environment keeps ρ_e.
+
+        Every winning state is in it, so the outer ν may start here instead of at TRUE
+        (an upper bound of Z; Gauss–Seidel then converges to the same Z).  While Z ⊆ W,
+        every Y ring and X set is inside W too (the system can stay safe in them), and
+        f(W) ⊆ W, so a fresh νX may start from W.  Cheap (a few Cpre); it keeps the first
+        passes away from states lost to safety alone.
+        """
+        w = self.bdd.true
+        while True:
+            w_next = self.cox(self.s(self.enc.prime(w)))
+            if w_next == w:
+                return w
+            w = w_next
 
     def losing_inputs(self, z):
         """θ_e(x) ∧ ¬∃y. θ_s ∧ Z: initial inputs with no winning system initial value."""
@@ -153,7 +173,7 @@ class _Solver:
         bdd = self.bdd
         n = len(self.goals)
         passes: list[_GoalPass | None] = [None] * n
-        z = bdd.true
+        z = self.top = self.safety_region() if self.safety_first else bdd.true
         j = 0
         while True:
             if all(p is not None and p.z == z for p in passes) or z == bdd.false:
@@ -169,7 +189,7 @@ class _Solver:
 
 
 def solve(spec: SymbolicSpec, enc: Encoding | None = None, recycle: bool = True,
-          stop_when_lost: bool = False) -> SymbolicSolution:
+          stop_when_lost: bool = False, safety_first: bool = True) -> SymbolicSolution:
     """Winning region and realizability (slugs' initial-state semantics) of ``spec``.
 
     ``seconds`` covers encoding and fixpoint.  With ``stop_when_lost`` an unrealizable spec
@@ -178,7 +198,7 @@ def solve(spec: SymbolicSpec, enc: Encoding | None = None, recycle: bool = True,
     """
     t0 = time.perf_counter()
     enc = encode(spec) if enc is None else enc
-    solver = _Solver(enc, recycle=recycle)
+    solver = _Solver(enc, recycle=recycle, safety_first=safety_first)
     z, passes, exact = solver.run(stop_when_lost)
     losing = solver.losing_inputs(z)
     seconds = time.perf_counter() - t0
