@@ -123,12 +123,12 @@ def _check(strategy: SymbolicStrategy) -> CheckReport:
             w_next = w
             wp = enc.prime(w)
             for e in lives:
-                u = bdd.false
-                while True:
-                    u_next = w & pre(wp & (e | enc.prime(u)), stay[j])
-                    if u_next == u:
-                        break
-                    u = u_next
+                # μU. W ∧ pre(W' ∧ (E ∨ U')), breadth-first: pre distributes over ∨, so
+                # each round only needs the states added by the previous one
+                u = new = w & pre(wp & e, stay[j])
+                while new != bdd.false:
+                    new = w & pre(enc.prime(new), stay[j]) & ~u
+                    u |= new
                 w_next &= u
             if w_next == w:
                 break
