@@ -55,12 +55,19 @@ def more(proc, seen: str, text: str) -> str:
     return seen
 
 
+def default_sigint():
+    """In the child: SIGINT as an interactive shell leaves it, whatever this process got
+    (a CI runner or ``nohup`` may start pytest with SIGINT ignored)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_a_background_job_of_a_script_inherits_sigint_ignored():
     probe = [sys.executable, '-c',
              'import signal; print(signal.getsignal(signal.SIGINT) == signal.SIG_IGN)']
     out = subprocess.run(background(probe), capture_output=True, text=True, timeout=60)
     assert out.stdout.split()[-1] == 'True', out
-    direct = subprocess.run(probe, capture_output=True, text=True, timeout=60)
+    direct = subprocess.run(probe, capture_output=True, text=True, timeout=60,
+                            preexec_fn=default_sigint)
     assert direct.stdout.split()[-1] == 'False', direct
 
 
@@ -73,7 +80,8 @@ def test_every_node_exits_0_on_sigint_and_sigterm(colcon_install, tmp_path, way)
         cwd = tmp_path / str(k)
         cwd.mkdir()
         proc = subprocess.Popen(background(cmd) if way == 'background' else cmd, env=env,
-                                cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
+                                cwd=cwd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                preexec_fn=None if way == 'background' else default_sigint)
         runs.append((exe, sig, proc))
     results, targets = [], []
     try:
