@@ -174,6 +174,8 @@ class _Solver:
         n = len(self.goals)
         passes: list[_GoalPass | None] = [None] * n
         z = self.top = self.safety_region() if self.safety_first else bdd.true
+        if stop_when_lost and self.losing_inputs(z) != bdd.false:
+            return z, passes, False
         j = 0
         while True:
             if all(p is not None and p.z == z for p in passes) or z == bdd.false:
