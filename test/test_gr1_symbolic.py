@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from rsr_ros.apps.cli import main
+from rsr_ros.apps.experiments import gr1_plain
 from rsr_ros.core import gr1, symbolic_encode
 from rsr_ros.core.gr1_symbolic import export_strategy, solve, SymbolicStrategy, synthesize
 from rsr_ros.core.symbolic_check import check_strategy
@@ -340,3 +341,11 @@ def test_cli_answers_on_a_26_variable_spec(tmp_path, capsys):
     data = json.loads(out)
     assert rc == 0 and data['variables'] == 26 and data['realizable'] is True
     assert data['winning_states'] == 2 ** 13 * 14     # any requests, at most one grant
+
+
+def test_plain_slugs_fixpoint_agrees_with_the_optimised_one():
+    rng = random.Random(7)
+    for spec in [chase(), counter(), families.FAMILIES['grid_evasion'].spec(5),
+                 *(random_spec(rng) for _ in range(10))]:
+        out = gr1_plain.compare(spec)
+        assert out['agree'], out
