@@ -9,6 +9,7 @@ import pytest
 from rsr_ros.apps.cli import main
 from rsr_ros.apps.experiments import gr1_plain
 from rsr_ros.core import gr1, symbolic_encode
+from rsr_ros.core.check import check_loop
 from rsr_ros.core.gr1_symbolic import export_strategy, solve, SymbolicStrategy, synthesize
 from rsr_ros.core.symbolic_check import check_strategy
 from rsr_ros.core.symbolic_encode import encode, signed_width
@@ -349,3 +350,37 @@ def test_plain_slugs_fixpoint_agrees_with_the_optimised_one():
                  *(random_spec(rng) for _ in range(10))]:
         out = gr1_plain.compare(spec)
         assert out['agree'], out
+
+
+@pytest.mark.parametrize('clients', [2, 3])
+def test_exported_strategy_passes_the_explicit_checker(clients):
+    """The JSON strategy as an explicit closed loop, checked by core.check (fair SCCs)."""
+    spec = arbiter(clients)
+    game, cond, dec = to_explicit(spec)
+    data = export_strategy(synthesize(spec))
+    index = {tuple(sorted(d.items())): k for k, d in enumerate(dec.env_values)}
+    out_index = {tuple(sorted(d.items())): k for k, d in enumerate(dec.sys_values)}
+
+    def split(state):
+        env = {v.name: state[v.name] for v in spec.env_vars}
+        sys_ = {v.name: state[v.name] for v in spec.sys_vars}
+        return index[tuple(sorted(env.items()))], out_index[tuple(sorted(sys_.items()))]
+
+    nodes = data['nodes']
+    node_state = np.array([dec.index(*split(n['state'])) for n in nodes])
+    src, dst = [], []
+    for n in nodes:
+        s = node_state[n['id']]
+        answered = set()
+        for k in n['successors']:
+            e, a = split(nodes[k]['state'])
+            assert cond.env_safe[s, e] and cond.sys_safe[s, e, a]
+            answered.add(e)
+            src.append(n['id'])
+            dst.append(k)
+        assert answered == set(np.flatnonzero(cond.env_safe[s]))
+    init = np.zeros(len(nodes), dtype=bool)
+    init[data['initial']] = True
+    result = check_loop(cond, node_state, np.array(src), np.array(dst),
+                        np.zeros(len(nodes), dtype=bool), init)
+    assert result.ok, result.message
