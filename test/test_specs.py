@@ -352,3 +352,12 @@ def test_structured_and_slugsin_agree_explicitly():
             in_range += ok
         counts.append(in_range >> dec.num_flags)
     assert counts == [18, 18]
+
+
+@pytest.mark.parametrize('suffix', ['.slugsin', '.structuredslugs'])
+def test_a_binary_spec_file_is_one_spec_error(tmp_path, suffix):
+    path = tmp_path / f'bin{suffix}'
+    path.write_bytes(b'\xff\xfe\x00binary')
+    parser = slugsin if suffix == '.slugsin' else structured_slugs
+    with pytest.raises(SpecError, match='not a text file'):
+        parser.load(str(path))

@@ -23,3 +23,14 @@ class SpecError(UsageError):
             if col is not None:
                 where += f':{col}'
         super().__init__(f'{where}: {message}')
+
+
+def read_spec(path) -> str:
+    """The text of a spec file; SpecError (one line) when it cannot be read as text."""
+    try:
+        with open(path, encoding='utf-8') as f:
+            return f.read()
+    except OSError as e:
+        raise SpecError(f'cannot read spec: {e.strerror}', str(path)) from None
+    except UnicodeDecodeError:
+        raise SpecError('cannot read spec: not a text file (invalid UTF-8)', str(path)) from None

@@ -13,7 +13,7 @@ import re
 from typing import Callable
 
 from rsr_ros.core.symbolic_spec import And, Const, Not, Or, Ref, SymbolicSpec, Var, Xor
-from rsr_ros.specs import SpecError
+from rsr_ros.specs import read_spec, SpecError
 from rsr_ros.specs.sections import check_read, content_lines, OWNER, spec_name, SpecBuilder
 
 #: Binary operators and the IR node each builds.
@@ -164,9 +164,4 @@ def parse(text: str, source: str = '') -> SymbolicSpec:
 
 def load(path: str) -> SymbolicSpec:
     """Parse a slugsin file (SpecError when it cannot be read)."""
-    try:
-        with open(path, encoding='utf-8') as f:
-            text = f.read()
-    except OSError as e:
-        raise SpecError(f'cannot read spec: {e.strerror}', str(path)) from None
-    return parse(text, str(path))
+    return parse(read_spec(path), str(path))

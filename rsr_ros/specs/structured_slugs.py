@@ -23,7 +23,7 @@ import re
 
 from rsr_ros.core.symbolic_spec import (Add, And, Bit, Cmp, Const, Iff, Implies, IntConst,
                                         IntRef, Mul, Not, Or, Ref, Sub, SymbolicSpec, Var, Xor)
-from rsr_ros.specs import slugsin, SpecError
+from rsr_ros.specs import read_spec, slugsin, SpecError
 from rsr_ros.specs.sections import check_read, content_lines, OWNER, spec_name, SpecBuilder
 
 _LEX = re.compile(r"""
@@ -341,9 +341,4 @@ def parse(text: str, source: str = '') -> SymbolicSpec:
 
 def load(path: str) -> SymbolicSpec:
     """Parse a structured-slugs file (SpecError when it cannot be read)."""
-    try:
-        with open(path, encoding='utf-8') as f:
-            text = f.read()
-    except OSError as e:
-        raise SpecError(f'cannot read spec: {e.strerror}', str(path)) from None
-    return parse(text, str(path))
+    return parse(read_spec(path), str(path))
