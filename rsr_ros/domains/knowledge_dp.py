@@ -97,15 +97,7 @@ class KnowledgeDP:
 
     # -- the reveal probabilities, as ServiceRobot.env_probabilities --------------------
     def _p_not_here(self, q: np.ndarray, n: tuple, r: int) -> float:
-        sense = self.robot.sensing
-        lik = np.array([sense.likelihood(c) for c in n])
-        U = np.flatnonzero(lik > 0)
-        w = q * lik
-        mass = w[U].sum()
-        post = w[r] / mass if mass > 0 else lik[r] / lik[U].sum()
-        if len(U) == 1:
-            post = 1.0
-        return 1.0 - post * sense.see(n[r])
+        return 1.0 - self.robot.sensing.p_here(q, n, r)
 
     def _last(self, n: tuple, r: int) -> bool:
         return n[r] == self.k and all(x > self.k for i, x in enumerate(n) if i != r)

@@ -139,6 +139,21 @@ class Sensing:
         """P(``misses`` not-seen looks | human present): m^n for n ≤ k, 0 beyond."""
         return self.missed ** misses if misses <= self.max_misses else 0.0
 
+    def p_here(self, q: np.ndarray, misses: tuple, r: int) -> float:
+        """P(the look into candidate r sees the human | prior q, per-room miss counts).
+
+        The Bayes posterior of room r given the not-seen looks so far (rooms whose count
+        exceeds the bound are impossible; the last possible room is certain), times the
+        chance this look sees a present human."""
+        lik = np.array([self.likelihood(c) for c in misses])
+        U = np.flatnonzero(lik > 0)
+        w = q * lik
+        mass = w[U].sum()
+        post = w[r] / mass if mass > 0 else lik[r] / lik[U].sum()
+        if len(U) == 1:
+            post = 1.0
+        return post * self.see(misses[r])
+
 
 class ServiceRobot(LinearDomain):
     """The domain object: game, spec, cost arrays and cost-optimal synthesis for p."""
@@ -413,16 +428,7 @@ class ServiceRobot(LinearDomain):
         P = np.zeros((S, len(INPUTS)))
         P[:, NONE] = 1.0
         for s in np.flatnonzero(self.reveal_room >= 0):
-            n = self._keys[s][2]
-            r = self.reveal_room[s]
-            lik = np.array([sense.likelihood(c) for c in n])
-            U = np.flatnonzero(lik > 0)
-            w = q * lik
-            mass = w[U].sum()
-            post = w[r] / mass if mass > 0 else lik[r] / lik[U].sum()
-            if len(U) == 1:
-                post = 1.0
-            ph = post * sense.see(n[r])
+            ph = sense.p_here(q, self._keys[s][2], self.reveal_room[s])
             P[s] = (0.0, ph, 1.0 - ph)
         return P
 
