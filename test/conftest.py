@@ -127,9 +127,10 @@ class RosHarness:
         rclpy.try_shutdown(context=self.context)
 
 
-def read_until(proc, text: str, timeout: float) -> str:
-    """Read a child process's stdout (bytes pipe) until ``text`` appears; fail on timeout."""
-    deadline, seen = time.monotonic() + timeout, ''
+def read_until(proc, text: str, timeout: float, seen: str = '') -> str:
+    """Read a child process's stdout (bytes pipe) until ``text`` appears in ``seen`` and
+    what it prints next (returned); fail on timeout."""
+    deadline = time.monotonic() + timeout
     while text not in seen:
         left = deadline - time.monotonic()
         assert left > 0 and proc.poll() is None, f'no {text!r} from the process: {seen!r}'

@@ -8,14 +8,12 @@ Each case starts every node once per signal, all at once (startup dominates the 
 """
 import itertools
 import os
-import select
 import shlex
 import signal
 import subprocess
 import sys
-import time
 
-from conftest import install_env
+from conftest import install_env, read_until
 import pytest
 
 #: node → (extra --ros-args, the line it logs once it spins).
@@ -42,17 +40,6 @@ def command(install, exe):
 def background(cmd):
     """``cmd`` as a background job of a non-interactive shell that prints its pid."""
     return ['bash', '-c', f'{shlex.join(cmd)} & echo "pid=$!"; wait $!']
-
-
-def more(proc, seen: str, text: str) -> str:
-    """``seen`` and what the process prints next, until ``text`` is in it (or fail)."""
-    deadline = time.monotonic() + START_S
-    while text not in seen:
-        left = deadline - time.monotonic()
-        assert left > 0 and proc.poll() is None, f'no {text!r} from the process: {seen!r}'
-        if select.select([proc.stdout], [], [], left)[0]:
-            seen += os.read(proc.stdout.fileno(), 4096).decode(errors='replace')
-    return seen
 
 
 def default_sigint():
@@ -88,11 +75,11 @@ def test_every_node_exits_0_on_sigint_and_sigterm(colcon_install, tmp_path, way)
         for exe, sig, proc in runs:
             seen, target = '', proc.pid
             if way == 'background':
-                seen = more(proc, seen, 'pid=')
-                seen = more(proc, seen, '\n')
+                seen = read_until(proc, 'pid=', START_S, seen)
+                seen = read_until(proc, '\n', START_S, seen)
                 target = int(seen.split('pid=')[1].split()[0])
                 targets.append(target)
-            seen = more(proc, seen, NODES[exe][1])
+            seen = read_until(proc, NODES[exe][1], START_S, seen)
             os.kill(target, sig)
             results.append([exe, sig, proc, seen])
         for result in results:
