@@ -176,6 +176,13 @@ def files(tmp_path_factory):
 
 
 @pytest.fixture(scope='module')
+def loaded(files):
+    """(bundle, domain) of the test service robot."""
+    config, path = files
+    return bundles.load(path), ServiceRobot.from_config(config)
+
+
+@pytest.fixture(scope='module')
 def robot(tmp_path_factory):
     """The service-robot domain on the test config."""
     return ServiceRobot.from_config(write_config(tmp_path_factory.mktemp('sr')))

@@ -7,8 +7,6 @@ and a reading that was never repeated kept certifying them.  Finding 7: a float3
 import numpy as np
 import pytest
 
-from rsr_ros.bundle import format as bundles
-from rsr_ros.domains.service_robot import ServiceRobot
 from rsr_ros.runtime.battery import (BATTERY_TIMEOUT, BatteryGate, CONFIRMATIONS, NOISE_TOL,
                                      READING_TOL)
 from rsr_ros.runtime.mission import MissionRuntime
@@ -82,12 +80,6 @@ def test_float32_readings_keep_their_level_and_full_reading_counts_as_full():
 
 
 # -- the same at the mission runtime (what failed on main) ---------------------------------
-@pytest.fixture(scope='module')
-def loaded(files):
-    config, path = files
-    return bundles.load(path), ServiceRobot.from_config(config)
-
-
 def to_charge_need(rt, *, readings=True, found_first=False) -> float:
     """Drive the runtime until it waits to charge; returns the clock.  With ``readings``
     the real battery reads the game's level before each arrival (every second, as from a

@@ -16,19 +16,12 @@ from rsr_ros.apps import cli
 from rsr_ros.bundle import format as bundles
 from rsr_ros.domains.integrity import check_bundle
 from rsr_ros.domains.recovery import build_recovery, load_recovery, RecoveryGame
-from rsr_ros.domains.service_robot import ServiceRobot
 from rsr_ros.domains.synthesis import is_stale
 from rsr_ros.errors import BundleError
 from rsr_ros.runtime.mission import MissionRuntime, NONE
 
 #: Seconds a refused switcher_node may take to exit.
 EXIT_S = 60
-
-
-@pytest.fixture(scope='module')
-def loaded(files):
-    config, path = files
-    return bundles.load(path), ServiceRobot.from_config(config)
 
 
 def flipped(bundle, domain, i=0):

@@ -9,8 +9,6 @@ import copy
 import numpy as np
 import pytest
 
-from rsr_ros.bundle import format as bundles
-from rsr_ros.domains.service_robot import ServiceRobot
 from rsr_ros.runtime.mission import MissionRuntime
 from rsr_ros.runtime.monitor import (AbstractionMonitor, BREACH_TOLERANCE, COUNTERS,
                                      path_distance)
@@ -47,12 +45,6 @@ def test_progress_and_path_breaches_once_per_move():
 
 
 # -- the runtime ---------------------------------------------------------------------------
-@pytest.fixture(scope='module')
-def loaded(files):
-    config, path = files
-    return bundles.load(path), ServiceRobot.from_config(config)
-
-
 def first_goal(rt):
     """(goal node, the game's level there, the recovery's minimum level there)."""
     rt.on_belief(rt.bundle.P[0], stamp=0.0)

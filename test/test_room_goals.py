@@ -8,8 +8,6 @@ stops within its goal tolerance; the old runtime waited for every intermediate w
 import numpy as np
 import pytest
 
-from rsr_ros.bundle import format as bundles
-from rsr_ros.domains.service_robot import ServiceRobot
 from rsr_ros.runtime.mission import (ARRIVAL_TOLERANCE, MissionRuntime,
                                      NAV2_XY_GOAL_TOLERANCE, WAIT_SLACK)
 
@@ -17,12 +15,6 @@ from rsr_ros.runtime.mission import (ARRIVAL_TOLERANCE, MissionRuntime,
 SAMPLE_M = 0.1
 #: Rounds each mission must complete.
 ROUNDS = 4
-
-
-@pytest.fixture(scope='module')
-def loaded(files):
-    config, path = files
-    return bundles.load(path), ServiceRobot.from_config(config)
 
 
 def runtime(loaded, **kw) -> MissionRuntime:

@@ -11,18 +11,11 @@ import pytest
 from rsr_ros.bundle import format as bundles
 from rsr_ros.core import polytopes
 from rsr_ros.core.game import play
-from rsr_ros.domains.service_robot import ServiceRobot
 from rsr_ros.errors import BundleError
 from rsr_ros.runtime.mission import HERE, MissionRuntime, NONE, NOT_HERE
 
 #: How far (m) from a waypoint the scripted robot reports its pose.
 NEAR = 0.05
-
-
-@pytest.fixture(scope='module')
-def loaded(files):
-    config, path = files
-    return bundles.load(path), ServiceRobot.from_config(config)
 
 
 def make(loaded, **kw) -> MissionRuntime:
