@@ -11,6 +11,7 @@ from nav_msgs.msg import OccupancyGrid, Odometry
 import pytest
 import rclpy
 from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, qos_profile_sensor_data, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import BatteryState, LaserScan
 from std_msgs.msg import (Float64MultiArray, Int32, MultiArrayDimension, MultiArrayLayout,
@@ -19,7 +20,7 @@ from visualization_msgs.msg import MarkerArray
 
 from rsr_ros.errors import ConfigError
 from rsr_ros.nodes.sim_node import (CLOCK_QOS, OBSERVATION_QOS, parse_waits, SimNode, STATE_QOS,
-                                    STREAM_QOS)
+                                    STATE_SUB_QOS, STREAM_QOS)
 from rsr_ros.runtime import wire
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -153,6 +154,47 @@ def test_map_scan_markers_status_and_cmd_vel(ros):
 def wire_belief(p):
     dim = MultiArrayDimension(label=wire.encode_layout(['R1', 'R4', 'R8']), size=3, stride=3)
     return Float64MultiArray(layout=MultiArrayLayout(dim=[dim]), data=[float(q) for q in p])
+
+
+#: Every endpoint of sim_node: (topic, publisher | subscription); /tf, /tf_static only
+#: with tf2_msgs, /lock_step only with lock_step.
+SIM_ENDPOINTS = [(t, 'publisher') for t in (
+    '/clock', '/odom', '/battery_state', '/human_observation', '/human_truth', '/amcl_pose',
+    '/scan', '/' + wire.NAVIGATION_STATUS_TOPIC, '/map', '/map_markers', '/markers')] + [
+    (t, 'subscription') for t in ('/goal_pose', '/cmd_vel', '/belief', '/active_strategy')]
+
+
+def test_qos_overrides_from_parameters_reach_the_endpoints(ros):
+    """``qos_overrides./odom.publisher.reliability: best_effort``: the odom writer is best
+    effort (a reliable reader no longer matches it, a best-effort one gets odometry), the
+    other endpoints keep their QoS, and the shared profile constant is not changed."""
+    context, add, spin_until = ros
+    sim = add(SimNode(context=context, parameter_overrides=[
+        Parameter('qos_overrides./odom.publisher.reliability', value='best_effort'),
+        Parameter('qos_overrides./goal_pose.subscription.durability', value='transient_local'),
+        Parameter('qos_overrides./cmd_vel.subscription.depth', value=1)]))
+    for topic, kind in SIM_ENDPOINTS:
+        for policy in ('history', 'depth', 'reliability', 'durability'):
+            assert sim.has_parameter(f'qos_overrides.{topic}.{kind}.{policy}'), (topic, policy)
+    node = add(rclpy.create_node('qos_probe', context=context))
+    reliable, best_effort = [], []
+    node.create_subscription(Odometry, 'odom', reliable.append, STREAM_QOS)
+    node.create_subscription(Odometry, 'odom', best_effort.append, qos_profile_sensor_data)
+    spin_until(lambda: len(best_effort) > 3, 'odometry on a best-effort subscription')
+    [odom] = node.get_publishers_info_by_topic('/odom')
+    assert odom.qos_profile.reliability == ReliabilityPolicy.BEST_EFFORT
+    assert reliable == []           # incompatible: a reliable reader never matches
+    [battery] = node.get_publishers_info_by_topic('/battery_state')
+    assert battery.qos_profile.reliability == ReliabilityPolicy.RELIABLE
+    [goal] = [i for i in node.get_subscriptions_info_by_topic('/goal_pose')
+              if i.node_name == 'sim_node']
+    assert goal.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
+    cmd_vel = next(s for s in sim.subscriptions if s.topic_name == '/cmd_vel')
+    assert cmd_vel.qos_profile.depth == 1
+    # rclpy writes overrides into the profile it is given: the node passes copies
+    assert STREAM_QOS.reliability == ReliabilityPolicy.RELIABLE
+    assert STATE_SUB_QOS.durability == DurabilityPolicy.VOLATILE
+    assert qos_profile_sensor_data.depth == 5
 
 
 def test_parameters_validated(ros):

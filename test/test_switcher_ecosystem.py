@@ -16,7 +16,7 @@ from sensor_msgs.msg import BatteryState
 from std_msgs.msg import String
 
 from rsr_ros.nodes.belief_node import to_msg
-from rsr_ros.nodes.common import STATE_QOS
+from rsr_ros.nodes.common import SENSOR_QOS, STATE_QOS
 from rsr_ros.nodes.switcher_node import goal_yaw, odom_to_map, SwitcherNode
 from rsr_ros.runtime import wire
 
@@ -103,4 +103,5 @@ def test_every_endpoint_takes_qos_overrides(ros):
         assert f'qos_overrides.{topic}.subscription.reliability' in names
     sub = next(s for s in node.subscriptions if s.topic_name == '/battery_state')
     assert sub.qos_profile.reliability.name == 'RELIABLE'
+    assert SENSOR_QOS.reliability.name == 'BEST_EFFORT'     # the shared profile is not changed
     assert json.loads(json.dumps(node.runtime.status()))['wait_kind'] == 'arrival'

@@ -17,7 +17,7 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
 
 from rsr_ros.errors import ConfigError
 from rsr_ros.nodes.common import (declare_parameters, labelled_array, OBSERVATION_QOS,
-                                  parameter_values, qos_overrides, spin_main)
+                                  parameter_values, publisher, spin_main, subscription)
 from rsr_ros.nodes.common import STATE_QOS as BELIEF_QOS
 from rsr_ros.nodes.lock_step import ACK_QOS, Acker, RESEND_S
 from rsr_ros.runtime import belief, wire
@@ -101,15 +101,11 @@ class BeliefNode(Node):
         self._timer = None
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._apply)
-        self._belief_pub = self.create_publisher(Float64MultiArray, 'belief', BELIEF_QOS,
-                                                 qos_overriding_options=qos_overrides())
-        self._posterior_pub = self.create_publisher(
-            Float64MultiArray, 'belief_posterior', BELIEF_QOS,
-            qos_overriding_options=qos_overrides())
-        self.create_subscription(String, 'human_observation', self._on_observation,
-                                 OBSERVATION_QOS, qos_overriding_options=qos_overrides())
+        self._belief_pub = publisher(self, Float64MultiArray, 'belief', BELIEF_QOS)
+        self._posterior_pub = publisher(self, Float64MultiArray, 'belief_posterior', BELIEF_QOS)
+        subscription(self, String, 'human_observation', self._on_observation, OBSERVATION_QOS)
         if self._acker is not None:
-            self.create_subscription(String, wire.LOCK_STEP_TOPIC, self._on_ack, ACK_QOS)
+            subscription(self, String, wire.LOCK_STEP_TOPIC, self._on_ack, ACK_QOS)
             self.create_timer(RESEND_S, self._resend,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._set_timer(values['publish_rate'])

@@ -1,6 +1,7 @@
 """What every rsr_ros node's ``main`` does: init, spin, clean shutdown, one-line errors."""
 from __future__ import annotations
 
+import copy
 import signal
 import sys
 
@@ -63,6 +64,25 @@ def qos_overrides(entity_id: str | None = None) -> QoSOverridingOptions:
     """``QoSOverridingOptions`` for an endpoint (``entity_id`` tells two endpoints of one
     topic in one node apart)."""
     return QoSOverridingOptions(list(OVERRIDABLE_POLICIES), entity_id=entity_id)
+
+
+def publisher(node, kind, topic: str, qos: QoSProfile, **kwargs):
+    """``node.create_publisher`` whose QoS parameters may override (:func:`qos_overrides`).
+
+    rclpy writes the overridden policies into the profile object it is given
+    (``qos_overriding_options._override_qos_policy_with_param``), so each endpoint gets a
+    copy: an override of one topic must not change a shared profile (STREAM_QOS, rclpy's
+    ``qos_profile_sensor_data``) for every endpoint made after it.
+    """
+    return node.create_publisher(kind, topic, copy.copy(qos),
+                                 qos_overriding_options=qos_overrides(), **kwargs)
+
+
+def subscription(node, kind, topic: str, callback, qos: QoSProfile, **kwargs):
+    """``node.create_subscription`` with overridable QoS, on a copy of ``qos`` (as
+    :func:`publisher`)."""
+    return node.create_subscription(kind, topic, callback, copy.copy(qos),
+                                    qos_overriding_options=qos_overrides(), **kwargs)
 
 
 def declare_parameters(node, parameters: dict) -> None:

@@ -20,6 +20,7 @@ import time
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
+from rsr_ros.nodes.common import publisher, subscription
 from rsr_ros.runtime import wire
 
 #: Acknowledgements: RELIABLE + TRANSIENT_LOCAL (a late subscriber gets each node's
@@ -38,7 +39,7 @@ class Acker:
 
     def __init__(self, node, name: str):
         self.name = name
-        self._pub = node.create_publisher(String, wire.LOCK_STEP_TOPIC, ACK_QOS)
+        self._pub = publisher(node, String, wire.LOCK_STEP_TOPIC, ACK_QOS)
 
     def ack(self, counts: dict) -> None:
         """Publish what this node has processed so far (LOCK_STEP_KEYS counts)."""
@@ -58,7 +59,7 @@ class Barrier:
         self.rejected = 0
         self._waiting_since = None
         self._warned = False
-        node.create_subscription(String, wire.LOCK_STEP_TOPIC, self._on_ack, ACK_QOS)
+        subscription(node, String, wire.LOCK_STEP_TOPIC, self._on_ack, ACK_QOS)
 
     def _on_ack(self, msg: String) -> None:
         try:

@@ -30,7 +30,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from rsr_ros.errors import ConfigError, UsageError
 from rsr_ros.nodes.common import (CLOCK_QOS, declare_parameters, OBSERVATION_QOS, parameter_values,
-                                  spin_main, STATE_QOS, STATE_SUB_QOS, STREAM_QOS)
+                                  publisher, spin_main, STATE_QOS, STATE_SUB_QOS, STREAM_QOS,
+                                  subscription)
 from rsr_ros.nodes.lock_step import Barrier
 from rsr_ros.runtime import wire
 from rsr_ros.sim import markers
@@ -182,29 +183,33 @@ class SimNode(Node):
         self.rtf, self.period = values['real_time_factor'], 1.0 / values['publish_rate']
         self.add_on_set_parameters_callback(self._validate)
         self.add_post_set_parameters_callback(self._apply)
-        self._clock_pub = self.create_publisher(ClockMsg, '/clock', CLOCK_QOS)
-        self._odom_pub = self.create_publisher(Odometry, 'odom', STREAM_QOS)
-        self._battery_pub = self.create_publisher(BatteryState, 'battery_state', STREAM_QOS)
-        self._obs_pub = self.create_publisher(String, 'human_observation', OBSERVATION_QOS)
-        self._truth_pub = self.create_publisher(String, 'human_truth', STATE_QOS)
-        self.create_subscription(PoseStamped, 'goal_pose', self._on_goal, STATE_SUB_QOS)
+        # every endpoint's QoS may be overridden by parameters (docs/sim.md)
+
+        def pub(kind, topic, qos):
+            return publisher(self, kind, topic, qos)
+
+        def sub(kind, topic, callback, qos):
+            return subscription(self, kind, topic, callback, qos)
+        self._clock_pub = pub(ClockMsg, '/clock', CLOCK_QOS)
+        self._odom_pub = pub(Odometry, 'odom', STREAM_QOS)
+        self._battery_pub = pub(BatteryState, 'battery_state', STREAM_QOS)
+        self._obs_pub = pub(String, 'human_observation', OBSERVATION_QOS)
+        self._truth_pub = pub(String, 'human_truth', STATE_QOS)
+        sub(PoseStamped, 'goal_pose', self._on_goal, STATE_SUB_QOS)
         self._goal_xy = None            # the last goal taken: a re-sent equal one is a no-op
-        self._amcl_pub = self.create_publisher(PoseWithCovarianceStamped, 'amcl_pose',
-                                               STATE_QOS)
-        self._scan_pub = self.create_publisher(LaserScan, 'scan', STREAM_QOS)
-        self._nav_pub = self.create_publisher(String, wire.NAVIGATION_STATUS_TOPIC,
-                                              OBSERVATION_QOS)
-        self._map_pub = self.create_publisher(OccupancyGrid, 'map', STATE_QOS)
-        self._static_markers_pub = self.create_publisher(MarkerArray, 'map_markers',
-                                                         STATE_QOS)
-        self._markers_pub = self.create_publisher(MarkerArray, 'markers', STATE_QOS)
+        self._amcl_pub = pub(PoseWithCovarianceStamped, 'amcl_pose', STATE_QOS)
+        self._scan_pub = pub(LaserScan, 'scan', STREAM_QOS)
+        self._nav_pub = pub(String, wire.NAVIGATION_STATUS_TOPIC, OBSERVATION_QOS)
+        self._map_pub = pub(OccupancyGrid, 'map', STATE_QOS)
+        self._static_markers_pub = pub(MarkerArray, 'map_markers', STATE_QOS)
+        self._markers_pub = pub(MarkerArray, 'markers', STATE_QOS)
         self._tf_pub = self._tf_static_pub = None
         if TFMessage is not None:
-            self._tf_pub = self.create_publisher(TFMessage, '/tf', STREAM_QOS)
-            self._tf_static_pub = self.create_publisher(TFMessage, '/tf_static', STATE_QOS)
-        self.create_subscription(Twist, 'cmd_vel', self._on_cmd_vel, qos_profile_sensor_data)
-        self.create_subscription(Float64MultiArray, 'belief', self._on_belief, STREAM_QOS)
-        self.create_subscription(Int32, 'active_strategy', self._on_strategy, STREAM_QOS)
+            self._tf_pub = pub(TFMessage, '/tf', STREAM_QOS)
+            self._tf_static_pub = pub(TFMessage, '/tf_static', STATE_QOS)
+        sub(Twist, 'cmd_vel', self._on_cmd_vel, qos_profile_sensor_data)
+        sub(Float64MultiArray, 'belief', self._on_belief, STREAM_QOS)
+        sub(Int32, 'active_strategy', self._on_strategy, STREAM_QOS)
         self.odom_frame = values['odom_frame']
         self.cmd_vel_timeout = values['cmd_vel_timeout']
         self._belief: dict | None = None

@@ -27,8 +27,8 @@ from std_msgs.msg import Float64MultiArray, Int32, String
 
 from rsr_ros.errors import ConfigError, RsrError
 from rsr_ros.nodes.common import (DECISION_QOS, declare_parameters, EVENT_QOS, labelled_array,
-                                  OBSERVATION_QOS, parameter_values, qos_overrides, SENSOR_QOS,
-                                  spin_main, STATE_QOS, STATE_SUB_QOS)
+                                  OBSERVATION_QOS, parameter_values, publisher, SENSOR_QOS,
+                                  spin_main, STATE_QOS, STATE_SUB_QOS, subscription)
 from rsr_ros.nodes.lock_step import Acker
 from rsr_ros.runtime import wire
 from rsr_ros.runtime.battery import BATTERY_TIMEOUT
@@ -183,8 +183,7 @@ class SwitcherNode(LifecycleNode):
         self.resends: Counter[str] = Counter()   # goal re-sends per reason
 
         def pub(kind, topic, qos, **kw):
-            return self.create_publisher(kind, topic, qos, qos_overriding_options=qos_overrides(),
-                                         **kw)
+            return publisher(self, kind, topic, qos, **kw)
         self._goal_pub = pub(PoseStamped, 'goal_pose', STATE_QOS,
                              event_callbacks=PublisherEventCallbacks(matched=self._on_matched))
         self._room_pub = pub(String, 'goal_room', STATE_QOS)
@@ -232,8 +231,7 @@ class SwitcherNode(LifecycleNode):
         values = self._values()
 
         def sub(kind, topic, callback, qos):
-            self._inputs.append(self.create_subscription(
-                kind, topic, callback, qos, qos_overriding_options=qos_overrides()))
+            self._inputs.append(subscription(self, kind, topic, callback, qos))
         sub(Float64MultiArray, 'belief', self._on_belief, STATE_SUB_QOS)
         if self.pose_source == 'amcl':
             sub(PoseWithCovarianceStamped, 'amcl_pose', self._on_odom, SENSOR_QOS)
@@ -262,8 +260,8 @@ class SwitcherNode(LifecycleNode):
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Unsubscribe the inputs: no step, no goal is published until activated again."""
         self.active = False
-        for subscription in self._inputs:
-            self.destroy_subscription(subscription)
+        for sub in self._inputs:
+            self.destroy_subscription(sub)
         for timer in self._timers:
             self.destroy_timer(timer)
         self._inputs.clear()
