@@ -6,7 +6,9 @@ determined by ρ and j, so C(ρ, p) = Σ_j q_j C(ρ, e_j) (Assumption 2 holds by
 construction) and C(ρ, e_j) is the cost of one executed play.  When behaviour j is itself
 random (a look misses the human with some probability), C(ρ, e_j) is the expected cost
 under it (:func:`expected_vertex_costs`, one Markov-chain solve) and Assumption 2 holds by
-the law of total expectation.
+the law of total expectation.  :func:`worst_vertex_costs` is the worst case over the same
+behaviours (every input with positive probability may happen): a longest path, the bound a
+round respects whatever the environment does within its assumption.
 """
 from __future__ import annotations
 
@@ -119,3 +121,68 @@ def expected_vertex_costs(game: Game, strategy, cost: np.ndarray, start: int, en
     """[C(ρ, e_1), …, C(ρ, e_n)] for random behaviours e_j, as expected costs."""
     return np.array([expected_cost(game, strategy, cost, start, P, target)
                      for P in env_probs])
+
+
+def worst_cost(game: Game, strategy, cost: np.ndarray, start: int, env_prob: np.ndarray,
+               target: np.ndarray) -> float:
+    """The worst total cost from ``start`` until ``target`` over the environment's support.
+
+    ``env_prob[s, e]`` > 0 says input e may happen at state s (only the support is read, not
+    the probabilities).  The value is the longest path in the (memory, state) graph of the
+    strategy reachable from ``start`` on those inputs, a step into ``target`` ending it.
+    Raises VerificationError if the strategy is undefined on a reached pair, a reached state
+    has no possible input, or a cycle is reachable before ``target`` (the environment can
+    then keep the play from it forever: the strategy does not guarantee reaching it).
+    """
+    env_prob = np.asarray(env_prob, dtype=float)
+    target = np.asarray(target, dtype=bool)
+    S = game.num_states
+
+    def edges(node):
+        """(cost, next node or -1 at the target) per possible input at ``node``."""
+        m, s = divmod(node, S)
+        inputs = np.flatnonzero(env_prob[s] > 0)
+        if not len(inputs):
+            raise VerificationError(f'no environment input is possible at '
+                                    f'{game.state_name(s)}')
+        out = []
+        for e in inputs:
+            a = int(strategy.action[m, s, e])
+            if a == NO_ACTION:
+                raise VerificationError(f'the strategy is undefined at {game.state_name(s)} '
+                                        f'after input {game.input_names[e]}')
+            t = int(game.delta[s, e, a])
+            nxt = -1 if target[t] else int(strategy.memory[m, s, e]) * S + t
+            out.append((float(cost[s, e, a]), nxt))
+        return out
+
+    worst: dict[int, float] = {}        # finished nodes: their worst cost to the target
+    root = strategy.initial_memory * S + int(start)
+    stack = [[root, edges(root), 0, 0.0]]   # depth-first: node, its edges, next edge, max
+    on_path = {root}
+    while stack:
+        top = stack[-1]
+        node, out, k, best = top
+        if k == len(out):
+            stack.pop()
+            on_path.discard(node)
+            worst[node] = best
+            continue
+        c, nxt = out[k]
+        if nxt >= 0 and nxt not in worst:
+            if nxt in on_path:
+                raise VerificationError(
+                    f'the play from {game.state_name(start)} can loop at '
+                    f'{game.state_name(nxt % S)} without reaching the target')
+            on_path.add(nxt)
+            stack.append([nxt, edges(nxt), 0, 0.0])
+            continue
+        top[3] = max(best, c + (worst[nxt] if nxt >= 0 else 0.0))
+        top[2] = k + 1
+    return worst[root]
+
+
+def worst_vertex_costs(game: Game, strategy, cost: np.ndarray, start: int, env_probs,
+                       target: np.ndarray) -> np.ndarray:
+    """[W(ρ, e_1), …, W(ρ, e_n)]: the worst cost over each behaviour e_j's support."""
+    return np.array([worst_cost(game, strategy, cost, start, P, target) for P in env_probs])

@@ -484,6 +484,16 @@ class ServiceRobot(LinearDomain):
                                                [self.env_distribution(j) for j in range(n)],
                                                self.found)
 
+    def worst_costs(self, strategy: Strategy) -> np.ndarray:
+        """W(ρ, e_j): the longest time from the round start until the human in room j is
+        found, over the plays the environment assumption allows (the human in j all round,
+        each look into j may miss while its count is below ``max_misses``, a look elsewhere
+        says `not_here`).  The closed loop's liveness bound; perfect sensing: = ``costs``.
+        """
+        return costs_mod.worst_vertex_costs(
+            self.game, strategy, self.cost, self.round_start,
+            [self.env_distribution(j) for j in range(len(self.labels))], self.found)
+
     def evaluate(self, strategy: Strategy, p) -> float:
         """C(ρ, p) = Σ_j q_j C(ρ, e_j) (Assumption 2 holds by construction)."""
         return float(self.costs(strategy) @ self._validate(p))

@@ -4,6 +4,11 @@ Shared by the in-process engine and the report built from an MCAP, so both count
 way.  A round starts at t = 0 and at every game step into the round-start state (docked,
 full battery, paper §V-A); the human is found at the first ``seen`` observation after it.
 The time to find is the measured C(ρ, e_j): round start → arrival at the look pose.
+
+The liveness check reads the worst case, not C: with sensing misses C(ρ, e_j) is an expected
+time, and a round the game allows (up to ``max_misses`` misses per room) can take longer
+than it; W(ρ, e_j) (``ServiceRobot.worst_costs``, ``core.costs.worst_cost``) is the longest
+such round, so only a stall or a broken assumption trips the bound.
 """
 from __future__ import annotations
 
@@ -11,9 +16,13 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
+from rsr_ros.errors import UsageError
+
 #: Liveness: a round must find the human within this factor of the active strategy's
-#: worst-case C(ρ_i, e_j) plus LIVENESS_SLACK_S.  The simulated robot drives 0.92–1.06 × the
-#: floor plan's travel times (docs/sim.md), so 1.25 × + 10 s only trips on a real stall.
+#: worst-case time to find, max_j W(ρ_i, e_j) (the longest play the environment assumption
+#: allows; perfect sensing: max_j C(ρ_i, e_j)), plus LIVENESS_SLACK_S.  The simulated robot
+#: drives 0.92–1.06 × the floor plan's travel times (docs/sim.md), so 1.25 × + 10 s only
+#: trips on a real stall or a round outside the assumption (more misses than it allows).
 LIVENESS_FACTOR = 1.25
 LIVENESS_SLACK_S = 10.0
 
@@ -35,7 +44,7 @@ class Round:
     bounds: list | None = None      # Theorem 1: [C[i]·p − ε, C[i]·p] ∋ C*(p), if p ∈ S_i
     optimum: float | None = None    # exact C*(p) by re-synthesis (when asked for)
     switched: bool = False          # the strategy changed at this round's start
-    liveness_bound: float | None = None
+    liveness_bound: float | None = None   # LIVENESS_FACTOR · max_j W(ρ_active, e_j) + slack
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -61,12 +70,15 @@ class Violations:
 
 
 def split_rounds(decisions, observations, truths, round_start: int, costs, labels,
-                 members=None, epsilon=None, row_of=None) -> list[Round]:
+                 members=None, epsilon=None, row_of=None, worst=None) -> list[Round]:
     """Rounds from decision dicts (runtime ``Decision.as_dict()``), observations
     ``(t, room, seen)`` and human truths ``(t, room)`` (each in time order).
 
     ``costs`` is C[i, j] (strategy i, room j) of the strategies the decisions name; with
     ``members(p) -> bool[N]`` and ``epsilon`` the Theorem-1 interval is filled in.
+    ``worst`` is W[i, j], the worst-case time to find (rows like ``costs``): the liveness
+    bound is LIVENESS_FACTOR · max_j W[i, j] + LIVENESS_SLACK_S (without it: C, which is
+    the worst case only under perfect sensing).
     ``row_of(round, active)`` picks the cost row of a round (default: ``active``).
     """
     starts = []     # (time, active, p, switched) per round
@@ -83,6 +95,9 @@ def split_rounds(decisions, observations, truths, round_start: int, costs, label
             starts.append(entry)
         stepped = stepped or d['kind'] == 'step'
     C = np.asarray(costs, dtype=float)
+    W = C if worst is None else np.asarray(worst, dtype=float)
+    if W.shape != C.shape:
+        raise UsageError(f'worst has shape {W.shape}, costs {C.shape}: one row per strategy')
     rounds = []
     for k, (t0, active, p, switched) in enumerate(starts):
         if k > 0:       # the strategy that plays this round differs from the last round's
@@ -97,7 +112,7 @@ def split_rounds(decisions, observations, truths, round_start: int, costs, label
         i = int(active) if row_of is None else int(row_of(k, active))
         if i < C.shape[0]:
             row = C[i]
-            r.liveness_bound = LIVENESS_FACTOR * float(row.max()) + LIVENESS_SLACK_S
+            r.liveness_bound = LIVENESS_FACTOR * float(W[i].max()) + LIVENESS_SLACK_S
             if r.human in labels:
                 r.predicted = float(row[list(labels).index(r.human)])
             if p is not None:

@@ -35,9 +35,10 @@ def analyse(path: str, runtime=None, optimum=True) -> dict:
                for t, m in msgs.get(wire.log_topic(msgs, '/battery_state'), ())]
     poses = [(t, *wire.pose_xy(m)) for t, m in msgs.get(wire.log_topic(msgs, '/amcl_pose'), ())]
     dom = runtime.domain
+    worst = [dom.worst_costs(s) for s in runtime.strategies]     # the liveness bounds
     rounds = rounds_mod.split_rounds(res.decisions, obs, truths, dom.round_start, runtime.C,
                                      dom.labels, runtime.switcher.chooser.members,
-                                     runtime.epsilon)
+                                     runtime.epsilon, worst=worst)
     done = rounds_mod.completed(rounds)
     for r in done:
         if r.human is None:
