@@ -12,5 +12,8 @@ switcher_node:
     odom_frame: odom         # frame of odom poses with pose_source odom (REP 105)
     map_to_odom: [0.0, 0.0, 0.0]  # [x m, y m, yaw rad]: fixed pose of odom_frame in frame_id (pose_source odom)
     goal_period: 5.0         # wall s between re-sends of the current goal (0 = on change, new subscriber, abort, overdue only)
+    goal_output: topic       # topic: PoseStamped on goal_pose; action: Nav2 NavigateToPose on navigate_to_pose (needs nav2_msgs)
+    action_server_timeout: 5.0  # wall s activate waits for the NavigateToPose server (goal_output action)
+    behavior_tree: ""        # NavigateToPose goal's behavior_tree (goal_output action); "" = bt_navigator's default
     # every endpoint's QoS can be overridden, e.g. a reliable battery subscription:
     # qos_overrides./battery_state.subscription.reliability: reliable

@@ -92,6 +92,10 @@ def test_goal_pose_faces_into_the_room_and_is_resent_after_an_abort(ros):
     ros.spin_until(lambda: len(got) > n, 'the goal re-sent after the abort')
     assert node.resends['abort'] == 1
     assert (got[-1].pose.position.x, got[-1].pose.position.y) == (goal.x, goal.y)
+    assert node._output.status()[0] == 'WARN'       # the navigation diagnostic
+    status.publish(String(data=wire.format_navigation_status(2.0, (goal.x, goal.y),
+                                                             'succeeded', '')))
+    ros.spin_until(lambda: node._output.status()[0] == 'OK', 'OK after the success')
 
 
 def test_every_endpoint_takes_qos_overrides(ros):

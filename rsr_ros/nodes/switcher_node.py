@@ -19,8 +19,8 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+from rclpy.action import ActionClient
 from rclpy.clock import Clock, ClockType
-from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
 from sensor_msgs.msg import BatteryState
 from std_msgs.msg import Float64MultiArray, Int32, String
@@ -29,6 +29,8 @@ from rsr_ros.errors import ConfigError, RsrError
 from rsr_ros.nodes.common import (DECISION_QOS, declare_parameters, EVENT_QOS, labelled_array,
                                   OBSERVATION_QOS, parameter_values, publisher, SENSOR_QOS,
                                   spin_main, STATE_QOS, STATE_SUB_QOS, subscription)
+from rsr_ros.nodes.goal_output import (ACTION_NAME, ActionGoalOutput, GOAL_OUTPUTS,
+                                       navigate_to_pose, TopicGoalOutput)
 from rsr_ros.nodes.lock_step import Acker
 from rsr_ros.runtime import wire
 from rsr_ros.runtime.battery import BATTERY_TIMEOUT
@@ -47,6 +49,8 @@ TICK_PERIOD_S = 0.5
 POSE_SOURCES = ('amcl', 'odom', 'map')
 #: Seconds (node clock) between two /diagnostics arrays when nothing changed.
 DIAGNOSTICS_PERIOD_S = 1.0
+#: A navigation_status record is about the current goal when its goal is this close (m).
+GOAL_MATCH_M = 1e-6
 #: DiagnosticStatus level per runtime level name.
 DIAGNOSTIC_LEVELS = {'OK': DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN,
                      'ERROR': DiagnosticStatus.ERROR}
@@ -92,6 +96,17 @@ PARAMETERS = {
         description='wall s between re-sends of the current goal (a navigator that missed '
                     'it, a volatile goal_pose subscriber); 0 = only on change, new '
                     'subscribers, aborts and overdue arrivals')),
+    'goal_output': ('topic', ParameterDescriptor(
+        description='topic: PoseStamped on goal_pose (any navigator); action: Nav2 '
+                    'NavigateToPose goals on navigate_to_pose (needs nav2_msgs)',
+        read_only=True)),
+    'action_server_timeout': (5.0, ParameterDescriptor(
+        description='wall s activate waits for the NavigateToPose server (goal_output '
+                    'action; 0 = do not wait); a goal waits until the server is there',
+        read_only=True)),
+    'behavior_tree': ('', ParameterDescriptor(
+        description="NavigateToPose goal's behavior_tree (goal_output action); empty = "
+                    "bt_navigator's default", read_only=True)),
 }
 
 
@@ -121,6 +136,12 @@ def check_parameters(values: dict) -> None:
     if not 0.0 <= values['goal_period'] < math.inf:
         raise ConfigError(f'goal_period must be a finite number >= 0 s, got '
                           f'{values["goal_period"]!r}')
+    if values['goal_output'] not in GOAL_OUTPUTS:
+        raise ConfigError(f'goal_output must be one of {", ".join(GOAL_OUTPUTS)}, got '
+                          f'{values["goal_output"]!r}')
+    if not 0.0 <= values['action_server_timeout'] < math.inf:
+        raise ConfigError(f'action_server_timeout must be a finite number >= 0 s, got '
+                          f'{values["action_server_timeout"]!r}')
 
 
 def goal_yaw(fp, node: int) -> float:
@@ -157,9 +178,14 @@ class SwitcherNode(LifecycleNode):
     ``runtime``: a :class:`MissionRuntime` built by the caller (a larger node, a behaviour
     tree); then the ``bundle``/``config`` parameters are not read, while ``belief_timeout``
     and ``arrival_tolerance`` still apply to it.  Default: one built from those files.
+
+    ``action_client`` (with ``goal_output`` ``action``): ``(client, goal_class)`` used
+    instead of rclpy's ActionClient for ``nav2_msgs`` NavigateToPose and its ``Goal``
+    (:class:`~rsr_ros.nodes.goal_output.ActionGoalOutput`; tests inject a fake).  Without
+    it and without nav2_msgs, ``goal_output`` ``action`` is a ConfigError (exit 2).
     """
 
-    def __init__(self, runtime: MissionRuntime | None = None, **kwargs):
+    def __init__(self, runtime: MissionRuntime | None = None, action_client=None, **kwargs):
         super().__init__('switcher_node', **kwargs)
         declare_parameters(self, PARAMETERS)
         values = self._values()
@@ -179,13 +205,12 @@ class SwitcherNode(LifecycleNode):
         self.pose_source, self.odom_frame = values['pose_source'], values['odom_frame']
         self.map_to_odom = tuple(values['map_to_odom'])
         self._goal_msg = None               # the goal last sent (re-sent as it is)
+        self._output = self._make_output(values, action_client)
         self._resent_for = None             # the wait whose overdue arrival re-sent it
         self.resends: Counter[str] = Counter()   # goal re-sends per reason
 
         def pub(kind, topic, qos, **kw):
             return publisher(self, kind, topic, qos, **kw)
-        self._goal_pub = pub(PoseStamped, 'goal_pose', STATE_QOS,
-                             event_callbacks=PublisherEventCallbacks(matched=self._on_matched))
         self._room_pub = pub(String, 'goal_room', STATE_QOS)
         self._active_pub = pub(Int32, 'active_strategy', STATE_QOS)
         self._bounds_pub = pub(Float64MultiArray, 'bounds', STATE_QOS)
@@ -245,6 +270,7 @@ class SwitcherNode(LifecycleNode):
             self._timers.append(self.create_timer(
                 values['goal_period'], lambda: self._resend('period'), clock=self._steady))
         self.active = True
+        self._output.activate()
         rt = self.runtime
         self.get_logger().info(
             f'switcher_node ready: {len(rt.strategies)} strategies over '
@@ -260,6 +286,7 @@ class SwitcherNode(LifecycleNode):
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Unsubscribe the inputs: no step, no goal is published until activated again."""
         self.active = False
+        self._output.deactivate()
         for sub in self._inputs:
             self.destroy_subscription(sub)
         for timer in self._timers:
@@ -274,6 +301,22 @@ class SwitcherNode(LifecycleNode):
         self.runtime = None
         return TransitionCallbackReturn.SUCCESS
         self._ack()
+
+    def _make_output(self, values: dict, action_client):
+        """The goal output the ``goal_output`` parameter selects (docs/ros.md)."""
+        if values['goal_output'] == 'topic':
+            return TopicGoalOutput(self, self._on_matched)
+        if action_client is None:
+            goal_type = navigate_to_pose()      # ConfigError without nav2_msgs
+            action_client = (ActionClient(self, goal_type, ACTION_NAME), goal_type.Goal)
+        client, goal_class = action_client
+        return ActionGoalOutput(self, client, goal_class, self._navigation_failed,
+                                server_timeout=values['action_server_timeout'],
+                                behavior_tree=values['behavior_tree'])
+
+    def destroy_node(self):
+        self._output.destroy()
+        return super().destroy_node()
 
     # -- parameters ---------------------------------------------------------------------
     def _values(self, overrides=()) -> dict:
@@ -336,11 +379,23 @@ class SwitcherNode(LifecycleNode):
             self._warn('navigation', f'ignoring navigation status: {exc}')
             return
         goal = self.runtime.goal
-        if rec['status'] == 'aborted' and math.hypot(rec['goal']['x'] - goal.x,
-                                                     rec['goal']['y'] - goal.y) < 1e-6:
-            self.get_logger().warning(f'navigation to {goal.name} aborted '
-                                      f'({rec.get("reason") or "no reason"}): re-sending it')
-            self._resend('abort')
+        if math.hypot(rec['goal']['x'] - goal.x, rec['goal']['y'] - goal.y) >= GOAL_MATCH_M:
+            return                      # about an earlier goal
+        if rec['status'] == 'aborted':
+            why = f'aborted ({rec.get("reason") or "no reason"})'
+            self._output.warning = f'navigation_status: goal {why}: re-sent'
+            self._navigation_failed(why)
+        elif rec['status'] == 'succeeded' and self._output.warning:
+            self._output.warning = None
+            self._publish_diagnostics()
+
+    def _navigation_failed(self, why: str) -> None:
+        """The navigator gave the current goal up (an abort on navigation_status, a
+        NavigateToPose result aborted / canceled): warn, re-send it, /diagnostics WARN."""
+        self.get_logger().warning(f'navigation to {self.runtime.goal.name} {why}: '
+                                  're-sending it')
+        self._resend('abort')
+        self._publish_diagnostics()
 
     def _on_matched(self, info) -> None:
         """A new goal_pose subscriber (Nav2's is volatile: it gets no latched goal)."""
@@ -352,8 +407,8 @@ class SwitcherNode(LifecycleNode):
         if self._goal_msg is None or not self.active:
             return
         self._goal_msg.header.stamp = self.get_clock().now().to_msg()
-        self._goal_pub.publish(self._goal_msg)
-        self.resends[reason] += 1
+        if self._output.resend(self._goal_msg, reason):
+            self.resends[reason] += 1
 
     def _check_progress(self) -> None:
         """An arrival overdue by the game's time (mission.Wait.overdue): warn once per
@@ -381,6 +436,7 @@ class SwitcherNode(LifecycleNode):
         self._handle('observation', self.runtime.on_observation(room, seen, self._now()))
 
     def _on_tick(self) -> None:
+        self._output.poll()
         self._check_progress()
         self._trigger = 'tick'
         self._handle('tick', self.runtime.tick(self._now()))
@@ -448,7 +504,7 @@ class SwitcherNode(LifecycleNode):
         abstraction monitor, safety, wait) with the runtime's counters; on change, else at
         most every DIAGNOSTICS_PERIOD_S."""
         rt = self.runtime
-        statuses = rt.diagnostics()
+        statuses = rt.diagnostics() + [('navigation', *self._output.status())]
         now = self._steady.now().nanoseconds * 1e-9
         key = tuple((name, level, text) for name, level, text in statuses)
         if key == self._diagnosed and now - self._diagnosed_at < DIAGNOSTICS_PERIOD_S:
@@ -475,8 +531,8 @@ class SwitcherNode(LifecycleNode):
             msg.pose.position.x, msg.pose.position.y = goal.x, goal.y
             yaw = goal_yaw(rt.fp, goal.node)
             msg.pose.orientation.z, msg.pose.orientation.w = math.sin(yaw / 2), math.cos(yaw / 2)
-            self._goal_pub.publish(msg)
             self._goal_msg = msg
+            self._output.send(msg)
             self._room_pub.publish(String(data=goal.room))
             self.get_logger().info(f'goal {goal.name} ({goal.room}) at ({goal.x:.2f}, '
                                    f'{goal.y:.2f}) m, strategy {active + 1}')
