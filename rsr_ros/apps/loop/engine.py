@@ -19,6 +19,11 @@ The human's room per round is drawn by the simulator's own human generator, whic
 once per round whatever the robot does: the placements are a function of (seed, schedule)
 only, so every policy — and the multi-process ROS run on the same seed — meets the same
 human.  ``LoopResult.humans`` makes that checkable.
+
+Each strategy played gets its cost row C(ρ, e_j) (``domain.costs``: expected times with
+sensing misses) and its worst-case row W(ρ, e_j) (``domain.worst_costs``: the longest round
+the environment assumption allows); the liveness bound of a round and the stall limit that
+ends a run read W, so a round with the misses the game allows is never a violation.
 """
 from __future__ import annotations
 
@@ -43,8 +48,11 @@ PUBLISH_PERIOD = 0.05
 DEMO_FALSE_ALARM = 0.0
 #: The domain ``rsr demo`` runs: misses, a battery reserve and idle drain in the game.
 DEMO_DOMAIN = 'service_robot_robust'
-#: A run stops (liveness violation) when a round exceeds its bound by this factor.
+#: A run stops (liveness violation) when a round takes longer than this factor times the
+#: worst-case time to find of the strategies played so far, max W(ρ, e_j)
+#: (``ServiceRobot.worst_costs``), plus STALL_SLACK_S.
 STALL_FACTOR = 2.0
+STALL_SLACK_S = 60.0
 
 
 def node_params(node: str, config_dir: str | None = None) -> dict:
@@ -162,6 +170,9 @@ class Engine:
         sim, filt, rt = self._make_sim(), self._make_filter(), self._make_runtime()
         res = LoopResult(self.policy, self.seed, [], rounds_mod.Violations())
         costs = [np.asarray(self.bundle.C)] if self.policy == 'switching' else []
+        worst = ([np.array([dom.worst_costs(s) for s in rt.strategies])]
+                 if self.policy == 'switching' else [])
+        stall = STALL_FACTOR * float(np.max(worst)) + STALL_SLACK_S if worst else 0.0
         descr = ([s.get('describe', '') for s in self.bundle['strategies']]
                  if self.policy == 'switching' else [])
         decisions = [rt.start]      # seq 0: the runtime's own start record
@@ -174,8 +185,11 @@ class Engine:
             return update
 
         def restart(p):        # re-synthesis (or the fixed strategy) at a round start
+            nonlocal stall
             strategy = (dom.synthesize(p) if self.policy == 'resynth' else rt.strategies[0])
             costs.append(dom.costs(strategy))
+            worst.append(dom.worst_costs(strategy))
+            stall = max(stall, STALL_FACTOR * float(worst[-1].max()) + STALL_SLACK_S)
             descr.append(dom.describe(strategy))
             decisions.append(rt.use_strategy(strategy))
 
@@ -192,7 +206,6 @@ class Engine:
                 restart(filt.p)
             found, goal, next_publish = 0, None, t + self.period
             next_belief = t + (self.belief_period or 0.0)
-            stall = STALL_FACTOR * float(np.max(np.concatenate(costs))) + 60.0
             round_t0 = 0.0
             while found < self.target:
                 if rt.goal.node != goal:
@@ -248,7 +261,7 @@ class Engine:
             row_of = lambda k, active: min(k, len(costs) - 1)   # noqa: E731
         res.rounds = rounds_mod.split_rounds(
             res.decisions, res.observations, res.truths, dom.round_start, cost_rows,
-            dom.labels, members, eps, row_of=row_of)
+            dom.labels, members, eps, row_of=row_of, worst=np.vstack(worst))
         poses = [(i[1], i[2], i[3]) for i in res.inputs if i[0] == 'pose']
         battery = [(i[1], i[2]) for i in res.inputs if i[0] == 'battery']
         res.violations = rounds_mod.violations(res.rounds, battery, poses,
