@@ -58,13 +58,14 @@ def first_goal(rt):
 
 
 def drive_to(rt, node, reading, t0=1.0, n=20):
-    """Drive toward ``node`` with readings falling to ``reading``, then arrive there."""
+    """Drive toward ``node`` with full readings (what the rest of the move takes is
+    covered: no breach mid-move), then arrive there reading ``reading``."""
     start = np.asarray(rt.pose if rt.pose else rt.fp.positions[rt.domain.dock], float)
     end = rt.fp.positions[node]
     ups = []
     for k, w in enumerate(np.linspace(0.0, 0.9, n)):
         t = t0 + 0.1 * k
-        ups.append(rt.on_battery(100.0 + (reading - 100.0) * w, now=t))
+        ups.append(rt.on_battery(100.0, now=t))
         ups.append(rt.on_pose(*(start + w * (end - start)), now=t))
     ups.append(rt.on_battery(reading, now=t0 + 0.1 * n))
     ups.append(rt.on_pose(*end, now=t0 + 0.1 * n))
@@ -130,6 +131,14 @@ def test_below_the_recovery_attractor_the_alarm_says_so(loaded):
     assert 'SAFETY ALARM' in ups[-1].warning
     assert 'no safe way to the dock' in rt.waiting
     assert [s for s in rt.diagnostics() if s[0] == 'safety'][0][1] == 'ERROR'
+    # best effort: the robot still heads for the dock (the reserve may carry it), and the
+    # recovery re-anchors on the first waypoint of the way it reaches
+    assert rt.goal.name == 'dock'
+    way = rt.fp.path(node, rt.domain.dock)
+    rt.on_battery(float(low - 6), now=5.0)
+    got = rt.on_pose(*rt.fp.positions[way[1]], now=5.0).decisions
+    assert got and got[-1].kind == 'recovery' and 'best effort' in got[-1].reason
+    assert rt.recovering in way[1:3]
 
 
 def test_a_move_that_does_not_arrive_is_flagged_once(loaded):

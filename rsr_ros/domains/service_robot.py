@@ -93,10 +93,13 @@ class Battery:
             raise ConfigError(f'config key {where}.charge_step {self.charge_step} s charges less '
                               f'than one level of {self.resolution} %')
 
+    def drain(self, d: float) -> float:
+        """Percent that driving d metres at nav_speed takes (distance and electronics)."""
+        return d * self.drain_per_metre + d / self.nav_speed * self.drain_per_second
+
     def edge_levels(self, d: float) -> int:
         """Levels an edge of d metres costs: rounded up, so the game never over-reports."""
-        percent = d * self.drain_per_metre + d / self.nav_speed * self.drain_per_second
-        return max(1, math.ceil(percent / self.resolution - LEVEL_TOL)) if d > 0 else 0
+        return max(1, math.ceil(self.drain(d) / self.resolution - LEVEL_TOL)) if d > 0 else 0
 
 
 class Sensing:

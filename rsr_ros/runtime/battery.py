@@ -13,7 +13,13 @@ game); the runtime maps readings onto it, so one bad reading must not move the g
 A reading is rejected (with the reason) when it rises above the last accepted one by more
 than the physics allows: more than ``charge_per_second`` × Δt while docked, any rise beyond
 :data:`NOISE_TOL` while not docked.  A fall is always accepted: a lower reading can only make
-the runtime more careful (the monitor then re-anchors, :mod:`rsr_ros.runtime.monitor`).
+the runtime more careful (the monitor then re-anchors, :mod:`rsr_ros.runtime.monitor`).  A
+fall faster than the robot can drain (``drain_rate`` × Δt + :data:`NOISE_TOL`) may be a
+spike, so for ``timeout`` s the reading before it stays a second reference away from the
+dock: a reading back at or below it is not a "rise" (else one spike down would make every
+true reading after it a rise, and the robot would have no fresh reading until it docks).
+The reference is dropped once a reading uses it, or after :data:`CONFIRMATIONS` readings
+confirm the fall.
 Δt is measured on the reading's own stamp when it has one (a burst of queued readings keeps
 its true spacing), else on the receive time.
 """
@@ -62,14 +68,18 @@ class BatteryGate:
 
     def __init__(self, capacity: float, charge_per_second: float,
                  level_of: Callable[[float], int], *, timeout: float = BATTERY_TIMEOUT,
-                 full_reading: float | None = None, noise: float = NOISE_TOL):
+                 full_reading: float | None = None, noise: float = NOISE_TOL,
+                 drain_rate: float = math.inf):
         self.capacity = float(capacity)
         self.charge_per_second = float(charge_per_second)
         self.level_of = level_of
         self.timeout = float(timeout)
         self.full_reading = self.capacity if full_reading is None else float(full_reading)
         self.noise = float(noise)
+        self.drain_rate = float(drain_rate)     # percent/s the robot can drain at most
         self.history: deque[Reading] = deque(maxlen=CONFIRMATIONS)
+        self._before_drop: Reading | None = None    # the last reading before a fast fall
+        self._after_drop = 0                         # readings accepted since that fall
         self.accepted = 0
         self.rejected = 0
         self.last_rejection: tuple[float, str] | None = None    # (receive time, reason)
@@ -101,22 +111,50 @@ class BatteryGate:
         t = float(received) if stamp is None or not math.isfinite(stamp) else float(stamp)
         last = self.last
         if last is not None:
-            rise = raw - last.raw
-            if rise > self.noise and not docked:
-                return self._reject(received, f'battery {raw:.2f} % rose {rise:.2f} % above '
-                                              f'the last accepted {last.raw:.2f} % while not '
-                                              f'docked')
-            dt = t - last.stamp
-            if rise > self.charge_per_second * max(dt, 0.0) + self.noise:
-                return self._reject(received, f'battery {raw:.2f} % rose {rise:.2f} % in '
-                                              f'{dt:.2f} s: more than charge_per_second '
-                                              f'{self.charge_per_second:g} %/s allows')
+            why = self._rise(raw, t, last, docked)
+            if why is not None and not self._back(raw, t, docked):
+                return self._reject(received, why)
+            self._track_drop(raw, t, last, why is not None)
         if not docked:
             self.history.clear()        # a docked certification needs an unbroken run
         self.history.append(Reading(raw, self.normalise(raw), t, float(received),
                                     bool(docked)))
         self.accepted += 1
         return None
+
+    def _rise(self, raw: float, t: float, ref: Reading, docked: bool) -> str | None:
+        """Why ``raw`` at t rises above ``ref`` more than the physics allows, or None."""
+        rise = raw - ref.raw
+        if rise > self.noise and not docked:
+            return (f'battery {raw:.2f} % rose {rise:.2f} % above the last accepted '
+                    f'{ref.raw:.2f} % while not docked')
+        dt = t - ref.stamp
+        if rise > self.charge_per_second * max(dt, 0.0) + self.noise:
+            return (f'battery {raw:.2f} % rose {rise:.2f} % in {dt:.2f} s: more than '
+                    f'charge_per_second {self.charge_per_second:g} %/s allows')
+        return None
+
+    def _back(self, raw: float, t: float, docked: bool) -> bool:
+        """Away from the dock and soon after a fast fall, ``raw`` is back at or below the
+        reading before it (within the noise): the fall was a spike.  Docked, a rise is only
+        ever judged by the charge rate from the last reading (a spoof must not pass)."""
+        ref = self._before_drop
+        return (ref is not None and not docked and t - ref.stamp <= self.timeout
+                and raw - ref.raw <= self.noise)
+
+    def _track_drop(self, raw: float, t: float, last: Reading, used_before: bool) -> None:
+        """Keep (or drop) the reference from before a fall faster than the drain rate."""
+        if used_before:                 # back at the level before the fall: it was a spike
+            self._before_drop = None
+            return
+        if last.raw - raw > self.drain_rate * max(t - last.stamp, 0.0) + self.noise:
+            if self._before_drop is None:
+                self._before_drop = last
+            self._after_drop = 0
+        elif self._before_drop is not None:
+            self._after_drop += 1
+            if self._after_drop >= CONFIRMATIONS:
+                self._before_drop = None    # the fall persisted: it was real
 
     def _reject(self, received: float, reason: str) -> str:
         self.rejected += 1

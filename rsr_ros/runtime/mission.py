@@ -39,6 +39,7 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 import math
+import weakref
 
 import numpy as np
 
@@ -51,7 +52,7 @@ from rsr_ros.domains.recovery import load_recovery, TARGET
 from rsr_ros.domains.service_robot import HERE, NONE, NOT_HERE
 from rsr_ros.errors import BundleError, UsageError
 from rsr_ros.runtime.battery import BATTERY_TIMEOUT, BatteryGate, READING_TOL
-from rsr_ros.runtime.monitor import AbstractionMonitor, BREACH_TOLERANCE
+from rsr_ros.runtime.monitor import AbstractionMonitor, BREACH_TOLERANCE, remaining_distance
 
 #: Nav2's default ``xy_goal_tolerance`` (m): nav2_controller's SimpleGoalChecker reports a
 #: goal reached this far from it, so the runtime must accept arrivals at least this far.
@@ -63,6 +64,9 @@ ARRIVAL_TOLERANCE = NAV2_XY_GOAL_TOLERANCE + LOCALISATION_SLACK
 #: A wait is overdue (a warning) after WAIT_FACTOR × the game's time for it + WAIT_SLACK s.
 WAIT_FACTOR = 1.5
 WAIT_SLACK = 10.0
+#: The fastest drain (percent/s) the battery gate believes without confirmation: this factor
+#: × the drain of driving at nav_speed (a robot may drive faster, a motor may stall).
+DRAIN_RATE_MARGIN = 2.0
 #: Default age (s) after which a belief counts as absent (0 = beliefs never expire).
 BELIEF_TIMEOUT = 10.0
 
@@ -156,7 +160,8 @@ class MissionRuntime:
     def __init__(self, bundle, domain, *, belief_timeout: float = BELIEF_TIMEOUT,
                  arrival_tolerance: float = ARRIVAL_TOLERANCE, now: float = 0.0,
                  battery_timeout: float = BATTERY_TIMEOUT, full_reading: float | None = None,
-                 breach_tolerance: float = BREACH_TOLERANCE, reset_on_stay: bool = False):
+                 breach_tolerance: float = BREACH_TOLERANCE, reset_on_stay: bool = False,
+                 restore_on_start: bool = False):
         check_bundle(domain, bundle)        # fingerprint, every strategy re-checked
         if list(bundle['labels']) != list(domain.labels):
             raise BundleError(f'bundle labels {bundle["labels"]} differ from the domain\'s '
@@ -171,12 +176,8 @@ class MissionRuntime:
         self.epsilon = bundle.get('epsilon') if bundle.get('assumption2', True) else None
         names = self.game.output_names
         self.CHARGE, self.STAY = names.index('charge'), names.index('stay')
-        S = self.game.num_states
-        info = [domain.decode(s) for s in range(S)]
-        self.node_of = np.array([d['node_index'] for d in info])
-        self.level_of = np.array([d['battery_level'] for d in info])
-        self.phase_of = [d['phase'] for d in info]
-        self.searched_of = [d['searched'] for d in info]
+        (self.node_of, self.level_of, self.phase_of, self.searched_of,
+         self._anchor) = _state_tables(domain)
         self.reveal_room = np.asarray(domain.reveal_room)
         self.capacity = float(domain.battery.capacity)
         self.belief_timeout = float(belief_timeout)
@@ -189,18 +190,16 @@ class MissionRuntime:
         self.battery: float | None = None          # percent
         self.battery_level: int | None = None      # game level of the reading
         self.pending: dict[str, _Pending] = {}
-        self.gate = BatteryGate(self.capacity, domain.battery.charge_per_second,
-                                domain.battery_level, timeout=battery_timeout,
-                                full_reading=full_reading)
+        bat = domain.battery
+        self.gate = BatteryGate(self.capacity, bat.charge_per_second, domain.battery_level,
+                                timeout=battery_timeout, full_reading=full_reading,
+                                drain_rate=DRAIN_RATE_MARGIN * bat.drain(domain.nav_speed))
         self.monitor = AbstractionMonitor(tolerance=breach_tolerance)
         #: the recovery game and strategy (None: a bundle older than the recovery key)
         self.recovery, self.recovery_strategy, self.recovery_win = \
             load_recovery(domain, bundle['recovery']) if 'recovery' in bundle else (None,) * 3
         self.recovering: int | None = None       # the waypoint recovery plays from, or None
         self.alarm: str | None = None            # why the safety alarm is raised
-        self._anchor = {}                        # (node, rest of the state) -> {level: s}
-        for s_, d in enumerate(info):
-            self._anchor.setdefault(self._rest(d, d['node_index']), {})[d['battery_level']] = s_
         self._move_key = None
         self._warnings: list[str] = []
         self._battery_stale_warned = False
@@ -208,11 +207,16 @@ class MissionRuntime:
         self.recovery_level = 0    # the recovery game's predicted level while recovering
         self.miss_bound_exceeded = 0   # looks the miss assumption forbids (counts reset)
         self.steps = 0
+        #: re-anchors and alarms so far: the navigator must replan (re-send the goal) when
+        #: this changes, even if the goal did not (a detour it keeps following)
+        self.replans = 0
         self.waiting = ''          # what the next step waits for, in words
         self.need: tuple = ()      # the same as data: ('arrival', node), ('observation',
         #                            room), ('battery', level) or ('stuck', state)
         self.start: Decision | None = None
         self._goals: dict = {}     # (active, g, m) -> (room goal, next waypoint)
+        #: a (re)started runtime anchors g to the first measurements (:meth:`_restore`)
+        self.restore_pending = bool(restore_on_start)
         self.reset(domain.round_start)
         self._advance()     # no inputs yet: only fills in what the first step waits for
 
@@ -325,7 +329,7 @@ class MissionRuntime:
             return
         key = (self.active, self.g, self.memory)
         if key in self._goals:
-            self.goal, self.next_waypoint, self.goal_time = self._goals[key]
+            self.goal, self.next_waypoint, self.goal_time, self.goal_state = self._goals[key]
             return
         strategy = self.strategies[self.active]
         s, m = self.g, self.memory
@@ -339,6 +343,7 @@ class MissionRuntime:
             self.goal_time += float(self.domain.cost[s, NONE, a])
             s, m = int(self.game.delta[s, NONE, a]), m2
         self.goal = self._goal(int(self.node_of[s]))
+        self.goal_state = s                             # the game's state on arrival
         e = NONE if self.reveal_room[self.g] < 0 else -1
         a = strategy.move(self.memory, self.g, NONE)[0] if e == NONE else NO_ACTION
         nxt = self.g if a == NO_ACTION else int(self.game.delta[self.g, NONE, a])
@@ -346,13 +351,14 @@ class MissionRuntime:
         if s != self.g and self.node_of[s] == self.node_of[self.g]:
             # a look again after a miss: the robot must leave the look pose and come back
             # (a look is made on arrival), so the goal is the way out first
-            self.goal = self.next_waypoint
-        self._goals[key] = (self.goal, self.next_waypoint, self.goal_time)
+            self.goal, self.goal_state = self.next_waypoint, nxt
+            self.goal_time = float(self.domain.cost[self.g, NONE, a])    # the way out only
+        self._goals[key] = (self.goal, self.next_waypoint, self.goal_time, self.goal_state)
 
     def _refresh_recovery(self) -> None:
         """While recovering: the goal is the dock, the next waypoint the strategy's move."""
         rg = self.recovery
-        self.goal, self.goal_time = self._goal(rg.dock), 0.0
+        self.goal, self.goal_time, self.goal_state = self._goal(rg.dock), 0.0, None
         plays = None if self.recovering == rg.dock else \
             self._recovery_path(self.recovering, self.recovery_level)
         nxt = plays[0][2] // (rg.top + 1) if plays else self.recovering
@@ -459,6 +465,7 @@ class MissionRuntime:
             return Update(rejected=f'pose ({x:.2f}, {y:.2f}) m is outside the floor plan')
         self.pose = (x, y)
         decisions = self._advance()
+        self._check_projection(decisions)
         return self._update(decisions, self.monitor.progress(self.now, self.pose,
                                                              self._state_text()))
 
@@ -548,6 +555,8 @@ class MissionRuntime:
     def _advance(self) -> list[Decision]:
         """Take every step the inputs so far allow; return their decisions."""
         out = []
+        if self.restore_pending and not self._restore(out):
+            return out
         for _ in range(self.game.num_states):
             if self.recovering is not None:
                 if not self._recover(out):
@@ -630,6 +639,81 @@ class MissionRuntime:
                                     f'{self.level_of[self.g]} at '
                                     f'{self.game.state_name(self.g)}'))
 
+    def _check_projection(self, out: list) -> None:
+        """Mid-move: the measured battery must cover the rest of the move at the game's rates
+        and arrive at the goal's level (the monitor's ``projected``).  On a breach, re-anchor
+        at the pose (:meth:`_reanchor_at_pose`) while the robot can still turn back."""
+        if self.need[:1] != ('arrival',):
+            return
+        r = self.gate.measured(self.now)
+        if r is None:
+            return
+        if self.recovering is not None:
+            self._check_recovery_projection(out, r.percent)
+            return
+        if self.alarm or self.goal_state is None:
+            return
+        src, goal = int(self.node_of[self.g]), int(self.need[1])
+        path = self.fp.positions[self.fp.path(src, goal)]
+        rest = self.domain.battery.drain(remaining_distance(self.pose, path))
+        game = float(self.level_of[self.goal_state]) * self.domain.battery.resolution
+        b = self.monitor.projected(self.now, self.game.state_name(self.goal_state), game,
+                                   r.percent, rest)
+        if b is None:
+            return
+        if b.new_episode:
+            self._warnings.append(f'battery breach: {b.reason}')
+        self._reanchor_at_pose(out, r.percent, f'battery breach mid-move: {b.reason}')
+
+    def _check_recovery_projection(self, out: list, percent: float) -> None:
+        """While recovering: the same projection against the recovery strategy's level at
+        the dock; on a breach the recovery restarts from the pose's nearest waypoint and the
+        measured level less the way there (and the navigator replans)."""
+        rg, node = self.recovery, self.recovering
+        plays = self._recovery_path(node, self.recovery_level)
+        if not plays:
+            return
+        L = rg.top + 1
+        path = self.fp.positions[[node] + [r2 // L for _, _, r2 in plays]]
+        rest = self.domain.battery.drain(remaining_distance(self.pose, path))
+        dock = rg.game.state_name(plays[-1][2])
+        b = self.monitor.projected(self.now, f'{dock} (recovery)',
+                                   (plays[-1][2] % L) * rg.resolution, percent, rest)
+        if b is None:
+            return
+        if b.new_episode:
+            self._warnings.append(f'battery breach (recovery): {b.reason}')
+        n, _ = self._pose_anchor(percent)
+        d = float(np.hypot(*(self.fp.positions[n] - self.pose)))
+        level = math.floor((max(0.0, percent - self.domain.battery.drain(d)) + READING_TOL)
+                           / rg.resolution)
+        self.recovering, self.recovery_level = n, min(level, rg.top)
+        self.replans += 1
+        self._refresh()
+        out.append(self._record('recovery', self.g, -1, -1, self.g, self.active, False,
+                                f'recovery re-anchored mid-move to '
+                                f'{rg.game.state_name(rg.state(n, level))}: {b.reason}',
+                                self.current_p()))
+
+    def _pose_anchor(self, percent: float) -> tuple[int, int]:
+        """(the pose's nearest waypoint, the game level of ``percent`` less the drain of
+        getting there): where and how full the game may say the robot is."""
+        node = self.fp.nearest_node(self.pose)
+        if node is None:
+            node = int(np.argmin(np.linalg.norm(self.fp.positions - self.pose, axis=1)))
+        d = float(np.hypot(*(self.fp.positions[node] - self.pose)))
+        return int(node), self.gate.level(max(0.0, percent - self.domain.battery.drain(d)))
+
+    def _reanchor_at_pose(self, out: list, percent: float, why: str) -> bool:
+        """Re-anchor g to the pose's nearest waypoint (this round's knowledge kept) and the
+        measured level less the way there."""
+        node, level = self._pose_anchor(percent)
+        d = dict(self.domain.decode(self.g))
+        if node != d['node_index']:
+            d['reveal'] = 'none'        # a reveal belongs to its look pose
+            d['phase'] = 'SEARCH' if d['phase'] == 'SEARCH' else 'RETURN'
+        return self._reanchor(out, level, why, node=node, rest=self._rest(d, node))
+
     def _on_stuck(self, out: list, g: int) -> bool:
         """The active strategy has no action at g: a breach; re-anchor or raise the alarm."""
         why = (f'ρ{self.active + 1} has no action at {self.game.state_name(g)} (outside its '
@@ -668,18 +752,23 @@ class MissionRuntime:
     def _switch(self, out: list, s: int, j: int, kind: str, reason: str) -> None:
         g, previous = self.g, self.active
         self.g = s
+        self.replans += 1
         d = self.controller.switch_to(j, reason)
         self.monitor.unstuck()
         self._refresh()
         out.append(self._record(kind, g, -1, -1, s, previous, d.switched, reason,
                                 self.current_p()))
 
-    def _reanchor(self, out: list, level: int, why: str) -> bool:
-        """Move g to the measured level; continue with a ρ_j winning there (a recovery
-        switch) or raise the safety alarm and start the recovery strategy.  True if the
-        runtime's state changed."""
-        d = self.domain.decode(self.g)
-        s = self._anchored(self._rest(d, d['node_index']), level)
+    def _reanchor(self, out: list, level: int, why: str, node: int | None = None,
+                  rest: tuple | None = None) -> bool:
+        """Move g to the measured level (at waypoint ``node`` with the rest of the state
+        ``rest``, when given; default g's); continue with a ρ_j winning there (a recovery
+        switch) or raise the safety alarm and start the recovery strategy from ``node``.
+        True if the runtime's state changed."""
+        if rest is None:
+            d = self.domain.decode(self.g)
+            rest = self._rest(d, d['node_index'] if node is None else node)
+        s = self._anchored(rest, level)
         wins = [] if s is None else self._winners(s)
         self.monitor.counts['reanchors'] += 1
         if wins:
@@ -692,9 +781,10 @@ class MissionRuntime:
         where = 'no game state' if s is None else f'{self.game.state_name(s)} in no W_j'
         self.alarm = f'{why}; re-anchored at level {level}: {where}'
         self.monitor.counts['alarms'] += 1
+        self.replans += 1
         self._warnings.append(f'SAFETY ALARM: {self.alarm}; playing the recovery strategy '
                               f'to the dock')
-        node = int(self.node_of[self.g])
+        node = int(self.node_of[self.g]) if node is None else int(node)
         if self.recovery is None:
             self.waiting = ('nothing: the bundle has no recovery strategy (re-run `rsr '
                             'synth`): holding position')
@@ -749,11 +839,7 @@ class MissionRuntime:
         level = self.recovery_level         # at ``node``: re-anchored on arrival there
         plays = self._recovery_path(node, level)
         if not plays:
-            self.waiting = (f'nothing: recovery has no safe way to the dock from '
-                            f'{rg.game.state_name(rg.state(node, level))} (outside its '
-                            f'attractor)')
-            self._wait(('stuck', self.g))
-            return False
+            return self._best_effort(out, node, level)
         L = rg.top + 1
         nodes = [r2 // L for _, _, r2 in plays]
         reached = [k for k, n in enumerate(nodes) if self._at(n)]
@@ -774,6 +860,35 @@ class MissionRuntime:
                                     f'{rg.game.state_name(r2)} (attractor to the dock)',
                                     self.current_p()))
         self.monitor.arrival(self.now, rg.game.state_name(r2), 0.0, None)
+        return True
+
+    def _best_effort(self, out: list, node: int, level: int) -> bool:
+        """Outside the recovery attractor: no guarantee is left, but the battery below the
+        game's empty level (``battery.reserve``) may still carry the robot: drive the
+        shortest way to the dock, re-anchoring on every waypoint reached (the recovery
+        strategy takes over again where it wins).  False: waiting."""
+        rg = self.recovery
+        self.waiting = (f'arrival at {TARGET} (best effort: recovery has no safe way to the '
+                        f'dock from {rg.game.state_name(rg.state(node, level))}, outside its '
+                        f'attractor)')
+        path = self.fp.path(node, rg.dock)
+        reached = [n for n in path[1:] if self._at(n)]
+        if not reached:
+            self.goal_time = self.fp.distance[node, rg.dock] / self.domain.nav_speed
+            self._wait(('arrival', rg.dock), node, self.goal_time)
+            return False
+        r = self.gate.measured(self.now)
+        n = reached[-1]
+        if r is not None:
+            level = math.floor((r.percent + READING_TOL) / rg.resolution)
+        self.recovering, self.recovery_level = n, min(int(level), rg.top)
+        self.steps += 1
+        self._refresh()
+        out.append(self._record('recovery', self.g, -1, -1, self.g, self.active, False,
+                                f'recovery (best effort, outside the attractor): '
+                                f'{rg.game.state_name(rg.state(node, level))} → '
+                                f'{rg.game.state_name(rg.state(n, self.recovery_level))}',
+                                self.current_p()))
         return True
 
     def _resume(self, out: list) -> bool:
@@ -799,6 +914,39 @@ class MissionRuntime:
                     f'{self.game.state_name(s)} ∈ W_{j + 1}: ρ{j + 1} (initial memory)'))
                 return True
         return False
+
+    def _restore(self, out: list) -> bool:
+        """A (re)started runtime: anchor g to the first pose and fresh battery reading.
+
+        The runtime starts at the round start (docked, full).  A switcher restarted mid-round
+        must not believe that: once a pose and a fresh reading are known, g becomes the state
+        at the pose's nearest waypoint with the measured level and this round's knowledge
+        reset (nothing searched: a conservative restart of the search), played by a ρ_j
+        winning there, else the safety alarm and the recovery strategy.  Away from the round
+        start's waypoint no step is taken before a reading arrives.  False: waiting.
+        """
+        if self.pose is None or self.steps:
+            self.restore_pending = self.pose is None and not self.steps
+            return True
+        at_start = self._at(int(self.node_of[self.g]))
+        r = self.gate.measured(self.now)
+        if r is None:
+            if at_start:
+                return True             # docked: the round start holds until a reading
+            self.waiting = 'a battery reading to restore the game state from (restart)'
+            self._wait(('restore',))
+            return False
+        self.restore_pending = False
+        if at_start and self.gate.level(r.percent) >= self.level_of[self.g]:
+            return True                 # where the round starts: nothing to restore
+        node, level = self._pose_anchor(r.percent)
+        self.monitor.counts['restores'] += 1
+        fresh = self._rest(self.domain.decode(self.domain.round_start), node)
+        self._reanchor(out, level, f'restart: restored from the measurements (nearest '
+                                   f'waypoint {self.fp.node_names[node]}, battery level '
+                                   f'{level} less the way there, knowledge reset)', node=node,
+                       rest=fresh)
+        return True
 
     def _miss_bound_exceeded(self, out: list, g: int, e: int) -> bool:
         """A `not_here` the game's miss assumption forbids (the last room that may hold the
@@ -828,6 +976,27 @@ class MissionRuntime:
             self.pending.clear()        # a round ended: no observation carries over
         self._refresh()
         return self._record('step', g, e, a, g_next, previous, switched, reason, p)
+
+
+#: Per-domain state tables: decoding 10⁵ states takes seconds, and a runtime restarted on the
+#: same domain object (the fault campaign's switcher restarts) reuses them.
+_TABLES: 'weakref.WeakKeyDictionary' = weakref.WeakKeyDictionary()
+
+
+def _state_tables(domain) -> tuple:
+    """(node, level, phase, searched per state; (node, rest of the state) -> {level: s})."""
+    tables = _TABLES.get(domain)
+    if tables is None:
+        info = [domain.decode(s) for s in range(domain.game.num_states)]
+        anchor = {}
+        for s, d in enumerate(info):
+            anchor.setdefault(MissionRuntime._rest(d, d['node_index']), {})[
+                d['battery_level']] = s
+        tables = _TABLES[domain] = (np.array([d['node_index'] for d in info]),
+                                    np.array([d['battery_level'] for d in info]),
+                                    [d['phase'] for d in info],
+                                    [d['searched'] for d in info], anchor)
+    return tables
 
 
 def _hashable(v):

@@ -7,7 +7,9 @@ edge time, along the edge.  The monitor checks exactly that and reports a :class
 
 * ``battery``: at a completed move, the measured battery is more than ``tolerance`` percent
   below the game's level of g' (``tolerance`` < one level, so a game level ≥ 1 still means a
-  real battery > 0 within the tolerance);
+  real battery > 0 within the tolerance); and during a move, when the measured battery minus
+  what the rest of the move takes is below the goal's level (a detour, an unmodelled drain:
+  caught while the robot can still turn back, not on arrival);
 * ``progress``: a move not completed within ``factor`` × the game's time for it + ``slack``
   s (the runtime passes its wait limits, ``WAIT_FACTOR`` and ``WAIT_SLACK``);
 * ``path``: the robot is farther than ``path_tolerance`` m from the floor-plan path of its
@@ -23,6 +25,7 @@ from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass
+import math
 
 import numpy as np
 
@@ -37,7 +40,7 @@ PATH_TOLERANCE = 1.0
 #: The counters the runtime exposes (``MissionRuntime.counts``, summary.json, /diagnostics).
 COUNTERS = ('breaches', 'battery_breaches', 'progress_breaches', 'path_breaches',
             'stuck_breaches', 'reanchors', 'recovery_switches', 'alarms', 'recoveries',
-            'rejected_readings')
+            'restores', 'rejected_readings')
 
 
 @dataclass(frozen=True)
@@ -62,19 +65,43 @@ class _Move:
 
 def path_distance(p, path) -> float:
     """Distance (m) from point p to a polyline of waypoints ([K, 2], K >= 1)."""
-    path = np.asarray(path, dtype=float).reshape(-1, 2)
-    if len(path) == 1:
-        return float(np.hypot(*(np.asarray(p, float) - path[0])))
-    return min(segment_distance(p, a, b) for a, b in zip(path[:-1], path[1:]))
+    pts = np.asarray(path, dtype=float).reshape(-1, 2).tolist()
+    px, py = float(p[0]), float(p[1])
+    if len(pts) == 1:
+        return math.hypot(px - pts[0][0], py - pts[0][1])
+    return min(_segment(px, py, a, b) for a, b in zip(pts[:-1], pts[1:]))
+
+
+def remaining_distance(p, path) -> float:
+    """Metres still to drive from point p along a polyline of waypoints to its end: onto
+    the nearest point of some segment, then along the path (the shortest such way)."""
+    pts = np.asarray(path, dtype=float).reshape(-1, 2).tolist()
+    px, py = float(p[0]), float(p[1])
+    best, after = math.hypot(px - pts[-1][0], py - pts[-1][1]), 0.0     # K = 1: to it
+    for k in range(len(pts) - 2, -1, -1):       # segment k = pts[k] → pts[k + 1]
+        (ax, ay), (bx, by) = pts[k], pts[k + 1]
+        dx, dy = bx - ax, by - ay
+        den = dx * dx + dy * dy
+        t = 0.0 if den == 0 else min(1.0, max(0.0, ((px - ax) * dx + (py - ay) * dy) / den))
+        qx, qy = ax + t * dx, ay + t * dy
+        way = math.hypot(px - qx, py - qy) + math.hypot(bx - qx, by - qy) + after
+        best = way if k == len(pts) - 2 else min(best, way)
+        after += math.sqrt(den)
+    return best
 
 
 def segment_distance(p, a, b) -> float:
     """Distance (m) from point p to the segment a–b."""
-    p, a, b = (np.asarray(v, dtype=float) for v in (p, a, b))
-    ab = b - a
-    den = float(ab @ ab)
-    t = 0.0 if den == 0 else min(1.0, max(0.0, float((p - a) @ ab) / den))
-    return float(np.hypot(*(p - (a + t * ab))))
+    return _segment(float(p[0]), float(p[1]), [float(v) for v in a], [float(v) for v in b])
+
+
+def _segment(px: float, py: float, a, b) -> float:
+    # plain floats: the monitor checks every pose, and numpy's per-call cost dominates here
+    (ax, ay), (bx, by) = a, b
+    dx, dy = bx - ax, by - ay
+    den = dx * dx + dy * dy
+    t = 0.0 if den == 0 else min(1.0, max(0.0, ((px - ax) * dx + (py - ay) * dy) / den))
+    return math.hypot(px - (ax + t * dx), py - (ay + t * dy))
 
 
 class AbstractionMonitor:
@@ -116,6 +143,20 @@ class AbstractionMonitor:
                 f"measured battery {measured_percent:.2f} % is below the game's "
                 f'{game_percent:g} % at {state} (tolerance {self.tolerance:g} %)'))
         self._pass('battery')
+        return None
+
+    def projected(self, time: float, state: str, goal_percent: float,
+                  measured_percent: float, remaining: float) -> Breach | None:
+        """Mid-move: will the robot arrive at or above the game's level of the goal?
+
+        ``remaining`` is the percent the rest of the move takes at the game's rates; a
+        detour or a drain the game does not model shows here before the arrival does.
+        """
+        if measured_percent - remaining < goal_percent - self.tolerance:
+            return self._breach('battery', time, state, (
+                f'measured battery {measured_percent:.2f} % minus the {remaining:.2f} % the '
+                f"rest of the move takes is below the game's {goal_percent:g} % at the goal "
+                f'({state}; tolerance {self.tolerance:g} %)'))
         return None
 
     def begin_move(self, time: float, path, expected: float) -> None:
