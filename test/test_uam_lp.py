@@ -155,3 +155,71 @@ def test_worst_waits_of_fifo_match_a_bounded_search():
                     nxt.add((s2, c2))
         frontier = nxt
     assert (L.worst_waits(game, spec, st) == longest).all()
+
+
+MEDIUM = {'max_requests': 3, 'max_landings': 1, 'landing_minutes': 2, 'age_cap': 3,
+          'diversion_minutes': 15}
+#: The fast path (column generation) and HiGHS on the sparse LP agree this closely.
+VALUE_TOL = 1e-9
+
+
+@pytest.mark.parametrize('cfg', [SMALL, MEDIUM])
+def test_column_generation_equals_the_lp_and_its_strategy_is_verified(cfg):
+    """The fast path's value (lp_value, exact_policy) against HiGHS on product_lp (the slow
+    path) on the liveness-free product and every bounded-wait product, d = 3..6."""
+    hub, game, spec, fields = _hub(cfg)
+    fifo = fifo_table(spec, fields)
+    for p in ([0.2, 0.2, 0.2, 0.4], [0.45, 0.1, 0.1, 0.35], [0.5, 0.0, 0.0, 0.5]):
+        p = np.asarray(p)
+        free = L.free_product(game, spec, hub)
+        bound = L.lp_value(game, spec, fields, hub, free, p)
+        assert abs(bound - L.product_lp(game, spec, fields, hub, free, p)[0]) < VALUE_TOL
+        for d in (3, 4, 5, 6):
+            product = L.build_product(game, spec, fields, hub, [d] * 3)
+            val, policy, _mixed = L.exact_policy(game, spec, fields, hub, product, p)
+            slow, _y = L.product_lp(game, spec, fields, hub, product, p)
+            assert val == slow or abs(val - slow) < VALUE_TOL
+            if policy is None:
+                continue
+            assert val >= bound - VALUE_TOL
+            st = L.to_strategy(game, spec, fields, hub, product, policy, fifo, {})
+            assert performance(game, spec, fields, hub, st, p)['cost'] >= val - TOL
+            assert check_strategy(game, spec, st, game.init).ok
+            assert (L.worst_waits(game, spec, st) <= d).all()
+
+
+def test_fast_and_slow_paths_pick_the_same_d_and_value():
+    """bounded_wait_search on both paths (the slow one: HiGHS + max-probability rounding)
+    traces the same LP values; the fast path's strategy is no costlier than its own trace."""
+    hub, game, spec, fields = _hub(MEDIUM)
+    fifo = fifo_table(spec, fields)
+    p = np.array([0.3, 0.15, 0.15, 0.4])
+    bound = L.lp_value(game, spec, fields, hub, L.free_product(game, spec, hub), p)
+
+    def cost(st):
+        return performance(game, spec, fields, hub, st, p)['cost']
+    fast_st, fast = L.bounded_wait_search(game, spec, fields, hub, p, bound, fifo, 4, 8,
+                                          1e-3, cost)
+    slow = []
+    for t in fast:
+        product = L.build_product(game, spec, fields, hub, [t['d']] * 3)
+        slow.append(L.product_lp(game, spec, fields, hub, product, p)[0])
+    for t, v in zip(fast, slow):
+        assert (t['lp'] is None and v == np.inf) or abs(t['lp'] - v) < VALUE_TOL
+    assert fast_st.meta['lp_value'] >= bound - VALUE_TOL
+    assert cost(fast_st) == min(t['exact'] for t in fast if t.get('lp') is not None)
+
+
+def test_multichain_falls_back_to_the_lp(monkeypatch):
+    """Where a chain is not unichain the fast path hands over to HiGHS (same value)."""
+    hub, game, spec, fields = _hub(SMALL)
+    p = np.array([0.3, 0.3, 0.2, 0.2])
+    product = L.build_product(game, spec, fields, hub, [4] * 3)
+    fast = L.exact_policy(game, spec, fields, hub, product, p)[0]
+
+    def refuse(*_args):
+        raise L.cmdp.MultichainError('test')
+    monkeypatch.setattr(L.cmdp, 'solve_minmax', refuse)
+    val, policy, _mixed = L.exact_policy(game, spec, fields, hub, product, p)
+    assert policy is not None and abs(val - fast) < VALUE_TOL
+    assert abs(L.lp_value(game, spec, fields, hub, product, p) - fast) < VALUE_TOL

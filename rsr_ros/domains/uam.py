@@ -266,13 +266,13 @@ class UAM(Domain):
             self._worst[key] = uam_lp.worst_waits(self.game, self.spec, strategy)
         return self._worst[key]
 
-    def lp(self, p):
-        """(lower bound, occupation measure) at p, cached (the LP takes seconds)."""
+    def lp(self, p) -> float:
+        """The liveness-free occupation LP's value at p (``uam_lp.lp_value``), cached."""
         key = tuple(np.round(np.asarray(p, dtype=float), 12))
         if key not in self._lp:
-            self._lp[key] = uam_lp.product_lp(self.game, self.spec, self.fields, self.hub,
-                                              uam_lp.free_product(self.game, self.spec,
-                                                                  self.hub), p)
+            self._lp[key] = uam_lp.lp_value(self.game, self.spec, self.fields, self.hub,
+                                            uam_lp.free_product(self.game, self.spec,
+                                                                self.hub), p)
         return self._lp[key]
 
     def costs(self, strategy: Strategy) -> np.ndarray:
@@ -287,7 +287,7 @@ class UAM(Domain):
             return uam_lp.worst_case_search(self.game, self.spec, self.fields, self.hub,
                                             np.asarray(p, dtype=float), fifo,
                                             self.exact.d_cap)[1]
-        return self.lp(p)[0]
+        return self.lp(p)
 
     # -- strategies -------------------------------------------------------------------
     def policy(self, weights, patience: int, score: str) -> Strategy:
@@ -315,10 +315,11 @@ class UAM(Domain):
             self._family = out
         return self._family
 
-    def synthesize(self, p, with_costs: bool = False):
+    def synthesize(self, p, with_costs: bool = False, method: str = 'cg'):
         """The optimal verified strategy at p under the configured cost (``uam_lp``).
 
-        expected: the bounded-wait LP raised in d, derandomised; worst_case: the least
+        expected: the bounded-wait LP raised in d, derandomised (``method``: ``cg`` column
+        generation, or ``highs``, the reference path, for comparison); worst_case: the least
         max_i q_i·d_i by binary search over safety games.  Off the strategy's safety region
         (only after a switch) it plays FIFO.  With ``with_costs``: (strategy, trace).
         """
@@ -329,10 +330,14 @@ class UAM(Domain):
                                                          self.hub, p, fifo, self.exact.d_cap)
             trace = [{'value': value, 'bounds': bounds.tolist()}]
         else:
+            bound = (self.lower_bound(p) if method == 'cg' else
+                     uam_lp.lp_value(self.game, self.spec, self.fields, self.hub,
+                                     uam_lp.free_product(self.game, self.spec, self.hub), p,
+                                     method))
             st, trace = uam_lp.bounded_wait_search(
-                self.game, self.spec, self.fields, self.hub, p, self.lower_bound(p), fifo,
+                self.game, self.spec, self.fields, self.hub, p, bound, fifo,
                 self.exact.d_start, self.exact.d_max, self.exact.tol,
-                lambda s: self.evaluate(s, p))
+                lambda s: self.evaluate(s, p), method)
         res = check_strategy(self.game, self.spec, st, self.game.init)
         if not res.ok:
             raise VerificationError(f'exact UAM strategy at p = {p.tolist()} fails the '

@@ -5,9 +5,13 @@ game with per-vertiport wait counters c_i (minutes since the goal F_i last held)
 d_i; a strategy that wins it meets every GR(1) goal, so liveness becomes safety.  On its
 sure-winning region the request MDP's occupation-measure LP (Puterman 1994, §8.8;
 Altman 1999 for the max-of-expectations constraint form) gives the least expected cost
-max_i (L_i + q_i·P(full)·H) of the domain's reading; its optimal vertex is derandomised
-(max-probability action) and turned into a finite-memory strategy whose memory is the
-counters' excess over the hub's age cap.  See docs/uam.md ("Exact synthesis").
+max_i (L_i + q_i·P(full)·H) of the domain's reading.  It is solved exactly by column
+generation over deterministic policies (``rsr_ros.core.cmdp``: policy-iteration pricing,
+certified upper and lower bounds), its optimal mixture rounded to one deterministic policy by
+exact evaluation, and turned into a finite-memory strategy whose memory is the counters'
+excess over the hub's age cap.  ``product_lp`` (HiGHS on the sparse LP, with max-probability
+derandomisation) is the general reference path, used where a chain is not unichain.  See
+docs/uam.md ("Exact synthesis").
 """
 from __future__ import annotations
 
@@ -17,12 +21,19 @@ import numpy as np
 from scipy.optimize import linprog
 from scipy.sparse import coo_matrix, vstack
 
+from rsr_ros.core import cmdp
 from rsr_ros.core.check import strategy_loop
 from rsr_ros.core.game import NO_ACTION, Strategy
 from rsr_ros.domains.uam_game import HOLD, NONE
 
 #: LP occupation below this counts as "the LP never goes there".
 SUPPORT_TOL = 1e-10
+#: Rounding of the optimal mixture: at most this many linearised switch steps, stopped once
+#: the deterministic policy is within ROUND_TOL (relative) of the LP value.
+ROUND_STEPS, ROUND_TOL = 30, 1e-6
+#: The two ways to solve the occupation LP: column generation (fast, the default) and HiGHS
+#: on the sparse LP with max-probability derandomisation (the general reference path).
+METHODS = ('cg', 'highs')
 
 
 @dataclass
@@ -148,6 +159,14 @@ def product_lp(game, spec, fields, hub, product: Product, p):
     return float(res.fun), y
 
 
+def urgent_policy(fields, product: Product) -> np.ndarray:
+    """The safe grant to the vertiport with the largest counter (hold last) [V, E]."""
+    c = fields['a'][product.state] + product.excess                  # [V, 3]
+    urgency = np.concatenate([c + 1, np.zeros((len(c), 1))], axis=1)  # hold scores 0
+    score = np.where(product.ok, urgency[:, None, :], -1.0)
+    return np.where(product.ok.any(axis=2), score.argmax(axis=2), NO_ACTION).astype(np.int64)
+
+
 def derandomise(spec, fields, product: Product, y) -> tuple[np.ndarray, int]:
     """A deterministic policy [V, E]: the LP's most used action; elsewhere the most urgent.
 
@@ -158,12 +177,59 @@ def derandomise(spec, fields, product: Product, y) -> tuple[np.ndarray, int]:
     support = mass > SUPPORT_TOL
     mixed = int(((y > SUPPORT_TOL * np.maximum(mass, 1e-300)[:, :, None]).sum(2) > 1)
                 [support].sum())
-    c = fields['a'][product.state] + product.excess                  # [V, 3]
-    urgency = np.concatenate([c + 1, np.zeros((len(c), 1))], axis=1)  # hold scores 0
-    score = np.where(product.ok, urgency[:, None, :], -1.0)
-    policy = np.where(support, y.argmax(axis=2), score.argmax(axis=2))
+    policy = np.where(support, y.argmax(axis=2), urgent_policy(fields, product))
     has = product.ok.any(axis=2)
     return np.where(has, policy, NO_ACTION).astype(np.int64), mixed
+
+
+def product_mdp(game, spec, fields, hub, product: Product, p) -> cmdp.InputMDP:
+    """The request MDP on the product's winning nodes, costs n_i + q_i·H·1(full) [V, 3]."""
+    p = np.asarray(p, dtype=float)
+    n = fields['n'][product.state]
+    full = (n.sum(1) >= hub.R).astype(float)
+    start = int(product.index[(0, 0, 0)][int(np.flatnonzero(game.init)[0])])
+    return cmdp.InputMDP(product.succ, product.ok, effective_q(spec, p)[product.state],
+                         n + np.outer(full, p[:3] * hub.H), product.win, start)
+
+
+def lp_value(game, spec, fields, hub, product: Product, p, method: str = 'cg') -> float:
+    """The LP optimum of ``product_lp``, exactly by column generation (HiGHS if multichain)."""
+    if init_node(game, product) < 0:
+        return float('inf')
+    if method == 'highs':
+        return product_lp(game, spec, fields, hub, product, p)[0]
+    try:
+        mdp = product_mdp(game, spec, fields, hub, product, p)
+        return cmdp.solve_minmax(mdp, urgent_policy(fields, product)).value
+    except cmdp.MultichainError:
+        return product_lp(game, spec, fields, hub, product, p)[0]
+
+
+def exact_policy(game, spec, fields, hub, product: Product, p, method: str = 'cg'):
+    """(LP value, deterministic policy [V, E], slots where the optimal solution randomises).
+
+    ``cg``: column generation and rounding (``rsr_ros.core.cmdp``), and where a chain is not
+    unichain, or with ``highs``: HiGHS on ``product_lp`` and ``derandomise``.  Off the random
+    slots (inputs of probability 0, losing nodes) the most urgent safe grant is played.
+    (inf, None, 0) if the empty hub loses.
+    """
+    if method not in METHODS:
+        raise ValueError(f'method must be one of {list(METHODS)}, got {method!r}')
+    if init_node(game, product) < 0:
+        return float('inf'), None, 0
+    if method == 'cg':
+        base = urgent_policy(fields, product)
+        try:
+            mdp = product_mdp(game, spec, fields, hub, product, p)
+            sol = cmdp.solve_minmax(mdp, base)
+            pol, _ev, mixed = cmdp.round_mixture(mdp, sol, ROUND_STEPS, ROUND_TOL)
+            base[mdp.vv, mdp.ee] = pol[mdp.vv, mdp.ee]
+            return sol.value, base, mixed
+        except cmdp.MultichainError:
+            pass                                # not unichain: the general LP below
+    val, y = product_lp(game, spec, fields, hub, product, p)
+    policy, mixed = derandomise(spec, fields, product, y)
+    return val, policy, mixed
 
 
 def to_strategy(game, spec, fields, hub, product: Product, policy, fallback,
@@ -227,20 +293,20 @@ def to_strategy(game, spec, fields, hub, product: Product, policy, fallback,
 
 # -- the two readings' synthesis -----------------------------------------------------------
 def bounded_wait_search(game, spec, fields, hub, p, lower_bound: float, fallback,
-                        d_start: int, d_max: int, tol: float, evaluate):
+                        d_start: int, d_max: int, tol: float, evaluate, method: str = 'cg'):
     """Raise d from ``d_start`` until the LP value meets ``lower_bound`` or stops improving.
 
-    ``evaluate(strategy)`` is the exact Markov-chain cost.  Returns (the cheapest derandomised
-    strategy by exact cost, the per-d trace [{d, lp, exact, mixed, memory}]).
+    ``evaluate(strategy)`` is the exact Markov-chain cost; ``method`` as in ``exact_policy``.
+    Returns (the cheapest derandomised strategy by exact cost, the per-d trace
+    [{d, lp, exact, mixed, memory}]).
     """
     best, trace, prev = None, [], float('inf')
     for d in range(d_start, d_max + 1):
         product = build_product(game, spec, fields, hub, [d] * 3)
-        val, y = product_lp(game, spec, fields, hub, product, p)
-        if y is None:
+        val, policy, mixed = exact_policy(game, spec, fields, hub, product, p, method)
+        if policy is None:
             trace.append({'d': d, 'lp': None})
             continue
-        policy, mixed = derandomise(spec, fields, product, y)
         st = to_strategy(game, spec, fields, hub, product, policy, fallback,
                          {'kind': 'bounded-wait-lp', 'd': d})
         exact = float(evaluate(st))

@@ -1,0 +1,90 @@
+"""core.cmdp: column generation for min_policy max_k E[cost_k] against a direct occupation LP
+on random MDPs, its certified bounds, the rounding, and the multichain refusal."""
+import numpy as np
+import pytest
+from scipy.optimize import linprog
+from scipy.sparse import coo_matrix
+
+from rsr_ros.core import cmdp
+
+#: Two exact solutions of the same LP agree this closely.
+TOL = 1e-9
+
+
+def random_mdp(seed, V=14, E=3, A=3, K=3):
+    """Input 0 (probability 0.25) sends every node to node 0: every policy is unichain."""
+    rng = np.random.default_rng(seed)
+    succ = rng.integers(0, V, (V, E, A))
+    succ[:, 0, :] = 0
+    allowed = rng.random((V, E, A)) < 0.6
+    allowed[:, :, 0] = True
+    q = np.tile([0.25, 0.35, 0.4], (V, 1))
+    cost = rng.random((V, K)) * rng.choice([0.1, 1.0, 3.0], K)
+    return succ, allowed, q, cost
+
+
+def direct_lp(succ, allowed, q, cost):
+    """Solve min t, Σ x·C_k ≤ t over occupation measures x(v, e, a) (flow, split, Σx = 1)."""
+    V, E, A = succ.shape
+    v, e, a = np.nonzero(allowed)
+    n, K = len(v), cost.shape[1]
+    rows, cols, vals = [], [], []
+    for j in range(n):                                  # flow: out of v minus into succ
+        rows += [v[j], succ[v[j], e[j], a[j]]]
+        cols += [j, j]
+        vals += [1.0, -1.0]
+        for e2 in range(E):                             # split: Σ_a x(v, e2) − q(e2) Σ x(v)
+            rows.append(V + v[j] * E + e2)
+            cols.append(j)
+            vals.append((1.0 if e2 == e[j] else 0.0) - q[v[j], e2])
+    A_eq = coo_matrix((vals, (rows, cols)), shape=(V + V * E, n + 1)).toarray()
+    A_eq = np.vstack([A_eq, np.r_[np.ones(n), 0.0]])
+    A_ub = np.c_[cost[v].T, -np.ones(K)]
+    res = linprog(np.r_[np.zeros(n), 1.0], A_ub=A_ub, b_ub=np.zeros(K), A_eq=A_eq,
+                  b_eq=np.r_[np.zeros(V + V * E), 1.0], bounds=(0, None), method='highs',
+                  options={'primal_feasibility_tolerance': 1e-10,
+                           'dual_feasibility_tolerance': 1e-10})
+    assert res.status == 0
+    return res.fun
+
+
+@pytest.mark.parametrize('seed', range(6))
+def test_column_generation_matches_the_direct_lp(seed):
+    succ, allowed, q, cost = random_mdp(seed)
+    mdp = cmdp.InputMDP(succ, allowed, q, cost, np.ones(len(succ), dtype=bool), 0)
+    sol = cmdp.solve_minmax(mdp, np.zeros(q.shape, dtype=np.int64))
+    assert abs(sol.value - direct_lp(succ, allowed, q, cost)) < TOL
+    assert sol.lower <= sol.value + TOL and sol.value - sol.lower < TOL
+    assert abs(sol.weights.sum() - 1) < TOL and (sol.weights >= -TOL).all()
+    mix = sum(w * ev.cost for w, ev in zip(sol.weights, sol.evaluations))
+    assert mix.max() <= sol.value + TOL                   # the mixture attains the value
+    pol, ev, _mixed = cmdp.round_mixture(mdp, sol, steps=10, tol=1e-9)
+    assert mdp.valid(pol) and ev.cost.max() >= sol.value - TOL
+    used = [e.cost.max() for w, e in zip(sol.weights, sol.evaluations) if w > 0]
+    assert ev.cost.max() <= min(used) + TOL              # no worse than a mixed policy
+
+
+def test_evaluation_against_power_iteration():
+    succ, allowed, q, cost = random_mdp(11)
+    mdp = cmdp.InputMDP(succ, allowed, q, cost, np.ones(len(succ), dtype=bool), 0)
+    rng = np.random.default_rng(1)
+    pol = np.array([[rng.choice(np.flatnonzero(allowed[v, e])) for e in range(3)]
+                    for v in range(len(succ))])
+    P = np.zeros((len(succ), len(succ)))
+    for v in range(len(succ)):
+        for e in range(3):
+            P[v, succ[v, e, pol[v, e]]] += q[v, e]
+    pi = np.linalg.matrix_power(P, 4096)[0]
+    ev = mdp.evaluate(pol)
+    assert np.abs(ev.mass - pi).max() < TOL and np.abs(ev.cost - pi @ cost).max() < TOL
+    # the bias solves the Poisson equation g + h = C + P h with h(start) = 0
+    assert np.abs(ev.cost + ev.bias - cost - P @ ev.bias).max() < TOL
+
+
+def test_multichain_policy_is_refused():
+    """Two absorbing nodes: the chain from node 0 never meets node 1's class."""
+    succ = np.array([[[0]], [[1]]])
+    mdp = cmdp.InputMDP(succ, np.ones((2, 1, 1), dtype=bool), np.ones((2, 1)),
+                        np.ones((2, 1)), np.ones(2, dtype=bool), 0)
+    with pytest.raises(cmdp.MultichainError):
+        mdp.evaluate(np.zeros((2, 1), dtype=np.int64))
