@@ -16,7 +16,8 @@ from rsr_ros.errors import RsrError
 
 #: Subcommand modules under rsr_ros.apps.commands, in help order.
 COMMANDS = ('synth', 'optimum', 'table', 'partition', 'verify', 'cover', 'demo',
-            'replay', 'info', 'calibrate', 'uam', 'realizable', 'strategy', 'bench')
+            'replay', 'info', 'calibrate', 'campaign', 'uam', 'realizable', 'strategy',
+            'bench')
 
 
 class _Parser(argparse.ArgumentParser):

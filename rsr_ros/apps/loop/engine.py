@@ -66,6 +66,18 @@ def node_params(node: str, config_dir: str | None = None) -> dict:
     return {}
 
 
+def make_filter(domain, config_dir: str | None = None):
+    """belief_node's filter (``config/belief_node.yaml``) with the domain's miss model."""
+    from rsr_ros.runtime.belief import BeliefFilter
+    params = node_params('belief_node', config_dir)
+    missed = domain.sensing.missed       # the game's miss model, when it has one
+    return BeliefFilter(labels=tuple(domain.labels),
+                        p_detect=1.0 - missed if missed else params.get('p_detect', 0.95),
+                        p_false_alarm=params.get('p_false_alarm', 0.02),
+                        forgetting=params.get('forgetting', 0.9),
+                        pseudo_count=params.get('pseudo_count', 0.1))
+
+
 @dataclass
 class LoopResult:
     """Everything one in-process run produced (JSON-able via :meth:`summary`)."""
@@ -140,18 +152,12 @@ class Engine:
         return Simulation(cfg, self.seed)
 
     def _make_filter(self):
-        from rsr_ros.runtime.belief import BeliefFilter
         params = node_params('belief_node', self.config_dir)
         rate = float(params.get('publish_rate', 1.0))
         # belief_node republishes p at publish_rate (sim time); without it the runtime's
         # belief_timeout would expire between sightings.  Only the switching policy uses p.
         self.belief_period = 1.0 / rate if rate > 0 and self.policy == 'switching' else 0.0
-        missed = self.domain.sensing.missed       # the game's miss model, when it has one
-        return BeliefFilter(labels=tuple(self.domain.labels),
-                            p_detect=1.0 - missed if missed else params.get('p_detect', 0.95),
-                            p_false_alarm=params.get('p_false_alarm', 0.02),
-                            forgetting=params.get('forgetting', 0.9),
-                            pseudo_count=params.get('pseudo_count', 0.1))
+        return make_filter(self.domain, self.config_dir)
 
     def _make_runtime(self):
         from rsr_ros.core import gr1
