@@ -364,7 +364,7 @@ class UAM(Domain):
         if m.get('kind') == 'bounded-wait-lp':
             return (f'optimal LP policy of the {m["d"]}-minute bounded-wait game, derandomised '
                     f'(LP {m["lp_value"]:.5g}, bound {m["lower_bound"]:.5g}, gap '
-                    f'{100 * m["relative_gap"]:.2f} %)')
+                    f'{100 * m["relative_gap"]:.2g} %)')
         if m.get('kind') == 'worst-case':
             return (f'worst-case optimal: waits bounded by {m["bounds"]} min, '
                     f'max_i q_i d_i = {m["value"]:.4g}; most urgent grant')

@@ -64,7 +64,7 @@ def build_bundle(domain, progress: Progress | None = None) -> dict:
             i, p, st, win, describe=domain.describe(st), **domain.details(st),
             performance=_rounded(perf), cost=round(cost, DECIMALS),
             lower_bound=round(lb, DECIMALS), gap=round(cost - lb, DECIMALS),
-            relative_gap=round(cost / lb - 1, 6) if lb > 0 else 0.0,
+            relative_gap=round(cost / lb - 1, DECIMALS) if lb > 0 else 0.0,
             synthesis_trace=[_rounded(t) for t in trace]))
     say('uninformed strategy (plain GR(1) synthesis)')
     uni = domain.uninformed()

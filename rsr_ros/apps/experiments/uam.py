@@ -416,8 +416,8 @@ def _summary(domain, setup, b, sims, bounds, sw, costs, P, seed, re_p0, re_p1, u
         'phases': phases,
         'resynthesis': {'seconds_per_search': round(resynth_seconds, 3),
                         'changed_p_strategy': domain.describe(re_p1),
-                        'changed_p_cost': round(c1, 4), 'changed_p_lower_bound': round(lb, 4),
-                        'changed_p_relative_gap': round(1 - lb / c1, 4)},
+                        'changed_p_cost': round(c1, 9), 'changed_p_lower_bound': round(lb, 9),
+                        'changed_p_relative_gap': round(c1 / lb - 1, 9)},
         'switching': {'switches_per_run_mean': round(float(sw_counts.mean()), 2),
                       'switches_per_run_max': int(sw_counts.max()),
                       'switches_run1': [[t, i + 1, j + 1] for r, t, i, j in sw.switch_times
