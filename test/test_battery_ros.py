@@ -30,7 +30,8 @@ def ros(files):
     r = RosHarness(WAIT_S)
     config, bundle = files
     params = {'bundle': bundle, 'config': config, 'belief_timeout': 0.0,
-              'battery_timeout': TIMEOUT_S, 'pose_source': 'map'}
+              'battery_timeout': TIMEOUT_S, 'pose_source': 'map',
+              'restore_on_start': False}      # the probe teleports to its first goal
     r.node = r.add(SwitcherNode(context=r.context, parameter_overrides=[
         Parameter(k, value=v) for k, v in params.items()]))
     probe = r.add(rclpy.create_node('battery_probe', context=r.context))

@@ -29,7 +29,8 @@ def ros(files):
     r.config, r.bundle = files
 
     def switcher(**params):
-        values = {'bundle': r.bundle, 'config': r.config, 'belief_timeout': 0.0, **params}
+        values = {'bundle': r.bundle, 'config': r.config, 'belief_timeout': 0.0,
+                  'restore_on_start': False, **params}    # the probe teleports
         return r.add(SwitcherNode(context=r.context, parameter_overrides=[
             Parameter(k, value=v) for k, v in values.items()]))
     r.switcher = switcher

@@ -37,8 +37,10 @@ class Ros(RosHarness):
         self.config, self.bundle = files
 
     def switcher(self, **params):
+        # this probe sends map-frame Odometry, and teleports: its first pose is the first
+        # goal, not where a robot starts, so the node must not restore from it
         values = {'bundle': self.bundle, 'config': self.config, 'belief_timeout': 0.0,
-                  'pose_source': 'map', **params}      # this probe sends map-frame Odometry
+                  'pose_source': 'map', 'restore_on_start': False, **params}
         overrides = [Parameter(k, value=v) for k, v in values.items()]
         return self.add(SwitcherNode(context=self.context, parameter_overrides=overrides))
 

@@ -3,7 +3,10 @@ that every recorded decision is reproduced exactly; or re-publish the log with i
 
 **Inputs** (what switcher_node consumes) are read in log order (= the recorder's receive
 order): ``/odom`` → pose, ``/battery`` → percent, ``/human_observation`` → look, ``/belief`` →
-p, each at its log time (sim time: the recorder runs with ``use_sim_time``).
+p, each at its log time (sim time: the recorder runs with ``use_sim_time``).  The log is
+streamed: each message is decoded, reduced to the few numbers replay and the report use
+(:class:`RunLog`: a pose is (t, x, y) and its stamp) and dropped, so memory grows by
+about a hundred bytes per input message, not by a decoded message object each.
 **Decisions** are compared with ``/decision`` records (:func:`decision_record`, one JSON per
 runtime decision, published by switcher_node) field by field — kind, g, e, a, g', the strategy
 before/after, switched, the reason, the goal waypoint and the exact p used.  Logs without
@@ -18,6 +21,7 @@ naming the recorded message (topic, index, log time).
 from __future__ import annotations
 
 import argparse
+from collections import Counter
 from dataclasses import dataclass, field
 import math
 
@@ -70,7 +74,7 @@ class ReplayResult:
     recovered: bool = False
     problem: str | None = None      # why reading stopped early (truncated/corrupt)
     stopped_at: int | None = None
-    messages: dict = field(default_factory=dict)    # topic → list of (t, decoded)
+    run: 'RunLog | None' = None     # what was read of the log
 
     @property
     def ok(self) -> bool:
@@ -87,47 +91,123 @@ REPLAY_TOPICS = frozenset({*INPUT_TOPICS, *LEGACY_INPUT_TOPICS.values(), DECISIO
                            *OUTPUT_TOPICS, LEGACY_GOAL_TOPIC, '/goal_room', '/human_truth'})
 
 
-def read_run(path: str, topics=REPLAY_TOPICS) -> tuple[dict, object]:
-    """Decode the messages of ``topics`` (None: all) of a loop log: ({topic: [(t, msg)]},
-    the McapLog)."""
+@dataclass
+class RunLog:
+    """What replay and the run report keep of a log, as compact tuples (no decoded
+    message objects).
+
+    ``inputs``: per input kind, the events the runtime is fed, ``(t, topic, index, kind,
+    args)`` (``index`` among the topic's messages; observations and beliefs the switcher
+    could not parse are left out, as it never fed them); ``keys``: per kind, the
+    :func:`~rsr_ros.runtime.wire.message_key` of every message by index (what /decision
+    records name); ``decisions``: ``(t, text)`` of ``/decision``; ``goals``: ``(t, (x, y))``
+    of ``goal_topic``; ``active``: ``(t, ρ number)``; ``truths``: ``(t, room)``;
+    ``beliefs``: ``(t, values)`` of every /belief message.
+    """
+
+    path: str
+    inputs: dict = field(default_factory=lambda: {k: [] for k in INPUT_TOPICS.values()})
+    keys: dict = field(default_factory=lambda: {k: [] for k in INPUT_TOPICS.values()})
+    topics: dict = field(default_factory=dict)      # kind → the topic read for it
+    decisions: list = field(default_factory=list)
+    goal_topic: str = OUTPUT_TOPICS[0]
+    goals: list = field(default_factory=list)
+    active: list = field(default_factory=list)
+    truths: list = field(default_factory=list)
+    beliefs: list = field(default_factory=list)
+    counts: Counter = field(default_factory=Counter)    # messages read per topic
+    last: dict = field(default_factory=dict)            # topic → its last log time
+
+    @property
+    def end(self) -> float:
+        """The latest of the topics' last log times (0 for an empty log)."""
+        return max(self.last.values(), default=0.0)
+
+    def series(self, kind: str) -> list:
+        """``(t, *args)`` of every ``kind`` input (pose: t, x, y; battery: t, percent,
+        stamp; observation: t, room, seen; belief: t, p)."""
+        return [(ev[0], *ev[4]) for ev in self.inputs[kind]]
+
+
+#: Input kind of each input topic, current names and LEGACY_INPUT_TOPICS alike.
+_KIND_OF = {**INPUT_TOPICS, **{old: INPUT_TOPICS[new] for new, old in LEGACY_INPUT_TOPICS.items()}}
+_CURRENT = {kind: topic for topic, kind in INPUT_TOPICS.items()}
+
+
+def read_run(path: str) -> tuple[RunLog, object]:
+    """Stream the messages replay reads (REPLAY_TOPICS) of a loop log into a
+    :class:`RunLog`; returns it and the McapLog.  A message of another type than its
+    topic's is a LogError; an undecodable one ends the reading (``log.problem``)."""
     log = open_log(path)
-    messages: dict = {}
+    run = RunLog(log.path)
     try:
-        for m in log.decoded(topics, installed_only=True):
-            messages.setdefault(m.topic, []).append((_secs(m.log_time_ns), m.message))
+        for m in log.decoded(REPLAY_TOPICS, installed_only=True):
+            _take(run, m.topic, _secs(m.log_time_ns), m.message)
     except LogError:
         raise
     except Exception as exc:  # noqa: BLE001 - an undecodable message: report, keep the rest
         log.problem = log.problem or f'undecodable message ({exc})'
     log.check_readable()
-    return messages, log
+    if OUTPUT_TOPICS[0] not in run.counts and LEGACY_GOAL_TOPIC in run.counts:
+        run.goal_topic = LEGACY_GOAL_TOPIC
+    return run, log
 
 
-def input_events(messages: dict) -> list:
+def _take(run: RunLog, topic: str, t: float, msg) -> None:
+    """Keep what replay and the report need of one decoded message."""
+    index = run.counts[topic]
+    run.counts[topic] += 1
+    run.last[topic] = t
+    kind = _KIND_OF.get(topic)
+    if kind is not None:
+        if run.topics.get(kind, topic) != topic:
+            if topic != _CURRENT[kind]:
+                return          # the log has the current topic: its legacy one is not read
+            run.inputs[kind].clear()        # the current topic after legacy messages
+            run.keys[kind].clear()
+        run.topics[kind] = topic
+        run.keys[kind].append(_field(lambda m: wire.message_key(kind, m, index + 1), msg,
+                                     topic, index, t))
+        args = _input_args(kind, msg, topic, index, t)
+        if args is not None:
+            run.inputs[kind].append((t, topic, index, kind, args))
+        if kind == 'belief':
+            run.beliefs.append((t, tuple(_field(wire.belief_values, msg, topic, index, t))))
+    elif topic == DECISION_TOPIC:
+        run.decisions.append((t, _field(lambda m: m.data, msg, topic, index, t)))
+    elif topic in (OUTPUT_TOPICS[0], LEGACY_GOAL_TOPIC):
+        if topic == OUTPUT_TOPICS[0] and index == 0:
+            run.goals.clear()       # a log with both: the current one is compared
+        if topic == OUTPUT_TOPICS[0] or OUTPUT_TOPICS[0] not in run.counts:
+            run.goals.append((t, _field(lambda m: (m.pose.position.x, m.pose.position.y),
+                                        msg, topic, index, t)))
+    elif topic == '/active_strategy':
+        run.active.append((t, _field(lambda m: int(m.data), msg, topic, index, t)))
+    elif topic == '/human_truth':
+        run.truths.append((t, str(msg.data)))
+
+
+def _input_args(kind: str, msg, topic: str, index: int, t: float):
+    """The runtime's ``feed`` arguments of an input message; None for an observation or
+    belief the switcher rejects before the runtime sees it."""
+    if kind == 'pose':
+        return _field(wire.pose_xy, msg, topic, index, t)
+    if kind == 'battery':           # with its stamp, as switcher_node feeds it
+        return (_field(wire.battery_percent, msg, topic, index, t),
+                _field(wire.battery_stamp, msg, topic, index, t))
+    try:
+        if kind == 'observation':
+            return wire.parse_observation(_field(lambda m: m.data, msg, topic, index, t))
+        return (_field(wire.decode_belief, msg, topic, index, t),)
+    except wire.BeliefError:
+        return None
+
+
+def input_events(run: RunLog) -> list:
     """The runtime inputs of a log, in log order: (t, topic, index, kind, args)."""
-    events = []
-    for topic, kind in INPUT_TOPICS.items():
-        topic = wire.log_topic(messages, topic)     # older logs: /odom, /battery
-        for index, (t, msg) in enumerate(messages.get(topic, ())):
-            if kind == 'pose':
-                args = _field(wire.pose_xy, msg, topic, index, t)
-            elif kind == 'battery':     # with its stamp, as switcher_node feeds it
-                args = (_field(wire.battery_percent, msg, topic, index, t),
-                        _field(wire.battery_stamp, msg, topic, index, t))
-            elif kind == 'observation':
-                try:
-                    args = wire.parse_observation(
-                        _field(lambda m: m.data, msg, topic, index, t))
-                except wire.BeliefError:
-                    continue        # the switcher ignored it before the runtime saw it
-            else:
-                try:
-                    args = (_field(wire.decode_belief, msg, topic, index, t),)
-                except wire.BeliefError:
-                    continue        # likewise: never reached the runtime
-            events.append((t, _order(topic), index, topic, kind, args))
-    events.sort(key=lambda e: e[:3])
-    return [(t, topic, index, kind, args) for t, _, index, topic, kind, args in events]
+    events = [ev for kind in INPUT_TOPICS.values() for ev in run.inputs[kind]]
+    events.sort(key=lambda e: (e[0], _order(e[1]), e[2]))
+    return events
 
 
 def _field(read, msg, topic: str, index: int, t: float):
@@ -146,7 +226,7 @@ STAMPED_KINDS = ('pose', 'battery')
 BELIEF_SLACK_S = 0.5
 
 
-def consumption_order(events: list, decisions, messages: dict | None = None) -> list:
+def consumption_order(events: list, records, keys: dict | None = None) -> list:
     """The input events in the order the switcher consumed them.
 
     Each /decision record of a node says which message of each input kind it had seen
@@ -155,26 +235,22 @@ def consumption_order(events: list, decisions, messages: dict | None = None) -> 
     trigger's message last; inputs that made no decision only update the runtime's latest
     values, so their order among each other is immaterial.  Without the keys (in-process
     logs) this is the log order.
+
+    ``records``: the parsed /decision records (None for one that is not a record: then
+    the log order); ``keys``: {kind: the message key of each message index}
+    (:attr:`RunLog.keys`); without them a message's key is its count.
     """
-    records = []
-    for _, msg in decisions:
-        try:
-            rec = wire.parse_decision_record(msg.data)
-        except wire.BeliefError:
-            return events
-        if 'consumed' not in rec:
-            return events
-        records.append(rec)
-    topic_of = {kind: wire.log_topic(messages or {}, topic)
-                for topic, kind in INPUT_TOPICS.items()}
+    records = list(records)
+    if any(rec is None or 'consumed' not in rec for rec in records):
+        return events
     by_kind: dict = {}
     for ev in events:
         by_kind.setdefault(ev[3], []).append(ev)
 
     def key(ev):
-        if messages is None:        # keys are counts when only the events are known
+        if keys is None:            # keys are counts when only the events are known
             return ev[2] + 1
-        return wire.message_key(ev[3], messages[topic_of[ev[3]]][ev[2]][1], ev[2] + 1)
+        return keys[ev[3]][ev[2]]
 
     pos = dict.fromkeys(by_kind, 0)
     out = []
@@ -215,42 +291,69 @@ def _order(topic: str) -> int:
 
 def replay(path: str, runtime=None) -> ReplayResult:
     """Re-run ``runtime`` (default: a fresh MissionRuntime from the packaged domain and
-    bundle) on the log's inputs and compare with its recorded decisions."""
-    messages, log = read_run(path)       # a bad file fails before the bundle is loaded
+    bundle) on the log's inputs and compare with its recorded decisions.
+
+    With /decision records the replay stops at the first produced decision that differs
+    from the record of its ``seq`` (a runtime off the recorded path would go on producing
+    decisions for every further input); the comparison then names the first divergent
+    record in log order, as for a complete replay when the records are in ``seq`` order.
+    """
+    run, log = read_run(path)       # a bad file fails before the bundle is loaded
     if runtime is None:
         from rsr_ros.runtime.mission import MissionRuntime
         runtime = MissionRuntime.from_files()
-    res = ReplayResult(log.path, 'decision' if DECISION_TOPIC in messages else 'outputs',
-                       messages=messages)
+    res = ReplayResult(log.path, 'decision' if run.decisions else 'outputs', run=run)
+    records = [_record(res.path, index, t, text) for index, (t, text) in
+               enumerate(run.decisions)]
+    first = {}                      # seq → the first record of it, for the early stop
+    for index, rec in enumerate(records):
+        seq = rec.get('seq', index)
+        if isinstance(seq, int):
+            first.setdefault(seq, rec)
     produced = [runtime.start.as_dict()]
-    events = consumption_order(input_events(messages), messages.get(DECISION_TOPIC, ()),
-                               messages)
+    diverged = not _same_decision(first.get(0), produced[0])
+    events = consumption_order(input_events(run), records, run.keys) if not diverged else []
     for t, topic, index, kind, args in events:
         update = runtime.feed(kind, t, *args)
         res.inputs += 1
         if update.rejected:
             res.rejected.append((topic, index, update.rejected))
-        produced += [d.as_dict() for d in update.decisions]
+        for d in update.decisions:
+            produced.append(d.as_dict())
+            if not _same_decision(first.get(len(produced) - 1), produced[-1]):
+                diverged = True
+        if diverged:
+            break
     res.decisions = produced
     res.recovered, res.problem, res.stopped_at = log.recovered, log.problem, log.stopped_at
     if res.mode == 'decision':
-        _compare_decisions(res, messages[DECISION_TOPIC], produced)
+        _compare_decisions(res, list(zip((t for t, _ in run.decisions), records)), produced)
     else:
-        _compare_outputs(res, messages, produced, runtime)
+        _compare_outputs(res, run, produced, runtime)
     return res
 
 
+def _record(path: str, index: int, t: float, text: str) -> dict:
+    """A /decision record; one that is not a record is a bad file, not a divergence."""
+    try:
+        return wire.parse_decision_record(text)
+    except wire.BeliefError as exc:
+        raise LogError(f'{path}: {DECISION_TOPIC} message #{index} at t = {t:.3f} s: '
+                       f'{exc}') from None
+
+
+def _same_decision(rec: dict | None, mine: dict) -> bool:
+    """The produced decision ``mine`` is the recorded ``rec`` (True when none recorded)."""
+    if rec is None:
+        return True
+    return all(rec.get(name) == mine.get(name) for name in EXACT_FIELDS) and \
+        (rec.get('goal') or {}).get('node') == mine['goal']['node']
+
+
 def _compare_decisions(res: ReplayResult, recorded: list, produced: list) -> None:
+    """``recorded``: (t, parsed record) in log order."""
     # the runtime's own start record before any input is decision #0 in both
-    by_seq = {}
-    for index, (t, msg) in enumerate(recorded):
-        try:
-            rec = wire.parse_decision_record(msg.data)
-        except wire.BeliefError as exc:     # not a record at all: a bad file, not a divergence
-            raise LogError(f'{res.path}: {DECISION_TOPIC} message #{index} at t = {t:.3f} s: '
-                           f'{exc}') from None
-        by_seq[index] = (t, rec)
-    for index, (t, rec) in by_seq.items():
+    for index, (t, rec) in enumerate(recorded):
         seq = rec.get('seq', index)
         if not isinstance(seq, int) or not 0 <= seq < len(produced):
             res.divergence = Divergence(DECISION_TOPIC, index, t, 'seq', seq,
@@ -268,7 +371,7 @@ def _compare_decisions(res: ReplayResult, recorded: list, produced: list) -> Non
                                         mine['goal']['name'])
             return
         res.checked += 1
-    _compare_outputs(res, res.messages, produced, None, decisions_checked=True)
+    _compare_outputs(res, res.run, produced, None, decisions_checked=True)
 
 
 def _changes(values: list) -> list:
@@ -280,7 +383,7 @@ def _changes(values: list) -> list:
     return out
 
 
-def _compare_outputs(res: ReplayResult, messages: dict, produced: list, runtime,
+def _compare_outputs(res: ReplayResult, run: RunLog, produced: list, runtime,
                      decisions_checked: bool = False) -> None:
     """/goal and /active_strategy against the replayed decisions' goal / active strategy.
 
@@ -292,14 +395,11 @@ def _compare_outputs(res: ReplayResult, messages: dict, produced: list, runtime,
     """
     goals = _changes([(d['goal']['x'], d['goal']['y']) for d in produced])
     active = _changes([d['active'] + ACTIVE_BASE for d in produced])
-    goal_topic = OUTPUT_TOPICS[0] if OUTPUT_TOPICS[0] in messages else LEGACY_GOAL_TOPIC
-    checks = ((goal_topic, goals, lambda m: (m.pose.position.x, m.pose.position.y),
-               lambda a, b: math.dist(a, b) <= GOAL_TOL),
-              ('/active_strategy', active, lambda m: int(m.data), lambda a, b: a == b))
-    for topic, want, value, same in checks:
+    checks = ((run.goal_topic, run.goals, goals, lambda a, b: math.dist(a, b) <= GOAL_TOL),
+              ('/active_strategy', run.active, active, lambda a, b: a == b))
+    for topic, recorded, want, same in checks:
         k = -1
-        for index, (t, m) in enumerate(messages.get(topic, ())):
-            v = _field(value, m, topic, index, t)
+        for index, (t, v) in enumerate(recorded):
             if k >= 0 and same(v, want[k]):
                 continue                 # latched topics may be re-sent
             k += 1

@@ -76,6 +76,11 @@ PARAMETERS = {
     'breach_tolerance': (BREACH_TOLERANCE, ParameterDescriptor(
         description="percent the measured battery may be below the game's level at a "
                     'completed move (>= 0, below one level)', read_only=True)),
+    'restore_on_start': (True, ParameterDescriptor(
+        description='a (re)started switcher anchors the game state to the first pose and '
+                    'battery reading (nearest waypoint, measured level, knowledge reset) '
+                    'unless the robot is docked and full; false: assume the round start',
+        read_only=True)),
     'frame_id': ('map', ParameterDescriptor(
         description='frame of the floor plan: goals are stamped with it, poses must be in '
                     'it (or in odom_frame with pose_source odom)')),
@@ -205,6 +210,7 @@ class SwitcherNode(LifecycleNode):
         self.pose_source, self.odom_frame = values['pose_source'], values['odom_frame']
         self.map_to_odom = tuple(values['map_to_odom'])
         self._goal_msg = None               # the goal last sent (re-sent as it is)
+        self._replans = 0                   # runtime.replans when the goal was last sent
         self._output = self._make_output(values, action_client)
         self._resent_for = None             # the wait whose overdue arrival re-sent it
         self.resends: Counter[str] = Counter()   # goal re-sends per reason
@@ -241,7 +247,8 @@ class SwitcherNode(LifecycleNode):
             self.runtime = self._injected or MissionRuntime.from_files(
                 values['bundle'] or None, values['config'] or None, now=self._now(),
                 full_reading=values['full_reading'],
-                breach_tolerance=values['breach_tolerance'])
+                breach_tolerance=values['breach_tolerance'],
+                restore_on_start=values['restore_on_start'])
         except RsrError as exc:
             self.configure_error = exc
             if not values['autostart']:     # else main prints it, once (exit 2)
@@ -536,6 +543,11 @@ class SwitcherNode(LifecycleNode):
             self._room_pub.publish(String(data=goal.room))
             self.get_logger().info(f'goal {goal.name} ({goal.room}) at ({goal.x:.2f}, '
                                    f'{goal.y:.2f}) m, strategy {active + 1}')
+        elif rt.replans != self._replans:
+            # a re-anchor or alarm with the same goal: the navigator must replan from the
+            # pose (it may be following a detour the runtime just caught)
+            self._resend('replan')
+        self._replans = rt.replans
         if active != last[1]:
             self._active_pub.publish(Int32(data=active + 1))
         if bounds != last[2]:

@@ -28,7 +28,8 @@ POLICY_NAMES = {'switching': '(a) switching θ/τ', 'fixed': '(b) fixed uninform
 def demo_runtime() -> MissionRuntime:
     """A fresh runtime of the demo's domain and bundle (replay of a demo log)."""
     domain = domains.get(eng.DEMO_DOMAIN)
-    return MissionRuntime(bundles.load(bundles.default_path(domain.name)), domain)
+    return MissionRuntime(bundles.load(bundles.default_path(domain.name)), domain,
+                          restore_on_start=True)       # as switcher_node runs it
 
 
 def run_id(seed: int) -> str:

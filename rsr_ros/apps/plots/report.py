@@ -14,26 +14,19 @@ import numpy as np
 
 from rsr_ros.apps.loop import rounds as rounds_mod
 from rsr_ros.logs import replay
-from rsr_ros.runtime import wire
 from rsr_ros.runtime.mission import MissionRuntime
 
 
 def analyse(path: str, runtime=None, optimum=True) -> dict:
     """Replay ``path`` and summarise it (JSON-able).  ``optimum``: also C*(p) per round."""
     if runtime is None:
-        runtime = MissionRuntime.from_files()
+        runtime = MissionRuntime.from_files(restore_on_start=True)     # as switcher_node
     res = replay.replay(path, runtime)
-    msgs = res.messages
-    obs = []
-    for t, m in msgs.get('/human_observation', ()):
-        try:
-            obs.append((t, *wire.parse_observation(m.data)))
-        except wire.BeliefError:
-            continue                # the switcher and replay ignore it too
-    truths = [(t, str(m.data)) for t, m in msgs.get('/human_truth', ())]
-    battery = [(t, wire.battery_percent(m))
-               for t, m in msgs.get(wire.log_topic(msgs, '/battery_state'), ())]
-    poses = [(t, *wire.pose_xy(m)) for t, m in msgs.get(wire.log_topic(msgs, '/amcl_pose'), ())]
+    run = res.run                   # compact tuples, streamed from the log (bounded memory)
+    obs = run.series('observation')     # (t, room, seen): those the switcher could parse
+    truths = run.truths
+    battery = [(t, percent) for t, percent, _ in run.series('battery')]
+    poses = run.series('pose')
     dom = runtime.domain
     worst = [dom.worst_costs(s) for s in runtime.strategies]     # the liveness bounds
     rounds = rounds_mod.split_rounds(res.decisions, obs, truths, dom.round_start, runtime.C,
@@ -45,7 +38,7 @@ def analyse(path: str, runtime=None, optimum=True) -> dict:
             r.human = r.found_room      # perfect sensing: the sighting is the truth
         if optimum and r.p is not None:
             r.optimum = dom.optimum(r.p)
-    end = max((t for series in msgs.values() for t, _ in series[-1:]), default=0.0)
+    end = run.end
     viol = rounds_mod.violations(rounds, battery, poses, dom.floorplan.region_of, end)
     times = [r.time_to_find for r in done]
     bounded = [r for r in done if r.bounds is not None]
@@ -72,7 +65,7 @@ def analyse(path: str, runtime=None, optimum=True) -> dict:
                                          for r in bounded if r.optimum is not None),
         },
         'per_round': [r.as_dict() for r in rounds],
-        'beliefs': [(t, wire.belief_values(m)) for t, m in msgs.get('/belief', ())],
+        'beliefs': [(t, list(values)) for t, values in run.beliefs],
         'sim_time': end,
         # the robot contract (docs/robot_contract.md): breaches, re-anchors, recovery
         # switches, alarms, recoveries and rejected battery readings of the replayed run
