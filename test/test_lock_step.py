@@ -38,12 +38,12 @@ def test_a_bad_identity_dimension_is_refused(label, size, stride):
 def test_replay_feeds_the_belief_the_decision_names():
     """Two beliefs with equal values; the decision consumed the second (seq 2)."""
     p = [0.5, 0.25, 0.25]
-    messages = {'/belief': [(1.0, belief(p, 1)), (2.0, belief(p, 2))]}
+    keys = {'belief': [wire.message_key('belief', belief(p, seq), seq) for seq in (1, 2)]}
     events = [(1.0, '/belief', 0, 'belief', (dict(zip('abc', p)),)),
               (2.0, '/belief', 1, 'belief', (dict(zip('abc', p)),))]
-    rec = NS(data=wire.decision_record({'time': 2.0, 'kind': 'k'}, 1,
-                                       consumed={'belief': 2}, trigger='belief'))
-    order = replay.consumption_order(events, [(2.0, rec)], messages)
+    rec = wire.parse_decision_record(wire.decision_record(
+        {'time': 2.0, 'kind': 'k'}, 1, consumed={'belief': 2}, trigger='belief'))
+    order = replay.consumption_order(events, [rec], keys)
     assert [e[2] for e in order] == [0, 1]
 
 

@@ -116,8 +116,7 @@ def test_truncated_log_replays_the_intact_part(run_log, tmp_path, capsys):
     res = replay.replay(str(cut))
     assert res.recovered and res.problem
     assert res.ok, res.divergence        # a prefix of the decisions, all reproduced
-    assert 0 < len(res.messages['/decision']) < len(replay.replay(str(path)).messages[
-        '/decision'])
+    assert 0 < len(res.run.decisions) < len(replay.replay(str(path)).run.decisions)
     assert rsr(['replay', str(cut), '--no-plot']) == 0
     assert 'not intact' in capsys.readouterr().out
 
@@ -147,18 +146,16 @@ def test_play_schedule_keeps_timing(run_log):
 
 def test_inputs_are_fed_in_the_order_the_switcher_consumed_them():
     """The recorder saw observation then belief; the switcher took the belief first."""
-    from types import SimpleNamespace
-
     from rsr_ros.logs.replay import consumption_order
     events = [(1.0, '/human_observation', 0, 'observation', ('R1', True)),
               (1.1, '/belief', 0, 'belief', ([0.5, 0.3, 0.2],)),
               (2.0, '/odom', 0, 'pose', (1.0, 3.0))]
-    records = [SimpleNamespace(data=json.dumps(r)) for r in (
+    records = [
         {'seq': 0, 'consumed': {'observation': 0, 'belief': 0, 'pose': 0}, 'trigger': 'start'},
         {'seq': 1, 'consumed': {'observation': 1, 'belief': 1, 'pose': 0},
-         'trigger': 'observation'})]
-    order = [e[3] for e in consumption_order(events, [(0.0, r) for r in records])]
+         'trigger': 'observation'}]
+    order = [e[3] for e in consumption_order(events, records)]
     assert order == ['belief', 'observation', 'pose']
     # without the counts (an in-process log) the log order stands
-    plain = [(0.0, SimpleNamespace(data=json.dumps({'seq': 0})))]
-    assert [e[3] for e in consumption_order(events, plain)] == ['observation', 'belief', 'pose']
+    assert [e[3] for e in consumption_order(events, [{'seq': 0}])] == \
+        ['observation', 'belief', 'pose']

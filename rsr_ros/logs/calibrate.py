@@ -20,7 +20,6 @@ import numpy as np
 
 from rsr_ros.errors import UsageError
 from rsr_ros.logs.replay import read_run
-from rsr_ros.runtime import wire
 
 #: Pose topics, preferred first (a map-frame pose; the sim's map-frame odom otherwise).
 POSE_TOPICS = ('/amcl_pose', '/odom')
@@ -70,11 +69,12 @@ class Calibration:
         return asdict(self)
 
 
-def _series(messages: dict, topics, value, what: str):
-    for topic in topics:
-        if messages.get(topic):
-            rows = [(t, *value(m)) for t, m in messages[topic]]
-            return np.array(rows, dtype=float), topic
+def _series(run, kind: str, topics, width: int, what: str):
+    """The first ``width`` columns of the log's ``kind`` inputs (replay.RunLog.series:
+    ``topics[0]``, else the older name ``topics[1]``) as an array."""
+    rows = [row[:width] for row in run.series(kind)]
+    if rows:
+        return np.array(rows, dtype=float), run.topics[kind]
     raise UsageError(f'the log has no {what} (looked for {", ".join(topics)})')
 
 
@@ -121,10 +121,9 @@ def traversals(fp, t_pose, xy) -> list[tuple[int, int, float, float]]:
 
 def calibrate(path: str, domain) -> Calibration:
     """Fit the battery model of ``domain`` (a service robot) to the run at ``path``."""
-    messages, _ = read_run(path)
-    pose, _ = _series(messages, POSE_TOPICS, wire.pose_xy, 'poses')
-    bat, _ = _series(messages, BATTERY_TOPICS, lambda m: (wire.battery_percent(m),),
-                     'battery readings')
+    run, _ = read_run(path)         # streamed: (t, x, y) and (t, percent) per reading
+    pose, _ = _series(run, 'pose', POSE_TOPICS, 3, 'poses')
+    bat, _ = _series(run, 'battery', BATTERY_TOPICS, 2, 'battery readings')
     pose = pose[np.argsort(pose[:, 0], kind='stable')]
     bat = bat[np.argsort(bat[:, 0], kind='stable')]
     xy = pose[:, 1:3]
