@@ -148,3 +148,10 @@ def test_unrealizable_spec_names_the_initial_state_and_exits_1(capsys, monkeypat
     rc, _, err = run(capsys, 'synth', '--out', '/nonexistent/never-written.json')
     assert rc == 1
     assert 'unrealizable' in err and 'dock' in err and len(err.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize('bad', [['--fail-abort', '2'], ['--fail-stall', '-0.1'],
+                                 ['--in-process', '--fail-detour', '0.1']])
+def test_demo_navigation_failure_flags_are_checked_first(capsys, bad):
+    rc, _, err = run(capsys, 'demo', *bad)
+    assert rc == 2 and '--fail-' in err and len(err.strip().splitlines()) == 1, err

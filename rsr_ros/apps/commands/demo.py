@@ -46,6 +46,10 @@ def register(sub) -> None:
     p.add_argument('--rtf', type=float, default=None,
                    help='free-running at this sim_node real_time_factor (default: lock-step, '
                         'as fast as the loop consumes; docs/demo.md)')
+    for what in ('abort', 'detour', 'stall'):
+        p.add_argument(f'--fail-{what}', type=float, default=None, metavar='P',
+                       help=f'P(an injected navigation {what}) per goal in the ROS loop '
+                            f"(sim_node's planner navigator; default none)")
     p.add_argument('--no-loop', action='store_true', help='only the bundle summary')
     p.add_argument('--runs-dir', default='runs')
     p.add_argument('--run-id', default=None, type=run_id,
@@ -54,6 +58,8 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from rsr_ros.apps.loop.compare import nav_faults
+    nav_faults(args)                # bad failure rates: one line, before any synthesis
     domain = domains.get(args.domain)
     path = bundles.default_path(args.domain)
     reason = is_stale(domain, path)

@@ -37,15 +37,18 @@ def run_id(seed: int) -> str:
 
 
 def run_loop(folder: str, rounds: int, seed: int, in_process: bool = False,
-             rtf: float | None = None) -> dict:
-    """Run the loop into ``folder/run.mcap``; returns what the launcher / engine says."""
+             rtf: float | None = None, sim: dict | None = None) -> dict:
+    """Run the loop into ``folder/run.mcap``; returns what the launcher / engine says.
+    ``sim``: extra sim_node parameters (injected navigation failures, ROS loop only)."""
     if in_process:
         result = eng.Engine('switching', seed, rounds, domain=domains.get(eng.DEMO_DOMAIN)).run()
         os.makedirs(folder, exist_ok=True)
         mcap = write_run(result, os.path.join(folder, 'run.mcap'))
         return {'mcap': mcap, 'wall_time': result.wall_time, 'mode': 'in-process'}
+    game = launcher.game_params(domains.get(eng.DEMO_DOMAIN))
+    game['sim_node'] = {**game['sim_node'], **(sim or {})}
     info = launcher.run(folder, rounds, seed, rtf, progress=_progress(),   # None: lock-step
-                        game=launcher.game_params(domains.get(eng.DEMO_DOMAIN)))
+                        game=game)
     info['mode'] = 'ros'
     return info
 
@@ -95,6 +98,25 @@ def comparison_table(results: dict) -> str:
     return '\n'.join(lines)
 
 
+def nav_faults(args) -> dict:
+    """sim_node's injected navigation failures from ``--fail-abort/--fail-detour/--fail-stall``
+    (per goal probabilities; the ROS loop's planner navigator only)."""
+    from rsr_ros.errors import UsageError
+    out = {}
+    for key in ('fail_abort', 'fail_detour', 'fail_stall'):
+        p = getattr(args, key, None)
+        if p is None:
+            continue
+        if not 0.0 <= p <= 1.0:
+            raise UsageError(f'--{key.replace("_", "-")} must be a probability in [0, 1], '
+                             f'got {p}')
+        out[key] = float(p)
+    if out and args.in_process:
+        raise UsageError('--fail-abort/--fail-detour/--fail-stall need the ROS loop (its '
+                         "sim_node's planner navigator injects them), not --in-process")
+    return out
+
+
 def run_demo(args) -> int:
     """The demo: loop + report, and the comparison; exit 1 on a divergence or violation."""
     code = 0
@@ -104,7 +126,12 @@ def run_demo(args) -> int:
         mode = 'in-process engine' if args.in_process else 'ROS processes'
         console.print(f'[bold]closed loop[/] ({mode}): {args.rounds} rounds, seed '
                       f'{args.seed} → {folder}')
-        info = run_loop(folder, args.rounds, args.seed, args.in_process, args.rtf)
+        faults = nav_faults(args)
+        if faults:
+            console.print('injected navigation failures (sim_node, planner mode): ' +
+                          ', '.join(f'{k} {v:g}' for k, v in faults.items()))
+        info = run_loop(folder, args.rounds, args.seed, args.in_process, args.rtf, faults)
+        extra['nav_faults'] = faults
         console.print(f'loop finished in {info["wall_time"]:.1f} s wall; replaying the log')
         summary = report.analyse(info['mcap'], demo_runtime())
         extra['loop'] = {k: v for k, v in info.items() if k != 'mcap'}
