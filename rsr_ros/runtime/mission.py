@@ -33,7 +33,11 @@ by consistent docked readings); the :class:`~rsr_ros.runtime.monitor.Abstraction
 checks every completed move.  On a breach the game state is *re-anchored* to the measured
 level: if some W_j contains it, ρ_j continues (a recovery switch, ``kind == 'reanchor'``);
 else a safety alarm starts the bundle's recovery strategy to the dock (``kind ==
-'recovery'`` steps) until a re-anchored dock state lies in some W_j again.
+'recovery'`` steps) until a re-anchored dock state lies in some W_j again.  Mid-move, every
+pose projects the arrival (measured battery − what the rest of the move takes ≥ the goal's
+level) so a detour is caught while the robot can turn back; every re-anchor or alarm bumps
+``replans`` (the goal must be re-sent).  ``restore_on_start``: a restarted runtime anchors g
+to its first pose and reading instead of believing the round start.
 """
 from __future__ import annotations
 
