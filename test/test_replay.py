@@ -50,6 +50,29 @@ def test_replay_reproduces_every_decision(run_log):
     assert rsr(['replay', str(path), '--no-plot']) == 0
 
 
+#: What a replayed log is kept as (replay.RunLog): numbers, strings and their containers.
+PLAIN = (float, int, str, bool, type(None))
+
+
+def _plain(value) -> bool:
+    if isinstance(value, (tuple, list)):
+        return all(_plain(v) for v in value)
+    if isinstance(value, dict):
+        return all(_plain(k) and _plain(v) for k, v in value.items())
+    return isinstance(value, PLAIN)
+
+
+def test_replay_keeps_compact_tuples_not_messages(run_log):
+    """The log is streamed: no decoded message object is kept, one event per input."""
+    path, result = run_log
+    run = replay.replay(str(path)).run
+    for name in ('inputs', 'keys', 'decisions', 'goals', 'active', 'truths', 'beliefs'):
+        assert _plain(getattr(run, name)), name
+    assert sum(map(len, run.inputs.values())) == len(replay.input_events(run)) > 1000
+    assert len(run.decisions) == len(result.decisions)
+    assert run.end == max(run.last.values()) > 0.0
+
+
 def _rewrite(src, dst, change):
     """Copy a log, letting change(topic, index, data) alter a message's CDR bytes."""
     from rsr_ros.logs.reader import open_log
@@ -79,6 +102,9 @@ def test_tampered_decision_exits_one_naming_message(run_log, tmp_path, capsys):
     assert not res.ok
     assert (res.divergence.topic, res.divergence.index, res.divergence.field) == \
         ('/decision', target, 'a')
+    # the replay stopped at the input whose decisions diverged: no later one was fed
+    assert target < len(res.decisions) < len(result.decisions)
+    assert res.inputs < len(replay.input_events(res.run))
     assert rsr(['replay', str(bad), '--no-plot']) == 1
     out = capsys.readouterr().out
     assert f'/decision message #{target} at t = ' in out
