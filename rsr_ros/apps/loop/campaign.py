@@ -18,7 +18,8 @@ What is measured against the truth (the simulator's, which the runtime never see
 * finds, mean time to find (round start → sighting), re-anchors, alarms, recoveries,
   restores, rejected inputs — from the runtime.
 
-A round that takes longer than STALL_S without a find ends its episode as a stall.
+A runtime that takes no decision for STALL_S, or a round longer than ROUND_CAP_S, ends its
+episode as a stall; the longest round is reported (``longest_round``).
 """
 from __future__ import annotations
 
@@ -41,8 +42,11 @@ EPISODE_ROUNDS = 30
 #: Simulated seconds between pose/battery readings and between beliefs (every pose input
 #: also advances the runtime's clock, so no separate tick is fed).
 PUBLISH_PERIOD, BELIEF_PERIOD = 0.5, 1.0
-#: A round without a find for this long (sim s) is a stall: the episode ends there.
-STALL_S = 1800.0
+#: The runtime taking no decision for this long (sim s) is a stall (a deadlock: it waits
+#: for something that never comes); so is a round longer than ROUND_CAP_S (a livelock).
+#: The episode ends there.  A long round that keeps searching is not a stall: with misses
+#: beyond the game's assumption (``missed_detection``) liveness is only probabilistic.
+STALL_S, ROUND_CAP_S = 1800.0, 20000.0
 #: Percent of margin beyond the monitor's tolerance before a low battery counts as an
 #: injected breach (noise of the readings the monitor compares is below it).
 TRUTH_MARGIN = 0.25
@@ -73,6 +77,7 @@ class Row:
     rejected_beliefs: int = 0
     miss_bound_exceeded: int = 0
     min_battery: float = 100.0      # lowest true battery (percent)
+    longest_round: float = 0.0      # sim s from a round's start to its end (or the run's)
     times_to_find: list = field(default_factory=list)
     sim_seconds: float = 0.0
 
@@ -90,6 +95,8 @@ class Row:
                 continue
             if k == 'min_battery':
                 self.min_battery = min(self.min_battery, v)
+            elif k == 'longest_round':
+                self.longest_round = max(self.longest_round, v)
             elif isinstance(v, dict):
                 for kk, vv in v.items():
                     getattr(self, k)[kk] += vv
@@ -102,6 +109,7 @@ class Row:
         d['mean_time_to_find'] = round(self.mean_time_to_find, 3)
         d['undetected_breaches'] = self.undetected
         d['min_battery'] = round(self.min_battery, 3)
+        d['longest_round'] = round(self.longest_round, 1)
         d['sim_seconds'] = round(self.sim_seconds, 1)
         return d
 
@@ -204,6 +212,7 @@ class Episode:
                     self.filter.end_round(obs.room)
                     self._belief()
             if sim.round != round_index:        # the sim's round ended at the dock
+                row.longest_round = max(row.longest_round, t - round_t0)
                 round_index, round_t0 = sim.round, t
                 self.truths.append((t, sim.human_room))
                 restart_at = self._restart_time(t)
@@ -222,7 +231,7 @@ class Episode:
             if t + 1e-9 >= next_belief:
                 next_belief = t + BELIEF_PERIOD
                 self._belief()
-            if t - round_t0 > STALL_S:
+            if t - self.decisions[-1]['time'] > STALL_S or t - round_t0 > ROUND_CAP_S:
                 row.stalls += 1
                 break
         return self._finish()
