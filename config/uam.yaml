@@ -27,13 +27,17 @@ search:
 # worst case over environment plays, delay_i = the longest run of minutes V_i is unserved.
 cost: expected
 
-# Exact synthesis (docs/uam.md, "Exact synthesis"): the bounded-wait safety game with
-# counters capped at d, its occupation LP, d raised from d_start to d_max until the value
-# meets the liveness-free bound or improves by less than tolerance (relative).
+# Exact synthesis (docs/uam.md, "Exact synthesis"): the bounded-wait safety game with the
+# counter of vertiport i capped at d_i, its occupation LP; every d_i starts at d_start, and
+# each step raises the d_i that the LP optimum reaches until the value meets the
+# liveness-free bound or stops improving.
 exact:
   d_start: 8
-  d_max: 10
-  tolerance: 0.001
+  d_max: 48              # safety cap only (the changed p of the experiment needs d_A = 33)
+  tolerance: 1.0e-6      # met: LP value <= bound * (1 + tolerance)
+  stall_tolerance: 0.001 # stopped improving: each of the last stall_steps raises lowered
+  stall_steps: 2         #   the LP value by less than this (relative)
+  growth: 0.5            # a raised d_i grows by max(1, ceil(growth * (d_i - age_cap)))
   worst_case_cap: 16     # worst_case: every bound d_i is searched in 0..this
 
 # The Fig.-4 experiment (`rsr uam`).

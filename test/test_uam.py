@@ -24,7 +24,8 @@ candidates:
   - [0.45, 0.1, 0.1, 0.35]
   - [0.1, 0.1, 0.5, 0.3]
 search: {weight_step: 0.25, patience: [1, 2], scores: [count, age], cost_grid: 0.1}
-exact: {d_start: 3, d_max: 8, tolerance: 0.001, worst_case_cap: 8}
+exact: {d_start: 3, d_max: 8, tolerance: 1.0e-6, stall_tolerance: 0.001, stall_steps: 2,
+        growth: 0.5, worst_case_cap: 8}
 experiment: {minutes: 90, runs: 6, seed: 7, initial: 0, change_at: 30,
              changed: [0.05, 0.5, 0.15, 0.3], return_at: 60, forgetting: 0.9,
              prior: [0.5, 0.5, 0.5, 0.5], window: 5}
@@ -95,8 +96,8 @@ def test_cost_matches_independent_evaluations(small):
 
 def test_each_candidate_optimal_at_its_own_p(small):
     """Exact synthesis beats every member of the priority family (independent evaluator),
-    is verified, and sits between the LP bound and its d-trace; at a single-vertiport p the
-    liveness-free bound is attained (provably optimal)."""
+    is verified and costs its d-trace's last LP, rounded (LP values fall with d); at a
+    single-vertiport p the liveness-free bound is attained (provably optimal)."""
     fam = small.family()
     assert fam and all(check_strategy(small.game, small.spec, s, small.win).ok for s in fam)
     for p in small.candidates:
@@ -104,7 +105,10 @@ def test_each_candidate_optimal_at_its_own_p(small):
         brute = min(power_cost(small, s, p) for s in fam)
         assert st.meta['cost'] <= brute + EXACT_TOL
         assert abs(power_cost(small, st, p) - st.meta['cost']) < 1e-6
-        assert min(t['exact'] for t in trace if t.get('lp') is not None) == st.meta['cost']
+        assert trace[-1]['exact'] == st.meta['cost']        # the last (least) LP's, rounded
+        lps = [t['lp'] for t in trace if t['lp'] is not None]
+        assert all(b <= a + EXACT_TOL for a, b in zip(lps, lps[1:]))
+        assert st.meta['lp_value'] == lps[-1] <= st.meta['cost'] + EXACT_TOL
         assert small.lower_bound(p) <= st.meta['cost'] + EXACT_TOL
         assert check_strategy(small.game, small.spec, st, small.win).ok
     for p in ([0.5, 0, 0, 0.5], [0, 0.3, 0, 0.7]):

@@ -188,9 +188,14 @@ def test_column_generation_equals_the_lp_and_its_strategy_is_verified(cfg):
             assert (L.worst_waits(game, spec, st) <= d).all()
 
 
-def test_fast_and_slow_paths_pick_the_same_d_and_value():
+SEARCH = {'d_start': 4, 'd_max': 12, 'tol': 1e-6, 'stall_tol': 1e-3, 'stall_steps': 2,
+          'growth': 0.5}
+
+
+def test_fast_and_slow_paths_trace_the_same_bounds_and_values():
     """bounded_wait_search on both paths (the slow one: HiGHS + max-probability rounding)
-    traces the same LP values; the fast path's strategy is no costlier than its own trace."""
+    raises the same bounds d through the same LP values, which never rise; the strategy is
+    the last LP's, derandomised, verified, and no cheaper than the bound."""
     hub, game, spec, fields = _hub(MEDIUM)
     fifo = fifo_table(spec, fields)
     p = np.array([0.3, 0.15, 0.15, 0.4])
@@ -198,16 +203,51 @@ def test_fast_and_slow_paths_pick_the_same_d_and_value():
 
     def cost(st):
         return performance(game, spec, fields, hub, st, p)['cost']
-    fast_st, fast = L.bounded_wait_search(game, spec, fields, hub, p, bound, fifo, 4, 8,
-                                          1e-3, cost)
-    slow = []
-    for t in fast:
-        product = L.build_product(game, spec, fields, hub, [t['d']] * 3)
-        slow.append(L.product_lp(game, spec, fields, hub, product, p)[0])
-    for t, v in zip(fast, slow):
-        assert (t['lp'] is None and v == np.inf) or abs(t['lp'] - v) < VALUE_TOL
-    assert fast_st.meta['lp_value'] >= bound - VALUE_TOL
-    assert cost(fast_st) == min(t['exact'] for t in fast if t.get('lp') is not None)
+    runs = {m: L.bounded_wait_search(game, spec, fields, hub, p, bound, fifo, cost, method=m,
+                                     **SEARCH) for m in L.METHODS}
+    (fast_st, fast), (slow_st, slow) = runs['cg'], runs['highs']
+    assert [t['d'] for t in fast] == [t['d'] for t in slow]
+    for t, u in zip(fast, slow):
+        assert (t['lp'] is None) == (u['lp'] is None)
+        assert t['lp'] is None or abs(t['lp'] - u['lp']) < VALUE_TOL
+    values = [t['lp'] for t in fast if t['lp'] is not None]
+    assert all(b <= a + VALUE_TOL for a, b in zip(values, values[1:]))
+    for st in (fast_st, slow_st):
+        assert st.meta['d'] == fast[-1]['d'] and st.meta['stop'] in ('met', 'stalled', 'cap')
+        assert st.meta['lp_value'] >= bound - VALUE_TOL
+        assert cost(st) >= st.meta['lp_value'] - VALUE_TOL
+        assert check_strategy(game, spec, st, game.init).ok
+    assert abs(cost(fast_st) - fast[-1]['exact']) < TOL
+
+
+def test_raised_bounds_grow_only_where_the_optimum_binds():
+    """d_i grows by max(1, ceil(growth (d_i - K))) where the mass at the bound is at least
+    BIND_FRACTION of the largest, capped at d_max; with no mass at any bound, all grow."""
+    K = 2
+    new = L.raised_bounds([8, 8, 4], [0.02, 0.001, 0.5], K, 20, 0.5)
+    assert new.tolist() == [8, 8, 5]
+    assert L.raised_bounds([8, 8, 8], [0.3, 0.1, 0.0], K, 20, 0.5).tolist() == [11, 11, 8]
+    assert L.raised_bounds([8, 19, 8], [0.0, 0.0, 0.0], K, 20, 0.5).tolist() == [11, 20, 11]
+    assert L.raised_bounds([20, 20, 20], [1.0, 1.0, 1.0], K, 20, 0.5).tolist() == [20, 20, 20]
+
+
+def test_search_stops_at_the_cap_and_names_the_reason():
+    """A d_max that the search reaches before the bound: stop 'cap' with the LP above it;
+    a d_max with no realizable bounds at all is an error that names it."""
+    hub, game, spec, fields = _hub(MEDIUM)
+    fifo = fifo_table(spec, fields)
+    p = np.array([0.3, 0.15, 0.15, 0.4])
+    bound = L.lp_value(game, spec, fields, hub, L.free_product(game, spec, hub), p)
+
+    def cost(st):
+        return performance(game, spec, fields, hub, st, p)['cost']
+    cfg = {**SEARCH, 'd_start': 5, 'd_max': 5}
+    st, trace = L.bounded_wait_search(game, spec, fields, hub, p, bound, fifo, cost, **cfg)
+    assert st.meta['stop'] == 'cap' and [t['d'] for t in trace] == [[5, 5, 5]]
+    assert st.meta['lp_value'] > bound * (1 + cfg['tol'])
+    with pytest.raises(ValueError, match='up to 4 are realizable'):
+        L.bounded_wait_search(game, spec, fields, hub, p, bound, fifo, cost,
+                              **{**SEARCH, 'd_start': 4, 'd_max': 4})
 
 
 def test_multichain_falls_back_to_the_lp(monkeypatch):

@@ -25,6 +25,10 @@ from scipy.sparse.linalg import splu
 
 #: Column generation stops when the certified upper and lower bounds agree to this (relative).
 CG_TOL = 1e-11
+#: ... or when pricing returns no new column (a policy already in the master, or none below
+#: the master value at its duals: the master's and the bias's rounding, on long chains, keep
+#: the bounds a little apart), provided they agree to this (relative); else it is an error.
+CG_STALL_TOL = 1e-6
 #: Policy iteration switches an action only when it lowers the bias by more than this
 #: (relative), so that it stops on ties instead of cycling.
 PI_TOL = 1e-12
@@ -34,6 +38,8 @@ CHAIN_TOL = 1e-9
 SUPPORT_TOL = 1e-10
 #: Most columns (policies) the master may collect, and policy-iteration steps per pricing.
 MAX_COLUMNS, MAX_PI_STEPS = 200, 500
+#: HiGHS's tightest feasibility tolerances for the (tiny) master LP.
+MASTER_OPTIONS = {'primal_feasibility_tolerance': 1e-10, 'dual_feasibility_tolerance': 1e-10}
 
 
 class MultichainError(ValueError):
@@ -159,27 +165,43 @@ class InputMDP:
 
 
 def _master(columns):
-    """Solve the master LP min t, Σ_j w_j c_j ≤ t·1, Σ w = 1: (value, weights, duals λ)."""
+    """Solve the master LP min t, Σ_j w_j c_j ≤ t·1, Σ w = 1: (value, weights, duals λ).
+
+    Solved on the costs shifted by their least entry and scaled by their spread (the same
+    optimum and duals, as Σ w = 1), so that the solver's tolerances apply to the differences
+    between columns, not to the costs themselves; the value is the mixture's own max_k.
+    """
     Cm = np.array(columns)                                            # [J, K]
     J, K = Cm.shape
-    res = linprog(np.r_[np.zeros(J), 1.0], A_ub=np.c_[Cm.T, -np.ones(K)], b_ub=np.zeros(K),
+    lo, spread = Cm.min(), Cm.max() - Cm.min()
+    Cs = (Cm - lo) / spread if spread > 0 else Cm - lo
+    res = linprog(np.r_[np.zeros(J), 1.0], A_ub=np.c_[Cs.T, -np.ones(K)], b_ub=np.zeros(K),
                   A_eq=np.r_[np.ones(J), 0.0][None, :], b_eq=[1.0], bounds=(0, None),
-                  method='highs')
+                  method='highs', options=MASTER_OPTIONS)
     if res.status != 0:
         raise ValueError(f'internal: column-generation master failed ({res.message})')
     lam = np.maximum(-res.ineqlin.marginals, 0.0)
     lam = lam / lam.sum() if lam.sum() > 0 else np.full(K, 1.0 / K)
-    return float(res.fun), res.x[:J], lam
+    w = np.maximum(res.x[:J], 0.0)
+    w = w / w.sum()
+    return float((w @ Cm).max()), w, lam
 
 
 def solve_minmax(mdp: InputMDP, policy) -> Solution:
     """The occupation LP's optimum by column generation, starting from an allowed ``policy``."""
     K = mdp.cost.shape[1]
     lam = np.full(K, 1.0 / K)
-    policies, evals, lower = [], [], -np.inf
+    policies, evals, lower, value, weights = [], [], -np.inf, np.inf, None
     for _ in range(MAX_COLUMNS):
         policy, ev, lb = mdp.price(policy, lam)
         lower = max(lower, lb)
+        slots = policy[mdp.vv, mdp.ee]
+        if evals and (lam @ ev.cost >= value - CG_TOL * max(abs(value), 1e-300)
+                      or any((q[mdp.vv, mdp.ee] == slots).all() for q in policies)):
+            if value - lower <= CG_STALL_TOL * max(abs(value), 1e-300):
+                return Solution(value, lower, lam, weights, policies, evals)
+            raise ValueError(f'internal: column generation stalled {value - lower:.3g} above '
+                             'its lower bound')
         policies.append(policy.copy())
         evals.append(ev)
         value, weights, lam = _master([e.cost for e in evals])

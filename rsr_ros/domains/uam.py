@@ -169,27 +169,48 @@ class Search:
 COSTS = ('expected', 'worst_case')
 
 
+#: Largest wait bound the config may name (d_max, worst_case_cap): a safety cap on memory.
+D_LIMIT = 64
+
+
 class Exact:
-    """The exact synthesis (config ``exact``): d_start..d_max, tolerance, worst-case cap."""
+    """The exact synthesis (config ``exact``): the bound search's start, safety cap and
+    stopping rule (tolerance, stall_tolerance over stall_steps raises, growth), and the
+    worst-case cap."""
 
     def __init__(self, cfg: dict, where: str):
         """Read and validate ``cfg`` (the config's ``exact`` mapping)."""
         self.d_start = need(cfg, 'd_start', int, where)
         self.d_max = need(cfg, 'd_max', int, where)
         self.tol = need(cfg, 'tolerance', float, where)
+        self.stall_tol = need(cfg, 'stall_tolerance', float, where)
+        self.stall_steps = need(cfg, 'stall_steps', int, where)
+        self.growth = need(cfg, 'growth', float, where)
         self.d_cap = need(cfg, 'worst_case_cap', int, where)
-        if not 1 <= self.d_start <= self.d_max <= 20 or not 1 <= self.d_cap <= 20:
-            raise ConfigError(f'config keys {where}.d_start <= d_max and worst_case_cap '
-                              f'must be in 1..20, got {self.d_start}, {self.d_max}, '
-                              f'{self.d_cap}')
-        if not 0 <= self.tol < 0.1:
-            raise ConfigError(f'config key {where}.tolerance must be in [0, 0.1), '
-                              f'got {self.tol}')
+        if not 1 <= self.d_start <= self.d_max <= D_LIMIT or not 1 <= self.d_cap <= 20:
+            raise ConfigError(f'config keys {where}.d_start <= d_max must be in 1..{D_LIMIT} '
+                              f'and worst_case_cap in 1..20, got {self.d_start}, '
+                              f'{self.d_max}, {self.d_cap}')
+        for key, val in (('tolerance', self.tol), ('stall_tolerance', self.stall_tol)):
+            if not 0 <= val < 0.1:
+                raise ConfigError(f'config key {where}.{key} must be in [0, 0.1), got {val}')
+        if self.stall_steps < 1:
+            raise ConfigError(f'config key {where}.stall_steps must be >= 1, '
+                              f'got {self.stall_steps}')
+        if not 0 <= self.growth <= 4:
+            raise ConfigError(f'config key {where}.growth must be in [0, 4], got {self.growth}')
 
     def as_dict(self) -> dict:
         """The parameters under their config names (for the bundle)."""
         return {'d_start': self.d_start, 'd_max': self.d_max, 'tolerance': self.tol,
-                'worst_case_cap': self.d_cap}
+                'stall_tolerance': self.stall_tol, 'stall_steps': self.stall_steps,
+                'growth': self.growth, 'worst_case_cap': self.d_cap}
+
+    def search(self) -> dict:
+        """The keyword arguments of ``uam_lp.bounded_wait_search``."""
+        return {'d_start': self.d_start, 'd_max': self.d_max, 'tol': self.tol,
+                'stall_tol': self.stall_tol, 'stall_steps': self.stall_steps,
+                'growth': self.growth}
 
 
 def config_path_default() -> str:
@@ -336,8 +357,7 @@ class UAM(Domain):
                                      method))
             st, trace = uam_lp.bounded_wait_search(
                 self.game, self.spec, self.fields, self.hub, p, bound, fifo,
-                self.exact.d_start, self.exact.d_max, self.exact.tol,
-                lambda s: self.evaluate(s, p), method)
+                lambda s: self.evaluate(s, p), method=method, **self.exact.search())
         res = check_strategy(self.game, self.spec, st, self.game.init)
         if not res.ok:
             raise VerificationError(f'exact UAM strategy at p = {p.tolist()} fails the '
@@ -362,7 +382,9 @@ class UAM(Domain):
             return (f'rounded LP occupation policy, serve after {self.hub.K} min waiting '
                     f'(elsewhere: {self.describe(m["base"])})')
         if m.get('kind') == 'bounded-wait-lp':
-            return (f'optimal LP policy of the {m["d"]}-minute bounded-wait game, derandomised '
+            d = '/'.join(str(x) for x in m['d'])
+            return (f'optimal LP policy of the bounded-wait game d = {d} min (A/B/C), '
+                    f'derandomised '
                     f'(LP {m["lp_value"]:.5g}, bound {m["lower_bound"]:.5g}, gap '
                     f'{100 * m["relative_gap"]:.2g} %)')
         if m.get('kind') == 'worst-case':
@@ -374,7 +396,7 @@ class UAM(Domain):
 
     def details(self, strategy: Strategy) -> dict:
         """The parameters of a strategy: priority weights, or the bound d and LP value."""
-        keys = ('weights', 'patience', 'score', 'd', 'lp_value', 'bounds', 'value')
+        keys = ('weights', 'patience', 'score', 'd', 'stop', 'lp_value', 'bounds', 'value')
         return {'params': {k: (round(v, 9) if isinstance(v, float) else v)
                            for k, v in strategy.meta.items() if k in keys}}
 

@@ -31,6 +31,9 @@ SUPPORT_TOL = 1e-10
 #: Rounding of the optimal mixture: at most this many linearised switch steps, stopped once
 #: the deterministic policy is within ROUND_TOL (relative) of the LP value.
 ROUND_STEPS, ROUND_TOL = 30, 1e-6
+#: The bound search raises d_i for each vertiport whose counter the LP optimum drives to its
+#: bound with at least this fraction of the largest such mass (``bound_mass``).
+BIND_FRACTION = 0.1
 #: The two ways to solve the occupation LP: column generation (fast, the default) and HiGHS
 #: on the sparse LP with max-probability derandomisation (the general reference path).
 METHODS = ('cg', 'highs')
@@ -205,31 +208,59 @@ def lp_value(game, spec, fields, hub, product: Product, p, method: str = 'cg') -
         return product_lp(game, spec, fields, hub, product, p)[0]
 
 
-def exact_policy(game, spec, fields, hub, product: Product, p, method: str = 'cg'):
-    """(LP value, deterministic policy [V, E], slots where the optimal solution randomises).
+def solve_product(game, spec, fields, hub, product: Product, p, method: str = 'cg'):
+    """The occupation LP on ``product``: (value, node mass [V], solution for ``round_product``).
 
-    ``cg``: column generation and rounding (``rsr_ros.core.cmdp``), and where a chain is not
-    unichain, or with ``highs``: HiGHS on ``product_lp`` and ``derandomise``.  Off the random
-    slots (inputs of probability 0, losing nodes) the most urgent safe grant is played.
-    (inf, None, 0) if the empty hub loses.
+    ``cg``: column generation (``rsr_ros.core.cmdp``), and where a chain is not unichain, or
+    with ``highs``: HiGHS on ``product_lp``.  (inf, None, None) if the empty hub loses.
     """
     if method not in METHODS:
         raise ValueError(f'method must be one of {list(METHODS)}, got {method!r}')
     if init_node(game, product) < 0:
-        return float('inf'), None, 0
+        return float('inf'), None, None
     if method == 'cg':
-        base = urgent_policy(fields, product)
         try:
             mdp = product_mdp(game, spec, fields, hub, product, p)
-            sol = cmdp.solve_minmax(mdp, base)
-            pol, _ev, mixed = cmdp.round_mixture(mdp, sol, ROUND_STEPS, ROUND_TOL)
-            base[mdp.vv, mdp.ee] = pol[mdp.vv, mdp.ee]
-            return sol.value, base, mixed
+            sol = cmdp.solve_minmax(mdp, urgent_policy(fields, product))
+            mass = sum(w * ev.mass for w, ev in zip(sol.weights, sol.evaluations))
+            return sol.value, mass, ('cg', mdp, sol)
         except cmdp.MultichainError:
             pass                                # not unichain: the general LP below
     val, y = product_lp(game, spec, fields, hub, product, p)
-    policy, mixed = derandomise(spec, fields, product, y)
+    return val, y.sum(axis=(1, 2)), ('highs', y)
+
+
+def round_product(spec, fields, product: Product, solution) -> tuple[np.ndarray, int]:
+    """(deterministic policy [V, E], slots where the optimal solution randomises).
+
+    Column generation's mixture is rounded by exact evaluation (``cmdp.round_mixture``),
+    HiGHS's occupation by ``derandomise``.  Off the random slots (inputs of probability 0,
+    losing nodes) the most urgent safe grant is played.
+    """
+    if solution[0] == 'cg':
+        _kind, mdp, sol = solution
+        base = urgent_policy(fields, product)
+        pol, _ev, mixed = cmdp.round_mixture(mdp, sol, ROUND_STEPS, ROUND_TOL)
+        base[mdp.vv, mdp.ee] = pol[mdp.vv, mdp.ee]
+        return base, mixed
+    return derandomise(spec, fields, product, solution[1])
+
+
+def exact_policy(game, spec, fields, hub, product: Product, p, method: str = 'cg'):
+    """(LP value, deterministic policy [V, E], slots where the optimal solution randomises):
+    ``solve_product`` then ``round_product``.  (inf, None, 0) if the empty hub loses."""
+    val, _mass, solution = solve_product(game, spec, fields, hub, product, p, method)
+    if solution is None:
+        return val, None, 0
+    policy, mixed = round_product(spec, fields, product, solution)
     return val, policy, mixed
+
+
+def bound_mass(fields, product: Product, mass) -> np.ndarray:
+    """[3]: the stationary mass at nodes whose counter c_i sits at its bound d_i (there the
+    bound forces F_i next minute; zero where raising d_i cannot lower the LP value)."""
+    c = fields['a'][product.state] + product.excess
+    return np.array([mass[c[:, i] == product.bounds[i]].sum() for i in range(3)])
 
 
 def to_strategy(game, spec, fields, hub, product: Product, policy, fallback,
@@ -292,34 +323,65 @@ def to_strategy(game, spec, fields, hub, product: Product, policy, fallback,
 
 
 # -- the two readings' synthesis -----------------------------------------------------------
-def bounded_wait_search(game, spec, fields, hub, p, lower_bound: float, fallback,
-                        d_start: int, d_max: int, tol: float, evaluate, method: str = 'cg'):
-    """Raise d from ``d_start`` until the LP value meets ``lower_bound`` or stops improving.
+def raised_bounds(bounds, at_bound, K: int, d_max: int, growth: float) -> np.ndarray:
+    """The next bounds: d_i grows by max(1, ceil(growth·(d_i − K))), capped at ``d_max``, for
+    each vertiport whose ``at_bound`` mass is at least BIND_FRACTION of the largest (every
+    vertiport where none is: the empty hub lost, or the optimum never meets a bound)."""
+    bounds = np.asarray(bounds, dtype=np.int64)
+    at = np.asarray(at_bound, dtype=float)
+    top = at.max() if len(at) else 0.0
+    bind = at >= BIND_FRACTION * top if top > SUPPORT_TOL else np.ones(3, dtype=bool)
+    step = np.maximum(1, np.ceil(growth * (bounds - K))).astype(np.int64)
+    return np.minimum(bounds + bind * step, d_max)
 
-    ``evaluate(strategy)`` is the exact Markov-chain cost; ``method`` as in ``exact_policy``.
-    Returns (the cheapest derandomised strategy by exact cost, the per-d trace
-    [{d, lp, exact, mixed, memory}]).
+
+def bounded_wait_search(game, spec, fields, hub, p, lower_bound: float, fallback, evaluate,
+                        *, d_start: int, d_max: int, tol: float, stall_tol: float,
+                        stall_steps: int, growth: float, method: str = 'cg'):
+    """Raise the wait bounds d = (d_A, d_B, d_C) from ``d_start`` until the LP value meets
+    ``lower_bound`` or stops improving, then derandomise the last (least) LP's optimum.
+
+    Each step solves the LP at d and raises the bounds the optimum reaches (``raised_bounds``;
+    the LP value never rises with d: a bigger bound only adds winning nodes).  It stops when
+    the value is within ``tol`` (relative) of ``lower_bound`` ('met'), when each of the last
+    ``stall_steps`` raises lowered it by less than ``stall_tol`` (relative; 'stalled'), or when
+    no bound can be raised below ``d_max`` ('cap', a safety cap).  ``evaluate(strategy)`` is
+    the exact Markov-chain cost; ``method`` as in ``solve_product``.  Returns (the strategy,
+    the per-step trace [{d, lp, at_bound}], the last step with exact, mixed, memory).
     """
-    best, trace, prev = None, [], float('inf')
-    for d in range(d_start, d_max + 1):
-        product = build_product(game, spec, fields, hub, [d] * 3)
-        val, policy, mixed = exact_policy(game, spec, fields, hub, product, p, method)
-        if policy is None:
-            trace.append({'d': d, 'lp': None})
-            continue
-        st = to_strategy(game, spec, fields, hub, product, policy, fallback,
-                         {'kind': 'bounded-wait-lp', 'd': d})
-        exact = float(evaluate(st))
-        trace.append({'d': d, 'lp': val, 'exact': exact, 'mixed': mixed,
-                      'memory': st.num_memory})
-        if best is None or exact < best[0] - tol * max(exact, 1e-12):
-            best = (exact, st, val)
-        if val <= lower_bound * (1 + tol) or prev - val <= tol * val:
-            break
-        prev = val
-    if best is None:
-        raise ValueError(f'no bound d in {d_start}..{d_max} is realizable from the empty hub')
-    exact, st, val = best
+    bounds = np.full(3, d_start, dtype=np.int64)
+    trace, values, last = [], [], None
+    while True:
+        product = build_product(game, spec, fields, hub, bounds)
+        val, mass, solution = solve_product(game, spec, fields, hub, product, p, method)
+        at = bound_mass(fields, product, mass) if solution is not None else np.zeros(3)
+        trace.append({'d': bounds.tolist(), 'lp': None if solution is None else val,
+                      'at_bound': at.tolist()})
+        if solution is not None:            # once realizable, so are all bigger bounds
+            last = (product, solution, val)
+            values.append(val)
+        recent = values[-stall_steps - 1:]
+        if solution is not None and val <= lower_bound * (1 + tol):
+            stop = 'met'
+        elif len(recent) == stall_steps + 1 and all(
+                a - b < stall_tol * b for a, b in zip(recent, recent[1:])):
+            stop = 'stalled'
+        else:
+            new = raised_bounds(bounds, at, hub.K, d_max, growth)
+            if (new == bounds).all():
+                stop = 'cap'
+            else:
+                bounds = new
+                continue
+        break
+    if last is None:
+        raise ValueError(f'no bounds d up to {d_max} are realizable from the empty hub')
+    product, solution, val = last
+    policy, mixed = round_product(spec, fields, product, solution)
+    st = to_strategy(game, spec, fields, hub, product, policy, fallback,
+                     {'kind': 'bounded-wait-lp', 'd': product.bounds.tolist(), 'stop': stop})
+    exact = float(evaluate(st))
+    trace[-1].update({'exact': exact, 'mixed': mixed, 'memory': st.num_memory})
     st.meta.update({'lp_value': val, 'lower_bound': float(lower_bound),
                     'relative_gap': (exact - lower_bound) / lower_bound if lower_bound > 0
                     else 0.0})

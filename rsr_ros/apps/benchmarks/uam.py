@@ -3,7 +3,7 @@ time of the 100-run Fig.-4 experiment, measured in one process on this machine.
 
 Exact synthesis (column generation, ``uam_lp`` method ``cg``) is timed at every candidate;
 the previous method (HiGHS on the sparse LP, method ``highs``) at one candidate (rush at A,
-the one whose d goes 8, 9, 10) in the same run, for the ratio (skipped with ``quick``)."""
+whose bounds go 8/8/8, 8/9/9, 8/11/11) in the same run, for the ratio (skipped with ``quick``)."""
 from __future__ import annotations
 
 import os
@@ -16,7 +16,7 @@ from rsr_ros.apps.experiments import uam as uam_experiment
 from rsr_ros.core.gr1 import synthesize, winning_region
 from rsr_ros.domains.uam import UAM
 
-#: The candidate timed with both methods (rush at A: d = 8, 9, 10, the slowest before).
+#: The candidate timed with both methods (rush at A: three LPs, the slowest before).
 BASELINE_CANDIDATE = 1
 
 
