@@ -126,6 +126,45 @@ def test_tampered_observation_changes_the_replay(run_log, tmp_path):
     assert not res.ok and res.divergence.topic == '/decision'
 
 
+def test_replay_plays_the_domain_the_log_names(tmp_path, capsys):
+    """A log of the robust demo game replays with a plain `rsr replay` (its start record
+    names the domain); a log naming none is the switcher's default domain, an unknown name
+    is one line and exit 2."""
+    from rsr_ros import domains
+    result = Engine('switching', seed=3, rounds=1,
+                    domain=domains.get('service_robot_robust')).run()
+    path = tmp_path / 'robust.mcap'
+    write_run(result, str(path))
+    assert result.decisions[0]['domain'] == 'service_robot_robust'
+    assert all('domain' not in d for d in result.decisions if d['kind'] != 'start')
+    res = replay.replay(str(path))
+    assert res.ok, res.divergence
+    assert res.runtime.domain.name == 'service_robot_robust'
+    assert rsr(['replay', str(path), '--no-plot']) == 0
+
+    def rename(name):
+        def change(topic, k, data):
+            if topic == '/decision' and k == 0:
+                rec = json.loads(replay_text(data))
+                if name is None:
+                    del rec['domain']
+                else:
+                    rec['domain'] = name
+                return encoder('std_msgs/msg/String')({'data': json.dumps(rec)})
+            return data
+        return change
+    unnamed = tmp_path / 'unnamed.mcap'
+    _rewrite(path, unnamed, rename(None))
+    assert replay.runtime_for([{'kind': 'start'}]).domain.name == replay.DEFAULT_DOMAIN
+    assert not replay.replay(str(unnamed)).ok     # the default game is not the robust one
+    capsys.readouterr()
+    unknown = tmp_path / 'unknown.mcap'
+    _rewrite(path, unknown, rename('no_such_domain'))
+    assert rsr(['replay', str(unknown), '--no-plot']) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and 'no_such_domain' in err[0]
+
+
 def replay_text(cdr: bytes) -> str:
     from mcap_ros2._dynamic import generate_dynamic
 

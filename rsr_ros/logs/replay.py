@@ -75,6 +75,7 @@ class ReplayResult:
     problem: str | None = None      # why reading stopped early (truncated/corrupt)
     stopped_at: int | None = None
     run: 'RunLog | None' = None     # what was read of the log
+    runtime: object = None          # the MissionRuntime that was replayed
 
     @property
     def ok(self) -> bool:
@@ -289,9 +290,26 @@ def _order(topic: str) -> int:
             '/battery': 2, '/belief': 3}[topic]
 
 
-def replay(path: str, runtime=None) -> ReplayResult:
-    """Re-run ``runtime`` (default: a fresh MissionRuntime from the packaged domain and
-    bundle) on the log's inputs and compare with its recorded decisions.
+#: The domain of a log whose start record names none (older logs): switcher_node's default.
+DEFAULT_DOMAIN = 'service_robot'
+
+
+def runtime_for(records: list, **kw):
+    """A fresh MissionRuntime of the domain the log's first start record names (its packaged
+    config and default bundle, as ``rsr demo`` and switcher_node load them)."""
+    from rsr_ros import domains
+    from rsr_ros.bundle import format as bundles
+    from rsr_ros.runtime.mission import MissionRuntime
+    name = next((r.get('domain') for r in records if r.get('kind') == 'start'), None)
+    if name is not None and not isinstance(name, str):
+        raise LogError(f'the start record names domain {name!r}, not a domain name')
+    domain = domains.get(name or DEFAULT_DOMAIN)
+    return MissionRuntime(bundles.load(bundles.default_path(domain.name)), domain, **kw)
+
+
+def replay(path: str, runtime=None, **runtime_kw) -> ReplayResult:
+    """Re-run ``runtime`` (default: a fresh MissionRuntime of the log's domain, ``runtime_for``
+    with ``runtime_kw``) on the log's inputs and compare with its recorded decisions.
 
     With /decision records the replay stops at the first produced decision that differs
     from the record of its ``seq`` (a runtime off the recorded path would go on producing
@@ -299,12 +317,12 @@ def replay(path: str, runtime=None) -> ReplayResult:
     record in log order, as for a complete replay when the records are in ``seq`` order.
     """
     run, log = read_run(path)       # a bad file fails before the bundle is loaded
-    if runtime is None:
-        from rsr_ros.runtime.mission import MissionRuntime
-        runtime = MissionRuntime.from_files()
-    res = ReplayResult(log.path, 'decision' if run.decisions else 'outputs', run=run)
-    records = [_record(res.path, index, t, text) for index, (t, text) in
+    records = [_record(log.path, index, t, text) for index, (t, text) in
                enumerate(run.decisions)]
+    if runtime is None:
+        runtime = runtime_for(records, **runtime_kw)
+    res = ReplayResult(log.path, 'decision' if run.decisions else 'outputs', run=run,
+                       runtime=runtime)
     first = {}                      # seq → the first record of it, for the early stop
     for index, rec in enumerate(records):
         seq = rec.get('seq', index)

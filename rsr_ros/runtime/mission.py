@@ -107,10 +107,13 @@ class Decision:
     goal: Goal
     p: tuple | None             # the belief θ/τ used (None: absent or stale)
     wait: 'Wait | None' = None  # what the runtime waits for after this decision
+    domain: str | None = None   # start records only: the domain played (for rsr replay)
 
     def as_dict(self) -> dict:
         """JSON-able record (1-based strategy numbers as in the paper, as ``from``/``to``)."""
         d = asdict(self)
+        if d['domain'] is None:
+            del d['domain']
         d['from'], d['to'] = self.previous + 1, self.active + 1
         d['goal'] = asdict(self.goal)
         d['p'] = None if self.p is None else list(self.p)
@@ -375,7 +378,8 @@ class MissionRuntime:
             self.now, kind, int(g), int(e), int(a), int(g_next), names.state_name(g),
             names.input_names[e] if e >= 0 else '', names.output_names[a] if a >= 0 else '',
             names.state_name(g_next), int(previous), int(self.active), bool(switched), reason,
-            self.goal, None if p is None else tuple(float(v) for v in p), self._wait_after())
+            self.goal, None if p is None else tuple(float(v) for v in p), self._wait_after(),
+            self.domain.name if kind == 'start' else None)
 
     def _wait_after(self) -> Wait:
         """A decision was just taken: a new wait starts now."""

@@ -14,14 +14,12 @@ import numpy as np
 
 from rsr_ros.apps.loop import rounds as rounds_mod
 from rsr_ros.logs import replay
-from rsr_ros.runtime.mission import MissionRuntime
 
 
 def analyse(path: str, runtime=None, optimum=True) -> dict:
     """Replay ``path`` and summarise it (JSON-able).  ``optimum``: also C*(p) per round."""
-    if runtime is None:
-        runtime = MissionRuntime.from_files(restore_on_start=True)     # as switcher_node
-    res = replay.replay(path, runtime)
+    res = replay.replay(path, runtime, restore_on_start=True)     # as switcher_node runs it
+    runtime = res.runtime
     run = res.run                   # compact tuples, streamed from the log (bounded memory)
     obs = run.series('observation')     # (t, room, seen): those the switcher could parse
     truths = run.truths
