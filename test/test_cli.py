@@ -3,6 +3,7 @@
 No test writes to the committed bundle: they write temporary copies (conftest checks).
 """
 import json
+import math
 import shutil
 
 from conftest import REPO
@@ -16,6 +17,22 @@ from rsr_ros.core.game import GR1
 
 BUNDLE = REPO / 'strategies' / 'service_robot' / 'bundle.json'
 CONFIG = REPO / 'config' / 'service_robot.yaml'
+#: Relative tolerance for the bundle's float values against a fresh synthesis: numpy's
+#: SIMD summation differs by CPU, so a cost can come out one ulp apart on another machine
+#: (57.22813181207169 vs 57.228131812071695 seen); actions, states and counts stay exact.
+FLOAT_RTOL = 1e-12
+
+
+def same(a, b) -> bool:
+    """``a == b``, floats within FLOAT_RTOL, recursively through lists and dicts."""
+    if isinstance(a, float) or isinstance(b, float):
+        return isinstance(a, (int, float)) and isinstance(b, (int, float)) \
+            and math.isclose(a, b, rel_tol=FLOAT_RTOL, abs_tol=0.0)
+    if isinstance(a, dict) and isinstance(b, dict):
+        return a.keys() == b.keys() and all(same(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)):
+        return len(a) == len(b) and all(same(x, y) for x, y in zip(a, b))
+    return a == b
 
 
 def run(capsys, *argv):
@@ -36,12 +53,13 @@ def test_synth_reproduces_the_committed_bundle(tmp_path, capsys):
             continue
         a, b = old.get(key), new.get(key)
         if key == 'strategies':
+            assert len(a) == len(b)
             for sa, sb in zip(a, b):
                 sa, sb = dict(sa), dict(sb)
                 sa.pop('synthesis_seconds'), sb.pop('synthesis_seconds')
-                assert sa == sb
+                assert same(sa, sb), f'strategy {sa.get("index")} differs from a fresh synth'
         else:
-            assert a == b, f'bundle key {key} differs from a fresh `rsr synth`'
+            assert same(a, b), f'bundle key {key} differs from a fresh `rsr synth`'
 
 
 def test_synth_if_stale_skips_a_current_bundle(tmp_path, capsys):
