@@ -29,13 +29,6 @@ from rsr_ros.runtime.mission import MissionRuntime
 
 #: Seconds to wait for discovery, for the nodes to start, or for a message.
 WAIT_S = 20.0
-#: Seconds between re-sends of a pose the switcher has not acted on yet: its odom
-#: subscription is best effort (SensorDataQoS), so one sample sent before its reader has
-#: matched this publisher can be dropped; a robot's odometry is a stream anyway.
-RESEND_S = 0.5
-#: battery_timeout for both runtimes: the test scripts single readings, so a busy machine
-#: must not expire them between two of its steps (expiry: test_battery_gate, test_battery_ros).
-BATTERY_TIMEOUT_S = 3600.0
 #: Where the human is in each round the test plays.
 HUMANS = ('R8', 'R4')
 #: A probe subscription deep enough to see every goal of a burst.
@@ -70,7 +63,6 @@ def test_belief_and_switcher_processes_follow_the_core(colcon_install, files, tm
              'switcher_node': start(colcon_install, 'switcher_node', '-p',
                                     f'bundle:={bundle_path}', '-p', f'config:={config}',
                                     '-p', 'belief_timeout:=0.0', '-p', 'pose_source:=map',
-                                    '-p', f'battery_timeout:={BATTERY_TIMEOUT_S}',
                                     # the test teleports the robot to its first goal
                                     '-p', 'restore_on_start:=false',
                                     '-r', 'belief:=belief_relay',
@@ -96,18 +88,13 @@ def test_belief_and_switcher_processes_follow_the_core(colcon_install, files, tm
         relay_pub.publish(msg)
         assert relay_pub.wait_for_all_acked(Duration(seconds=WAIT_S)), 'belief not acked'
 
-    def spin_until(condition, what, resend=None):
-        """Spin until ``condition``; ``resend()`` every RESEND_S meanwhile, if given."""
+    def spin_until(condition, what):
         deadline = time.monotonic() + WAIT_S
-        next_send = time.monotonic() + RESEND_S
         while not condition():
             for name, proc in procs.items():
                 assert proc.poll() is None, f'{name} exited early: {read(name)}'
             assert time.monotonic() < deadline, f'timed out waiting for {what}'
             executor.spin_once(timeout_sec=0.01)
-            if resend is not None and time.monotonic() >= next_send:
-                resend()
-                next_send = time.monotonic() + RESEND_S
 
     def read(name):
         logs[name].flush()
@@ -121,7 +108,7 @@ def test_belief_and_switcher_processes_follow_the_core(colcon_install, files, tm
                    and relay_pub.get_subscription_count() > 0, 'discovery')
         spin_until(lambda: got['belief'] and got['goal'], 'the first belief and goal')
         local = MissionRuntime(bundles.load(bundle_path), ServiceRobot.from_config(config),
-                               belief_timeout=0.0, battery_timeout=BATTERY_TIMEOUT_S)
+                               belief_timeout=0.0)
         labels = list(local.labels)
         last_p = list(wire.decode_belief(got['belief'][-1]).values())
         before = local.goal             # strategy 1's goal: latched until the belief came
@@ -131,14 +118,6 @@ def test_belief_and_switcher_processes_follow_the_core(colcon_install, files, tm
                                             got['goal'][-1].pose.position.y)
                    == (local.goal.x, local.goal.y), 'the goal of the start choice')
         expected = []
-        sensors = {}                    # the last pose and battery reading sent
-
-        def resend():
-            """The robot's sensor streams again: its last pose and reading, unchanged."""
-            if 'odom' in sensors:
-                odom_pub.publish(sensors['odom'])
-            if 'battery' in sensors:
-                battery_pub.publish(sensors['battery'])
         clock = {'t': 0.0, 'last': 100.0}       # the battery's own stamps (s)
 
         def reading(fraction):
@@ -154,7 +133,6 @@ def test_belief_and_switcher_processes_follow_the_core(colcon_install, files, tm
                 msg.header.stamp.sec, msg.header.stamp.nanosec = int(stamp), \
                     int(round((stamp - int(stamp)) * 1e9)) % 1_000_000_000
                 battery_pub.publish(msg)
-                sensors['battery'] = msg
                 out += local.on_battery(percent, stamp=wire.battery_stamp(msg)).decisions
             clock['last'] = percent
             return out
@@ -170,7 +148,6 @@ def test_belief_and_switcher_processes_follow_the_core(colcon_install, files, tm
                     msg.header.frame_id = 'map'
                     msg.pose.pose.position.x, msg.pose.pose.position.y = x, y
                     odom_pub.publish(msg)
-                    sensors['odom'] = msg
                     new = local.on_pose(x, y).decisions
                 elif kind == 'battery':
                     # half a level above the need: float32 rounding keeps the level
@@ -184,8 +161,7 @@ def test_belief_and_switcher_processes_follow_the_core(colcon_install, files, tm
                     new = local.on_observation(arg, seen).decisions
                 expected += new
                 goals += [d.goal for d in new]
-                spin_until(lambda: steps(got['decision']) >= len(expected), 'decisions',
-                           resend=resend)
+                spin_until(lambda: steps(got['decision']) >= len(expected), 'decisions')
                 if kind == 'observation' and seen:  # belief_node ends the round: a new p
                     spin_until(lambda: any(
                         list(wire.decode_belief(m).values()) != last_p
