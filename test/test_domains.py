@@ -149,7 +149,7 @@ def test_uam_refuses_options_that_need_assumption2(capsys):
 @pytest.mark.parametrize('first, second', [
     ('rsr_ros.domains.uam', 'rsr_ros.apps.experiments.uam'),
     ('rsr_ros.apps.experiments.uam', 'rsr_ros.domains.uam'),
-    ('rsr_ros.domains.uam_bundle', 'rsr_ros.domains.uam'),
+    ('rsr_ros.domains.uam.bundle', 'rsr_ros.domains.uam'),
 ])
 def test_uam_domain_and_experiment_import_without_a_cycle(first, second):
     code = f'import {first}\nimport {second}\nprint("ok")\n'

@@ -5,8 +5,9 @@ import pytest
 
 from rsr_ros.apps.benchmarks import gr1_backends
 from rsr_ros.apps.experiments import gr1_backend_run, omega_gr1
-from rsr_ros.core import gr1_symbolic, symbolic_explicit
-from rsr_ros.core.symbolic_spec import Bit, Ref, SymbolicSpec, Var
+from rsr_ros.core.symbolic import explicit as symbolic_explicit
+from rsr_ros.core.symbolic import gr1 as gr1_symbolic
+from rsr_ros.core.symbolic.spec import Bit, Ref, SymbolicSpec, Var
 from rsr_ros.specs import formats
 from rsr_ros.specs.families import FAMILIES
 

@@ -8,14 +8,15 @@ import pytest
 
 from rsr_ros.apps.cli import main
 from rsr_ros.apps.experiments import gr1_plain
-from rsr_ros.core import gr1, symbolic_encode
+from rsr_ros.core import gr1
 from rsr_ros.core.check import check_loop
-from rsr_ros.core.gr1_symbolic import export_strategy, solve, SymbolicStrategy, synthesize
-from rsr_ros.core.symbolic_check import check_strategy
-from rsr_ros.core.symbolic_encode import encode, signed_width
-from rsr_ros.core.symbolic_explicit import explicit_mask, explicit_realizable, to_explicit
-from rsr_ros.core.symbolic_spec import (Add, And, Cmp, Const, Iff, Implies, IntConst, IntRef,
-                                        Mul, Not, Or, Ref, Sub, SymbolicSpec, Var, Xor)
+from rsr_ros.core.symbolic import encode as symbolic_encode
+from rsr_ros.core.symbolic.check import check_strategy
+from rsr_ros.core.symbolic.encode import encode, signed_width
+from rsr_ros.core.symbolic.explicit import explicit_mask, explicit_realizable, to_explicit
+from rsr_ros.core.symbolic.gr1 import export_strategy, solve, SymbolicStrategy, synthesize
+from rsr_ros.core.symbolic.spec import (Add, And, Cmp, Const, Iff, Implies, IntConst, IntRef, Mul,
+                                        Not, Or, Ref, Sub, SymbolicSpec, Var, Xor)
 from rsr_ros.errors import Unrealizable, UsageError, VerificationError
 from rsr_ros.specs import families
 

@@ -5,8 +5,8 @@ from pathlib import Path
 
 import pytest
 
-from rsr_ros.core.symbolic_spec import (Add, And, Bit, Cmp, Const, Iff, Implies, IntConst,
-                                        IntRef, Mul, Not, Or, Ref, Sub, Xor)
+from rsr_ros.core.symbolic.spec import (Add, And, Bit, Cmp, Const, Iff, Implies, IntConst, IntRef,
+                                        Mul, Not, Or, Ref, Sub, Xor)
 from rsr_ros.errors import UsageError
 from rsr_ros.specs import formats, slugsin, SpecError, structured_slugs
 from rsr_ros.specs.families import FAMILIES
@@ -315,7 +315,7 @@ def in_range_count(sol, structured):
 
 
 def test_structured_and_hand_translated_slugsin_agree_symbolically():
-    g = _solver('rsr_ros.core.gr1_symbolic')
+    g = _solver('rsr_ros.core.symbolic.gr1')
     structured = formats.load(str(EXAMPLES / 'lift.structuredslugs'))
     flat = formats.load(str(EXAMPLES / 'lift.slugsin'))
     assert flat.num_bits == structured.num_bits == 5
@@ -325,7 +325,7 @@ def test_structured_and_hand_translated_slugsin_agree_symbolically():
 
 
 def test_chase_example_unrealizable_until_the_assumption_is_added():
-    g = _solver('rsr_ros.core.gr1_symbolic')
+    g = _solver('rsr_ros.core.symbolic.gr1')
     text = (EXAMPLES / 'chase.structuredslugs').read_text()
     assert not g.solve(structured_slugs.parse(text)).realizable
     fixed = text.replace("# intruder' = intruder", "intruder' = intruder")
@@ -333,8 +333,8 @@ def test_chase_example_unrealizable_until_the_assumption_is_added():
 
 
 def test_structured_and_slugsin_agree_explicitly():
-    """The same through the explicit backend (core.gr1 on core.symbolic_explicit's game)."""
-    conv = _solver('rsr_ros.core.symbolic_explicit')
+    """The same through the explicit backend (core.gr1 on core.symbolic.explicit's game)."""
+    conv = _solver('rsr_ros.core.symbolic.explicit')
     gr1 = importlib.import_module('rsr_ros.core.gr1')
     structured = formats.load(str(EXAMPLES / 'lift.structuredslugs'))
     flat = formats.load(str(EXAMPLES / 'lift.slugsin'))

@@ -1,4 +1,4 @@
-"""Exact UAM synthesis (rsr_ros.domains.uam_lp): bounded-wait LP against brute force, the
+"""Exact UAM synthesis (rsr_ros.domains.uam.lp): bounded-wait LP against brute force, the
 LP value against the exact chain of its derandomised strategy, the checker, and the
 worst-case reading against enumeration — on tiny hubs so that it all runs in seconds."""
 import itertools
@@ -8,9 +8,10 @@ import pytest
 
 from rsr_ros.core.check import check_strategy, strategy_region
 from rsr_ros.core.game import Strategy
-from rsr_ros.domains import uam_lp as L
-from rsr_ros.domains.uam import fifo_table, performance
-from rsr_ros.domains.uam_game import build_game, Hub, NONE
+from rsr_ros.domains.uam import fifo_table
+from rsr_ros.domains.uam import lp as L
+from rsr_ros.domains.uam import performance
+from rsr_ros.domains.uam.game import build_game, Hub, NONE
 
 #: Costs computed two ways agree this closely.
 TOL = 1e-7

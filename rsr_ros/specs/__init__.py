@@ -1,6 +1,6 @@
 """GR(1) spec formats of the slugs toolchain: slugsin and structured slugs (see docs/specs.md).
 
-Both parsers return the symbolic IR ``rsr_ros.core.symbolic_spec.SymbolicSpec`` and raise
+Both parsers return the symbolic IR ``rsr_ros.core.symbolic.spec.SymbolicSpec`` and raise
 ``SpecError`` naming ``source:line:col`` of the offending input.
 """
 from __future__ import annotations

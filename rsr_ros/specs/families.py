@@ -9,7 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Callable
 
-from rsr_ros.core.symbolic_spec import bit_width, SymbolicSpec
+from rsr_ros.core.symbolic.spec import bit_width, SymbolicSpec
 from rsr_ros.specs import slugsin, structured_slugs
 
 

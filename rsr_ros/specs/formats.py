@@ -3,7 +3,7 @@ from __future__ import annotations
 
 import os
 
-from rsr_ros.core.symbolic_spec import SymbolicSpec
+from rsr_ros.core.symbolic.spec import SymbolicSpec
 from rsr_ros.specs import slugsin, SpecError, structured_slugs
 
 #: File extension -> parser module (each has parse(text, source) and load(path)).

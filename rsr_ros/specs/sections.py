@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 import re
 
-from rsr_ros.core.symbolic_spec import And, Const, SymbolicSpec, TRUE, Var
+from rsr_ros.core.symbolic.spec import And, Const, SymbolicSpec, TRUE, Var
 from rsr_ros.specs import SpecError
 
 #: The sections of a GR(1) spec, in the order docs/specs.md lists them.

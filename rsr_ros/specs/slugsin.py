@@ -12,7 +12,7 @@ from __future__ import annotations
 import re
 from typing import Callable
 
-from rsr_ros.core.symbolic_spec import And, Const, Not, Or, Ref, SymbolicSpec, Var, Xor
+from rsr_ros.core.symbolic.spec import And, Const, Not, Or, Ref, SymbolicSpec, Var, Xor
 from rsr_ros.specs import read_spec, SpecError
 from rsr_ros.specs.sections import check_read, content_lines, OWNER, spec_name, SpecBuilder
 

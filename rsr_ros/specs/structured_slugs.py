@@ -4,7 +4,7 @@ Semantics of the reference compiler (VerifiableRobotics/slugs,
 tools/StructuredSlugsParser/compiler.py and grammar.wi):
 
 * ``x:lo...hi`` declares an integer; its value is stored as value - lo in
-  ``bit_width(lo, hi)`` bits (``symbolic_spec``), codes above hi - lo are excluded by the
+  ``bit_width(lo, hi)`` bits (``core.symbolic.spec``), codes above hi - lo are excluded by the
   solver as the compiler's range constraints do.
 * precedence, loosest first: ``<->`` ``->`` ``^`` ``|`` ``&`` then comparisons
   ``= != < <= > >=`` (atomic formulas, they do not chain), ``+ -``, ``*``; unary ``! ~`` and
@@ -21,8 +21,8 @@ from __future__ import annotations
 
 import re
 
-from rsr_ros.core.symbolic_spec import (Add, And, Bit, Cmp, Const, Iff, Implies, IntConst,
-                                        IntRef, Mul, Not, Or, Ref, Sub, SymbolicSpec, Var, Xor)
+from rsr_ros.core.symbolic.spec import (Add, And, Bit, Cmp, Const, Iff, Implies, IntConst, IntRef,
+                                        Mul, Not, Or, Ref, Sub, SymbolicSpec, Var, Xor)
 from rsr_ros.specs import read_spec, slugsin, SpecError
 from rsr_ros.specs.sections import check_read, content_lines, OWNER, spec_name, SpecBuilder
 

@@ -1,9 +1,9 @@
 """GR(1) backends side by side (``rsr bench --gr1``): explicit, symbolic and omega.
 
 Every spec family of ``rsr_ros.specs.families`` at growing sizes is solved by
-- ``explicit``: ``core.symbolic_explicit.to_explicit`` + ``core.gr1`` (only while the dense
+- ``explicit``: ``core.symbolic.explicit.to_explicit`` + ``core.gr1`` (only while the dense
   game fits: sizes above ``EXPLICIT_MAX_ENTRIES`` S·E·A entries are skipped and recorded),
-- ``symbolic``: ``core.gr1_symbolic`` on dd.cudd,
+- ``symbolic``: ``core.symbolic.gr1`` on dd.cudd,
 - ``omega``: tulip-control's symbolic solver (``apps.experiments.omega_gr1``),
 each in its own subprocess with a timeout, so a blow-up cannot hang the run; after a timeout
 a backend skips the family's larger sizes. Recorded per spec: realizable and winning-state
@@ -21,7 +21,7 @@ import time
 
 from rsr_ros.apps.experiments import gr1_backend_run
 from rsr_ros.apps.plots.gr1_growth import plot_growth
-from rsr_ros.core.symbolic_spec import references
+from rsr_ros.core.symbolic.spec import references
 from rsr_ros.specs.families import FAMILIES
 
 BACKENDS = ('explicit', 'symbolic', 'omega')

@@ -1,6 +1,6 @@
 """``rsr realizable SPEC``: is a slugsin / structured-slugs GR(1) spec realizable?
 
-Solved with the symbolic backend (``rsr_ros.core.gr1_symbolic``, docs/gr1_symbolic.md);
+Solved with the symbolic backend (``rsr_ros.core.symbolic.gr1``, docs/gr1_symbolic.md);
 exit 0 when realizable, 1 with the environment's winning initial input when not, 2 on a
 bad spec.
 """
@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import json
 
-from rsr_ros.core.gr1_symbolic import solve
-from rsr_ros.core.symbolic_spec import SymbolicSpec
+from rsr_ros.core.symbolic.gr1 import solve
+from rsr_ros.core.symbolic.spec import SymbolicSpec
 from rsr_ros.errors import UsageError
 from rsr_ros.specs.formats import FORMATS, parser_for
 

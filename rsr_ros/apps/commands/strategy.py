@@ -1,7 +1,7 @@
 """``rsr strategy SPEC --out FILE``: synthesize, check and export an explicit strategy.
 
 The goal-counter strategy of the symbolic backend is checked by the independent symbolic
-check (``rsr_ros.core.symbolic_check``) and written as JSON (format in docs/gr1_symbolic.md)
+check (``rsr_ros.core.symbolic.check``) and written as JSON (format in docs/gr1_symbolic.md)
 for specs whose strategy has at most --max-nodes nodes.  Unrealizable: exit 1 with the
 environment's winning initial input; bad spec or too large: exit 2.
 """
@@ -10,8 +10,8 @@ from __future__ import annotations
 import json
 
 from rsr_ros.apps.commands.realizable import add_spec_args, load_spec
-from rsr_ros.core.gr1_symbolic import export_strategy, MAX_STRATEGY_NODES, synthesize
-from rsr_ros.core.symbolic_check import check_strategy
+from rsr_ros.core.symbolic.check import check_strategy
+from rsr_ros.core.symbolic.gr1 import export_strategy, MAX_STRATEGY_NODES, synthesize
 
 
 def register(sub) -> None:

@@ -11,7 +11,10 @@ import sys
 import time
 
 from rsr_ros.apps.experiments import omega_gr1
-from rsr_ros.core import gr1, gr1_symbolic, symbolic_encode, symbolic_explicit
+from rsr_ros.core import gr1
+from rsr_ros.core.symbolic import encode as symbolic_encode
+from rsr_ros.core.symbolic import explicit as symbolic_explicit
+from rsr_ros.core.symbolic import gr1 as gr1_symbolic
 from rsr_ros.specs.families import FAMILIES
 
 

@@ -13,8 +13,8 @@ import json
 import sys
 import time
 
-from rsr_ros.core import gr1_symbolic
-from rsr_ros.core.symbolic_encode import and_exists, encode, or_forall
+from rsr_ros.core.symbolic import gr1 as gr1_symbolic
+from rsr_ros.core.symbolic.encode import and_exists, encode, or_forall
 from rsr_ros.specs.families import FAMILIES
 from rsr_ros.specs.formats import load
 

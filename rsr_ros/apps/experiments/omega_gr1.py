@@ -18,9 +18,8 @@ import time
 from omega.games import gr1 as omega_gr1
 from omega.symbolic import temporal
 
-from rsr_ros.core.symbolic_spec import (Add, And, Bit, Cmp, Const, Iff, Implies, IntConst,
-                                        IntRef, Mul, Not, Or, Ref, references, Sub,
-                                        SymbolicSpec, Xor)
+from rsr_ros.core.symbolic.spec import (Add, And, Bit, Cmp, Const, Iff, Implies, IntConst, IntRef,
+                                        Mul, Not, Or, Ref, references, Sub, SymbolicSpec, Xor)
 
 #: omega spells the comparison operators like TLA+ (``#`` is ≠).
 CMP = {'=': '=', '!=': '#', '<': '<', '<=': '<=', '>': '>', '>=': '>='}

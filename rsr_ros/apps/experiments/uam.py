@@ -20,8 +20,8 @@ from rsr_ros.core.game import NO_ACTION, Strategy
 from rsr_ros.core.switching import Tables
 from rsr_ros.domains.config import need
 from rsr_ros.domains.synthesis import is_stale
-from rsr_ros.domains.uam_bundle import verified
-from rsr_ros.domains.uam_game import HOLD, NONE, probability, VERTIPORTS
+from rsr_ros.domains.uam.bundle import verified
+from rsr_ros.domains.uam.game import HOLD, NONE, probability, VERTIPORTS
 from rsr_ros.errors import ConfigError, VerificationError
 
 POLICIES = ('switching', 're-synthesis', 'uninformed')

@@ -1,10 +1,10 @@
 """The urban-air-mobility domain of paper §V-B: its cost, strategy search and domain object.
 
-The game is ``rsr_ros.domains.uam_game``.  Cost (eq. cost_UAM): C(ρ, p) = max_i
+The game is ``rsr_ros.domains.uam.game``.  Cost (eq. cost_UAM): C(ρ, p) = max_i
 delay(V_i, ρ)·q_i with delay the mean waiting time in the stationary closed loop, a
 diverted request charged H minutes; it is not linear in p (no Assumption 2).  Strategies:
 a documented priority family plus a rounded LP strategy, each verified by the checker; the
-bundle is built by ``rsr_ros.domains.uam_bundle``.  See docs/uam.md.
+bundle is built by ``rsr_ros.domains.uam.bundle``.  See docs/uam.md.
 """
 from __future__ import annotations
 
@@ -19,11 +19,10 @@ from scipy.sparse.linalg import spsolve
 from rsr_ros.core.check import check_strategy
 from rsr_ros.core.game import Game, GR1, NO_ACTION, Strategy
 from rsr_ros.core.gr1 import synthesize as gr1_synthesize, winning_region
-from rsr_ros.domains import uam_bundle, uam_lp
 from rsr_ros.domains.config import config_dir, load_yaml, need
 from rsr_ros.domains.protocol import Domain, Progress
-from rsr_ros.domains.uam_game import (build_game, HOLD, Hub, LABELS, NONE, probability,
-                                      VERTIPORTS)
+from rsr_ros.domains.uam import bundle as uam_bundle, lp as uam_lp
+from rsr_ros.domains.uam.game import build_game, HOLD, Hub, LABELS, NONE, probability, VERTIPORTS
 from rsr_ros.errors import ConfigError, UsageError, VerificationError
 
 
@@ -402,7 +401,7 @@ class UAM(Domain):
 
     def build_bundle(self, epsilon: float | None = None,
                      progress: Progress | None = None) -> dict:
-        """The complete, deterministic bundle (``rsr_ros.domains.uam_bundle``)."""
+        """The complete, deterministic bundle (``rsr_ros.domains.uam.bundle``)."""
         if epsilon is not None:
             raise UsageError(f'--epsilon {epsilon}: the UAM cost is not linear in p '
                              '(no Assumption 2), so its bundle has no polytopes')

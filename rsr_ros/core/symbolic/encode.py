@@ -5,7 +5,7 @@ The order interleaves current and next copies (x, x', y, y', ...) in declaration
 integer's bits most significant first: 1.2-1.6x less CPU than LSB first on grid evasion)
 and makes each (v, v') pair a reordering group, so group sifting keeps renaming x ↔ x'
 cheap; dynamic reordering stays on.  Integers are encoded as the structured-slugs compiler does
-(``rsr_ros.core.symbolic_spec``); terms are evaluated in two's complement wide enough for
+(``rsr_ros.core.symbolic.spec``); terms are evaluated in two's complement wide enough for
 every intermediate value, so the arithmetic is exact.  Out-of-range codes are excluded as
 slugs does: the limits of an input go into env_init and (current and next) into env_safety,
 those of an output into sys_init and sys_safety.
@@ -15,9 +15,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 import warnings
 
-from rsr_ros.core.symbolic_spec import (Add, And, Bit, Cmp, Const, Iff, Implies, IntConst,
-                                        IntRef, Mul, Not, Or, Ref, Sub, SymbolicSpec, Var,
-                                        walk, Xor)
+from rsr_ros.core.symbolic.spec import (Add, And, Bit, Cmp, Const, Iff, Implies, IntConst, IntRef,
+                                        Mul, Not, Or, Ref, Sub, SymbolicSpec, Var, walk, Xor)
 
 try:
     import dd.cudd as _bdd_module

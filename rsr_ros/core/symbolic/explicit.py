@@ -19,9 +19,8 @@ import itertools
 import numpy as np
 
 from rsr_ros.core.game import Game, GR1
-from rsr_ros.core.symbolic_spec import (Add, And, Bit, Cmp, Const, Iff, Implies, IntConst,
-                                        IntRef, Mul, Not, Or, Ref, references, Sub,
-                                        SymbolicSpec, Xor)
+from rsr_ros.core.symbolic.spec import (Add, And, Bit, Cmp, Const, Iff, Implies, IntConst, IntRef,
+                                        Mul, Not, Or, Ref, references, Sub, SymbolicSpec, Xor)
 from rsr_ros.errors import UsageError
 
 #: Default cap on S·E·A entries of the explicit game (the dense δ array).

@@ -15,8 +15,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from rsr_ros.core.gr1_symbolic import SymbolicStrategy
-from rsr_ros.core.symbolic_encode import and_exists, decode, freeze_order
+from rsr_ros.core.symbolic.encode import and_exists, decode, freeze_order
+from rsr_ros.core.symbolic.gr1 import SymbolicStrategy
 from rsr_ros.errors import VerificationError
 
 

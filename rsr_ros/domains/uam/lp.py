@@ -24,7 +24,7 @@ from scipy.sparse import coo_matrix, vstack
 from rsr_ros.core import cmdp
 from rsr_ros.core.check import strategy_loop
 from rsr_ros.core.game import NO_ACTION, Strategy
-from rsr_ros.domains.uam_game import HOLD, NONE
+from rsr_ros.domains.uam.game import HOLD, NONE
 
 #: LP occupation below this counts as "the LP never goes there".
 SUPPORT_TOL = 1e-10

@@ -26,9 +26,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import time
 
-from rsr_ros.core.symbolic_encode import (and_exists, decode, encode, Encoding, freeze_order,
+from rsr_ros.core.symbolic.encode import (and_exists, decode, encode, Encoding, freeze_order,
                                           or_forall)
-from rsr_ros.core.symbolic_spec import SymbolicSpec
+from rsr_ros.core.symbolic.spec import SymbolicSpec
 from rsr_ros.errors import Unrealizable, UsageError
 
 #: Largest explicit strategy (nodes = state × goal counter) that export_strategy writes.
