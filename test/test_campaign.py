@@ -13,7 +13,7 @@ import sys
 import numpy as np
 import pytest
 
-from rsr_ros.apps.loop import campaign, faults
+from rsr_ros.apps.loop import fault_episodes, faults
 from rsr_ros.runtime.battery import BatteryGate
 from rsr_ros.runtime.mission import MissionRuntime
 from rsr_ros.runtime.monitor import path_distance, remaining_distance, segment_distance
@@ -77,7 +77,7 @@ def test_path_distances_match_a_dense_sampling():
 # -- the runtime under the campaign's faults ------------------------------------------------------
 @pytest.fixture(scope='module')
 def robust():
-    return campaign._load('service_robot_robust')
+    return fault_episodes._load('service_robot_robust')
 
 
 def test_a_detour_is_caught_mid_move_and_the_navigator_replans(robust):
@@ -147,8 +147,8 @@ def test_fault_names_are_checked():
 
 
 def test_campaign_rows_are_safe_and_see_every_injected_breach():
-    res = campaign.run(['none', 'nav_detour', 'nav_slow', 'battery_spike', 'restart'], 100,
-                       seed=2, jobs=2)
+    res = fault_episodes.run(['none', 'nav_detour', 'nav_slow', 'battery_spike', 'restart'],
+                             100, seed=2, jobs=2)
     for name, row in res['rows'].items():
         assert row.empty_battery == 0 and row.stalls == 0, name
         assert row.finds == row.rounds == 20, name

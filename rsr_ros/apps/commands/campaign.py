@@ -40,7 +40,7 @@ def register(sub) -> None:
 
 def run(args) -> int:
     from rsr_ros.apps.console import console
-    from rsr_ros.apps.loop import campaign, faults
+    from rsr_ros.apps.loop import fault_episodes, faults
     names = faults.parse(args.faults)
     if args.rounds < 1:
         raise UsageError(f'--rounds must be >= 1, got {args.rounds}')
@@ -58,7 +58,7 @@ def run(args) -> int:
             last[0] = now
             console.print(f'  episode {done}/{total}')
 
-    res = campaign.run(names, args.rounds, args.seed, args.jobs, progress=progress)
+    res = fault_episodes.run(names, args.rounds, args.seed, args.jobs, progress=progress)
     rows = res['rows']
     from rich.console import Console
     Console(width=max(console.width, TABLE_WIDTH), highlight=False).print(table(rows))

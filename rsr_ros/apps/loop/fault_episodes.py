@@ -1,4 +1,5 @@
-"""``rsr campaign``: the mission runtime against injected faults, thousands of rounds fast.
+"""Fault episodes: the mission runtime on a kinematic robot, one fault class injected, scored
+against the simulator's truth; ``rsr campaign`` (``apps/commands/campaign.py``) runs them.
 
 The closed loop of :mod:`rsr_ros.apps.loop.engine` — belief filter, mission runtime (θ/τ,
 battery gate, abstraction monitor, re-anchor, recovery) — on the kinematic point robot of
@@ -317,7 +318,7 @@ def _index(fault: str) -> int:
     return list(faults_mod.CLASSES).index(fault)
 
 
-# -- the campaign ------------------------------------------------------------------------------
+# -- the episodes, run --------------------------------------------------------------------------
 _SHARED: dict = {}
 
 
@@ -353,7 +354,7 @@ def plan(faults: list[str], rounds: int, seed: int) -> list[tuple]:
 
 def run(faults: list[str], rounds: int, seed: int = 1, jobs: int | None = None,
         domain_name: str = 'service_robot_robust', progress=None) -> dict:
-    """Run the campaign; returns {'rows': {fault: Row}, 'wall_seconds', ...}."""
+    """Run the episodes of a campaign; returns {'rows': {fault: Row}, 'wall_seconds', ...}."""
     t0 = time.perf_counter()
     _load(domain_name)              # before forking: workers share the loaded game
     tasks = [(f, s, n, domain_name) for f, s, n in plan(faults, rounds, seed)]
