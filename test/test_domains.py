@@ -21,8 +21,10 @@ from rsr_ros.errors import UsageError
 DATA = list(Domain.__annotations__)
 METHODS = ['fingerprint', 'synthesize', 'costs', 'evaluate', 'describe', 'details',
            'build_bundle', 'from_config']
-#: Every domain lives in one of these modules (none may import rsr_ros.apps).
-DOMAIN_MODULES = sorted((REPO / 'rsr_ros' / 'domains').glob('*.py'))
+#: Every domain lives in one of these modules, its packages' included (none may import
+#: rsr_ros.apps).
+DOMAIN_ROOT = REPO / 'rsr_ros' / 'domains'
+DOMAIN_MODULES = sorted(DOMAIN_ROOT.rglob('*.py'))
 
 
 def committed(name: str) -> dict:
@@ -150,15 +152,20 @@ def test_uam_refuses_options_that_need_assumption2(capsys):
     ('rsr_ros.domains.uam', 'rsr_ros.apps.experiments.uam'),
     ('rsr_ros.apps.experiments.uam', 'rsr_ros.domains.uam'),
     ('rsr_ros.domains.uam.bundle', 'rsr_ros.domains.uam'),
+    ('rsr_ros.domains.synthesis', 'rsr_ros.domains.service_robot'),
+    ('rsr_ros.domains.integrity', 'rsr_ros.domains.service_robot'),
+    ('rsr_ros.domains.service_robot.floorplan', 'rsr_ros.domains.service_robot'),
+    ('rsr_ros.domains.service_robot.knowledge_dp', 'rsr_ros.domains.service_robot'),
+    ('rsr_ros.domains.service_robot.domain', 'rsr_ros.runtime.mission'),
 ])
-def test_uam_domain_and_experiment_import_without_a_cycle(first, second):
+def test_domain_and_experiment_modules_import_without_a_cycle(first, second):
     code = f'import {first}\nimport {second}\nprint("ok")\n'
     res = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True,
                          cwd=REPO, timeout=120)
     assert res.returncode == 0 and res.stdout.strip() == 'ok', res.stderr
 
 
-@pytest.mark.parametrize('path', DOMAIN_MODULES, ids=lambda p: p.name)
+@pytest.mark.parametrize('path', DOMAIN_MODULES, ids=lambda p: str(p.relative_to(DOMAIN_ROOT)))
 def test_domains_never_import_apps(path):
     tree = ast.parse(path.read_text())
     for node in ast.walk(tree):                       # module- and function-level imports

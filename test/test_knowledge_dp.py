@@ -6,10 +6,10 @@ import pytest
 from test_sensing_misses import small_config
 
 from rsr_ros.apps.benchmarks.scaling import measure
-from rsr_ros.domains.apartment import apartment, scaling_config
-from rsr_ros.domains.floorplan import FloorPlan
-from rsr_ros.domains.knowledge_dp import KnowledgeDP
 from rsr_ros.domains.service_robot import ServiceRobot
+from rsr_ros.domains.service_robot.apartment import apartment, scaling_config
+from rsr_ros.domains.service_robot.floorplan import FloorPlan
+from rsr_ros.domains.service_robot.knowledge_dp import KnowledgeDP
 from rsr_ros.errors import UsageError
 
 

@@ -8,8 +8,8 @@ import yaml
 
 from rsr_ros.bundle import format as bundles
 from rsr_ros.domains.config import config_dir
-from rsr_ros.domains.knowledge_dp import KnowledgeDP
 from rsr_ros.domains.service_robot import HERE, NOT_HERE, SEARCH, ServiceRobot
+from rsr_ros.domains.service_robot.knowledge_dp import KnowledgeDP
 from rsr_ros.errors import ConfigError
 from rsr_ros.runtime.belief import BeliefFilter
 from rsr_ros.runtime.mission import MissionRuntime

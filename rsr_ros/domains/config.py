@@ -64,6 +64,14 @@ def need(cfg: dict, key: str, kind, where: str):
     return value
 
 
+def optional_nonnegative(cfg: dict, key: str, where: str, default: float = 0.0) -> float:
+    """An optional non-negative number ``cfg[key]`` (``default`` when absent)."""
+    value = need(cfg, key, float, where) if key in cfg else float(default)
+    if not value >= 0:
+        raise ConfigError(f'config key {where}.{key} must be >= 0, got {value}')
+    return value
+
+
 def point(value, where: str) -> np.ndarray:
     """A 2-D point [x, y] from config."""
     if (not isinstance(value, (list, tuple)) or len(value) != 2

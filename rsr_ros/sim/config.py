@@ -13,7 +13,7 @@ import numpy as np
 import yaml
 
 from rsr_ros.domains.config import config_dir, load_yaml, need, point
-from rsr_ros.domains.floorplan import FloorPlan
+from rsr_ros.domains.service_robot.floorplan import FloorPlan
 from rsr_ros.errors import ConfigError
 from rsr_ros.sim.failures import FailureRates
 

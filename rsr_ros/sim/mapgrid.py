@@ -11,7 +11,7 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
-from rsr_ros.domains.floorplan import FloorPlan
+from rsr_ros.domains.service_robot.floorplan import FloorPlan
 from rsr_ros.sim.world import wall_box, wall_segments
 
 #: Cell size (m): Nav2's and TurtleBot3's default map resolution.

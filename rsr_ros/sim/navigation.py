@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from rsr_ros.domains.floorplan import FloorPlan
+from rsr_ros.domains.service_robot.floorplan import FloorPlan
 from rsr_ros.errors import UsageError
 
 #: The goal is reached within this distance (m).

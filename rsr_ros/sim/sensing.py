@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import pybullet as p
 
-from rsr_ros.domains.floorplan import FloorPlan
+from rsr_ros.domains.service_robot.floorplan import FloorPlan
 from rsr_ros.sim.human import Human, HUMAN_RADIUS
 
 #: Rays start this far (m) outside the robot's body so they do not hit the robot itself.

@@ -10,7 +10,7 @@ from dataclasses import dataclass
 
 import pybullet as p
 
-from rsr_ros.domains.floorplan import FloorPlan
+from rsr_ros.domains.service_robot.floorplan import FloorPlan
 from rsr_ros.errors import ConfigError
 
 #: Coordinates closer than this (m) are the same line / the same interval end.

@@ -1,13 +1,13 @@
 """Benchmark: exact cost-optimal synthesis for the service robot against the number c of
-candidate rooms, the knowledge DP (``rsr_ros.domains.knowledge_dp``) beside the explicit
-dense game (``ServiceRobot`` + ``core.gr1`` + ``core.optimal``).
+candidate rooms, the knowledge DP (``rsr_ros.domains.service_robot.knowledge_dp``)
+beside the explicit dense game (``ServiceRobot`` + ``core.gr1`` + ``core.optimal``).
 
 Each (method, c) runs in its own subprocess, so its peak resident memory
 (``resource.getrusage``, ``ru_maxrss``; ``baseline_rss_mb`` is the interpreter with the
 imports, before the work) is its own; the time is build + solve of C*(p) at the uniform p
 (one strategy); the explicit method computes its winning region with ``core.gr1``.
-Rooms: ``rsr_ros.domains.apartment.scaling_config`` (the packaged plan up to c = 8, a
-generated 10-room plan beyond).  Where both methods run, their
+Rooms: ``rsr_ros.domains.service_robot.apartment.scaling_config`` (the packaged plan up to
+c = 8, a generated 10-room plan beyond).  Where both methods run, their
 C* must agree bit for bit.  Plot: bench/scaling.png.
 """
 from __future__ import annotations
@@ -21,9 +21,9 @@ import time
 import warnings
 
 from rsr_ros.apps.plots.scaling import plot
-from rsr_ros.domains.apartment import scaling_config
-from rsr_ros.domains.knowledge_dp import KnowledgeDP
 from rsr_ros.domains.service_robot import ServiceRobot
+from rsr_ros.domains.service_robot.apartment import scaling_config
+from rsr_ros.domains.service_robot.knowledge_dp import KnowledgeDP
 
 #: Candidate-room counts per method (full run, quick run).
 DP_ROOMS, DP_ROOMS_QUICK = tuple(range(3, 11)), (3, 4, 5, 6, 8)
@@ -84,4 +84,5 @@ def run(quick: bool = False) -> dict:
     return {'rows': rows, 'bit_for_bit_agreement': {str(c): v for c, v in agree.items()},
             'targets': {str(c): v for c, v in targets.items()}, 'target_mb': TARGET_MB,
             'plot': PLOT, 'p': 'uniform over the candidate rooms',
-            'rooms': 'c <= 8: the packaged plan; c > 8: domains.apartment.apartment(c)'}
+            'rooms': ('c <= 8: the packaged plan; c > 8: '
+                      'domains.service_robot.apartment.apartment(c)')}

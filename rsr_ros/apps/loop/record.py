@@ -13,7 +13,7 @@ from __future__ import annotations
 import functools
 import math
 
-from rsr_ros.domains.floorplan import FloorPlan
+from rsr_ros.domains.service_robot.floorplan import FloorPlan
 from rsr_ros.logs import msgdefs
 from rsr_ros.logs.replay import ACTIVE_BASE
 from rsr_ros.logs.writer import McapWriter, qos_profile

@@ -7,7 +7,7 @@ import matplotlib.pyplot as plt
 matplotlib.use('Agg')
 
 #: Colours and labels per method of ``rsr_ros.apps.benchmarks.scaling``.
-STYLE = {'dp': ('tab:blue', 'knowledge DP (domains.knowledge_dp)'),
+STYLE = {'dp': ('tab:blue', 'knowledge DP (service_robot.knowledge_dp)'),
          'explicit': ('tab:red', 'explicit dense game (core.gr1 + core.optimal)')}
 
 

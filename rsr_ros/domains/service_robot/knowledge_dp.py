@@ -1,6 +1,6 @@
 """Exact cost-optimal synthesis for the service robot by a DP over knowledge states.
 
-The explicit knowledge game (``service_robot.py``) has one state per (waypoint, battery
+The explicit knowledge game (``game``) has one state per (waypoint, battery
 level, K, phase, reveal) and grows ×2.8 per candidate room.  Its structure makes a dense
 array unnecessary: within a round the knowledge n (per candidate room, the not-seen looks
 so far; perfect sensing: K) only grows, and only at a reveal.  So problem (2) splits by n:
