@@ -5,7 +5,8 @@ vectorised over the runs: *switching* (Dirichlet estimate with forgetting → τ
 candidate strategy of least evaluated cost → θ of ``rsr_ros.core.switching`` lets it switch
 only after all three goals were met), *re-synthesis* (the search re-run at the true p at
 every change) and *uninformed* (the p-independent GR(1) strategy).  The cost is not
-linear in p (no Assumption 2), so there are no Theorem-1 bounds here.
+linear in p (no Assumption 2), so there are no Theorem-1 bounds here.  The figure is drawn
+by ``rsr_ros.apps.plots.uam``.
 """
 from __future__ import annotations
 
@@ -14,6 +15,7 @@ import time
 
 import numpy as np
 
+from rsr_ros.apps.plots.uam import plot
 from rsr_ros.bundle import format as bundles
 from rsr_ros.core.controller import SwitchedController
 from rsr_ros.core.game import NO_ACTION, Strategy
@@ -289,39 +291,6 @@ def series(sim: dict, P: np.ndarray, window: int) -> np.ndarray:
     return (P[:, :N_PORTS] * delay).max(axis=1)
 
 
-def plot(path: str, P: np.ndarray, curves: dict, estimate: np.ndarray, switches: list,
-         setup: Setup) -> None:
-    """Fig. 4: weighted maximum delay per policy (top), true and estimated p (bottom)."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-    t = np.arange(len(P))
-    fig, (top, bot) = plt.subplots(2, 1, figsize=(8, 6), sharex=True,
-                                   gridspec_kw={'height_ratios': [3, 2]})
-    style = {'switching': ('tab:purple', '-'), 're-synthesis': ('black', '--'),
-             'uninformed': ('tab:gray', '-')}
-    for name, y in curves.items():
-        top.plot(t, y, color=style[name][0], ls=style[name][1], lw=1.6, label=name)
-    for k, (_r, ts, _i, _j) in enumerate(switches):
-        top.axvline(ts, color='k', lw=0.6, alpha=0.8,
-                    label='switch (run 1)' if k == 0 else None)
-    top.set_ylabel('max$_i$ q$_i$·delay$_i$ (min)')
-    top.set_title(f'UAM hub: average maximum delay over {setup.runs} runs '
-                  f'(no Theorem-1 bounds: cost not linear in p)', fontsize=10)
-    top.legend(loc='upper left', fontsize=8)
-    colors = ('red', 'gold', 'blue', 'green')
-    for j, (name, c) in enumerate(zip(('A', 'B', 'C', 'none'), colors)):
-        bot.plot(t, P[:, j], color=c, lw=1.8, label=f'q$_{{{name}}}$')
-        bot.plot(t, estimate[:, j], color=c, lw=0.9, ls=':')
-    bot.set_ylabel('probability (dotted: mean estimate)')
-    bot.set_xlabel('time (min)')
-    bot.set_ylim(0, 1)
-    bot.legend(loc='upper right', ncol=4, fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=130)
-    plt.close(fig)
-
-
 def run(domain, out_png: str, summary_path: str, runs: int | None = None,
         seed: int | None = None, bundle_path: str | None = None, progress=None) -> dict:
     """The whole experiment; writes the figure and the summary JSON, returns the summary."""
@@ -366,7 +335,7 @@ def run(domain, out_png: str, summary_path: str, runs: int | None = None,
     curves = {name: series(sims[name], P, setup.window) for name in POLICIES}
     estimate = np.array(sw.estimates)
     first_run = [s for s in sw.switch_times if s[0] == 0]
-    plot(out_png, P, curves, estimate, first_run, setup)
+    plot(out_png, P, curves, estimate, first_run, setup.runs)
     summary = _summary(domain, setup, b, sims, bounds, sw, costs, P, seed, re_p0, re_p1, uni,
                        strategies, resynth_seconds)
     summary['figure'] = out_png
