@@ -14,6 +14,7 @@ os.environ.setdefault('MPLBACKEND', 'Agg')
 from pathlib import Path  # noqa: E402
 import select  # noqa: E402
 import shutil  # noqa: E402
+import signal  # noqa: E402
 import subprocess  # noqa: E402
 import sys  # noqa: E402
 import time  # noqa: E402
@@ -22,6 +23,7 @@ import numpy as np  # noqa: E402
 import pytest  # noqa: E402
 import rclpy  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.parameter import Parameter  # noqa: E402
 import yaml  # noqa: E402
 
 from rsr_ros import domains  # noqa: E402
@@ -29,6 +31,7 @@ from rsr_ros.bundle import format as bundles  # noqa: E402
 from rsr_ros.core import polytopes as pt  # noqa: E402
 from rsr_ros.domains.config import config_dir  # noqa: E402
 from rsr_ros.domains.service_robot import ServiceRobot  # noqa: E402
+from rsr_ros.nodes.switcher_node import SwitcherNode  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 #: Files and folders of the source tree that make up the ROS package.
@@ -38,12 +41,15 @@ PACKAGE_PARTS = ('package.xml', 'setup.py', 'setup.cfg', 'resource', 'rsr_ros', 
 #: A hang detector, not a timing claim: the nodes stop in well under 2 s on an idle machine
 #: (docs/ros.md), but a test on a busy 2-core CI machine must not fail on scheduling delay.
 SIGINT_EXIT_SECONDS = 10.0
+#: Seconds past SIGINT_EXIT_SECONDS before a process that ignored the signal is killed.
+KILL_GRACE_SECONDS = 3.0
 #: The committed strategy bundles; no test may change them.
 COMMITTED_BUNDLES = sorted((REPO / 'strategies').glob('*/bundle.json'))
-#: The packaged config's battery.resolution (2 %) breaks the paper's premise under the
-#: conservative per-edge rounding (dock → R1 → dock needs 50 of 50 levels); the tests run
-#: the packaged config at 1 % until the lead changes it (then this override is a no-op).
-TEST_RESOLUTION = 1.0
+#: The parameters of every switcher a test starts, in process or as a process (a test
+#: overrides any of them).  The probes publish one belief and keep it (no belief timeout),
+#: and they teleport: a probe's first pose is the first goal, not where a robot starts, so
+#: the node must not anchor the game state to it (restore_on_start false).
+SWITCHER_DEFAULTS = {'belief_timeout': 0.0, 'restore_on_start': False}
 
 
 @pytest.fixture(scope='session', autouse=True)
@@ -98,11 +104,13 @@ class RosHarness:
     """One private rclpy context with an executor, for in-process node tests.
 
     ``add`` puts a node on the executor (and destroys it at ``close``); ``spin_until``
-    spins until a condition holds, failing after ``wait_s`` (discovery can take seconds).
+    spins until a condition holds, failing after ``wait_s`` (discovery can take seconds);
+    ``switcher`` adds a SwitcherNode on ``files`` (config, bundle) with SWITCHER_DEFAULTS.
     """
 
-    def __init__(self, wait_s: float = 15.0):
+    def __init__(self, wait_s: float = 15.0, files: tuple[str, str] | None = None):
         self.wait_s = wait_s
+        self.config, self.bundle = files if files is not None else (None, None)
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
@@ -112,6 +120,13 @@ class RosHarness:
         self.nodes.append(node)
         self.executor.add_node(node)
         return node
+
+    def switcher(self, action_client=None, **params) -> SwitcherNode:
+        """A SwitcherNode on this context with switcher_parameters(files, **params)."""
+        values = switcher_parameters((self.config, self.bundle), **params)
+        return self.add(SwitcherNode(
+            context=self.context, action_client=action_client,
+            parameter_overrides=[Parameter(k, value=v) for k, v in values.items()]))
 
     def spin_until(self, condition, what: str) -> None:
         deadline = time.monotonic() + self.wait_s
@@ -127,6 +142,22 @@ class RosHarness:
         rclpy.try_shutdown(context=self.context)
 
 
+def switcher_parameters(files: tuple[str, str], **params) -> dict:
+    """The parameters of a test switcher: ``files`` (config, bundle), SWITCHER_DEFAULTS,
+    then ``params``."""
+    config, bundle = files
+    return {'bundle': bundle, 'config': config, **SWITCHER_DEFAULTS, **params}
+
+
+def switcher_args(files: tuple[str, str], **params) -> list[str]:
+    """switcher_parameters as ``--ros-args`` ``-p name:=value`` arguments of a process."""
+    args = []
+    for name, value in switcher_parameters(files, **params).items():
+        text = ('true' if value else 'false') if isinstance(value, bool) else str(value)
+        args += ['-p', f'{name}:={text}']
+    return args
+
+
 def read_until(proc, text: str, timeout: float, seen: str = '') -> str:
     """Read a child process's stdout (bytes pipe) until ``text`` appears in ``seen`` and
     what it prints next (returned); fail on timeout."""
@@ -139,7 +170,43 @@ def read_until(proc, text: str, timeout: float, seen: str = '') -> str:
     return seen
 
 
-# -- the service robot at TEST_RESOLUTION ------------------------------------------------
+def stop(proc, sig: int = signal.SIGINT, seen: str = '') -> tuple[int, float, str]:
+    """Send ``sig`` to ``proc`` and wait for it to exit, killing it after
+    SIGINT_EXIT_SECONDS + KILL_GRACE_SECONDS: (exit code, seconds it took, ``seen`` and the
+    rest of its piped output)."""
+    start = time.monotonic()
+    proc.send_signal(sig)
+    try:
+        out, _ = proc.communicate(timeout=SIGINT_EXIT_SECONDS + KILL_GRACE_SECONDS)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        out, _ = proc.communicate()
+    took = time.monotonic() - start
+    if isinstance(out, bytes):
+        out = out.decode(errors='replace')
+    return proc.returncode, took, seen + (out or '')
+
+
+def assert_clean_exit(stopped: tuple[int, float, str], what: str = 'the process',
+                      log: str | None = None) -> None:
+    """Assert what ``stop`` returned: exit 0, within SIGINT_EXIT_SECONDS, no traceback in
+    its output (or in ``log``, for a process that writes to a file)."""
+    code, took, out = stopped
+    out = out if log is None else log
+    assert took < SIGINT_EXIT_SECONDS, f'{what} took {took:.2f} s to stop: {out[-3000:]}'
+    assert code == 0, f'{what} exited {code}: {out[-3000:]}'
+    assert 'Traceback' not in out, f'{what} printed a traceback: {out[-3000:]}'
+
+
+def assert_stops(proc, sig: int = signal.SIGINT, what: str = 'the process',
+                 seen: str = '') -> str:
+    """Send ``sig`` to ``proc`` and assert a clean exit (assert_clean_exit); its output."""
+    stopped = stop(proc, sig, seen)
+    assert_clean_exit(stopped, what)
+    return stopped[2]
+
+
+# -- the service robot on the packaged config ---------------------------------------------
 def packaged_config() -> dict:
     """The packaged service_robot.yaml, parsed."""
     with open(os.path.join(config_dir(), 'service_robot.yaml'), encoding='utf-8') as f:
@@ -147,12 +214,11 @@ def packaged_config() -> dict:
 
 
 def write_config(folder, name='cfg.yaml', **battery) -> str:
-    """The packaged config at TEST_RESOLUTION (``battery`` keys overridden) in ``folder``.
+    """The packaged config (``battery`` keys overridden) in ``folder``.
 
     The robot's URDF path is made absolute, so the copy loads from any folder.
     """
     cfg = packaged_config()
-    cfg['battery']['resolution'] = TEST_RESOLUTION
     cfg['battery'].update(battery)
     cfg['robot']['urdf'] = os.path.join(config_dir(), cfg['robot']['urdf'])
     path = os.path.join(str(folder), name)

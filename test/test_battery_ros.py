@@ -11,12 +11,10 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Odometry
 import pytest
 import rclpy
-from rclpy.parameter import Parameter
 from sensor_msgs.msg import BatteryState
 from std_msgs.msg import String
 
 from rsr_ros.nodes.common import EVENT_QOS, OBSERVATION_QOS, STREAM_QOS
-from rsr_ros.nodes.switcher_node import SwitcherNode
 from rsr_ros.runtime import wire
 
 #: Seconds to wait for discovery or a message.
@@ -27,13 +25,8 @@ TIMEOUT_S = 1.0
 
 @pytest.fixture
 def ros(files):
-    r = RosHarness(WAIT_S)
-    config, bundle = files
-    params = {'bundle': bundle, 'config': config, 'belief_timeout': 0.0,
-              'battery_timeout': TIMEOUT_S, 'pose_source': 'map',
-              'restore_on_start': False}      # the probe teleports to its first goal
-    r.node = r.add(SwitcherNode(context=r.context, parameter_overrides=[
-        Parameter(k, value=v) for k, v in params.items()]))
+    r = RosHarness(WAIT_S, files)
+    r.node = r.switcher(battery_timeout=TIMEOUT_S, pose_source='map')
     probe = r.add(rclpy.create_node('battery_probe', context=r.context))
     r.decisions, r.diagnostics = [], []
     probe.create_subscription(String, 'decision', lambda m: r.decisions.append(

@@ -1,11 +1,10 @@
 """belief_node over ROS: observations in, labelled beliefs out, equal to the core filter."""
 import os
-import signal
 import subprocess
 import sys
 import time
 
-from conftest import read_until, RosHarness, SIGINT_EXIT_SECONDS
+from conftest import assert_stops, read_until, RosHarness
 import numpy as np
 import pytest
 import rclpy
@@ -155,11 +154,7 @@ def test_node_process_serves_late_joiners_and_stops_on_sigint(ros):
         _, got = ros.probe()
         ros.spin_until(lambda: got['belief'], 'the latched belief from the node process')
         assert wire.decode_belief(got['belief'][-1]) == {r: 1 / 3 for r in ('R1', 'R4', 'R8')}
-        proc.send_signal(signal.SIGINT)
-        start = time.monotonic()
-        code = proc.wait(timeout=SIGINT_EXIT_SECONDS + 3.0)
-        assert time.monotonic() - start < SIGINT_EXIT_SECONDS
-        assert code == 0
+        assert_stops(proc, what='belief_node')
     finally:
         if proc.poll() is None:
             proc.kill()

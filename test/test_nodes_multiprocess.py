@@ -7,11 +7,10 @@ belief to the switcher once the switcher has acknowledged it, so both runtimes s
 inputs in one order.
 """
 import json
-import signal
 import subprocess
 import time
 
-from conftest import install_env, SIGINT_EXIT_SECONDS
+from conftest import assert_clean_exit, install_env, stop, switcher_args
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -49,22 +48,12 @@ def start(install, exe, *ros_args, log):
                             stderr=subprocess.STDOUT)
 
 
-def stop(proc):
-    proc.send_signal(signal.SIGINT)
-    t0 = time.monotonic()
-    rc = proc.wait(timeout=10)
-    return rc, time.monotonic() - t0
-
-
 def test_belief_and_switcher_processes_follow_the_core(colcon_install, files, tmp_path):
     config, bundle_path = files
     logs = {n: open(tmp_path / f'{n}.log', 'w+') for n in ('belief_node', 'switcher_node')}
     procs = {'belief_node': start(colcon_install, 'belief_node', log=logs['belief_node']),
-             'switcher_node': start(colcon_install, 'switcher_node', '-p',
-                                    f'bundle:={bundle_path}', '-p', f'config:={config}',
-                                    '-p', 'belief_timeout:=0.0', '-p', 'pose_source:=map',
-                                    # the test teleports the robot to its first goal
-                                    '-p', 'restore_on_start:=false',
+             'switcher_node': start(colcon_install, 'switcher_node',
+                                    *switcher_args(files, pose_source='map'),
                                     '-r', 'belief:=belief_relay',
                                     log=logs['switcher_node'])}
     context = rclpy.Context()
@@ -194,10 +183,8 @@ def test_belief_and_switcher_processes_follow_the_core(colcon_install, files, tm
         node.destroy_node()
         executor.shutdown()
         rclpy.try_shutdown(context=context)
-    for name, (rc, dt) in results.items():
-        assert rc == 0, f'{name} exited {rc}: {read(name)}'
-        assert dt < SIGINT_EXIT_SECONDS, f'{name} took {dt:.2f} s to stop'
-        assert 'Traceback' not in read(name)
+    for name, stopped in results.items():
+        assert_clean_exit(stopped, name, log=read(name))
 
 
 def steps(messages) -> int:

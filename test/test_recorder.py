@@ -5,7 +5,7 @@ import subprocess
 import sys
 import time
 
-from conftest import read_until, SIGINT_EXIT_SECONDS
+from conftest import assert_stops, read_until
 from nav_msgs.msg import Odometry
 import pytest
 import rclpy
@@ -79,16 +79,6 @@ def publish_odom(executor, pub, first, count):
         executor.spin_once(timeout_sec=0.01)
 
 
-def stop(proc, sig):
-    start = time.monotonic()
-    proc.send_signal(sig)
-    try:
-        out, _ = proc.communicate(timeout=10)
-    finally:
-        proc.kill()
-    return proc.returncode, time.monotonic() - start, out
-
-
 @pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
 def test_signal_finalises_a_file_rosbags_opens(tmp_path, ros, sig):
     node, executor = ros
@@ -100,10 +90,7 @@ def test_signal_finalises_a_file_rosbags_opens(tmp_path, ros, sig):
     wait_for_subscribers(executor, [goal, odom], proc)
     publish_odom(executor, odom, 0, 30)
     wait_for_flushed(executor, out, 31, proc)  # every message arrived before the signal
-    code, took, text = stop(proc, sig)
-    assert code == 0, text
-    assert took < SIGINT_EXIT_SECONDS, text
-    assert 'Traceback' not in text
+    assert_stops(proc, sig, 'recorder_node')
 
     with AnyReader([out]) as bag:
         rows = [(c.topic, bag.deserialize(raw, c.msgtype)) for c, _, raw in bag.messages()]
@@ -165,10 +152,8 @@ def test_default_output_is_a_new_timestamped_bag(tmp_path):
     for n in range(2):
         proc = subprocess.Popen([sys.executable, '-m', 'rsr_ros.nodes.recorder_node'],
                                 cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.STDOUT)
-        read_until(proc, 'recording', DISCOVERY_TIMEOUT)
-        proc.send_signal(signal.SIGINT)
-        assert proc.wait(DISCOVERY_TIMEOUT) == 0
-        proc.stdout.close()
+        seen = read_until(proc, 'recording', DISCOVERY_TIMEOUT)
+        assert_stops(proc, what='recorder_node', seen=seen)
         bags = sorted(p.name for p in tmp_path.iterdir())
         assert len(bags) == n + 1 and all(b.startswith('rosbag2_') for b in bags), bags
     for bag in tmp_path.iterdir():

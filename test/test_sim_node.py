@@ -1,11 +1,10 @@
 """sim_node over ROS: /clock advances, odom/battery stream, a goal moves the robot, SIGINT."""
 import os
-import signal
 import subprocess
 import sys
 import time
 
-from conftest import read_until, RosHarness, SIGINT_EXIT_SECONDS
+from conftest import assert_stops, read_until, RosHarness
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Twist, Vector3
 from nav_msgs.msg import OccupancyGrid, Odometry
 import pytest
@@ -231,11 +230,7 @@ def test_process_publishes_clock_and_stops_on_sigint(ros):
         read_until(proc, 'sim_node ready', WAIT_S)
         _, got, _ = probe(context, add)
         spin_until(lambda: len(got['clock']) > 2 and got['human_truth'], 'clock from process')
-        proc.send_signal(signal.SIGINT)
-        start = time.monotonic()
-        code = proc.wait(timeout=SIGINT_EXIT_SECONDS + 3.0)
-        assert time.monotonic() - start < SIGINT_EXIT_SECONDS
-        assert code == 0
+        assert_stops(proc, what='sim_node')
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -10,14 +10,13 @@ from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 import pytest
 import rclpy
-from rclpy.parameter import Parameter
 from rclpy.qos import qos_profile_sensor_data, QoSProfile
 from sensor_msgs.msg import BatteryState
 from std_msgs.msg import String
 
 from rsr_ros.nodes.belief_node import to_msg
 from rsr_ros.nodes.common import SENSOR_QOS, STATE_QOS
-from rsr_ros.nodes.switcher_node import goal_yaw, odom_to_map, SwitcherNode
+from rsr_ros.nodes.switcher_node import goal_yaw, odom_to_map
 from rsr_ros.runtime import wire
 
 WAIT_S = 20.0
@@ -25,15 +24,7 @@ WAIT_S = 20.0
 
 @pytest.fixture
 def ros(files):
-    r = RosHarness(WAIT_S)
-    r.config, r.bundle = files
-
-    def switcher(**params):
-        values = {'bundle': r.bundle, 'config': r.config, 'belief_timeout': 0.0,
-                  'restore_on_start': False, **params}    # the probe teleports
-        return r.add(SwitcherNode(context=r.context, parameter_overrides=[
-            Parameter(k, value=v) for k, v in values.items()]))
-    r.switcher = switcher
+    r = RosHarness(WAIT_S, files)
     r.probe = r.add(rclpy.create_node('ecosystem_probe', context=r.context))
     yield r
     r.close()

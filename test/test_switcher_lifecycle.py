@@ -5,33 +5,24 @@ from geometry_msgs.msg import PoseStamped
 import pytest
 import rclpy
 from rclpy.lifecycle import TransitionCallbackReturn
-from rclpy.parameter import Parameter
 
 from rsr_ros.errors import BundleError
 from rsr_ros.nodes.belief_node import to_msg
 from rsr_ros.nodes.common import STATE_QOS
-from rsr_ros.nodes.switcher_node import SwitcherNode
 
 WAIT_S = 20.0
 SUCCESS = TransitionCallbackReturn.SUCCESS
 
 
 @pytest.fixture
-def ros():
-    r = RosHarness(WAIT_S)
+def ros(files):
+    r = RosHarness(WAIT_S, files)
     yield r
     r.close()
 
 
-def make(ros, bundle, config, **params):
-    values = {'bundle': bundle, 'config': config, 'belief_timeout': 0.0, **params}
-    return ros.add(SwitcherNode(context=ros.context, parameter_overrides=[
-        Parameter(k, value=v) for k, v in values.items()]))
-
-
-def test_transitions(ros, files, tmp_path):
-    config, bundle = files
-    node = make(ros, bundle, config, autostart=False, goal_period=0.0)
+def test_transitions(ros):
+    node = ros.switcher(autostart=False, goal_period=0.0)
     probe = ros.add(rclpy.create_node('lifecycle_probe', context=ros.context))
     goals = []
     probe.create_subscription(PoseStamped, 'goal_pose', goals.append, STATE_QOS)
@@ -63,12 +54,11 @@ def test_transitions(ros, files, tmp_path):
     assert node.trigger_cleanup() == SUCCESS and node.runtime is None
 
 
-def test_configure_fails_on_a_bad_bundle_and_autostart_raises(ros, files, tmp_path):
-    config, _ = files
+def test_configure_fails_on_a_bad_bundle_and_autostart_raises(ros, tmp_path):
     missing = str(tmp_path / 'none.json')
-    node = make(ros, missing, config, autostart=False)
+    node = ros.switcher(bundle=missing, autostart=False)
     assert node.trigger_configure() == TransitionCallbackReturn.FAILURE
     assert isinstance(node.configure_error, BundleError) and 'none.json' in str(
         node.configure_error)
     with pytest.raises(BundleError, match='none.json'):
-        make(ros, missing, config)
+        ros.switcher(bundle=missing)

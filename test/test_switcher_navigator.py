@@ -15,13 +15,12 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 import pytest
 import rclpy
 from rclpy.lifecycle import TransitionCallbackReturn
-from rclpy.parameter import Parameter
 from rclpy.task import Future
 
 from rsr_ros.errors import ConfigError
 from rsr_ros.nodes.common import EVENT_QOS
 from rsr_ros.nodes.goal_output import ACTION_NAME, ActionGoalOutput, navigate_to_pose
-from rsr_ros.nodes.switcher_node import goal_yaw, SwitcherNode
+from rsr_ros.nodes.switcher_node import goal_yaw
 
 WAIT_S = 20.0
 SUCCESS = TransitionCallbackReturn.SUCCESS
@@ -97,18 +96,17 @@ class FakeClient:
         self.destroyed = True
 
 
+class Ros(RosHarness):
+    """The harness whose switcher sends NavigateToPose goals through ``client`` (a fake)."""
+
+    def switcher(self, client=None, **params):
+        return super().switcher(action_client=None if client is None else (client, FakeGoal),
+                                **{'goal_output': 'action', 'goal_period': 0.0, **params})
+
+
 @pytest.fixture
 def ros(files):
-    r = RosHarness(WAIT_S)
-    r.config, r.bundle = files
-
-    def switcher(client=None, **params):
-        values = {'bundle': r.bundle, 'config': r.config, 'belief_timeout': 0.0,
-                  'goal_output': 'action', 'goal_period': 0.0, **params}
-        return r.add(SwitcherNode(
-            context=r.context, action_client=None if client is None else (client, FakeGoal),
-            parameter_overrides=[Parameter(k, value=v) for k, v in values.items()]))
-    r.switcher = switcher
+    r = Ros(WAIT_S, files)
     r.probe = r.add(rclpy.create_node('navigator_probe', context=r.context))
     r.diagnostics = []
     r.probe.create_subscription(DiagnosticArray, '/diagnostics', r.diagnostics.append, EVENT_QOS)

@@ -1,12 +1,11 @@
 """switcher_node in-process (own rclpy.Context): topics equal to the core runtime, bad input."""
 import json
 import os
-import signal
 import subprocess
 import sys
 import time
 
-from conftest import RosHarness, SIGINT_EXIT_SECONDS
+from conftest import assert_stops, RosHarness
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Odometry
 import numpy as np
@@ -20,7 +19,6 @@ from rsr_ros.bundle import format as bundles
 from rsr_ros.domains.service_robot import ServiceRobot
 from rsr_ros.nodes.belief_node import to_msg
 from rsr_ros.nodes.common import EVENT_QOS, OBSERVATION_QOS, STATE_QOS, STREAM_QOS
-from rsr_ros.nodes.switcher_node import SwitcherNode
 from rsr_ros.runtime.mission import MissionRuntime
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -33,16 +31,10 @@ class Ros(RosHarness):
     """One private context: the node under test, a probe publishing inputs, recording outputs."""
 
     def __init__(self, files):
-        super().__init__(WAIT_S)
-        self.config, self.bundle = files
+        super().__init__(WAIT_S, files)
 
     def switcher(self, **params):
-        # this probe sends map-frame Odometry, and teleports: its first pose is the first
-        # goal, not where a robot starts, so the node must not restore from it
-        values = {'bundle': self.bundle, 'config': self.config, 'belief_timeout': 0.0,
-                  'pose_source': 'map', 'restore_on_start': False, **params}
-        overrides = [Parameter(k, value=v) for k, v in values.items()]
-        return self.add(SwitcherNode(context=self.context, parameter_overrides=overrides))
+        return super().switcher(**{'pose_source': 'map', **params})  # map-frame Odometry
 
     def probe(self):
         node = self.add(rclpy.create_node('switcher_probe', context=self.context))
@@ -218,13 +210,7 @@ def test_params_file_and_sigint(files):
             if 'switcher_node ready' in line or not line:
                 break
         assert any('no belief yet' in x for x in lines), ''.join(lines)
-        proc.send_signal(signal.SIGINT)
-        t0 = time.monotonic()
-        rc = proc.wait(timeout=10)
-        assert time.monotonic() - t0 < SIGINT_EXIT_SECONDS
-        out = ''.join(lines) + proc.stdout.read()
-        assert rc == 0, out[-3000:]
-        assert 'Traceback' not in out
+        assert_stops(proc, what='switcher_node', seen=''.join(lines))
     finally:
         if proc.poll() is None:
             proc.kill()
