@@ -2,7 +2,7 @@
 import itertools
 import math
 
-from conftest import edge_levels, packaged_config, TEST_RESOLUTION
+from conftest import edge_levels, packaged_config
 import numpy as np
 import pytest
 
@@ -99,7 +99,6 @@ def brute_force(robot):
     this greedy rule is the optimal charging for the order.
     """
     cfg = packaged_config()
-    cfg['battery']['resolution'] = TEST_RESOLUTION
     bat, v, fp = cfg['battery'], cfg['robot']['nav_speed'], robot.floorplan
     B = round(bat['capacity'] / bat['resolution'])
     per_charge = math.floor(bat['charge_step'] * bat['charge_per_second'] / bat['resolution'])

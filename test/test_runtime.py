@@ -4,7 +4,6 @@ The test config and bundle (the ``files`` fixture) come from conftest.py.
 """
 import math
 
-from conftest import TEST_RESOLUTION
 import numpy as np
 import pytest
 
@@ -125,6 +124,7 @@ def test_goal_is_the_next_event_waypoint(loaded):
 
 def test_waits_for_arrival_observation_and_battery(loaded):
     rt = make(loaded, arrival_tolerance=0.2)
+    per_level = rt.domain.battery.resolution        # percent per battery level
     rt.on_belief(loaded[0].P[0], stamp=0.0)
     rt.on_battery(100.0)
     kind, node = rt.need
@@ -141,15 +141,15 @@ def test_waits_for_arrival_observation_and_battery(loaded):
     assert rt.on_observation('R8', False).decisions == ()   # other room: kept for later
     (reveal,) = rt.on_observation('R1', False).decisions
     assert (reveal.e, reveal.a) == (NOT_HERE, rt.STAY) and reveal.output_name == 'stay'
-    assert rt.on_battery(rt.level_of[rt.g] * TEST_RESOLUTION).decisions == ()
+    assert rt.on_battery(rt.level_of[rt.g] * per_level).decisions == ()
     while rt.need[0] != 'battery':
         drv.answer()
     level = rt.need[1]
     t = drv.t + 10.0
-    assert rt.on_battery((level - 1) * TEST_RESOLUTION, now=t).decisions == ()
-    assert rt.on_battery((level - 1) * TEST_RESOLUTION, now=t + 1).decisions == ()
-    assert rt.on_battery(level * TEST_RESOLUTION, now=t + 2).decisions == ()   # one alone
-    assert len(rt.on_battery(level * TEST_RESOLUTION, now=t + 3).decisions) >= 1
+    assert rt.on_battery((level - 1) * per_level, now=t).decisions == ()
+    assert rt.on_battery((level - 1) * per_level, now=t + 1).decisions == ()
+    assert rt.on_battery(level * per_level, now=t + 2).decisions == ()   # one alone
+    assert len(rt.on_battery(level * per_level, now=t + 3).decisions) >= 1
 
 
 def test_switch_only_after_every_goal_was_visited(loaded):

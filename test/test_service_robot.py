@@ -1,5 +1,5 @@
 """The service-robot knowledge game: structure, battery model, premise check, API."""
-from conftest import edge_levels, packaged_config, TEST_RESOLUTION, write_config
+from conftest import edge_levels, packaged_config, write_config
 import numpy as np
 import pytest
 
@@ -20,7 +20,6 @@ def test_game_well_formed(robot):
     assert spec.m == 0 and spec.n == 1
     assert np.array_equal(spec.guarantees[0], robot.found)
     cfg = packaged_config()
-    cfg['battery']['resolution'] = TEST_RESOLUTION
     D = robot.degree
     for s in range(S):
         st = robot.decode(s)
@@ -66,7 +65,6 @@ def test_game_well_formed(robot):
 
 def test_premise_holds_with_the_packaged_geometry(robot):
     cfg = packaged_config()
-    cfg['battery']['resolution'] = TEST_RESOLUTION
     fp, B = robot.floorplan, robot.battery.B
 
     def levels(i, j):
