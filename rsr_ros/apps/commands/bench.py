@@ -1,4 +1,4 @@
-"""``rsr bench``: run the benchmarks in ``rsr_ros/benchmarks`` into ``bench/results.json``.
+"""``rsr bench``: run the benchmarks in ``rsr_ros/apps/benchmarks`` into ``bench/results.json``.
 
 Each benchmark module has ``run(quick=False) -> dict``. Results are merged into the
 existing file topic by topic, with the machine they ran on; ratios are computed from
