@@ -5,6 +5,9 @@ PYTHON ?= python3.11
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+# Nav2's NavigateToPose built into .venv (tools/build_nav2_msgs.py; written on success only:
+# without a C compiler every make says so in one line and the NavigateToPose tests skip)
+NAV2_STAMP := $(VENV)/.nav2_msgs
 export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 export PYTHONDONTWRITEBYTECODE := 1
 export MPLBACKEND := Agg
@@ -19,7 +22,11 @@ $(STAMP): requirements.txt
 	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
 	touch $(STAMP)
 
-venv: $(STAMP)
+$(NAV2_STAMP): $(STAMP) requirements-nav2.txt tools/build_nav2_msgs.py $(wildcard tools/nav2_msgs/* tools/nav2_msgs/action/*)
+	$(PY) -m pip install --quiet -r requirements-nav2.txt
+	$(PY) tools/build_nav2_msgs.py --stamp $(NAV2_STAMP)
+
+venv: $(STAMP) $(NAV2_STAMP)
 
 synth: $(STAMP)
 	$(PY) -m rsr_ros synth --domain service_robot --if-stale
@@ -27,7 +34,7 @@ synth: $(STAMP)
 demo: $(STAMP)
 	$(PY) -m rsr_ros demo
 
-test: $(STAMP)
+test: $(STAMP) $(NAV2_STAMP)
 	$(PY) -m pytest -q test
 
 bench: $(STAMP)
