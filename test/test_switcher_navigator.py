@@ -1,10 +1,11 @@
 """switcher_node's NavigateToPose output (issue 11, item 2): ``goal_output: action`` behind
-the same interface as the goal_pose topic.  nav2_msgs is not installable here (not on
-PyPI), so the node runs with an injected fake action client (rclpy's futures, the goal
-handle's and result's fields as rclpy and nav2_msgs have them); the real client's test at
-the end runs only where nav2_msgs is importable (docs/ros.md).
+the same interface as the goal_pose topic, with an injected fake action client (rclpy's
+futures, the goal handle's and result's fields as rclpy and nav2_msgs have them), so each
+answer of the server comes exactly when the test says; the give-up after ``goal_attempts``
+failures, for both outputs; the one-line error without nav2_msgs (its import blocked).
+rclpy's real ActionClient against a real NavigateToPose server, in this process and in
+another: test_switcher_navigator_nav2.py.
 """
-import importlib.util
 import math
 import subprocess
 import sys
@@ -16,15 +17,18 @@ import pytest
 import rclpy
 from rclpy.lifecycle import TransitionCallbackReturn
 from rclpy.task import Future
+from std_msgs.msg import String
 
 from rsr_ros.errors import ConfigError
 from rsr_ros.nodes.common import EVENT_QOS
-from rsr_ros.nodes.goal_output import ACTION_NAME, ActionGoalOutput, navigate_to_pose
+from rsr_ros.nodes.goal_output import ACTION_NAME, GOAL_ATTEMPTS, navigate_to_pose
 from rsr_ros.nodes.switcher_node import goal_yaw
+from rsr_ros.runtime import wire
 
 WAIT_S = 20.0
 SUCCESS = TransitionCallbackReturn.SUCCESS
-HAVE_NAV2 = importlib.util.find_spec('nav2_msgs') is not None
+#: Makes ``import nav2_msgs`` fail as where it is not installed (a None in sys.modules).
+BLOCK_NAV2 = "import sys; sys.modules['nav2_msgs'] = sys.modules['nav2_msgs.action'] = None; "
 
 
 class FakeGoal:
@@ -85,6 +89,7 @@ class FakeClient:
 
     def send_goal_async(self, goal, feedback_callback=None):
         handle = FakeHandle(goal, self.accept is not False)
+        handle.feedback = feedback_callback
         self.goals.append(handle)
         response = Future()
         self.responses.append(response)
@@ -201,16 +206,91 @@ def test_deactivate_cancels_and_activate_sends_again(ros):
     assert client.destroyed
 
 
-def test_action_without_nav2_msgs_is_a_one_line_error(ros):
-    if HAVE_NAV2:
-        pytest.skip('nav2_msgs is importable here')
+def test_gives_up_after_goal_attempts_with_an_error(ros):
+    client = FakeClient()
+    node = ros.switcher(client, goal_attempts=3)
+    for attempt in range(3):
+        assert len(client.goals) == attempt + 1
+        client.goals[-1].finish(GoalStatus.STATUS_ABORTED, 204, 'no valid path')
+    assert len(client.goals) == 3 and node.resends['abort'] == 2
+    output = node._output
+    level, text = output.status()
+    assert level == 'ERROR' and 'gave up after 3 failed attempts' in text
+    assert 'aborted (error 204: no valid path)' in text
+    ros.spin_until(lambda: DiagnosticStatus.ERROR in navigation_levels(ros),
+                   'the give-up as a /diagnostics ERROR')
+    for reason in ('overdue', 'period', 'replan', 'abort'):   # nothing goes out any more
+        node._resend(reason)
+    assert len(client.goals) == 3
+    assert node.trigger_deactivate() == SUCCESS and node.trigger_activate() == SUCCESS
+    assert len(client.goals) == 4 and output.status()[0] == 'OK'   # the goal, anew
+    client.goals[-1].finish(GoalStatus.STATUS_ABORTED)
+    assert len(client.goals) == 5 and output.failures == 1
+
+
+def test_success_resets_the_count_and_feedback_is_kept(ros):
+    client = FakeClient()
+    node = ros.switcher(client, goal_attempts=2)
+    client.goals[0].finish(GoalStatus.STATUS_ABORTED)
+    feedback = navigate_feedback(recoveries=2, remaining=1.5)
+    client.goals[1].feedback(feedback)
+    assert node._output.feedback is feedback.feedback
+    assert '2 Nav2 recoveries' not in node._output.status()[1]     # the abort's WARN first
+    client.goals[1].finish(GoalStatus.STATUS_SUCCEEDED)
+    assert node._output.failures == 0 and '2 Nav2 recoveries' in node._output.status()[1]
+    client.goals[0].feedback(navigate_feedback(recoveries=5))   # an old goal's: ignored
+    assert node._output.feedback is feedback.feedback
+    node._resend('overdue')
+    client.goals[2].finish(GoalStatus.STATUS_ABORTED)
+    assert len(client.goals) == 4                   # one failure since the success
+
+
+def test_topic_output_gives_up_too(ros):
+    node = ros.switcher(goal_output='topic', goal_attempts=2)
+    goal = node.runtime.goal
+    aborted = String(data=wire.format_navigation_status(1.0, (goal.x, goal.y), 'aborted',
+                                                        'stuck'))
+    sent = node._output.goals
+    node._on_navigation(aborted)
+    assert node._output.goals == sent + 1           # re-published once
+    node._on_navigation(aborted)
+    level, text = node._output.status()
+    assert node._output.goals == sent + 1 and level == 'ERROR' and 'aborted (stuck)' in text
+    node._resend('period')
+    assert node._output.goals == sent + 1
+
+
+def test_destroy_cancels_the_active_goal(ros):
+    client = FakeClient()
+    node = ros.switcher(client)
+    [first] = client.goals
+    ros.executor.remove_node(node)
+    ros.nodes.remove(node)
+    node.destroy_node()
+    assert first.canceled and client.destroyed and node._output.state == 'canceled'
+
+
+def navigate_feedback(recoveries=0, remaining=0.0):
+    """What rclpy hands a feedback callback: a FeedbackMessage (``feedback``)."""
+    class Feedback:
+        number_of_recoveries, distance_remaining = recoveries, remaining
+
+    class Message:
+        feedback = Feedback()
+    return Message()
+
+
+def test_action_without_nav2_msgs_is_a_one_line_error(ros, monkeypatch):
+    monkeypatch.setitem(sys.modules, 'nav2_msgs', None)
+    monkeypatch.setitem(sys.modules, 'nav2_msgs.action', None)
     with pytest.raises(ConfigError, match='nav2_msgs'):
         navigate_to_pose()
     with pytest.raises(ConfigError, match="goal_output 'action' needs nav2_msgs"):
         ros.switcher()
     out = subprocess.run(
-        [sys.executable, '-m', 'rsr_ros.nodes.switcher_node', '--ros-args', '-p',
-         f'bundle:={ros.bundle}', '-p', f'config:={ros.config}', '-p', 'goal_output:=action'],
+        [sys.executable, '-c', BLOCK_NAV2 + 'from rsr_ros.nodes.switcher_node import main; '
+         'sys.exit(main())', '--ros-args', '-p', f'bundle:={ros.bundle}', '-p',
+         f'config:={ros.config}', '-p', 'goal_output:=action'],
         capture_output=True, text=True, timeout=60)
     assert out.returncode == 2, out.stderr
     lines = [line for line in out.stderr.splitlines() if line.strip()]
@@ -222,28 +302,6 @@ def test_goal_output_is_checked(ros):
         ros.switcher(goal_output='nav2')
     with pytest.raises(ConfigError, match='action_server_timeout'):
         ros.switcher(FakeClient(), action_server_timeout=-1.0)
-
-
-@pytest.mark.skipif(not HAVE_NAV2, reason='nav2_msgs is not importable (not on PyPI)')
-def test_real_action_client_against_an_action_server(ros):
-    """Full installs only: rclpy's ActionClient and ActionServer with NavigateToPose; the
-    server aborts the first goal and lets the re-sent one succeed."""
-    from rclpy.action import ActionServer
-    NavigateToPose = navigate_to_pose()
-    goals = []
-
-    def execute(handle):
-        goals.append(handle.request.pose)
-        if len(goals) == 1:
-            handle.abort()
-        else:
-            handle.succeed()
-        return NavigateToPose.Result()
-    server = ActionServer(ros.probe, NavigateToPose, ACTION_NAME, execute)
-    node = ros.switcher(action_server_timeout=10.0)
-    assert isinstance(node._output, ActionGoalOutput)
-    ros.spin_until(lambda: node._output.results == ['aborted', 'succeeded'],
-                   'abort, re-send, success')
-    assert len(goals) == 2 and node.resends['abort'] == 1
-    assert goals[1].pose.position.x == node.runtime.goal.x
-    server.destroy()
+    with pytest.raises(ConfigError, match='goal_attempts must be >= 1, got 0'):
+        ros.switcher(FakeClient(), goal_attempts=0)
+    assert ros.switcher(FakeClient())._output.attempts == GOAL_ATTEMPTS

@@ -91,11 +91,13 @@ def build(prefix: Path, work: Path, log) -> dict:
 
 
 def tail(path: Path) -> str:
+    """The last LOG_TAIL_LINES lines of a log."""
     lines = path.read_text(errors='replace').splitlines()
     return '\n'.join(lines[-LOG_TAIL_LINES:])
 
 
 def main(argv=None) -> int:
+    """Build, or say in one line why not; the exit code (0 built or skipped, 1 failed)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument('--stamp', type=Path, required=True,
                         help='written on success (make caches the build behind it)')

@@ -4,6 +4,7 @@ from __future__ import annotations
 import copy
 import signal
 import sys
+import threading
 
 import rclpy
 from rclpy.exceptions import ParameterException
@@ -16,6 +17,8 @@ import yaml
 
 from rsr_ros.errors import RsrError, UsageError
 
+#: s between two looks at the stop flag when a node handles SIGINT / SIGTERM itself.
+SIGNAL_POLL_S = 0.1
 #: Largest --params-file read (a node's parameters: a few KiB).
 MAX_PARAMS_FILE_BYTES = 1024 * 1024
 
@@ -198,7 +201,7 @@ def _quiet_signals() -> None:
         signal.signal(sig, signal.SIG_IGN)
 
 
-def spin_main(name: str, factory, args=None) -> int:
+def spin_main(name: str, factory, args=None, own_signals: bool = False) -> int:
     """Run the node ``factory()`` until SIGINT, SIGTERM or external shutdown.
 
     Returns 0 on a clean stop, 2 (with one line on stderr, no traceback) when the node
@@ -207,9 +210,17 @@ def spin_main(name: str, factory, args=None) -> int:
     job of a script) shut the context down from another thread; a callback or the
     executor that meets the dead context then raises rclpy's RCLError (a RuntimeError):
     after a shutdown that is the stop asked for, not an error.
+
+    ``own_signals``: rclpy installs no handlers; SIGINT and SIGTERM set a flag the spin
+    looks at every SIGNAL_POLL_S, and the node is destroyed while its context is still up,
+    so it can still talk (switcher_node cancels its NavigateToPose goal).
     """
+    stop = threading.Event()
+    if own_signals:
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            signal.signal(sig, lambda *_: stop.set())
     try:
-        init(args)
+        init(args, handle_signals=not own_signals)
     except UsageError as exc:
         print(f'{name}: error: {exc}', file=sys.stderr)
         return exc.exit_code
@@ -221,7 +232,11 @@ def spin_main(name: str, factory, args=None) -> int:
     try:
         node = factory()
         executor.add_node(node)
-        executor.spin()
+        if own_signals:
+            while not stop.is_set() and rclpy.ok():
+                executor.spin_once(timeout_sec=SIGNAL_POLL_S)
+        else:
+            executor.spin()
     except (RsrError, ParameterException) as exc:
         print(f'{name}: error: {exc}', file=sys.stderr)
         code = 2

@@ -29,8 +29,8 @@ from rsr_ros.errors import ConfigError, RsrError
 from rsr_ros.nodes.common import (DECISION_QOS, declare_parameters, EVENT_QOS, labelled_array,
                                   OBSERVATION_QOS, parameter_values, publisher, SENSOR_QOS,
                                   spin_main, STATE_QOS, STATE_SUB_QOS, subscription)
-from rsr_ros.nodes.goal_output import (ACTION_NAME, ActionGoalOutput, GOAL_OUTPUTS,
-                                       navigate_to_pose, TopicGoalOutput)
+from rsr_ros.nodes.goal_output import (ACTION_NAME, ActionGoalOutput, GOAL_ATTEMPTS,
+                                       GOAL_OUTPUTS, navigate_to_pose, TopicGoalOutput)
 from rsr_ros.nodes.lock_step import Acker
 from rsr_ros.runtime import wire
 from rsr_ros.runtime.battery import BATTERY_TIMEOUT
@@ -109,6 +109,10 @@ PARAMETERS = {
         description='wall s activate waits for the NavigateToPose server (goal_output '
                     'action; 0 = do not wait); a goal waits until the server is there',
         read_only=True)),
+    'goal_attempts': (GOAL_ATTEMPTS, ParameterDescriptor(
+        description='goals of one room goal that may end aborted or canceled in a row before '
+                    'the switcher gives up (ERROR diagnostic, no re-send until the goal '
+                    'changes); >= 1', read_only=True)),
     'behavior_tree': ('', ParameterDescriptor(
         description="NavigateToPose goal's behavior_tree (goal_output action); empty = "
                     "bt_navigator's default", read_only=True)),
@@ -144,6 +148,8 @@ def check_parameters(values: dict) -> None:
     if values['goal_output'] not in GOAL_OUTPUTS:
         raise ConfigError(f'goal_output must be one of {", ".join(GOAL_OUTPUTS)}, got '
                           f'{values["goal_output"]!r}')
+    if values['goal_attempts'] < 1:
+        raise ConfigError(f'goal_attempts must be >= 1, got {values["goal_attempts"]!r}')
     if not 0.0 <= values['action_server_timeout'] < math.inf:
         raise ConfigError(f'action_server_timeout must be a finite number >= 0 s, got '
                           f'{values["action_server_timeout"]!r}')
@@ -312,14 +318,15 @@ class SwitcherNode(LifecycleNode):
     def _make_output(self, values: dict, action_client):
         """The goal output the ``goal_output`` parameter selects (docs/ros.md)."""
         if values['goal_output'] == 'topic':
-            return TopicGoalOutput(self, self._on_matched)
+            return TopicGoalOutput(self, self._on_matched, values['goal_attempts'])
         if action_client is None:
             goal_type = navigate_to_pose()      # ConfigError without nav2_msgs
             action_client = (ActionClient(self, goal_type, ACTION_NAME), goal_type.Goal)
         client, goal_class = action_client
         return ActionGoalOutput(self, client, goal_class, self._navigation_failed,
                                 server_timeout=values['action_server_timeout'],
-                                behavior_tree=values['behavior_tree'])
+                                behavior_tree=values['behavior_tree'],
+                                attempts=values['goal_attempts'])
 
     def destroy_node(self):
         self._output.destroy()
@@ -398,7 +405,11 @@ class SwitcherNode(LifecycleNode):
 
     def _navigation_failed(self, why: str) -> None:
         """The navigator gave the current goal up (an abort on navigation_status, a
-        NavigateToPose result aborted / canceled): warn, re-send it, /diagnostics WARN."""
+        NavigateToPose result aborted / canceled): warn, re-send it, /diagnostics WARN;
+        after goal_attempts in a row the output gives up (/diagnostics ERROR)."""
+        if not self._output.failed(why):
+            self._publish_diagnostics()
+            return
         self.get_logger().warning(f'navigation to {self.runtime.goal.name} {why}: '
                                   're-sending it')
         self._resend('abort')
@@ -557,7 +568,7 @@ class SwitcherNode(LifecycleNode):
 
 def main(args=None) -> int:
     """Entry point ``switcher_node``: spin until SIGINT or shutdown; 2 on bad bundle/params."""
-    return spin_main('switcher_node', SwitcherNode, args)
+    return spin_main('switcher_node', SwitcherNode, args, own_signals=True)
 
 
 if __name__ == '__main__':
