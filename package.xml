@@ -43,6 +43,9 @@
   <test_depend>python3-pytest</test_depend>
   <!-- the independent reader the log tests check rsr_ros's MCAP files with -->
   <test_depend>python3-rosbags-pip</test_depend>
+  <!-- the real NavigateToPose for the goal_output action tests (a PyPI venv builds Nav2's
+       own definition instead: tools/nav2_msgs, docs/ros.md) -->
+  <test_depend>nav2_msgs</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

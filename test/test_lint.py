@@ -2,7 +2,7 @@
 from conftest import REPO
 import pytest
 
-PATHS = [str(REPO / 'rsr_ros'), str(REPO / 'test'), str(REPO / 'setup.py')]
+PATHS = [str(REPO / 'rsr_ros'), str(REPO / 'test'), str(REPO / 'tools'), str(REPO / 'setup.py')]
 #: Docstring wording rules we relax (see test/flake8.ini); structure rules stay on.
 PEP257_IGNORES = ['D205', 'D209', 'D213', 'D400', 'D401', 'D402', 'D415']
 

@@ -53,9 +53,10 @@ def test_package_xml_declares_the_message_packages_and_the_template_test_deps():
 
 
 def test_requirements_are_pinned_and_setuptools_below_80():
-    text = (REPO / 'requirements.txt').read_text()
-    lines = [ln.split('#')[0].strip() for ln in text.splitlines()]
-    reqs = [ln for ln in lines if ln]
-    assert reqs and all('==' in r for r in reqs), 'every requirement is pinned with =='
+    for name in ('requirements-nav2.txt', 'requirements.txt'):
+        text = (REPO / name).read_text()
+        lines = [ln.split('#')[0].strip() for ln in text.splitlines()]
+        reqs = [ln for ln in lines if ln]
+        assert reqs and all('==' in r for r in reqs), f'every requirement of {name} is pinned'
     setuptools = next(r for r in reqs if r.startswith('setuptools'))
     assert int(setuptools.split('==')[1].split('.')[0]) < 80
