@@ -57,6 +57,7 @@ class GoalOutput:
     ``error`` (set when ``attempts`` goals in a row failed) an ERROR."""
 
     name = ''
+    kind = ''           # what a goal is called in the logs
 
     def __init__(self, node, attempts: int = GOAL_ATTEMPTS):
         self._node = node
