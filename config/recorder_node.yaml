@@ -4,20 +4,8 @@ recorder:
   ros__parameters:
     output: ''                     # '' = a new rosbag2_<date>-<time>/ bag in the working folder;
                                    # or a new .mcap path / bag directory (an existing log is refused)
-    topics:                        # absolute names; types and QoS are discovered from the graph
-      - /clock
-      - /odom
-      - /battery
-      - /human_observation
-      - /belief
-      - /goal
-      - /goal_room
-      - /active_strategy
-      - /bounds
-      - /switch_event
-      - /decision
-      - /human_truth
-      - /belief_posterior
+    # topics: not set = every topic of the loop (rsr_ros.runtime.wire.RECORDED_TOPICS);
+    #   a list of absolute names records only those, e.g. topics: [/decision, /belief]
     chunk_size: 786432             # bytes of uncompressed records per chunk (rosbag2's default)
     compression: zstd              # zstd | lz4 | none
     flush_period: 1.0              # s between chunk flushes: the most a SIGKILL can lose

@@ -19,7 +19,7 @@ from rsr_ros.apps.cli import main as rsr
 from rsr_ros.bundle import format as bundles
 from rsr_ros.logs.writer import McapWriter
 from rsr_ros.nodes import belief_node
-from rsr_ros.nodes.common import check_params_file
+from rsr_ros.nodes.spin import check_params_file
 
 BUNDLE = REPO / 'strategies' / 'service_robot' / 'bundle.json'
 NODES = ('belief_node', 'sim_node', 'switcher_node', 'recorder_node')

@@ -14,7 +14,7 @@ import rclpy
 from sensor_msgs.msg import BatteryState
 from std_msgs.msg import String
 
-from rsr_ros.nodes.common import EVENT_QOS, OBSERVATION_QOS, STREAM_QOS
+from rsr_ros.nodes.qos import EVENT_QOS, OBSERVATION_QOS, STREAM_QOS
 from rsr_ros.runtime import wire
 
 #: Seconds to wait for discovery or a message.

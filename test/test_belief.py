@@ -170,7 +170,7 @@ def test_observation_format_round_trips():
 @pytest.mark.parametrize('text', ['', 'R4', 'R4:', ':seen', 'R4:Seen', 'R4:seen:x', 'R4 seen',
                                   '{"room": "R4"}', None, 5])
 def test_malformed_observations_raise(text):
-    with pytest.raises(BeliefError):
+    with pytest.raises(wire.WireError):
         wire.parse_observation(text)
 
 
@@ -196,7 +196,7 @@ def test_layout_round_trips_and_decodes():
     (_msg('R1||R8', 3, 3, [0.5, 0.25, 0.25]), 'non-empty'),
 ])
 def test_bad_belief_messages_raise(msg, text):
-    with pytest.raises(BeliefError, match=text):
+    with pytest.raises(wire.WireError, match=text):
         wire.decode_belief(msg)
 
 

@@ -4,7 +4,7 @@ import re
 from conftest import REPO
 import pytest
 
-from rsr_ros.nodes.common import EVENT_QOS, OBSERVATION_QOS, STATE_QOS, STREAM_QOS
+from rsr_ros.nodes.qos import EVENT_QOS, OBSERVATION_QOS, STATE_QOS, STREAM_QOS
 
 #: (document, pattern whose group is the depth it states, the profile the nodes use); the
 #: documents' whitespace is collapsed first, so wrapped lines match.

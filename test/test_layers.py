@@ -129,8 +129,8 @@ def test_no_import_cycle_at_module_level():
 def test_the_checks_catch_a_violation(tmp_path, monkeypatch):
     """The resolver and the layer order see a core module that imports a node."""
     fake = tmp_path / 'bad.py'
-    fake.write_text('def f():\n    from rsr_ros.nodes.common import shutdown\n')
+    fake.write_text('def f():\n    from rsr_ros.nodes.spin import shutdown\n')
     monkeypatch.setitem(MODULES, 'rsr_ros.core.bad', str(fake))
     edges = [(m, t) for m, t, _ in internal_edges() if m == 'rsr_ros.core.bad']
-    assert edges == [('rsr_ros.core.bad', 'rsr_ros.nodes.common')]
-    assert layer('rsr_ros.nodes.common') > layer('rsr_ros.core.bad')
+    assert edges == [('rsr_ros.core.bad', 'rsr_ros.nodes.spin')]
+    assert layer('rsr_ros.nodes.spin') > layer('rsr_ros.core.bad')

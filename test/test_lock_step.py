@@ -31,7 +31,7 @@ def test_equal_beliefs_are_told_apart_by_their_sequence_number():
 def test_a_bad_identity_dimension_is_refused(label, size, stride):
     msg = belief([0.5, 0.25, 0.25])
     msg.layout.dim.append(NS(label=label, size=size, stride=stride))
-    with pytest.raises(wire.BeliefError, match='identity dimension'):
+    with pytest.raises(wire.WireError, match='identity dimension'):
         wire.decode_belief(msg)
 
 
@@ -53,7 +53,7 @@ def test_ack_round_trip_and_refusals():
     assert rec == {'node': 'switcher_node', 'pose': 5, 'battery': 0, 'observation': 2,
                    'belief': 3}
     for bad in ('{"node": "nav2"}', '{"node": "belief_node", "pose": -1}', '[1]', 'x'):
-        with pytest.raises(wire.BeliefError):
+        with pytest.raises(wire.WireError):
             wire.parse_ack(bad)
-    with pytest.raises(wire.BeliefError):
+    with pytest.raises(wire.WireError):
         wire.format_ack('other', {})

@@ -12,7 +12,7 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
 from rsr_ros.errors import UsageError
-from rsr_ros.logs import msgdefs, replay
+from rsr_ros.logs import msgdefs, playback
 from rsr_ros.logs.reader import open_log
 from rsr_ros.logs.writer import McapWriter, qos_profile
 from rsr_ros.nodes.recorder_node import import_message
@@ -46,7 +46,7 @@ def options(**kw):
 
 def test_schedule_streams_with_offset_and_topics(chatter_log):
     log = open_log(str(chatter_log))
-    items = list(replay.iter_schedule(log, rate=2.0, topics=['/chatter'], start_offset=0.1))
+    items = list(playback.iter_schedule(log, rate=2.0, topics=['/chatter'], start_offset=0.1))
     # the first message sets t0 (the stream's own start); /chatter starts 10 ms after /note,
     # so with /note filtered out the offsets count from the first /chatter message
     assert [i.data for i in items] == [serialization.serialize_message(String(data=str(k)))
@@ -61,7 +61,7 @@ def test_schedule_streams_with_offset_and_topics(chatter_log):
                                  {'clock': 0.0}, {'wait_for_subscribers': float('nan')}])
 def test_bad_play_options_are_usage_errors(bad):
     with pytest.raises(UsageError, match='must be a finite number'):
-        replay.check_play_args(options(**bad))
+        playback.check_play_args(options(**bad))
 
 
 def test_only_declared_message_packages_are_imported():

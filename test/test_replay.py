@@ -7,7 +7,7 @@ import pytest
 from rsr_ros.apps.cli import main as rsr
 from rsr_ros.apps.loop.engine import Engine
 from rsr_ros.apps.loop.record import encoder, write_run
-from rsr_ros.logs import replay
+from rsr_ros.logs import playback, replay
 from rsr_ros.logs.reader import LogError
 from rsr_ros.logs.writer import McapWriter
 
@@ -201,7 +201,7 @@ def test_bad_files_give_a_clear_error(tmp_path, capsys):
 
 def test_play_schedule_keeps_timing(run_log):
     path, _ = run_log
-    items, log = replay.play_schedule(str(path), rate=10.0)
+    items, log = playback.play_schedule(str(path), rate=10.0)
     assert log.intact and items[0].delay == 0.0
     assert all(a.delay <= b.delay for a, b in zip(items, items[1:]))
     assert items[-1].delay == pytest.approx(log.summary()['duration_s'] / 10.0, rel=1e-3)

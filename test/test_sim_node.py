@@ -106,7 +106,7 @@ def test_map_scan_markers_status_and_cmd_vel(ros):
     node.create_subscription(LaserScan, 'scan', got['scan'].append, STREAM_QOS)
     node.create_subscription(PoseWithCovarianceStamped, 'amcl_pose', got['amcl'].append,
                              STATE_QOS)
-    node.create_subscription(String, wire.NAVIGATION_STATUS_TOPIC, got['status'].append,
+    node.create_subscription(String, wire.NAVIGATION_STATUS.name, got['status'].append,
                              OBSERVATION_QOS)
     node.create_subscription(MarkerArray, 'map_markers', got['static'].append, STATE_QOS)
     node.create_subscription(MarkerArray, 'markers', got['markers'].append, STATE_QOS)
@@ -159,7 +159,7 @@ def wire_belief(p):
 #: with tf2_msgs, /lock_step only with lock_step.
 SIM_ENDPOINTS = [(t, 'publisher') for t in (
     '/clock', '/odom', '/battery_state', '/human_observation', '/human_truth', '/amcl_pose',
-    '/scan', '/' + wire.NAVIGATION_STATUS_TOPIC, '/map', '/map_markers', '/markers')] + [
+    '/scan', '/' + wire.NAVIGATION_STATUS.name, '/map', '/map_markers', '/markers')] + [
     (t, 'subscription') for t in ('/goal_pose', '/cmd_vel', '/belief', '/active_strategy')]
 
 

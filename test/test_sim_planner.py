@@ -11,7 +11,6 @@ from rsr_ros.apps.loop import launcher, record
 from rsr_ros.domains.config import config_dir
 from rsr_ros.errors import ConfigError
 from rsr_ros.logs import msgdefs
-from rsr_ros.nodes import recorder_node
 from rsr_ros.runtime import wire
 from rsr_ros.sim import markers
 from rsr_ros.sim.config import SimConfig
@@ -284,9 +283,9 @@ def test_navigation_status_wire_format():
         'reason': 'injected abort'}
     for bad in ('{"status": "lost", "goal": {"x": 1, "y": 2}, "stamp": 0}', '[1]', 'x',
                 '{"status": "active", "goal": {"x": true, "y": 2}, "stamp": 0}'):
-        with pytest.raises(wire.BeliefError, match='navigation status'):
+        with pytest.raises(wire.WireError, match='navigation status'):
             wire.parse_navigation_status(bad)
-    with pytest.raises(wire.BeliefError):
+    with pytest.raises(wire.WireError):
         wire.format_navigation_status(0.0, (0, 0), 'lost')
 
 
@@ -316,7 +315,7 @@ def test_foxglove_layout_shows_what_the_demo_records():
               '/navigation_status', '/decision'}
     assert wanted <= shown
     assert wanted <= set(launcher.TOPICS)                    # the demo records them
-    assert wanted - {'/decision'} <= set(recorder_node.DEFAULT_TOPICS)
+    assert wanted <= set(wire.RECORDED_TOPICS)               # the recorder's default too
     assert {'/map', '/map_markers', '/markers'} <= set(record.TOPICS)   # in-process log too
 
 

@@ -15,7 +15,7 @@ from sensor_msgs.msg import BatteryState
 from std_msgs.msg import String
 
 from rsr_ros.nodes.belief_node import to_msg
-from rsr_ros.nodes.common import SENSOR_QOS, STATE_QOS
+from rsr_ros.nodes.qos import SENSOR_QOS, STATE_QOS
 from rsr_ros.nodes.switcher_node import goal_yaw, odom_to_map
 from rsr_ros.runtime import wire
 
@@ -70,7 +70,7 @@ def test_goal_pose_faces_into_the_room_and_is_resent_after_an_abort(ros):
     node = ros.switcher(goal_period=0.0)
     got = []
     ros.probe.create_subscription(PoseStamped, 'goal_pose', got.append, STATE_QOS)
-    status = ros.probe.create_publisher(String, wire.NAVIGATION_STATUS_TOPIC, STATE_QOS)
+    status = ros.probe.create_publisher(String, wire.NAVIGATION_STATUS.name, STATE_QOS)
     ros.spin_until(lambda: got and status.get_subscription_count() > 0, 'the goal')
     goal, fp = node.runtime.goal, node.runtime.fp
     q = got[-1].pose.orientation

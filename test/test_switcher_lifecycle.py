@@ -8,7 +8,7 @@ from rclpy.lifecycle import TransitionCallbackReturn
 
 from rsr_ros.errors import BundleError
 from rsr_ros.nodes.belief_node import to_msg
-from rsr_ros.nodes.common import STATE_QOS
+from rsr_ros.nodes.qos import STATE_QOS
 
 WAIT_S = 20.0
 SUCCESS = TransitionCallbackReturn.SUCCESS

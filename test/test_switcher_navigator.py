@@ -20,8 +20,8 @@ from rclpy.task import Future
 from std_msgs.msg import String
 
 from rsr_ros.errors import ConfigError
-from rsr_ros.nodes.common import EVENT_QOS
 from rsr_ros.nodes.goal_output import ACTION_NAME, GOAL_ATTEMPTS, navigate_to_pose
+from rsr_ros.nodes.qos import EVENT_QOS
 from rsr_ros.nodes.switcher_node import goal_yaw
 from rsr_ros.runtime import wire
 

@@ -18,7 +18,7 @@ from std_msgs.msg import Float64MultiArray, Int32, String
 from rsr_ros.bundle import format as bundles
 from rsr_ros.domains.service_robot import ServiceRobot
 from rsr_ros.nodes.belief_node import to_msg
-from rsr_ros.nodes.common import EVENT_QOS, OBSERVATION_QOS, STATE_QOS, STREAM_QOS
+from rsr_ros.nodes.qos import EVENT_QOS, OBSERVATION_QOS, STATE_QOS, STREAM_QOS
 from rsr_ros.runtime.mission import MissionRuntime
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))

@@ -36,7 +36,7 @@ def test_decode_belief_accepts_exactly_what_the_runtime_accepts(runtime):
         try:
             decoded = wire.decode_belief(belief_msg(p))
             ok = True
-        except wire.BeliefError:
+        except wire.WireError:
             ok = False
         rt_ok = runtime.on_belief(dict(zip(('R1', 'R4', 'R8'), p)), 0.0).rejected is None
         assert ok == rt_ok, p
@@ -48,7 +48,7 @@ def test_decode_belief_accepts_exactly_what_the_runtime_accepts(runtime):
 
 def test_observation_round_trip_and_errors():
     assert wire.parse_observation(wire.format_observation('R4', False)) == ('R4', False)
-    with pytest.raises(wire.BeliefError, match='outcome'):
+    with pytest.raises(wire.WireError, match='outcome'):
         wire.parse_observation('R4:maybe')
 
 
@@ -57,11 +57,11 @@ def test_decision_record_round_trip_and_bombs():
     text = wire.decision_record(rec, seq=3, consumed={'pose': 7}, trigger='pose')
     back = wire.parse_decision_record(text)
     assert back['seq'] == 3 and back['stamp'] == 1.5 and back['consumed'] == {'pose': 7}
-    with pytest.raises(wire.BeliefError, match='nested deeper'):
+    with pytest.raises(wire.WireError, match='nested deeper'):
         wire.parse_decision_record('[' * 100_000 + ']' * 100_000)
-    with pytest.raises(wire.BeliefError, match='not a JSON object'):
+    with pytest.raises(wire.WireError, match='not a JSON object'):
         wire.parse_decision_record('[1, 2]')
-    with pytest.raises(wire.BeliefError, match='not JSON'):
+    with pytest.raises(wire.WireError, match='not JSON'):
         wire.parse_decision_record('{"a": ')
 
 

@@ -29,9 +29,9 @@ def test_stamped_observation_round_trips_and_the_old_form_is_still_accepted():
     ('{' + ' ' * 2000 + '}', 'longer than'),
 ])
 def test_bad_stamped_observations_name_the_problem(text, words):
-    with pytest.raises(wire.BeliefError, match=words):
+    with pytest.raises(wire.WireError, match=words):
         wire.parse_stamped_observation(text)
-    with pytest.raises(wire.BeliefError):
+    with pytest.raises(wire.WireError):
         wire.parse_observation(text)
 
 

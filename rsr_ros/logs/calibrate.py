@@ -19,7 +19,7 @@ import math
 import numpy as np
 
 from rsr_ros.errors import UsageError
-from rsr_ros.logs.replay import read_run
+from rsr_ros.logs.runlog import read_run
 
 #: Pose topics, preferred first (a map-frame pose; the sim's map-frame odom otherwise).
 POSE_TOPICS = ('/amcl_pose', '/odom')
@@ -70,7 +70,7 @@ class Calibration:
 
 
 def _series(run, kind: str, topics, width: int, what: str):
-    """The first ``width`` columns of the log's ``kind`` inputs (replay.RunLog.series:
+    """The first ``width`` columns of the log's ``kind`` inputs (runlog.RunLog.series:
     ``topics[0]``, else the older name ``topics[1]``) as an array."""
     rows = [row[:width] for row in run.series(kind)]
     if rows:

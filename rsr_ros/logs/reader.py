@@ -8,11 +8,10 @@ and, where it carries one, its CRC matches), then stops and says where and why
 :class:`LogError` naming the file and the byte offset.  Messages come in file order, which for
 the recorder is receive order (rosbag2's default read order).
 
-Any input is read in bounded memory and time: a record is read only when its whole length
-lies inside the file, chunks larger than :data:`MAX_CHUNK_BYTES` uncompressed are refused,
-and the YAML inside a file (channel QoS, the ``rosbag2`` metadata, ``metadata.yaml``) is
-parsed without aliases (a 703-byte alias bomb once expanded to gigabytes) and under
-:data:`MAX_YAML_BYTES`.  A bag directory's ``metadata.yaml`` may only name a file inside it.
+Any input is read in bounded memory and time: records and chunks as
+:mod:`rsr_ros.logs.records` reads them (a record only when its whole length lies inside the
+file, chunks larger than ``MAX_CHUNK_BYTES`` uncompressed refused), and the YAML inside a
+file and a bag directory's ``metadata.yaml`` as :mod:`rsr_ros.logs.bag` parses them.
 
 ``python -m rsr_ros.logs.reader FILE`` prints a ``ros2 bag info``-like summary.
 """
@@ -31,21 +30,16 @@ from typing import Iterable, Iterator
 from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
 from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata, Schema
-from mcap.stream_reader import breakup_chunk, StreamReader
-import yaml
 
 from rsr_ros.errors import UsageError
 from rsr_ros.logs import msgdefs
+from rsr_ros.logs.bag import load_yaml_text, MAX_YAML_BYTES, resolve_log_path
+from rsr_ros.logs.records import (chunk_records, LogError, MAGIC, MAX_CHUNK_BYTES, parse_record,
+                                  read_record)
 
-MAGIC = b'\x89MCAP0\r\n'
 #: Smallest finalised file: magic, header record (≥ 9 + 8 bytes), footer record, magic.
 _FOOTER_RECORD = 1 + 8 + 20
 _KNOWN_OPCODES = {int(op) for op in Opcode}
-#: Largest chunk (uncompressed) the reader decompresses; rosbag2 writes 768 KiB chunks, a
-#: chunk only exceeds that by holding one larger message.
-MAX_CHUNK_BYTES = 64 * 1024 * 1024
-#: Largest YAML text the reader parses (QoS profiles, bag metadata: a few KiB in practice).
-MAX_YAML_BYTES = 1024 * 1024
 #: Records the scan needs; others (attachments, indexes, the summary) are skipped unread.
 _SCANNED = {Opcode.HEADER, Opcode.SCHEMA, Opcode.CHANNEL, Opcode.MESSAGE, Opcode.CHUNK,
             Opcode.METADATA, Opcode.FOOTER}
@@ -56,69 +50,6 @@ RawMessage = namedtuple('RawMessage', 'topic schema log_time_ns publish_time_ns 
 RawMessage.__doc__ = 'One logged message: topic, schema (type) name, times in ns, CDR bytes.'
 DecodedMessage = namedtuple('DecodedMessage', 'topic schema log_time_ns publish_time_ns message')
 DecodedMessage.__doc__ = 'One logged message decoded by mcap_ros2 from the embedded schema.'
-
-
-class LogError(UsageError):
-    """A log file is missing, empty, not MCAP, or unreadable; names the file and offset."""
-
-
-class _NoAliasLoader(yaml.SafeLoader):
-    """yaml's safe loader without anchors/aliases (no exponential expansion)."""
-
-    def compose_node(self, parent, index):
-        if self.check_event(yaml.AliasEvent):
-            event = self.peek_event()
-            raise yaml.composer.ComposerError(None, None, 'YAML aliases are not allowed',
-                                              event.start_mark)
-        return super().compose_node(parent, index)
-
-
-def load_yaml_text(text, what: str):
-    """Parse YAML found in a log (no aliases, at most :data:`MAX_YAML_BYTES`)."""
-    if len(text) > MAX_YAML_BYTES:
-        raise LogError(f'{what}: {len(text)} bytes of YAML, more than {MAX_YAML_BYTES}')
-    try:
-        return yaml.load(text, Loader=_NoAliasLoader)  # noqa: S506 - a safe loader
-    except yaml.YAMLError as exc:
-        raise LogError(f'{what}: not valid YAML ({type(exc).__name__})') from None
-
-
-def bag_file_in(directory: str, relative) -> str:
-    """The file a bag's ``metadata.yaml`` names, refused unless it lies inside the bag."""
-    if (not isinstance(relative, str) or not relative or os.path.isabs(relative)
-            or os.path.normpath(relative).split(os.sep)[0] in (os.pardir, '')):
-        raise LogError(f'{directory}/metadata.yaml: relative_file_paths entry {relative!r} '
-                       f'is not a file inside the bag directory')
-    path = os.path.join(directory, relative)
-    root = os.path.realpath(directory)
-    if os.path.commonpath([root, os.path.realpath(path)]) != root:
-        raise LogError(f'{directory}/metadata.yaml: {relative!r} leads outside the bag '
-                       f'directory')
-    return path
-
-
-def resolve_log_path(path: str) -> str:
-    """Return the ``.mcap`` file of ``path``: itself, or the one inside a bag directory."""
-    if not os.path.exists(path):
-        raise LogError(f'{path}: no such log file')
-    if not os.path.isdir(path):
-        return path
-    meta = os.path.join(path, 'metadata.yaml')
-    if os.path.isfile(meta):
-        relative = None
-        try:
-            with open(meta, 'rb') as handle:
-                text = handle.read(MAX_YAML_BYTES + 1)
-            info = load_yaml_text(text, meta)['rosbag2_bagfile_information']
-            relative = info['relative_file_paths'][0]
-        except (OSError, LogError, KeyError, IndexError, TypeError):
-            pass                    # unreadable metadata: fall back to the one .mcap file
-        if relative is not None:
-            return bag_file_in(path, relative)
-    files = sorted(f for f in os.listdir(path) if f.endswith('.mcap'))
-    if len(files) != 1:
-        raise LogError(f'{path}: directory holds {len(files)} .mcap files, expected one')
-    return os.path.join(path, files[0])
 
 
 class McapLog:
@@ -163,7 +94,7 @@ class McapLog:
             length = struct.unpack('<Q', head[1:])[0]
             if len(MAGIC) + 9 + length > self.size or length > MAX_YAML_BYTES:
                 return '', ''
-            record = _parse_record(head + handle.read(length))
+            record = parse_record(head + handle.read(length))
         return (record.profile, record.library) if isinstance(record, Header) else ('', '')
 
     def _read_summary(self):
@@ -193,10 +124,10 @@ class McapLog:
         """Messages of an intact file, chunk by chunk in file order, through the index."""
         channels, schemas = self._summary.channels, self._summary.schemas
         for index in sorted(self._summary.chunk_indexes, key=lambda ci: ci.chunk_start_offset):
-            record = _read_record(handle, index.chunk_start_offset, self.size)
+            record = read_record(handle, index.chunk_start_offset, self.size)
             if not isinstance(record, Chunk):
                 raise ValueError(f'no chunk at byte {index.chunk_start_offset}')
-            for item in _chunk_records(record):
+            for item in chunk_records(record):
                 if isinstance(item, Message) and item.channel_id in channels:
                     channel = channels[item.channel_id]
                     if topics is None or channel.topic in topics:
@@ -247,8 +178,8 @@ class McapLog:
                     continue
                 body = handle.read(length)
                 try:
-                    record = _parse_record(head + body)
-                    inner = _chunk_records(record) if isinstance(record, Chunk) else [record]
+                    record = parse_record(head + body)
+                    inner = chunk_records(record) if isinstance(record, Chunk) else [record]
                 except Exception as exc:  # noqa: BLE001 - corrupt bytes: stop, report offset
                     return self._stop(pos, f'corrupt {name} record ({exc or type(exc).__name__})',
                                       True)
@@ -351,7 +282,7 @@ class McapLog:
                 with open(self.path, 'rb') as handle:
                     for index in self._summary.metadata_indexes:
                         if index.name == 'rosbag2':
-                            record = _read_record(handle, index.offset, self.size)
+                            record = read_record(handle, index.offset, self.size)
                             if isinstance(record, Metadata):
                                 self._metadata = record.metadata
             except Exception:  # noqa: BLE001 - a bad index: no metadata, like rosbag2
@@ -404,32 +335,6 @@ class McapLog:
             'chunk_count': chunks, 'compression': compression,
             'topics': sorted(topics.values(), key=lambda t: t['topic']),
         }
-
-
-def _parse_record(data: bytes):
-    """One whole record (opcode, length, body) parsed by the mcap library."""
-    stream = StreamReader(io.BytesIO(data), skip_magic=True, emit_chunks=True).records
-    return next(iter(stream))
-
-
-def _read_record(handle, offset: int, size: int):
-    """The record at ``offset``, read only if its whole length lies inside the file."""
-    handle.seek(offset)
-    head = handle.read(9)
-    if len(head) < 9:
-        raise ValueError(f'truncated record header at byte {offset}')
-    _, length = struct.unpack('<BQ', head)
-    if offset + 9 + length > size or length > MAX_CHUNK_BYTES + 1024:
-        raise ValueError(f'record at byte {offset} claims {length} bytes')
-    return _parse_record(head + handle.read(length))
-
-
-def _chunk_records(chunk: Chunk) -> list:
-    """The records of a chunk (CRC checked), refused above :data:`MAX_CHUNK_BYTES`."""
-    if chunk.uncompressed_size > MAX_CHUNK_BYTES:
-        raise ValueError(f'chunk of {chunk.uncompressed_size} bytes uncompressed is larger '
-                         f'than {MAX_CHUNK_BYTES}')
-    return breakup_chunk(chunk, validate_crc=True)
 
 
 def _topic_info(channel: Channel, schema: Schema | None, count: int) -> dict:

@@ -1,16 +1,17 @@
 """Replay a closed-loop MCAP: re-run the mission runtime on the recorded inputs and check
-that every recorded decision is reproduced exactly; or re-publish the log with its timing.
+that every recorded decision is reproduced exactly (re-publishing a log with its timing is
+:mod:`rsr_ros.logs.playback`).
 
 **Inputs** (what switcher_node consumes) are read in log order (= the recorder's receive
-order): ``/odom`` → pose, ``/battery`` → percent, ``/human_observation`` → look, ``/belief`` →
-p, each at its log time (sim time: the recorder runs with ``use_sim_time``).  The log is
-streamed: each message is decoded, reduced to the few numbers replay and the report use
-(:class:`RunLog`: a pose is (t, x, y) and its stamp) and dropped, so memory grows by
-about a hundred bytes per input message, not by a decoded message object each.
-**Decisions** are compared with ``/decision`` records (:func:`decision_record`, one JSON per
-runtime decision, published by switcher_node) field by field — kind, g, e, a, g', the strategy
+order): ``/amcl_pose`` → pose, ``/battery_state`` → percent, ``/human_observation`` → look,
+``/belief`` → p (older logs: ``/odom`` and ``/battery``), each at its log time (sim time:
+the recorder runs with ``use_sim_time``).  The log is streamed into a
+:class:`~rsr_ros.logs.runlog.RunLog` of compact tuples.  **Decisions** are compared with
+``/decision`` records (:func:`rsr_ros.runtime.wire.decision_record`, one JSON per runtime
+decision, published by switcher_node) field by field — kind, g, e, a, g', the strategy
 before/after, switched, the reason, the goal waypoint and the exact p used.  Logs without
-``/decision`` are checked against the ``/goal`` and ``/active_strategy`` sequences instead.
+``/decision`` are checked against the ``/goal_pose`` (older logs: ``/goal``) and
+``/active_strategy`` sequences instead.
 
 Why log order reproduces the switcher's own order: a step depends on the inputs only through
 *which* waypoint/level/observation satisfied it (not when), and on p; p changes only after a
@@ -20,20 +21,14 @@ naming the recorded message (topic, index, log time).
 """
 from __future__ import annotations
 
-import argparse
-from collections import Counter
 from dataclasses import dataclass, field
 import math
 
-from rsr_ros.errors import UsageError
-from rsr_ros.logs.reader import LogError, open_log
+from rsr_ros.logs.reader import LogError
+from rsr_ros.logs.runlog import input_events, OUTPUT_TOPICS, read_run, RunLog
 from rsr_ros.runtime import wire
-from rsr_ros.runtime.wire import DECISION_TOPIC, INPUT_TOPICS, LEGACY_INPUT_TOPICS
+from rsr_ros.runtime.wire import DECISION_TOPIC
 
-#: Output topics checked when no /decision record exists.
-OUTPUT_TOPICS = ('/goal_pose', '/active_strategy')
-#: The goal topic of logs from before issue 11.
-LEGACY_GOAL_TOPIC = '/goal'
 #: /active_strategy carries the paper's 1-based strategy number ρ_i.
 ACTIVE_BASE = 1
 #: Goal positions are compared to this many metres (the runtime publishes waypoint
@@ -80,144 +75,6 @@ class ReplayResult:
     @property
     def ok(self) -> bool:
         return self.divergence is None
-
-
-def _secs(ns: int) -> float:
-    return ns * 1e-9
-
-
-#: The topics replay and its report read; only these are decoded (a demo log's /clock,
-#: /markers and /map are more than half of its messages and none of its decisions).
-REPLAY_TOPICS = frozenset({*INPUT_TOPICS, *LEGACY_INPUT_TOPICS.values(), DECISION_TOPIC,
-                           *OUTPUT_TOPICS, LEGACY_GOAL_TOPIC, '/goal_room', '/human_truth'})
-
-
-@dataclass
-class RunLog:
-    """What replay and the run report keep of a log, as compact tuples (no decoded
-    message objects).
-
-    ``inputs``: per input kind, the events the runtime is fed, ``(t, topic, index, kind,
-    args)`` (``index`` among the topic's messages; observations and beliefs the switcher
-    could not parse are left out, as it never fed them); ``keys``: per kind, the
-    :func:`~rsr_ros.runtime.wire.message_key` of every message by index (what /decision
-    records name); ``decisions``: ``(t, text)`` of ``/decision``; ``goals``: ``(t, (x, y))``
-    of ``goal_topic``; ``active``: ``(t, ρ number)``; ``truths``: ``(t, room)``;
-    ``beliefs``: ``(t, values)`` of every /belief message.
-    """
-
-    path: str
-    inputs: dict = field(default_factory=lambda: {k: [] for k in INPUT_TOPICS.values()})
-    keys: dict = field(default_factory=lambda: {k: [] for k in INPUT_TOPICS.values()})
-    topics: dict = field(default_factory=dict)      # kind → the topic read for it
-    decisions: list = field(default_factory=list)
-    goal_topic: str = OUTPUT_TOPICS[0]
-    goals: list = field(default_factory=list)
-    active: list = field(default_factory=list)
-    truths: list = field(default_factory=list)
-    beliefs: list = field(default_factory=list)
-    counts: Counter = field(default_factory=Counter)    # messages read per topic
-    last: dict = field(default_factory=dict)            # topic → its last log time
-
-    @property
-    def end(self) -> float:
-        """The latest of the topics' last log times (0 for an empty log)."""
-        return max(self.last.values(), default=0.0)
-
-    def series(self, kind: str) -> list:
-        """``(t, *args)`` of every ``kind`` input (pose: t, x, y; battery: t, percent,
-        stamp; observation: t, room, seen; belief: t, p)."""
-        return [(ev[0], *ev[4]) for ev in self.inputs[kind]]
-
-
-#: Input kind of each input topic, current names and LEGACY_INPUT_TOPICS alike.
-_KIND_OF = {**INPUT_TOPICS, **{old: INPUT_TOPICS[new] for new, old in LEGACY_INPUT_TOPICS.items()}}
-_CURRENT = {kind: topic for topic, kind in INPUT_TOPICS.items()}
-
-
-def read_run(path: str) -> tuple[RunLog, object]:
-    """Stream the messages replay reads (REPLAY_TOPICS) of a loop log into a
-    :class:`RunLog`; returns it and the McapLog.  A message of another type than its
-    topic's is a LogError; an undecodable one ends the reading (``log.problem``)."""
-    log = open_log(path)
-    run = RunLog(log.path)
-    try:
-        for m in log.decoded(REPLAY_TOPICS, installed_only=True):
-            _take(run, m.topic, _secs(m.log_time_ns), m.message)
-    except LogError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - an undecodable message: report, keep the rest
-        log.problem = log.problem or f'undecodable message ({exc})'
-    log.check_readable()
-    if OUTPUT_TOPICS[0] not in run.counts and LEGACY_GOAL_TOPIC in run.counts:
-        run.goal_topic = LEGACY_GOAL_TOPIC
-    return run, log
-
-
-def _take(run: RunLog, topic: str, t: float, msg) -> None:
-    """Keep what replay and the report need of one decoded message."""
-    index = run.counts[topic]
-    run.counts[topic] += 1
-    run.last[topic] = t
-    kind = _KIND_OF.get(topic)
-    if kind is not None:
-        if run.topics.get(kind, topic) != topic:
-            if topic != _CURRENT[kind]:
-                return          # the log has the current topic: its legacy one is not read
-            run.inputs[kind].clear()        # the current topic after legacy messages
-            run.keys[kind].clear()
-        run.topics[kind] = topic
-        run.keys[kind].append(_field(lambda m: wire.message_key(kind, m, index + 1), msg,
-                                     topic, index, t))
-        args = _input_args(kind, msg, topic, index, t)
-        if args is not None:
-            run.inputs[kind].append((t, topic, index, kind, args))
-        if kind == 'belief':
-            run.beliefs.append((t, tuple(_field(wire.belief_values, msg, topic, index, t))))
-    elif topic == DECISION_TOPIC:
-        run.decisions.append((t, _field(lambda m: m.data, msg, topic, index, t)))
-    elif topic in (OUTPUT_TOPICS[0], LEGACY_GOAL_TOPIC):
-        if topic == OUTPUT_TOPICS[0] and index == 0:
-            run.goals.clear()       # a log with both: the current one is compared
-        if topic == OUTPUT_TOPICS[0] or OUTPUT_TOPICS[0] not in run.counts:
-            run.goals.append((t, _field(lambda m: (m.pose.position.x, m.pose.position.y),
-                                        msg, topic, index, t)))
-    elif topic == '/active_strategy':
-        run.active.append((t, _field(lambda m: int(m.data), msg, topic, index, t)))
-    elif topic == '/human_truth':
-        run.truths.append((t, str(msg.data)))
-
-
-def _input_args(kind: str, msg, topic: str, index: int, t: float):
-    """The runtime's ``feed`` arguments of an input message; None for an observation or
-    belief the switcher rejects before the runtime sees it."""
-    if kind == 'pose':
-        return _field(wire.pose_xy, msg, topic, index, t)
-    if kind == 'battery':           # with its stamp, as switcher_node feeds it
-        return (_field(wire.battery_percent, msg, topic, index, t),
-                _field(wire.battery_stamp, msg, topic, index, t))
-    try:
-        if kind == 'observation':
-            return wire.parse_observation(_field(lambda m: m.data, msg, topic, index, t))
-        return (_field(wire.decode_belief, msg, topic, index, t),)
-    except wire.BeliefError:
-        return None
-
-
-def input_events(run: RunLog) -> list:
-    """The runtime inputs of a log, in log order: (t, topic, index, kind, args)."""
-    events = [ev for kind in INPUT_TOPICS.values() for ev in run.inputs[kind]]
-    events.sort(key=lambda e: (e[0], _order(e[1]), e[2]))
-    return events
-
-
-def _field(read, msg, topic: str, index: int, t: float):
-    """``read(msg)``; a message of another type than the topic's is a bad log (LogError)."""
-    try:
-        return read(msg)
-    except (AttributeError, TypeError, ValueError) as exc:
-        raise LogError(f'{topic} message #{index} at t = {t:.3f} s: not the message type '
-                       f'replay reads there ({exc})') from None
 
 
 #: Input kinds keyed by header stamp (``wire.message_key``): their keys rise in a log.
@@ -281,13 +138,6 @@ def consumption_order(events: list, records, keys: dict | None = None) -> list:
         out += batch
     tail = [ev for kind, evs in by_kind.items() for ev in evs[pos[kind]:]]
     return out + sorted(tail, key=lambda e: e[0])      # what came after the last decision
-
-
-def _order(topic: str) -> int:
-    # messages with the same log time: keep the recorder's file order per topic, and take
-    # the topics in sim_node's publishing order (observation before odom/battery), then belief
-    return {'/human_observation': 0, '/amcl_pose': 1, '/odom': 1, '/battery_state': 2,
-            '/battery': 2, '/belief': 3}[topic]
 
 
 #: The domain of a log whose start record names none (older logs): switcher_node's default.
@@ -355,7 +205,7 @@ def _record(path: str, index: int, t: float, text: str) -> dict:
     """A /decision record; one that is not a record is a bad file, not a divergence."""
     try:
         return wire.parse_decision_record(text)
-    except wire.BeliefError as exc:
+    except wire.WireError as exc:
         raise LogError(f'{path}: {DECISION_TOPIC} message #{index} at t = {t:.3f} s: '
                        f'{exc}') from None
 
@@ -403,7 +253,7 @@ def _changes(values: list) -> list:
 
 def _compare_outputs(res: ReplayResult, run: RunLog, produced: list, runtime,
                      decisions_checked: bool = False) -> None:
-    """/goal and /active_strategy against the replayed decisions' goal / active strategy.
+    """The goal and /active_strategy against the replayed decisions' goal / active strategy.
 
     Without /decision records the recorded sequence of values must equal the replay's
     sequence of changes (a prefix, when the run was cut).  With them — already compared
@@ -414,7 +264,7 @@ def _compare_outputs(res: ReplayResult, run: RunLog, produced: list, runtime,
     goals = _changes([(d['goal']['x'], d['goal']['y']) for d in produced])
     active = _changes([d['active'] + ACTIVE_BASE for d in produced])
     checks = ((run.goal_topic, run.goals, goals, lambda a, b: math.dist(a, b) <= GOAL_TOL),
-              ('/active_strategy', run.active, active, lambda a, b: a == b))
+              (OUTPUT_TOPICS[1], run.active, active, lambda a, b: a == b))
     for topic, recorded, want, same in checks:
         k = -1
         for index, (t, v) in enumerate(recorded):
@@ -429,83 +279,3 @@ def _compare_outputs(res: ReplayResult, run: RunLog, produced: list, runtime,
                                             want[k] if k < len(want) else 'no further change')
                 return
             res.checked += 1
-
-
-@dataclass
-class PlayItem:
-    """One message to re-publish: when (s after the first), topic, type, QoS, CDR bytes."""
-
-    delay: float
-    topic: str
-    type_name: str
-    qos: list
-    data: bytes
-    log_time_ns: int = 0
-
-
-def add_play_args(parser: argparse.ArgumentParser) -> None:
-    """The playback options of ``player_node`` and ``rsr replay --publish`` (ros2 bag play's)."""
-    parser.add_argument('--rate', type=float, default=1.0,
-                        help='playback speed factor (default %(default)s)')
-    parser.add_argument('--loop', action='store_true', help='play again from the start, '
-                        'until interrupted')
-    parser.add_argument('--topics', nargs='+', metavar='TOPIC',
-                        help='play only these topics (default: all)')
-    parser.add_argument('--start-offset', type=float, default=0.0, metavar='S',
-                        help='start S seconds after the first message')
-    parser.add_argument('--delay', type=float, default=0.0, metavar='S',
-                        help='sleep S seconds before playing (after the subscriber wait)')
-    parser.add_argument('--clock', type=float, nargs='?', const=DEFAULT_CLOCK_HZ, default=None,
-                        metavar='HZ', help='publish /clock at HZ (default '
-                        f'{DEFAULT_CLOCK_HZ:g}) with the log time; the recorded /clock is '
-                        'not played')
-    parser.add_argument('--wait-for-subscribers', type=float, default=DEFAULT_WAIT_S,
-                        metavar='S', help='wait up to S s until every topic has a matched '
-                        'subscriber before publishing (default %(default)s; 0: no wait)')
-
-
-#: rosbag2's default --clock frequency (Hz).
-DEFAULT_CLOCK_HZ = 40.0
-#: How long playback waits for every topic to have a matched subscriber, seconds.
-DEFAULT_WAIT_S = 5.0
-
-
-def check_play_args(args) -> None:
-    """Reject playback options that make no sense (UsageError names the option)."""
-    def finite(name, value, low, strict):
-        if not (math.isfinite(value) and (value > low if strict else value >= low)):
-            raise UsageError(f'--{name} must be a finite number {">" if strict else ">="} '
-                             f'{low:g}, got {value!r}')
-    finite('rate', args.rate, 0.0, True)
-    finite('start-offset', args.start_offset, 0.0, False)
-    finite('delay', args.delay, 0.0, False)
-    finite('wait-for-subscribers', args.wait_for_subscribers, 0.0, False)
-    if args.clock is not None:
-        finite('clock', args.clock, 0.0, True)
-
-
-def iter_schedule(log, rate: float = 1.0, topics=None, start_offset: float = 0.0,
-                  qos: dict | None = None):
-    """The messages of ``log`` with their re-publishing delays, streamed (bounded memory).
-
-    Delay = (log time - first log time - ``start_offset``) / ``rate``; earlier messages are
-    skipped.  ``qos``: {topic: offered profiles} (default: :meth:`McapLog.topics`).
-    """
-    if not (rate > 0 and math.isfinite(rate)):
-        raise UsageError(f'--rate must be a finite number > 0, got {rate!r}')
-    qos = {t: q for t, (_, q) in log.topics().items()} if qos is None else qos
-    t0 = None
-    for m in log.messages(topics):
-        t0 = m.log_time_ns if t0 is None else t0
-        offset = (m.log_time_ns - t0) * 1e-9 - start_offset
-        if offset < 0:
-            continue
-        yield PlayItem(offset / rate, m.topic, m.schema, qos.get(m.topic, []), m.data,
-                       m.log_time_ns)
-
-
-def play_schedule(path: str, rate: float = 1.0, topics=None) -> tuple[list, object]:
-    """The messages of a log with their re-publishing delays (log time / rate), and the log
-    (``recovered``/``problem`` say whether it was cut).  No rclpy here: the node publishes."""
-    log = open_log(path)
-    return list(iter_schedule(log, rate, topics)), log

@@ -10,16 +10,17 @@ from __future__ import annotations
 
 import sys
 
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from std_msgs.msg import Float64MultiArray, MultiArrayDimension, String
+from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout, String
 
 from rsr_ros.errors import ConfigError
-from rsr_ros.nodes.common import (declare_parameters, labelled_array, OBSERVATION_QOS,
-                                  parameter_values, publisher, spin_main, subscription)
-from rsr_ros.nodes.common import STATE_QOS as BELIEF_QOS
-from rsr_ros.nodes.lock_step import ACK_QOS, Acker, RESEND_S
+from rsr_ros.nodes.lock_step import Acker, RESEND_S
+from rsr_ros.nodes.parameters import ParameterTable
+from rsr_ros.nodes.qos import ACK_QOS, OBSERVATION_QOS, publisher, subscription
+from rsr_ros.nodes.qos import STATE_QOS as BELIEF_QOS
+from rsr_ros.nodes.spin import spin_main
 from rsr_ros.runtime import belief, wire
 
 #: Minimum seconds between two warnings about malformed observations.
@@ -32,7 +33,7 @@ def _unit_range(low: float = 0.0) -> list[FloatingPointRange]:
     return [FloatingPointRange(from_value=low, to_value=1.0, step=0.0)]
 
 
-#: name → (default, descriptor).  Cross-parameter rules are checked in _validate.
+#: name → (default, descriptor).  Cross-parameter rules are checked by check_parameters.
 PARAMETERS = {
     'rooms': (list(belief.ROOMS), ParameterDescriptor(
         description='candidate rooms, in the order of the published vectors')),
@@ -72,6 +73,13 @@ def check_parameters(values: dict) -> None:
                           f'{MIN_PUBLISH_RATE:g} Hz, got {rate!r}')
 
 
+def labelled_array(label: str, values) -> Float64MultiArray:
+    """A Float64MultiArray with one dimension labelled ``label`` (e.g. "R1|R4|R8")."""
+    data = [float(v) for v in values]
+    dim = MultiArrayDimension(label=label, size=len(data), stride=len(data))
+    return Float64MultiArray(layout=MultiArrayLayout(dim=[dim], data_offset=0), data=data)
+
+
 def to_msg(labels, values, seq: int | None = None) -> Float64MultiArray:
     """A labelled Float64MultiArray: one dimension, label "R1|R4|R8", size = stride = n;
     with ``seq`` a second one, "seq:N" size 1 stride 1, that identifies the message
@@ -87,9 +95,8 @@ class BeliefNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('belief_node', **kwargs)
-        declare_parameters(self, PARAMETERS)
-        values = self._values()
-        check_parameters(values)
+        self.params = ParameterTable(self, PARAMETERS, check_parameters, self._apply)
+        values = self.params.values()
         self.filter = self._make_filter(values)
         #: Observations ignored because they were malformed or inconsistent.
         self.ignored = 0
@@ -99,13 +106,13 @@ class BeliefNode(Node):
         self._acker = Acker(self, 'belief_node') if values['lock_step'] else None
         self._belief_msg, self._switcher_belief = None, 0
         self._timer = None
-        self.add_on_set_parameters_callback(self._validate)
-        self.add_post_set_parameters_callback(self._apply)
-        self._belief_pub = publisher(self, Float64MultiArray, 'belief', BELIEF_QOS)
-        self._posterior_pub = publisher(self, Float64MultiArray, 'belief_posterior', BELIEF_QOS)
-        subscription(self, String, 'human_observation', self._on_observation, OBSERVATION_QOS)
+        self._belief_pub = publisher(self, Float64MultiArray, wire.BELIEF.name, BELIEF_QOS)
+        self._posterior_pub = publisher(self, Float64MultiArray, wire.BELIEF_POSTERIOR.name,
+                                        BELIEF_QOS)
+        subscription(self, String, wire.HUMAN_OBSERVATION.name, self._on_observation,
+                     OBSERVATION_QOS)
         if self._acker is not None:
-            subscription(self, String, wire.LOCK_STEP_TOPIC, self._on_ack, ACK_QOS)
+            subscription(self, String, wire.LOCK_STEP.name, self._on_ack, ACK_QOS)
             self.create_timer(RESEND_S, self._resend,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._set_timer(values['publish_rate'])
@@ -116,34 +123,18 @@ class BeliefNode(Node):
             f'p = {self._fmt(self.filter.p)}')
 
     # -- parameters ---------------------------------------------------------------------
-    def _values(self, overrides=()) -> dict:
-        values = parameter_values(self, PARAMETERS, overrides)
-        values['rooms'] = list(values['rooms'])
-        return values
-
     @staticmethod
     def _make_filter(values) -> belief.BeliefFilter:
-        return belief.BeliefFilter(values['rooms'], values['p_detect'],
+        return belief.BeliefFilter(list(values['rooms']), values['p_detect'],
                                    values['p_false_alarm'], values['forgetting'],
                                    values['pseudo_count'])
 
-    def _validate(self, parameters) -> SetParametersResult:
-        """On-set callback: accept only a consistent set; the reason names the parameter."""
-        try:
-            check_parameters(self._values(parameters))
-        except ConfigError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        return SetParametersResult(successful=True)
-
-    def _apply(self, parameters) -> None:
-        """Post-set callback: new rooms restart the filter; other changes keep its state."""
-        names = {p.name for p in parameters}
-        if not names & PARAMETERS.keys():
-            return
-        values = self._values()
-        if 'rooms' in names and tuple(values['rooms']) != self.filter.labels:
+    def _apply(self, values: dict, names: set) -> None:
+        """After a set: new rooms restart the filter; other changes keep its state."""
+        rooms = list(values['rooms'])
+        if 'rooms' in names and tuple(rooms) != self.filter.labels:
             self.filter = self._make_filter(values)
-            self.get_logger().info(f'rooms changed to {values["rooms"]}: belief restarted')
+            self.get_logger().info(f'rooms changed to {rooms}: belief restarted')
         else:
             self.filter.set_sensor_model(values['p_detect'], values['p_false_alarm'])
             self.filter.set_habit_model(values['forgetting'], values['pseudo_count'])
@@ -165,7 +156,7 @@ class BeliefNode(Node):
         try:
             room, seen = wire.parse_observation(msg.data)
             self.filter.observe(room, seen)
-        except wire.BeliefError as exc:
+        except wire.WireError as exc:
             self.ignored += 1
             self.get_logger().warning(
                 f'ignoring observation {msg.data[:SHOWN_CHARS]!r}: {exc}',
@@ -189,7 +180,7 @@ class BeliefNode(Node):
         """Lock-step: publish a sighting's belief once the switcher has processed it."""
         try:
             ack = wire.parse_ack(msg.data)
-        except wire.BeliefError:
+        except wire.WireError:
             return              # sim_node warns about bad acknowledgements
         if ack['node'] == 'switcher_node':
             self._switcher_belief = ack['belief']

@@ -21,7 +21,8 @@ from rclpy.event_handler import PublisherEventCallbacks
 from rclpy.executors import SingleThreadedExecutor
 
 from rsr_ros.errors import ConfigError
-from rsr_ros.nodes.common import publisher, STATE_QOS
+from rsr_ros.nodes.qos import publisher, STATE_QOS
+from rsr_ros.runtime import wire
 
 #: The ``goal_output`` parameter's values.
 GOAL_OUTPUTS = ('topic', 'action')
@@ -120,7 +121,7 @@ class TopicGoalOutput(GoalOutput):
 
     def __init__(self, node, on_subscriber, attempts: int = GOAL_ATTEMPTS):
         super().__init__(node, attempts)
-        self._pub = publisher(node, PoseStamped, 'goal_pose', STATE_QOS,
+        self._pub = publisher(node, PoseStamped, wire.GOAL_POSE.name, STATE_QOS,
                               event_callbacks=PublisherEventCallbacks(matched=on_subscriber))
 
     def send(self, msg: PoseStamped) -> bool:

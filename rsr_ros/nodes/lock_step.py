@@ -11,23 +11,18 @@ observation, and the switcher the belief belief_node last published.  Sensor str
 be best effort (the switcher's SENSOR_QOS): a reading not acknowledged within RESEND_S
 wall seconds is sent again, the same reading with the same stamp (a duplicate changes
 nothing in the runtime), and belief_node re-sends a belief the switcher lacks.  The
-acknowledgements are latched (ACK_QOS), so a late subscriber gets each node's latest.
+acknowledgements are latched (``nodes.qos.ACK_QOS``), so a late subscriber gets each
+node's latest.
 """
 from __future__ import annotations
 
 import time
 
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
-from rsr_ros.nodes.common import publisher, subscription
+from rsr_ros.nodes.qos import ACK_QOS, publisher, subscription
 from rsr_ros.runtime import wire
 
-#: Acknowledgements: RELIABLE + TRANSIENT_LOCAL (a late subscriber gets each node's
-#: latest), depth 100, not 1: a keyless topic's reader history is shared by all writers,
-#: so at depth 1 a burst of switcher acks would overwrite belief_node's before it is read.
-ACK_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 #: Wall seconds the simulator waits for an acknowledgement before it warns (once per wait).
 STALL_WARNING_S = 10.0
 #: Wall seconds without the acknowledgement of a reading / belief before it is re-sent.
@@ -39,7 +34,7 @@ class Acker:
 
     def __init__(self, node, name: str):
         self.name = name
-        self._pub = publisher(node, String, wire.LOCK_STEP_TOPIC, ACK_QOS)
+        self._pub = publisher(node, String, wire.LOCK_STEP.name, ACK_QOS)
 
     def ack(self, counts: dict) -> None:
         """Publish what this node has processed so far (LOCK_STEP_KEYS counts)."""
@@ -59,12 +54,12 @@ class Barrier:
         self.rejected = 0
         self._waiting_since = None
         self._warned = False
-        subscription(node, String, wire.LOCK_STEP_TOPIC, self._on_ack, ACK_QOS)
+        subscription(node, String, wire.LOCK_STEP.name, self._on_ack, ACK_QOS)
 
     def _on_ack(self, msg: String) -> None:
         try:
             rec = wire.parse_ack(msg.data)
-        except wire.BeliefError as exc:
+        except wire.WireError as exc:
             self.rejected += 1
             self._node.get_logger().warning(f'ignoring {exc}', throttle_duration_sec=5.0)
             return

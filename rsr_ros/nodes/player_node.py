@@ -1,33 +1,35 @@
 """player_node: re-publish a run log on its original topics with its original timing.
 
-Thin adapter over :func:`rsr_ros.logs.replay.iter_schedule` (like ``ros2 bag play``): each
+Thin adapter over :func:`rsr_ros.logs.playback.iter_schedule` (like ``ros2 bag play``): each
 message is published as the recorded CDR bytes, with the QoS the original publisher offered
-(reliability, durability, depth), ``--rate`` × faster, streamed from the reader (memory does
-not grow with the log).  Before the first message it waits until every played topic has a
-matched subscriber (``--wait-for-subscribers``), so a listener started with it loses
-nothing.  ``--loop``, ``--topics``, ``--start-offset``, ``--delay`` and ``--clock`` are
-``ros2 bag play``'s.  Message classes come only from the declared message packages
+(reliability, durability, depth; parameters may override it as on every node,
+``qos_overrides./<topic>.publisher.<policy>``), ``--rate`` × faster, streamed from the
+reader (memory does not grow with the log).  Before the first message it waits until every
+played topic has a matched subscriber (``--wait-for-subscribers``), so a listener started
+with it loses nothing.  ``--loop``, ``--topics``, ``--start-offset``, ``--delay`` and
+``--clock`` are ``ros2 bag play``'s.  Message classes come only from the declared message packages
 (:data:`rsr_ros.logs.msgdefs.MESSAGE_PACKAGES`); a topic of another type is skipped with a
-warning.  A cut log plays its intact part.  SIGINT/SIGTERM stop it with exit 0; a bad log,
-option or ``--ros-args`` is one line on stderr and exit 2.
+warning.  A cut log plays its intact part.  It runs in :func:`rsr_ros.nodes.spin.spin_main`
+as every node does: SIGINT/SIGTERM stop it with exit 0; a bad log, option or
+``--ros-args`` is one line on stderr and exit 2.
 """
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
-import threading
 import time
 
-import rclpy
+from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from rsr_ros.errors import RsrError, UsageError
+from rsr_ros.logs.playback import add_play_args, check_play_args, iter_schedule
 from rsr_ros.logs.reader import open_log
-from rsr_ros.logs.replay import add_play_args, check_play_args, iter_schedule
-from rsr_ros.nodes.common import CLOCK_QOS, init, non_ros_args, shutdown
+from rsr_ros.nodes.qos import CLOCK_QOS, publisher
 from rsr_ros.nodes.recorder_node import import_message
+from rsr_ros.nodes.spin import non_ros_args, spin_main
+from rsr_ros.runtime import wire
 
 #: Name of the node in the graph.
 NODE_NAME = 'rsr_player'
@@ -57,37 +59,62 @@ def parser() -> argparse.ArgumentParser:
     return p
 
 
-class Player:
-    """Publishers for the played topics, the optional /clock, and the stop flag."""
+class PlayerNode(Node):
+    """Publishers for the played topics and the optional /clock; :meth:`play` publishes the
+    log ``path`` as ``args`` say (:func:`parser`), spinning the executor while it waits."""
 
-    def __init__(self, node, topics: dict, clock_hz: float | None, stop: threading.Event):
-        self.node, self.stop = node, stop
+    def __init__(self, path: str, topics: dict, args):
+        super().__init__(NODE_NAME)
+        self.path, self.args = path, args
         self.pubs = {}
         for topic, (type_name, qos) in topics.items():
             try:
                 cls = import_message(type_name)
             except RsrError as exc:
-                node.get_logger().warning(f'not playing {topic}: {exc}')
+                self.get_logger().warning(f'not playing {topic}: {exc}')
                 continue
-            self.pubs[topic] = node.create_publisher(cls, topic, qos_of(qos))
+            self.pubs[topic] = publisher(self, cls, topic, qos_of(qos))
         if not self.pubs:
             raise UsageError('nothing to play: no topic of the log has a known message type')
-        self.clock = node.create_publisher(Clock, '/clock', CLOCK_QOS) if clock_hz else None
-        self.clock_period = 1.0 / clock_hz if clock_hz else None
+        self.clock = (publisher(self, Clock, wire.CLOCK.name, CLOCK_QOS) if args.clock
+                      else None)
+        self.clock_period = 1.0 / args.clock if args.clock else None
+
+    def play(self, executor) -> None:
+        """Wait for subscribers and ``--delay``, then play the log (again with ``--loop``)."""
+        self.executor = executor
+        self.wait_for_subscribers(self.args.wait_for_subscribers)
+        self._sleep(self.args.delay)
+        while self.context.ok():
+            log = open_log(self.path)
+            count = self.play_once(log, self.args)
+            self.get_logger().info(f'published {count} messages from {log.path}'
+                                   + (f' (log cut: {log.problem})' if log.recovered else ''))
+            if not self.args.loop:
+                break
+
+    def _sleep(self, seconds: float) -> None:
+        """Spin (serve the node's callbacks) for ``seconds``, or until shutdown."""
+        end = time.monotonic() + seconds
+        while self.context.ok():
+            left = end - time.monotonic()
+            if left <= 0:
+                return
+            self.executor.spin_once(timeout_sec=left)
 
     def wait_for_subscribers(self, timeout: float) -> None:
         """Block until every publisher has a matched subscription, or ``timeout`` s."""
         deadline = time.monotonic() + timeout
-        while not self.stop.is_set():
+        while self.context.ok():
             missing = sorted(t for t, p in self.pubs.items() if p.get_subscription_count() == 0)
             if not missing:
                 return
             if time.monotonic() >= deadline:
                 if timeout > 0:
-                    self.node.get_logger().warning(
+                    self.get_logger().warning(
                         f'no subscriber after {timeout:g} s on {missing}; playing anyway')
                 return
-            self.stop.wait(WAIT_POLL_S)
+            self._sleep(min(WAIT_POLL_S, deadline - time.monotonic()))
 
     def publish_clock(self, log_time_ns: int) -> None:
         if self.clock is not None:
@@ -103,7 +130,7 @@ class Player:
         for item in iter_schedule(log, args.rate, list(self.pubs), args.start_offset, qos):
             if wall0 is None:
                 wall0, base = time.monotonic(), item.log_time_ns - item.delay * args.rate * 1e9
-            while not self.stop.is_set():
+            while self.context.ok():
                 left = wall0 + item.delay - time.monotonic()
                 if left <= 0:
                     break
@@ -111,8 +138,8 @@ class Player:
                     now = base + (time.monotonic() - wall0) * args.rate * 1e9
                     self.publish_clock(now)
                     left = min(left, self.clock_period)
-                self.stop.wait(left)
-            if self.stop.is_set():
+                self._sleep(left)
+            if not self.context.ok():
                 break
             self.publish_clock(item.log_time_ns)
             self.pubs[item.topic].publish(item.data)
@@ -120,8 +147,9 @@ class Player:
         return count
 
 
-def play(path: str, args, ros_args=None) -> int:
-    """Publish ``path`` as ``args`` (:func:`parser`) say; 0 when done or interrupted."""
+def play(path: str, args, ros_args=None, name: str = 'player_node') -> int:
+    """Publish ``path`` as ``args`` (:func:`parser`) say; 0 when done or interrupted, 2 (one
+    line on stderr, prefixed ``name``) when the node cannot start."""
     check_play_args(args)
     log = open_log(path)
     topics = log.topics()
@@ -131,30 +159,9 @@ def play(path: str, args, ros_args=None) -> int:
             raise UsageError(f'--topics: {unknown} not in {log.path} (it has {sorted(topics)})')
         topics = {t: v for t, v in topics.items() if t in args.topics}
     if args.clock:
-        topics.pop('/clock', None)
-    init(ros_args, handle_signals=False)
-    stop = threading.Event()
-    previous = {sig: signal.signal(sig, lambda *_: stop.set())
-                for sig in (signal.SIGINT, signal.SIGTERM)}
-    node = None
-    try:
-        node = rclpy.create_node(NODE_NAME)
-        player = Player(node, topics, args.clock, stop)
-        player.wait_for_subscribers(args.wait_for_subscribers)
-        stop.wait(args.delay)
-        while not stop.is_set():
-            count = player.play_once(open_log(path), args)
-            node.get_logger().info(f'published {count} messages from {log.path}'
-                                   + (f' (log cut: {log.problem})' if log.recovered else ''))
-            if not args.loop:
-                break
-    finally:
-        if node is not None:
-            node.destroy_node()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        shutdown()
-    return 0
+        topics.pop(wire.CLOCK.absolute, None)
+    return spin_main(name, lambda: PlayerNode(path, topics, args), ros_args,
+                     run=lambda node, executor: node.play(executor))
 
 
 def main(args=None) -> int:

@@ -15,7 +15,7 @@ from sensor_msgs.msg import BatteryState
 from std_msgs.msg import String
 
 from rsr_ros.nodes.belief_node import to_msg
-from rsr_ros.nodes.common import EVENT_QOS, OBSERVATION_QOS, STATE_QOS, STREAM_QOS
+from rsr_ros.nodes.qos import EVENT_QOS, OBSERVATION_QOS, STATE_QOS, STREAM_QOS
 from rsr_ros.runtime import wire
 
 
@@ -34,14 +34,16 @@ class SwitcherProbe:
         self.node = rclpy.create_node(name, context=self.context)
         self.executor.add_node(self.node)
         self.arrived = {'goal': [], 'decision': []}
-        self.node.create_subscription(PoseStamped, 'goal_pose', self._stamp('goal'), STATE_QOS)
-        self.node.create_subscription(String, 'decision', self._stamp('decision'), EVENT_QOS)
+        self.node.create_subscription(PoseStamped, wire.GOAL_POSE.name, self._stamp('goal'),
+                                      STATE_QOS)
+        self.node.create_subscription(String, wire.DECISION.name, self._stamp('decision'),
+                                      EVENT_QOS)
+        pub = self.node.create_publisher
         self.pubs = {
-            'belief': self.node.create_publisher(type(to_msg(['a'], [1.0])), 'belief',
-                                                 STATE_QOS),
-            'odom': self.node.create_publisher(Odometry, 'odom', STREAM_QOS),
-            'battery': self.node.create_publisher(BatteryState, 'battery_state', STREAM_QOS),
-            'obs': self.node.create_publisher(String, 'human_observation', OBSERVATION_QOS)}
+            'belief': pub(type(to_msg(['a'], [1.0])), wire.BELIEF.name, STATE_QOS),
+            'odom': pub(Odometry, wire.ODOM.name, STREAM_QOS),
+            'battery': pub(BatteryState, wire.BATTERY_STATE.name, STREAM_QOS),
+            'obs': pub(String, wire.HUMAN_OBSERVATION.name, OBSERVATION_QOS)}
 
     def _stamp(self, topic):
         return lambda m, info: self.arrived[topic].append(

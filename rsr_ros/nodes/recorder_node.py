@@ -12,6 +12,10 @@ Timestamps, as rosbag2: log time is the receive time on the node clock (system t
 SIGINT/SIGTERM finalise the file (summary, footer) and exit; chunks are flushed every
 ``flush_period`` s so a SIGKILL loses at most that much.
 
+The request QoS may be overridden by parameters, as on every node
+(``qos_overrides./<topic>.subscription.<policy>``); it is fixed when a topic is first
+subscribed (rclpy declares the override parameters read-only then).
+
 The recorder never overwrites: without ``output`` it writes a fresh bag directory named after
 the time (``rosbag2_YYYY_MM_DD-HH_MM_SS/``, rosbag2's default), and an ``output`` that
 already holds a log is refused with a one-line error (exit 2) — a restart after a crash
@@ -22,14 +26,10 @@ from __future__ import annotations
 import functools
 import importlib
 import math
-import signal
 import sys
-import threading
 
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
-import rclpy
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
@@ -38,20 +38,12 @@ from rsr_ros.errors import ConfigError, RsrError
 from rsr_ros.logs import msgdefs
 from rsr_ros.logs.writer import (COMPRESSIONS, DEFAULT_CHUNK_SIZE, default_output, McapWriter,
                                  qos_profile)
-from rsr_ros.nodes.common import init, shutdown
+from rsr_ros.nodes.qos import subscription
+from rsr_ros.nodes.spin import spin_main
+from rsr_ros.runtime import wire
 
-#: The closed loop's topics (README topic table).
-DEFAULT_TOPICS = ['/clock', '/odom', '/battery_state', '/human_observation', '/belief',
-                  '/goal_pose',
-                  '/goal_room', '/active_strategy', '/bounds', '/switch_event',
-                  # what a viewer shows (docs/sim.md): map, markers, map-frame pose, laser,
-                  # TF, the navigator's outcomes and an external controller's commands
-                  '/map', '/map_markers', '/markers', '/amcl_pose', '/scan', '/tf',
-                  '/tf_static', '/navigation_status', '/cmd_vel']
 #: Depth of the recorder's subscriptions (rosbag2's default request QoS depth).
 SUBSCRIPTION_DEPTH = 10
-#: Longest the main loop waits before looking at the stop flag again, seconds.
-SPIN_TIMEOUT = 0.1
 #: Parameters that cannot change once the file is open.
 FIXED_AFTER_START = ('output', 'chunk_size', 'compression', 'flush_period', 'discovery_period')
 
@@ -137,8 +129,9 @@ class RecorderNode(Node):
         self._declare('output', '', ParameterType.PARAMETER_STRING,
                       'path of a new run.mcap, or a directory (gets run.mcap + metadata.yaml); '
                       "'' = a new rosbag2_<time>/ directory; an existing log is refused")
-        self._declare('topics', list(DEFAULT_TOPICS), ParameterType.PARAMETER_STRING_ARRAY,
-                      'absolute topic names to record; types come from the graph')
+        self._declare('topics', list(wire.RECORDED_TOPICS), ParameterType.PARAMETER_STRING_ARRAY,
+                      'absolute topic names to record (default: every topic of the loop, '
+                      'wire.RECORDED_TOPICS); types come from the graph')
         self._declare('chunk_size', DEFAULT_CHUNK_SIZE, ParameterType.PARAMETER_INTEGER,
                       'MCAP chunk size in bytes (uncompressed) before a chunk is closed')
         self._declare('flush_period', 1.0, ParameterType.PARAMETER_DOUBLE,
@@ -158,15 +151,19 @@ class RecorderNode(Node):
         self.writer = McapWriter(values['output'] or default_output(),
                                  chunk_size=values['chunk_size'],
                                  compression=values['compression'])
-        self._topics = set(values['topics'])
-        self._subscriptions_by_topic = {}
-        self._warned = set()
-        steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self.create_timer(values['discovery_period'], self.discover, clock=steady)
-        if values['flush_period'] > 0:
-            self.create_timer(values['flush_period'], self.writer.flush, clock=steady)
-        self.get_logger().info(f'recording {sorted(self._topics)} to {self.writer.path}')
-        self.discover()
+        try:        # a stop (SIGINT) while starting must leave a whole file too
+            self._topics = set(values['topics'])
+            self._subscriptions_by_topic = {}
+            self._warned = set()
+            steady = Clock(clock_type=ClockType.STEADY_TIME)
+            self.create_timer(values['discovery_period'], self.discover, clock=steady)
+            if values['flush_period'] > 0:
+                self.create_timer(values['flush_period'], self.writer.flush, clock=steady)
+            self.get_logger().info(f'recording {sorted(self._topics)} to {self.writer.path}')
+            self.discover()
+        except BaseException:
+            self.close()
+            raise
 
     def _declare(self, name, default, kind, description):
         self.declare_parameter(name, default, ParameterDescriptor(
@@ -209,8 +206,9 @@ class RecorderNode(Node):
                 self._warn_once(topic, f'cannot record {topic} ({type_name}): {exc}')
                 continue
             qos = request_qos(p.qos_profile for p in publishers)
-            self._subscriptions_by_topic[topic] = self.create_subscription(
-                msg_class, topic, functools.partial(self._on_message, topic), qos, raw=True)
+            self._subscriptions_by_topic[topic] = subscription(
+                self, msg_class, topic, functools.partial(self._on_message, topic), qos,
+                raw=True)
             self.get_logger().info(
                 f'recording {topic} [{type_name}] {qos.reliability.name.lower()}/'
                 f'{qos.durability.name.lower()}')
@@ -233,40 +231,21 @@ class RecorderNode(Node):
         """Finalise the file (summary, footer); safe to call twice."""
         self.writer.close()
 
+    def destroy_node(self):
+        """Finalise the file first: a stop (SIGINT, SIGTERM, shutdown) must leave a whole log."""
+        closing = not self.writer.closed
+        self.close()
+        try:
+            return super().destroy_node()
+        finally:            # after the node's /rosout publisher is gone: to the console only
+            if closing:
+                self.get_logger().info(
+                    f'wrote {self.writer.message_count} messages to {self.writer.path}')
+
 
 def main(args=None) -> int:
     """Run until SIGINT/SIGTERM, then finalise the MCAP file and exit (0, or 2 on bad config)."""
-    try:
-        init(args, handle_signals=False)
-    except RsrError as exc:
-        print(f'recorder_node: error: {exc}', file=sys.stderr)
-        return exc.exit_code
-    stop = threading.Event()
-    previous = {sig: signal.signal(sig, lambda *_: stop.set())
-                for sig in (signal.SIGINT, signal.SIGTERM)}
-    node = None
-    code = 0
-    try:
-        node = RecorderNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while not stop.is_set() and rclpy.ok():
-            executor.spin_once(timeout_sec=SPIN_TIMEOUT)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except RsrError as exc:
-        print(f'recorder_node: error: {exc}', file=sys.stderr)
-        code = exc.exit_code
-    finally:
-        if node is not None:
-            node.close()
-            node.get_logger().info(
-                f'wrote {node.writer.message_count} messages to {node.writer.path}')
-            node.destroy_node()
-        for sig, handler in previous.items():
-            signal.signal(sig, handler)
-        shutdown()
-    return code
+    return spin_main('recorder_node', RecorderNode, args)
 
 
 if __name__ == '__main__':

@@ -1,14 +1,15 @@
 """sim_node: the pybullet service-robot simulator on ROS 2 (thin adapter over rsr_ros.sim).
 
 Publishes ``/clock`` (simulated time; other nodes run with ``use_sim_time``), ``odom``
-(frame ``odom_frame``), ``amcl_pose`` (map frame), ``battery``, ``human_observation``
-("ROOM:seen" / "ROOM:not_seen", rsr_ros.runtime.wire), ``human_truth``, ``scan``,
-``navigation_status`` (wire.format_navigation_status), ``map`` and markers, and TF when
-tf2_msgs is installed; subscribes ``goal`` (PoseStamped in ``map``: the exact point in
-planner mode, the nearest FloorPlan waypoint in waypoint mode), ``cmd_vel`` (drives the
-robot instead of the navigator while commands keep coming), and ``belief`` /
-``active_strategy`` (only to draw them).  The stepping timer runs on the steady wall clock,
-never on /clock.  Topics, QoS and parameters are tabled in docs/sim.md.
+(frame ``odom_frame``), ``amcl_pose`` (map frame), ``battery_state``, ``human_observation``
+(stamped JSON, rsr_ros.runtime.wire), ``human_truth``, ``scan``, ``navigation_status``
+(wire.format_navigation_status), ``map`` and markers, and TF when tf2_msgs is installed
+(the messages: :mod:`rsr_ros.nodes.sim_messages`); subscribes ``goal_pose`` (PoseStamped in
+``map``: the exact point in planner mode, the nearest FloorPlan waypoint in waypoint
+mode), ``cmd_vel`` (drives the robot instead of the navigator while commands keep coming),
+and ``belief`` / ``active_strategy`` (only to draw them).  The stepping timer runs on the
+steady wall clock, never on /clock.  Topic names are :data:`rsr_ros.runtime.wire.TOPICS`;
+topics, QoS and parameters (:mod:`rsr_ros.nodes.sim_parameters`) are tabled in docs/sim.md.
 """
 from __future__ import annotations
 
@@ -16,33 +17,27 @@ import math
 import sys
 import time
 
-from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point, PoseStamped, PoseWithCovarianceStamped, Twist
+from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Twist
 from nav_msgs.msg import OccupancyGrid, Odometry
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import BatteryState, LaserScan
 from std_msgs.msg import Float64MultiArray, Int32, String
-from visualization_msgs.msg import Marker, MarkerArray
+from visualization_msgs.msg import MarkerArray
 
-from rsr_ros.errors import ConfigError, UsageError
-from rsr_ros.nodes.common import (CLOCK_QOS, declare_parameters, OBSERVATION_QOS, parameter_values,
-                                  publisher, spin_main, STATE_QOS, STATE_SUB_QOS, STREAM_QOS,
-                                  subscription)
+from rsr_ros.errors import UsageError
+from rsr_ros.nodes import sim_messages as messages
 from rsr_ros.nodes.lock_step import Barrier
+from rsr_ros.nodes.parameters import ParameterTable
+from rsr_ros.nodes.qos import (CLOCK_QOS, OBSERVATION_QOS, publisher, STATE_QOS, STATE_SUB_QOS,
+                               STREAM_QOS, subscription)
+from rsr_ros.nodes.sim_parameters import check_parameters, make_sim, PARAMETERS, parse_waits
+from rsr_ros.nodes.spin import spin_main
 from rsr_ros.runtime import wire
 from rsr_ros.sim import markers
-from rsr_ros.sim.config import NAVIGATION_MODES, parse_schedule, SimConfig
-from rsr_ros.sim.simulation import Simulation
-
-try:        # TF is optional: tf2_msgs is not among the pip-installable ROS interfaces
-    from geometry_msgs.msg import TransformStamped
-    from tf2_msgs.msg import TFMessage
-except ImportError:
-    TFMessage = None
+from rsr_ros.sim.config import parse_schedule
 
 #: Wall seconds between two stepping callbacks.
 TICK_S = 0.01
@@ -51,124 +46,10 @@ TICK_S = 0.01
 BATCH_WALL_S = 0.02
 #: At real_time_factor > 0, at most this many steps per callback (no catch-up spiral).
 MAX_STEPS_PER_TICK = 500
-#: BatteryState.current (A; ROS: > 0 charging, < 0 discharging): Nav2's docking detects
-#: charging by current > charging_threshold (0.5 A by default).
-CHARGING_CURRENT_A = 1.0
-DISCHARGING_CURRENT_A = -0.5
-#: Variance (m², rad²) reported on amcl_pose: the sim localises by ground truth, 1 cm / 0.01 rad.
-POSE_VARIANCE, YAW_VARIANCE = 1e-4, 1e-4
 #: State markers are rebuilt at most this often (simulated s).
 MARKER_PERIOD = 0.5
-
-
-def _unit(description: str, read_only: bool = False) -> ParameterDescriptor:
-    return ParameterDescriptor(description=description, read_only=read_only,
-                               floating_point_range=[FloatingPointRange(
-                                   from_value=0.0, to_value=1.0, step=0.0)])
-
-
-#: name → (default, descriptor).  Read-only ones shape the world and are fixed at start.
-PARAMETERS = {
-    'seed': (0, ParameterDescriptor(description='seed of every random draw', read_only=True)),
-    'config': ('', ParameterDescriptor(
-        description='path of service_robot.yaml; empty = packaged config', read_only=True)),
-    'schedule': ('', ParameterDescriptor(
-        description='YAML list of {from_round, p}: true distribution of the human per '
-                    'round; empty = uniform', read_only=True)),
-    'time_step': (0.02, ParameterDescriptor(
-        description='simulated seconds per physics step (0, 0.1]', read_only=True)),
-    'real_time_factor': (0.0, ParameterDescriptor(
-        description='simulated seconds per wall second; 0 = as fast as possible')),
-    'publish_rate': (20.0, ParameterDescriptor(
-        description='Hz of simulated time for odom, battery and clock')),
-    'missed_detection': (0.05, _unit('P(not seen | human in view)')),
-    'false_alarm': (0.02, _unit('P(seen | human not in view)')),
-    'sensing_range': (4.0, ParameterDescriptor(description='metres, > 0')),
-    'navigation_mode': ('planner', ParameterDescriptor(
-        description='planner: plan through free space to the exact goal (Nav2-like); '
-                    "waypoints: follow the floor plan's waypoint graph to the goal's "
-                    'nearest waypoint', read_only=True)),
-    'fail_abort': (0.0, _unit('P(injected abort) per goal, planner mode', read_only=True)),
-    'fail_detour': (0.0, _unit('P(injected detour) per goal, planner mode', read_only=True)),
-    'fail_stall': (0.0, _unit('P(injected stall) per goal, planner mode', read_only=True)),
-    'stall_duration': (5.0, ParameterDescriptor(
-        description='simulated seconds an injected stall lasts, >= 0', read_only=True)),
-    'scan_rate': (5.0, ParameterDescriptor(
-        description="Hz of simulated time of /scan (and of the planner's obstacle "
-                    'updates); 0 = no laser', read_only=True)),
-    'cmd_vel_timeout': (0.5, ParameterDescriptor(
-        description='simulated seconds a cmd_vel message drives the robot; then the '
-                    'navigator takes over again')),
-    'odom_frame': ('odom', ParameterDescriptor(
-        description='frame_id of odom (REP 105: odom; map for a consumer that needs a '
-                    'map-frame Odometry)', read_only=True)),
-    'wait_for_subscribers': ('', ParameterDescriptor(
-        description='"topic:count,..." — hold simulated time at 0 (publishing only /clock) '
-                    'until each topic has that many subscribers in the graph, so a recorder '
-                    'sees the run from its first message; empty = start at once',
-        read_only=True)),
-    'lock_step': (False, ParameterDescriptor(
-        description='step on only when switcher_node and belief_node have acknowledged '
-                    'the last outputs on /lock_step (decisions independent of CPU load; '
-                    'real_time_factor is then ignored: as fast as the loop consumes)',
-        read_only=True)),
-}
-
-
-def parse_waits(text: str) -> list[tuple[str, int]]:
-    """``"/odom:2,/decision:1"`` → [('/odom', 2), ('/decision', 1)]; ConfigError if malformed."""
-    waits = []
-    for item in filter(None, (x.strip() for x in text.split(','))):
-        topic, _, count = item.rpartition(':')
-        if not topic or not count.isdigit():
-            raise ConfigError(f'wait_for_subscribers: {item!r} is not "topic:count"')
-        waits.append((topic, int(count)))
-    return waits
-
-
-def check_parameters(values: dict) -> None:
-    """Raise ConfigError naming the parameter when ``values`` are out of range (the schedule
-    needs the candidate rooms: it is checked by make_sim and the on-set callback)."""
-    rtf, rate = values['real_time_factor'], values['publish_rate']
-    if not (0.0 <= rtf < math.inf):
-        raise ConfigError(f'real_time_factor must be a finite number >= 0, got {rtf!r}')
-    if not (0.0 < rate < math.inf):
-        raise ConfigError(f'publish_rate must be a finite number > 0 Hz, got {rate!r}')
-    for name in ('missed_detection', 'false_alarm'):
-        if not 0.0 <= values[name] <= 1.0:
-            raise ConfigError(f'{name} must be a probability in [0, 1], got {values[name]!r}')
-    if not values['sensing_range'] > 0.0:
-        raise ConfigError(f'sensing_range must be > 0 m, got {values["sensing_range"]!r}')
-    if values['navigation_mode'] not in NAVIGATION_MODES:
-        raise ConfigError(f'navigation_mode must be one of {NAVIGATION_MODES}, got '
-                          f'{values["navigation_mode"]!r}')
-    if not 0.0 < values['cmd_vel_timeout'] < math.inf:
-        raise ConfigError(f'cmd_vel_timeout must be a finite number > 0 s, got '
-                          f'{values["cmd_vel_timeout"]!r}')
-    if not values['odom_frame'].strip():
-        raise ConfigError('odom_frame must not be empty')
-    parse_waits(values['wait_for_subscribers'])
-
-
-def stamp(seconds: float) -> Time:
-    sec = int(math.floor(seconds))
-    return Time(sec=sec, nanosec=min(999_999_999, int(round((seconds - sec) * 1e9))))
-
-
-def make_sim(values: dict) -> Simulation:
-    """The core simulator from node parameters (ConfigError names a bad one)."""
-    cfg = SimConfig.load(values['config'] or None, time_step=values['time_step'],
-                         missed_detection=values['missed_detection'],
-                         false_alarm=values['false_alarm'],
-                         sensing_range=values['sensing_range'],
-                         navigation=values['navigation_mode'],
-                         fail_abort=values['fail_abort'], fail_detour=values['fail_detour'],
-                         fail_stall=values['fail_stall'],
-                         stall_duration=values['stall_duration'],
-                         scan_rate=values['scan_rate'])
-    if values['schedule']:
-        cfg = cfg.with_sim(schedule=values['schedule'])
-    return Simulation(cfg, values['seed'])
+#: Seconds between two warnings about one kind of bad input (goal frame, cmd_vel, belief).
+WARN_THROTTLE_S = 5.0
 
 
 class SimNode(Node):
@@ -176,40 +57,38 @@ class SimNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__('sim_node', **kwargs)
-        declare_parameters(self, PARAMETERS)
-        values = self._values()
-        check_parameters(values)
+        self.sim = None                 # the schedule check needs its candidate rooms
+        self.params = ParameterTable(self, PARAMETERS, self._check, self._apply)
+        values = self.params.values()
         self.sim = make_sim(values)
         self.rtf, self.period = values['real_time_factor'], 1.0 / values['publish_rate']
-        self.add_on_set_parameters_callback(self._validate)
-        self.add_post_set_parameters_callback(self._apply)
         # every endpoint's QoS may be overridden by parameters (docs/sim.md)
 
         def pub(kind, topic, qos):
-            return publisher(self, kind, topic, qos)
+            return publisher(self, kind, topic.name, qos)
 
         def sub(kind, topic, callback, qos):
-            return subscription(self, kind, topic, callback, qos)
-        self._clock_pub = pub(ClockMsg, '/clock', CLOCK_QOS)
-        self._odom_pub = pub(Odometry, 'odom', STREAM_QOS)
-        self._battery_pub = pub(BatteryState, 'battery_state', STREAM_QOS)
-        self._obs_pub = pub(String, 'human_observation', OBSERVATION_QOS)
-        self._truth_pub = pub(String, 'human_truth', STATE_QOS)
-        sub(PoseStamped, 'goal_pose', self._on_goal, STATE_SUB_QOS)
+            return subscription(self, kind, topic.name, callback, qos)
+        self._clock_pub = pub(ClockMsg, wire.CLOCK, CLOCK_QOS)
+        self._odom_pub = pub(Odometry, wire.ODOM, STREAM_QOS)
+        self._battery_pub = pub(BatteryState, wire.BATTERY_STATE, STREAM_QOS)
+        self._obs_pub = pub(String, wire.HUMAN_OBSERVATION, OBSERVATION_QOS)
+        self._truth_pub = pub(String, wire.HUMAN_TRUTH, STATE_QOS)
+        sub(PoseStamped, wire.GOAL_POSE, self._on_goal, STATE_SUB_QOS)
         self._goal_xy = None            # the last goal taken: a re-sent equal one is a no-op
-        self._amcl_pub = pub(PoseWithCovarianceStamped, 'amcl_pose', STATE_QOS)
-        self._scan_pub = pub(LaserScan, 'scan', STREAM_QOS)
-        self._nav_pub = pub(String, wire.NAVIGATION_STATUS_TOPIC, OBSERVATION_QOS)
-        self._map_pub = pub(OccupancyGrid, 'map', STATE_QOS)
-        self._static_markers_pub = pub(MarkerArray, 'map_markers', STATE_QOS)
-        self._markers_pub = pub(MarkerArray, 'markers', STATE_QOS)
+        self._amcl_pub = pub(PoseWithCovarianceStamped, wire.AMCL_POSE, STATE_QOS)
+        self._scan_pub = pub(LaserScan, wire.SCAN, STREAM_QOS)
+        self._nav_pub = pub(String, wire.NAVIGATION_STATUS, OBSERVATION_QOS)
+        self._map_pub = pub(OccupancyGrid, wire.MAP, STATE_QOS)
+        self._static_markers_pub = pub(MarkerArray, wire.MAP_MARKERS, STATE_QOS)
+        self._markers_pub = pub(MarkerArray, wire.MARKERS, STATE_QOS)
         self._tf_pub = self._tf_static_pub = None
-        if TFMessage is not None:
-            self._tf_pub = pub(TFMessage, '/tf', STREAM_QOS)
-            self._tf_static_pub = pub(TFMessage, '/tf_static', STATE_QOS)
-        sub(Twist, 'cmd_vel', self._on_cmd_vel, qos_profile_sensor_data)
-        sub(Float64MultiArray, 'belief', self._on_belief, STREAM_QOS)
-        sub(Int32, 'active_strategy', self._on_strategy, STREAM_QOS)
+        if messages.TFMessage is not None:
+            self._tf_pub = pub(messages.TFMessage, wire.TF, STREAM_QOS)
+            self._tf_static_pub = pub(messages.TFMessage, wire.TF_STATIC, STATE_QOS)
+        sub(Twist, wire.CMD_VEL, self._on_cmd_vel, qos_profile_sensor_data)
+        sub(Float64MultiArray, wire.BELIEF, self._on_belief, STREAM_QOS)
+        sub(Int32, wire.ACTIVE_STRATEGY, self._on_strategy, STREAM_QOS)
         self.odom_frame = values['odom_frame']
         self.cmd_vel_timeout = values['cmd_vel_timeout']
         self._belief: dict | None = None
@@ -237,23 +116,13 @@ class SimNode(Node):
             f'real_time_factor {self.rtf or "max"}, human in {self.sim.human_room}')
 
     # -- parameters ---------------------------------------------------------------------
-    def _values(self, overrides=()) -> dict:
-        values = parameter_values(self, PARAMETERS, overrides)
-        return values
+    def _check(self, values: dict) -> None:
+        """check_parameters, and on a set the schedule (make_sim checks it at start)."""
+        check_parameters(values)
+        if values['schedule'] and self.sim is not None:
+            parse_schedule(values['schedule'], len(self.sim.config.candidate_rooms))
 
-    def _validate(self, parameters) -> SetParametersResult:
-        """On-set callback: reject out-of-range values with a reason naming the parameter."""
-        try:
-            values = self._values(parameters)
-            check_parameters(values)
-            if values['schedule']:
-                parse_schedule(values['schedule'], len(self.sim.config.candidate_rooms))
-        except ConfigError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        return SetParametersResult(successful=True)
-
-    def _apply(self, parameters) -> None:
-        values = self._values()
+    def _apply(self, values: dict, names: set) -> None:
         self.rtf, self.period = values['real_time_factor'], 1.0 / values['publish_rate']
         self._anchor = (time.monotonic(), self.sim.time)
         s = self.sim.sensor
@@ -263,9 +132,9 @@ class SimNode(Node):
 
     # -- data flow ----------------------------------------------------------------------
     def _on_goal(self, msg: PoseStamped) -> None:
-        if msg.header.frame_id not in ('map', ''):
+        if msg.header.frame_id not in (messages.MAP_FRAME, ''):
             self.get_logger().warning(f'ignoring goal in frame {msg.header.frame_id!r}: '
-                                      'expected map', throttle_duration_sec=5.0)
+                                      'expected map', throttle_duration_sec=WARN_THROTTLE_S)
             return
         xy = [msg.pose.position.x, msg.pose.position.y]
         if not all(math.isfinite(v) for v in xy):
@@ -292,15 +161,17 @@ class SimNode(Node):
     def _on_cmd_vel(self, msg: Twist) -> None:
         v, w = msg.linear.x, msg.angular.z
         if not (math.isfinite(v) and math.isfinite(w)):
-            self.get_logger().warning('ignoring non-finite cmd_vel', throttle_duration_sec=5.0)
+            self.get_logger().warning('ignoring non-finite cmd_vel',
+                                      throttle_duration_sec=WARN_THROTTLE_S)
             return
         self.sim.drive(v, w, self.cmd_vel_timeout)
 
     def _on_belief(self, msg: Float64MultiArray) -> None:
         try:
             self._belief = wire.decode_belief(msg)
-        except wire.BeliefError as exc:
-            self.get_logger().warning(f'not drawing belief: {exc}', throttle_duration_sec=5.0)
+        except wire.WireError as exc:
+            self.get_logger().warning(f'not drawing belief: {exc}',
+                                      throttle_duration_sec=WARN_THROTTLE_S)
 
     def _on_strategy(self, msg: Int32) -> None:
         self._strategy = f'ρ{msg.data}'
@@ -309,7 +180,7 @@ class SimNode(Node):
         """Step the simulation (as fast as possible, or to keep real_time_factor)."""
         if self._starting:
             self._waits = [(t, k) for t, k in self._waits if self._subscribers(t) < k]
-            self._clock_pub.publish(ClockMsg(clock=stamp(self.sim.time)))
+            self._clock_pub.publish(ClockMsg(clock=messages.stamp(self.sim.time)))
             if self._waits or (self._lock is not None
                                and set(self._lock.acks) < set(wire.LOCK_STEP_NODES)):
                 return
@@ -331,7 +202,7 @@ class SimNode(Node):
             deadline = now + BATCH_WALL_S
             while time.monotonic() < deadline:
                 self._step()
-        self._clock_pub.publish(ClockMsg(clock=stamp(self.sim.time)))
+        self._clock_pub.publish(ClockMsg(clock=messages.stamp(self.sim.time)))
 
     def _step(self) -> None:
         self.sim.step()
@@ -381,53 +252,20 @@ class SimNode(Node):
             self._publish_scan(self.sim.scan)
         if self.sim.time + 1e-9 >= self._next_publish:
             self._next_publish = self.sim.time + self.period
-            self._clock_pub.publish(ClockMsg(clock=stamp(self.sim.time)))
+            self._clock_pub.publish(ClockMsg(clock=messages.stamp(self.sim.time)))
             self._publish_state()
 
     def _publish_state(self) -> None:
-        sim, t = self.sim, stamp(self.sim.time)
+        sim, t = self.sim, messages.stamp(self.sim.time)
         self._sent['stamp'] = t.sec * 1_000_000_000 + t.nanosec
-        pose, (v, w) = sim.pose, sim.velocity
-        odom = Odometry()
-        odom.header.stamp, odom.child_frame_id = t, 'base_link'
-        odom.header.frame_id = self.odom_frame
-        odom.pose.pose.position.x, odom.pose.pose.position.y = pose.x, pose.y
-        odom.pose.pose.orientation.z = math.sin(0.5 * pose.yaw)
-        odom.pose.pose.orientation.w = math.cos(0.5 * pose.yaw)
-        odom.twist.twist.linear.x, odom.twist.twist.angular.z = float(v), float(w)
-        self._odom_pub.publish(odom)
-        truth = sim.true_pose
-        amcl = PoseWithCovarianceStamped()
-        amcl.header.stamp, amcl.header.frame_id = t, 'map'
-        amcl.pose.pose.position.x, amcl.pose.pose.position.y = truth.x, truth.y
-        amcl.pose.pose.orientation.z = math.sin(0.5 * truth.yaw)
-        amcl.pose.pose.orientation.w = math.cos(0.5 * truth.yaw)
-        cov = [0.0] * 36
-        cov[0] = cov[7] = POSE_VARIANCE
-        cov[35] = YAW_VARIANCE
-        amcl.pose.covariance = cov
-        self._amcl_pub.publish(amcl)
+        pose, truth = sim.pose, sim.true_pose
+        self._odom_pub.publish(messages.odometry(t, self.odom_frame, pose, sim.velocity))
+        self._amcl_pub.publish(messages.amcl_pose(t, truth))
         if self._tf_pub is not None:
-            self._publish_tf(t, pose, truth)
+            self._tf_pub.publish(messages.transforms(t, self.odom_frame, pose, truth))
         self._publish_markers()
         bat = sim.battery
-        msg = BatteryState()
-        msg.header.stamp, msg.header.frame_id = t, 'base_link'
-        msg.percentage = float(bat.fraction)
-        msg.present = True
-        msg.power_supply_technology = BatteryState.POWER_SUPPLY_TECHNOLOGY_LION
-        msg.power_supply_health = (BatteryState.POWER_SUPPLY_HEALTH_DEAD if bat.empty_at
-                                   is not None else BatteryState.POWER_SUPPLY_HEALTH_GOOD)
-        if bat.charging:
-            msg.power_supply_status = BatteryState.POWER_SUPPLY_STATUS_CHARGING
-        elif sim.docked:
-            msg.power_supply_status = BatteryState.POWER_SUPPLY_STATUS_FULL
-        else:
-            msg.power_supply_status = BatteryState.POWER_SUPPLY_STATUS_DISCHARGING
-        for field in ('voltage', 'charge', 'capacity', 'design_capacity', 'temperature'):
-            setattr(msg, field, math.nan)
-        msg.current = CHARGING_CURRENT_A if bat.charging else DISCHARGING_CURRENT_A
-        self._battery_pub.publish(msg)
+        self._battery_pub.publish(messages.battery_state(t, bat, sim.docked))
         if bat.empty_at is not None and not self._warned_empty:
             self._warned_empty = True
             self.get_logger().error(f'battery empty at t = {bat.empty_at:.2f} s: '
@@ -438,49 +276,14 @@ class SimNode(Node):
 
     # -- something to see -----------------------------------------------------------------
     def _publish_map(self) -> None:
-        grid = self.sim.grid.grid_fields()
-        msg = OccupancyGrid()
-        msg.header.stamp, msg.header.frame_id = stamp(self.sim.time), 'map'
-        info = grid['info']
-        msg.info.resolution = float(info['resolution'])
-        msg.info.width, msg.info.height = info['width'], info['height']
-        msg.info.origin.position.x = info['origin']['position']['x']
-        msg.info.origin.position.y = info['origin']['position']['y']
-        msg.info.origin.orientation.w = 1.0
-        msg.data = grid['data']
-        self._map_pub.publish(msg)
-        self._static_markers_pub.publish(marker_array(markers.static_markers(self.sim.fp,
-                                                                             self.sim.time)))
+        t = messages.stamp(self.sim.time)
+        self._map_pub.publish(messages.occupancy_grid(t, self.sim.grid.grid_fields()))
+        self._static_markers_pub.publish(messages.marker_array(
+            markers.static_markers(self.sim.fp, self.sim.time)))
 
     def _publish_scan(self, scan) -> None:
-        msg = LaserScan()
-        msg.header.stamp, msg.header.frame_id = stamp(scan.time), 'base_link'
-        msg.angle_min = float(scan.angle_min)
-        msg.angle_increment = float(scan.angle_increment)
-        msg.angle_max = float(scan.angle_min + scan.angle_increment * (len(scan.ranges) - 1))
-        msg.scan_time = float(1.0 / self.sim.config.sim.scan_rate)
-        msg.range_min, msg.range_max = float(self.sim.lidar.start), float(scan.range_max)
-        msg.ranges = [float(r) for r in scan.ranges]
-        self._scan_pub.publish(msg)
-
-    def _publish_tf(self, t, pose, truth) -> None:
-        """odom→base_link (odometry) and map→odom (truth ∘ odometry⁻¹) on /tf."""
-        dyaw = truth.yaw - pose.yaw
-        c, s = math.cos(dyaw), math.sin(dyaw)
-        ox, oy = truth.x - (c * pose.x - s * pose.y), truth.y - (s * pose.x + c * pose.y)
-        out = []
-        for parent, child, x, y, yaw in (('map', self.odom_frame, ox, oy, dyaw),
-                                         (self.odom_frame, 'base_link', pose.x, pose.y,
-                                          pose.yaw)):
-            if parent == child:
-                continue
-            tf = TransformStamped()
-            tf.header.stamp, tf.header.frame_id, tf.child_frame_id = t, parent, child
-            tf.transform.translation.x, tf.transform.translation.y = float(x), float(y)
-            tf.transform.rotation.z = math.sin(0.5 * yaw)
-            tf.transform.rotation.w = math.cos(0.5 * yaw)
-            out.append(tf)
-        self._tf_pub.publish(TFMessage(transforms=out))
+        self._scan_pub.publish(messages.laser_scan(scan, self.sim.lidar.start,
+                                                   self.sim.config.sim.scan_rate))
 
     def _publish_markers(self) -> None:
         """The state markers, when what they show changed (at most every MARKER_PERIOD)."""
@@ -493,30 +296,12 @@ class SimNode(Node):
             return
         self._markers_shown, self._markers_t = key, sim.time
         shown = goal if sim.nav_status == 'active' else None
-        self._markers_pub.publish(marker_array(markers.state_markers(
+        self._markers_pub.publish(messages.marker_array(markers.state_markers(
             sim.fp, sim.time, shown, path, self._belief, self._strategy)))
 
     def destroy_node(self):
         self.sim.close()
         return super().destroy_node()
-
-
-def marker_array(dicts) -> MarkerArray:
-    """A MarkerArray message from rsr_ros.sim.markers' dicts."""
-    out = MarkerArray()
-    for d in dicts:
-        m = Marker()
-        m.header.stamp = Time(**d['header']['stamp'])
-        m.header.frame_id = d['header']['frame_id']
-        m.ns, m.id, m.type, m.action, m.text = d['ns'], d['id'], d['type'], d['action'], d['text']
-        pos = d['pose']['position']
-        m.pose.position.x, m.pose.position.y, m.pose.position.z = pos['x'], pos['y'], pos['z']
-        m.pose.orientation.w = 1.0
-        m.scale.x, m.scale.y, m.scale.z = (d['scale'][k] for k in 'xyz')
-        m.color.r, m.color.g, m.color.b, m.color.a = (d['color'][k] for k in 'rgba')
-        m.points = [Point(**q) for q in d['points']]
-        out.markers.append(m)
-    return out
 
 
 def main(args=None) -> int:

@@ -1,12 +1,16 @@
 """switcher_node: belief and robot state in, the room goal of the active strategy out.
 
 A thin adapter around :class:`rsr_ros.runtime.mission.MissionRuntime` (θ/τ of paper §IV-B plus
-game-state tracking): it parses ``belief`` (labelled Float64MultiArray), ``odom``,
-``battery`` and ``human_observation``, feeds the runtime, and publishes ``goal``
-(PoseStamped in ``map``), ``goal_room``, ``active_strategy`` (1-based), ``bounds``
-(Theorem 1 [lower, upper], empty outside every S_i), ``switch_event``, ``decision``
-(JSON) and ``/diagnostics`` (the robot contract: battery input, abstraction monitor, safety
-alarm; docs/robot_contract.md).  Topics, QoS and parameters are tabled in docs/ros.md.
+game-state tracking): it parses ``belief`` (labelled Float64MultiArray), the pose
+(``amcl_pose``, or ``odom`` by ``pose_source``), ``battery_state``, ``human_observation``
+and ``navigation_status``, feeds the runtime, and publishes ``goal_pose`` (PoseStamped in
+``map``, or a NavigateToPose goal: :mod:`rsr_ros.nodes.goal_output`), ``goal_room``,
+``active_strategy`` (1-based), ``bounds`` (Theorem 1 [lower, upper], empty outside every
+S_i), ``switch_event``, ``decision`` (JSON) and ``/diagnostics`` (the robot contract:
+battery input, abstraction monitor, safety alarm; docs/robot_contract.md).  A lifecycle
+node: its publishers publish only while it is active.  Topic names are
+:data:`rsr_ros.runtime.wire.TOPICS`; topics, QoS and parameters are tabled in docs/ros.md;
+the parameters are :mod:`rsr_ros.nodes.switcher_parameters`.
 """
 from __future__ import annotations
 
@@ -15,10 +19,8 @@ import json
 import math
 import sys
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.action import ActionClient
 from rclpy.clock import Clock, ClockType
 from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackReturn
@@ -26,133 +28,27 @@ from sensor_msgs.msg import BatteryState
 from std_msgs.msg import Float64MultiArray, Int32, String
 
 from rsr_ros.errors import ConfigError, RsrError
-from rsr_ros.nodes.common import (DECISION_QOS, declare_parameters, EVENT_QOS, labelled_array,
-                                  OBSERVATION_QOS, parameter_values, publisher, SENSOR_QOS,
-                                  spin_main, STATE_QOS, STATE_SUB_QOS, subscription)
-from rsr_ros.nodes.goal_output import (ACTION_NAME, ActionGoalOutput, GOAL_ATTEMPTS,
-                                       GOAL_OUTPUTS, navigate_to_pose, TopicGoalOutput)
+from rsr_ros.nodes.belief_node import labelled_array
+from rsr_ros.nodes.consumed import Consumed
+from rsr_ros.nodes.diagnostics import Diagnostics
+from rsr_ros.nodes.goal_output import (ACTION_NAME, ActionGoalOutput, navigate_to_pose,
+                                       TopicGoalOutput)
 from rsr_ros.nodes.lock_step import Acker
+from rsr_ros.nodes.parameters import ParameterTable
+from rsr_ros.nodes.qos import (DECISION_QOS, EVENT_QOS, OBSERVATION_QOS, publisher, SENSOR_QOS,
+                               STATE_QOS, STATE_SUB_QOS, subscription)
+from rsr_ros.nodes.spin import spin_main
+from rsr_ros.nodes.switcher_parameters import check_parameters, PARAMETERS
 from rsr_ros.runtime import wire
-from rsr_ros.runtime.battery import BATTERY_TIMEOUT
-from rsr_ros.runtime.mission import ARRIVAL_TOLERANCE, BELIEF_TIMEOUT, MissionRuntime
-from rsr_ros.runtime.monitor import BREACH_TOLERANCE
+from rsr_ros.runtime.mission import MissionRuntime
 
 #: Minimum seconds between two warnings of one kind (belief, odom, battery, observation):
 #: rclpy's ``throttle_duration_sec`` logging filter, on the steady clock.
 WARN_THROTTLE_S = 5.0
 #: Seconds (node clock) between belief-timeout checks.
 TICK_PERIOD_S = 0.5
-#: Where the pose comes from (REP 105): ``amcl`` PoseWithCovarianceStamped on ``amcl_pose``
-#: in ``frame_id``; ``odom`` nav_msgs/Odometry on ``odom`` in ``odom_frame`` (moved into
-#: ``frame_id`` by the fixed ``map_to_odom`` transform) or already in ``frame_id``; ``map``
-#: Odometry on ``odom`` in ``frame_id`` (a map-frame pose source remapped onto ``odom``).
-POSE_SOURCES = ('amcl', 'odom', 'map')
-#: Seconds (node clock) between two /diagnostics arrays when nothing changed.
-DIAGNOSTICS_PERIOD_S = 1.0
 #: A navigation_status record is about the current goal when its goal is this close (m).
 GOAL_MATCH_M = 1e-6
-#: DiagnosticStatus level per runtime level name.
-DIAGNOSTIC_LEVELS = {'OK': DiagnosticStatus.OK, 'WARN': DiagnosticStatus.WARN,
-                     'ERROR': DiagnosticStatus.ERROR}
-
-
-#: name → (default, descriptor).  ``use_sim_time`` is rclpy's own parameter.
-PARAMETERS = {
-    'bundle': ('', ParameterDescriptor(
-        description='strategy bundle JSON; empty = share/rsr_ros/strategies/service_robot/'
-                    'bundle.json (rsr_ros.bundle.format.default_path)', read_only=True)),
-    'config': ('', ParameterDescriptor(
-        description='domain config service_robot.yaml; empty = the packaged one',
-        read_only=True)),
-    'belief_timeout': (BELIEF_TIMEOUT, ParameterDescriptor(
-        description='s; a belief older than this counts as absent (0 = never)')),
-    'arrival_tolerance': (ARRIVAL_TOLERANCE, ParameterDescriptor(
-        description='m; the robot is at a waypoint within this distance (> 0)')),
-    'battery_timeout': (BATTERY_TIMEOUT, ParameterDescriptor(
-        description='s; a battery reading older than this counts as absent (> 0)')),
-    'full_reading': (100.0, ParameterDescriptor(
-        description='percent a full battery reports (robots that never report 100 %); '
-                    'readings at or above it count as full', read_only=True)),
-    'breach_tolerance': (BREACH_TOLERANCE, ParameterDescriptor(
-        description="percent the measured battery may be below the game's level at a "
-                    'completed move (>= 0, below one level)', read_only=True)),
-    'restore_on_start': (True, ParameterDescriptor(
-        description='a (re)started switcher anchors the game state to the first pose and '
-                    'battery reading (nearest waypoint, measured level, knowledge reset) '
-                    'unless the robot is docked and full; false: assume the round start',
-        read_only=True)),
-    'frame_id': ('map', ParameterDescriptor(
-        description='frame of the floor plan: goals are stamped with it, poses must be in '
-                    'it (or in odom_frame with pose_source odom)')),
-    'pose_source': ('amcl', ParameterDescriptor(
-        description='amcl: PoseWithCovarianceStamped on amcl_pose (map frame); odom: '
-                    'Odometry on odom in odom_frame, map_to_odom applied; map: Odometry on '
-                    'odom in frame_id', read_only=True)),
-    'odom_frame': ('odom', ParameterDescriptor(
-        description='frame of odom poses with pose_source odom (REP 105)', read_only=True)),
-    'map_to_odom': ([0.0, 0.0, 0.0], ParameterDescriptor(
-        description='[x m, y m, yaw rad]: the fixed pose of odom_frame in frame_id '
-                    '(pose_source odom)', read_only=True)),
-    'autostart': (True, ParameterDescriptor(
-        description='configure and activate at start (as nav2_lifecycle_manager autostart); '
-                    'false: wait for lifecycle transitions (ros2 lifecycle set ...)',
-        read_only=True)),
-    'goal_period': (5.0, ParameterDescriptor(
-        description='wall s between re-sends of the current goal (a navigator that missed '
-                    'it, a volatile goal_pose subscriber); 0 = only on change, new '
-                    'subscribers, aborts and overdue arrivals')),
-    'goal_output': ('topic', ParameterDescriptor(
-        description='topic: PoseStamped on goal_pose (any navigator); action: Nav2 '
-                    'NavigateToPose goals on navigate_to_pose (needs nav2_msgs)',
-        read_only=True)),
-    'action_server_timeout': (5.0, ParameterDescriptor(
-        description='wall s activate waits for the NavigateToPose server (goal_output '
-                    'action; 0 = do not wait); a goal waits until the server is there',
-        read_only=True)),
-    'goal_attempts': (GOAL_ATTEMPTS, ParameterDescriptor(
-        description='goals of one room goal that may end aborted or canceled in a row before '
-                    'the switcher gives up (ERROR diagnostic, no re-send until the goal '
-                    'changes); >= 1', read_only=True)),
-    'behavior_tree': ('', ParameterDescriptor(
-        description="NavigateToPose goal's behavior_tree (goal_output action); empty = "
-                    "bt_navigator's default", read_only=True)),
-}
-
-
-def check_parameters(values: dict) -> None:
-    """Raise ConfigError naming the parameter when a value is out of range."""
-    t, tol = values['belief_timeout'], values['arrival_tolerance']
-    if not 0.0 <= t < math.inf:
-        raise ConfigError(f'belief_timeout must be a finite number >= 0 s, got {t!r}')
-    if not 0.0 < tol < math.inf:
-        raise ConfigError(f'arrival_tolerance must be a finite number > 0 m, got {tol!r}')
-    if not 0.0 < values['battery_timeout'] < math.inf:
-        raise ConfigError(f'battery_timeout must be a finite number > 0 s, got '
-                          f'{values["battery_timeout"]!r}')
-    if not 0.0 < values['full_reading'] <= 100.0:
-        raise ConfigError(f'full_reading must be in (0, 100] %, got {values["full_reading"]!r}')
-    if not 0.0 <= values['breach_tolerance'] < math.inf:
-        raise ConfigError(f'breach_tolerance must be a finite number >= 0 %, got '
-                          f'{values["breach_tolerance"]!r}')
-    if not values['frame_id'].strip():
-        raise ConfigError('frame_id must not be empty')
-    if values['pose_source'] not in POSE_SOURCES:
-        raise ConfigError(f'pose_source must be one of {", ".join(POSE_SOURCES)}, got '
-                          f'{values["pose_source"]!r}')
-    tf = list(values['map_to_odom'])
-    if len(tf) != 3 or not all(isinstance(v, float) and math.isfinite(v) for v in tf):
-        raise ConfigError(f'map_to_odom must be three finite doubles [x, y, yaw], got {tf!r}')
-    if not 0.0 <= values['goal_period'] < math.inf:
-        raise ConfigError(f'goal_period must be a finite number >= 0 s, got '
-                          f'{values["goal_period"]!r}')
-    if values['goal_output'] not in GOAL_OUTPUTS:
-        raise ConfigError(f'goal_output must be one of {", ".join(GOAL_OUTPUTS)}, got '
-                          f'{values["goal_output"]!r}')
-    if values['goal_attempts'] < 1:
-        raise ConfigError(f'goal_attempts must be >= 1, got {values["goal_attempts"]!r}')
-    if not 0.0 <= values['action_server_timeout'] < math.inf:
-        raise ConfigError(f'action_server_timeout must be a finite number >= 0 s, got '
-                          f'{values["action_server_timeout"]!r}')
 
 
 def goal_yaw(fp, node: int) -> float:
@@ -198,11 +94,10 @@ class SwitcherNode(LifecycleNode):
 
     def __init__(self, runtime: MissionRuntime | None = None, action_client=None, **kwargs):
         super().__init__('switcher_node', **kwargs)
-        declare_parameters(self, PARAMETERS)
-        values = self._values()
-        check_parameters(values)
-        self.frame_id = values['frame_id']
         self._injected, self.runtime, self.active = runtime, None, False
+        self.params = ParameterTable(self, PARAMETERS, check_parameters, self._apply)
+        values = self.params.values()
+        self.frame_id = values['frame_id']
         self.configure_error: RsrError | None = None    # why the last configure failed
         self._inputs: list = []     # subscriptions, while active
         self._timers: list = []     # timers, while active
@@ -211,8 +106,6 @@ class SwitcherNode(LifecycleNode):
         self._warn_loggers = {}
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._published = None
-        self.add_on_set_parameters_callback(self._validate)
-        self.add_post_set_parameters_callback(self._apply)
         self.pose_source, self.odom_frame = values['pose_source'], values['odom_frame']
         self.map_to_odom = tuple(values['map_to_odom'])
         self._goal_msg = None               # the goal last sent (re-sent as it is)
@@ -221,24 +114,16 @@ class SwitcherNode(LifecycleNode):
         self._resent_for = None             # the wait whose overdue arrival re-sent it
         self.resends: Counter[str] = Counter()   # goal re-sends per reason
 
-        def pub(kind, topic, qos, **kw):
-            return publisher(self, kind, topic, qos, **kw)
-        self._room_pub = pub(String, 'goal_room', STATE_QOS)
-        self._active_pub = pub(Int32, 'active_strategy', STATE_QOS)
-        self._bounds_pub = pub(Float64MultiArray, 'bounds', STATE_QOS)
-        self._switch_pub = pub(String, 'switch_event', EVENT_QOS)
-        self._decision_pub = pub(String, 'decision', DECISION_QOS)
-        self._diagnostics_pub = pub(DiagnosticArray, '/diagnostics', EVENT_QOS)
-        self._diagnosed: tuple | None = None
-        self._diagnosed_at = -math.inf
-        self._seq = 0
-        # per input kind (wire.INPUT_KINDS), the last message received, valid or not,
-        # as wire.message_key: each decision record carries them, so a replay feeds the
-        # log's inputs in the order this node consumed them, whatever order the recorder
-        # received them in
-        self._consumed = dict.fromkeys(wire.INPUT_KINDS, 0)
-        self._received = dict.fromkeys(wire.INPUT_KINDS, 0)
-        self._trigger = 'start'
+        def pub(kind, topic, qos):          # lifecycle publishers: only while active
+            return publisher(self, kind, topic.name, qos)
+        self._room_pub = pub(String, wire.GOAL_ROOM, STATE_QOS)
+        self._active_pub = pub(Int32, wire.ACTIVE_STRATEGY, STATE_QOS)
+        self._bounds_pub = pub(Float64MultiArray, wire.BOUNDS, STATE_QOS)
+        self._switch_pub = pub(String, wire.SWITCH_EVENT, EVENT_QOS)
+        self._decision_pub = pub(String, wire.DECISION, DECISION_QOS)
+        self._diagnostics = Diagnostics(self, self._steady)
+        self._seq = 0                       # decisions published
+        self._consumed = Consumed()         # what each decision record says it consumed
         self._acker = Acker(self, 'switcher_node')     # lock-step (rsr_ros.nodes.lock_step)
         if values['autostart']:
             if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
@@ -248,7 +133,7 @@ class SwitcherNode(LifecycleNode):
     # -- lifecycle ----------------------------------------------------------------------
     def on_configure(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Load and verify the bundle against the config (or take the injected runtime)."""
-        values = self._values()
+        values = self.params.values()
         try:
             self.runtime = self._injected or MissionRuntime.from_files(
                 values['bundle'] or None, values['config'] or None, now=self._now(),
@@ -261,23 +146,26 @@ class SwitcherNode(LifecycleNode):
                 self.get_logger().error(f'configure failed: {exc}')
             return TransitionCallbackReturn.FAILURE
         self.configure_error = None
-        self._apply(())
+        self._apply(values)
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Subscribe the inputs; publish the start record (once), the goal and state."""
-        values = self._values()
+        result = super().on_activate(state)     # enables the lifecycle publishers
+        if result != TransitionCallbackReturn.SUCCESS:
+            return result
+        values = self.params.values()
 
         def sub(kind, topic, callback, qos):
-            self._inputs.append(subscription(self, kind, topic, callback, qos))
-        sub(Float64MultiArray, 'belief', self._on_belief, STATE_SUB_QOS)
+            self._inputs.append(subscription(self, kind, topic.name, callback, qos))
+        sub(Float64MultiArray, wire.BELIEF, self._on_belief, STATE_SUB_QOS)
         if self.pose_source == 'amcl':
-            sub(PoseWithCovarianceStamped, 'amcl_pose', self._on_odom, SENSOR_QOS)
+            sub(PoseWithCovarianceStamped, wire.AMCL_POSE, self._on_odom, SENSOR_QOS)
         else:
-            sub(Odometry, 'odom', self._on_odom, SENSOR_QOS)
-        sub(BatteryState, 'battery_state', self._on_battery, SENSOR_QOS)
-        sub(String, 'human_observation', self._on_observation, OBSERVATION_QOS)
-        sub(String, wire.NAVIGATION_STATUS_TOPIC, self._on_navigation, OBSERVATION_QOS)
+            sub(Odometry, wire.ODOM, self._on_odom, SENSOR_QOS)
+        sub(BatteryState, wire.BATTERY_STATE, self._on_battery, SENSOR_QOS)
+        sub(String, wire.HUMAN_OBSERVATION, self._on_observation, OBSERVATION_QOS)
+        sub(String, wire.NAVIGATION_STATUS, self._on_navigation, OBSERVATION_QOS)
         self._timers.append(self.create_timer(TICK_PERIOD_S, self._on_tick))
         if values['goal_period'] > 0.0:
             self._timers.append(self.create_timer(
@@ -294,7 +182,7 @@ class SwitcherNode(LifecycleNode):
         self._published = None          # publish the goal and state again
         self._publish_state()
         self._publish_diagnostics()
-        return super().on_activate(state)
+        return result
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
         """Unsubscribe the inputs: no step, no goal is published until activated again."""
@@ -313,7 +201,6 @@ class SwitcherNode(LifecycleNode):
         """Drop the runtime (a new configure loads the bundle again)."""
         self.runtime = None
         return TransitionCallbackReturn.SUCCESS
-        self._ack()
 
     def _make_output(self, values: dict, action_client):
         """The goal output the ``goal_output`` parameter selects (docs/ros.md)."""
@@ -332,47 +219,31 @@ class SwitcherNode(LifecycleNode):
         self._output.destroy()
         return super().destroy_node()
 
-    # -- parameters ---------------------------------------------------------------------
-    def _values(self, overrides=()) -> dict:
-        values = parameter_values(self, PARAMETERS, overrides)
-        return values
-
-    def _validate(self, parameters) -> SetParametersResult:
-        """On-set callback: the reason names the bad parameter."""
-        try:
-            check_parameters(self._values(parameters))
-        except ConfigError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        except TypeError as exc:
-            return SetParametersResult(successful=False, reason=f'wrong type: {exc}')
-        return SetParametersResult(successful=True)
-
-    def _apply(self, parameters) -> None:
-        values = self._values()
+    def _apply(self, values: dict, names=()) -> None:
+        """The parameters that change at run time, into the node and its runtime."""
         self.frame_id = values['frame_id']
         if self.runtime is None:
             return                      # unconfigured: configure applies them
         self.runtime.belief_timeout = float(values['belief_timeout'])
         self.runtime.arrival_tolerance = float(values['arrival_tolerance'])
         self.runtime.gate.timeout = float(values['battery_timeout'])
-        self.frame_id = values['frame_id']
 
     # -- inputs -----------------------------------------------------------------------
     def _now(self) -> float:
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _on_belief(self, msg: Float64MultiArray) -> None:
-        self._count('belief', msg)
+        self._consumed.count('belief', msg)
         try:
             p = wire.decode_belief(msg)
-        except wire.BeliefError as exc:
+        except wire.WireError as exc:
             self._warn('belief', f'ignoring belief: {exc}; keeping the last valid one')
             return
         self._handle('belief', self.runtime.on_belief(p, self._now()))
 
     def _on_odom(self, msg) -> None:
         """A pose (Odometry or PoseWithCovarianceStamped, by ``pose_source``)."""
-        self._count('pose', msg)
+        self._consumed.count('pose', msg)
         frame = msg.header.frame_id
         x, y = wire.pose_xy(msg)
         if self.pose_source == 'odom' and frame == self.odom_frame:
@@ -389,7 +260,7 @@ class SwitcherNode(LifecycleNode):
         """``navigation_status``: an abort of the current goal re-sends it (and warns)."""
         try:
             rec = wire.parse_navigation_status(msg.data)
-        except wire.BeliefError as exc:
+        except wire.WireError as exc:
             self._warn('navigation', f'ignoring navigation status: {exc}')
             return
         goal = self.runtime.goal
@@ -440,15 +311,15 @@ class SwitcherNode(LifecycleNode):
             self._resend('overdue')
 
     def _on_battery(self, msg: BatteryState) -> None:
-        self._count('battery', msg)
+        self._consumed.count('battery', msg)
         self._handle('battery', self.runtime.on_battery(wire.battery_percent(msg), self._now(),
                                                         wire.battery_stamp(msg)))
 
     def _on_observation(self, msg: String) -> None:
-        self._count('observation', msg)
+        self._consumed.count('observation', msg)
         try:
             room, seen = wire.parse_observation(msg.data)
-        except wire.BeliefError as exc:
+        except wire.WireError as exc:
             self._warn('observation', f'ignoring observation: {exc}')
             return
         self._handle('observation', self.runtime.on_observation(room, seen, self._now()))
@@ -456,13 +327,8 @@ class SwitcherNode(LifecycleNode):
     def _on_tick(self) -> None:
         self._output.poll()
         self._check_progress()
-        self._trigger = 'tick'
+        self._consumed.trigger = 'tick'
         self._handle('tick', self.runtime.tick(self._now()))
-
-    def _count(self, kind: str, msg) -> None:
-        self._received[kind] += 1
-        self._consumed[kind] = wire.message_key(kind, msg, self._received[kind])
-        self._trigger = kind
 
     # -- outputs ----------------------------------------------------------------------
     def _warn(self, kind: str, text: str) -> None:
@@ -479,20 +345,12 @@ class SwitcherNode(LifecycleNode):
                                          throttle_time_source_type=self._steady)
 
     def _ack(self) -> None:
-        """Lock-step: the last pose and battery reading processed (1 + stamp ns, 0 for
-        none), observations processed, and the sequence number of the last belief consumed
-        (sent after the goal they caused went out)."""
-        c, n = self._consumed, self._received
-        belief = c['belief']
-        self._acker.ack({'pose': c['pose'] + 1 if n['pose'] else 0,
-                         'battery': c['battery'] + 1 if n['battery'] else 0,
-                         'observation': n['observation'],
-                         'belief': belief if isinstance(belief, int) else 0})
+        """Lock-step: what was consumed (sent after the goal it caused went out)."""
+        self._acker.ack(self._consumed.ack())
 
     def _publish_decision(self, d) -> None:
         """``/decision``: the runtime's record of one decision, numbered for replay."""
-        self._decision_pub.publish(String(data=wire.decision_record(
-            d, self._seq, consumed=self._consumed, trigger=self._trigger)))
+        self._decision_pub.publish(String(data=self._consumed.record(d, self._seq)))
         self._seq += 1
 
     def _handle(self, kind: str, update) -> None:
@@ -519,23 +377,10 @@ class SwitcherNode(LifecycleNode):
 
     def _publish_diagnostics(self) -> None:
         """``/diagnostics``: one status per robot-contract concern (battery input,
-        abstraction monitor, safety, wait) with the runtime's counters; on change, else at
-        most every DIAGNOSTICS_PERIOD_S."""
+        abstraction monitor, safety, wait, navigation) with the runtime's counters."""
         rt = self.runtime
-        statuses = rt.diagnostics() + [('navigation', *self._output.status())]
-        now = self._steady.now().nanoseconds * 1e-9
-        key = tuple((name, level, text) for name, level, text in statuses)
-        if key == self._diagnosed and now - self._diagnosed_at < DIAGNOSTICS_PERIOD_S:
-            return
-        self._diagnosed, self._diagnosed_at = key, now
-        counts = [KeyValue(key=k, value=str(v)) for k, v in rt.counts.items()]
-        msg = DiagnosticArray()
-        msg.header.stamp = self.get_clock().now().to_msg()
-        msg.status = [DiagnosticStatus(level=DIAGNOSTIC_LEVELS[level],
-                                       name=f'{self.get_name()}: {name}', message=text,
-                                       hardware_id=rt.domain.name, values=counts)
-                      for name, level, text in statuses]
-        self._diagnostics_pub.publish(msg)
+        self._diagnostics.publish(rt.diagnostics() + [('navigation', *self._output.status())],
+                                  rt.counts, rt.domain.name)
 
     def _publish_state(self) -> None:
         """Publish goal, goal room, active strategy and bounds when any of them changed."""

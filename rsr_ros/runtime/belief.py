@@ -19,7 +19,7 @@ from filterpy.discrete_bayes import update as bayes_update
 import numpy as np
 
 from rsr_ros.errors import ConfigError
-from rsr_ros.runtime.wire import BeliefError, format_observation, room_labels
+from rsr_ros.runtime.wire import format_observation, room_labels, WireError
 
 #: Default sensor model: P(seen | human in the room looked into).
 P_DETECT = 0.95
@@ -36,6 +36,10 @@ ROOMS = ('R1', 'R4', 'R8')
 TRACKING_TOLERANCE = 0.1
 #: A simulated round that has not found the human after this many looks is an error.
 MAX_LOOKS_PER_ROUND = 1000
+
+
+class BeliefError(WireError):
+    """An observation the filter cannot take (an unknown room, an impossible look)."""
 
 
 class InconsistentObservation(BeliefError):

@@ -1,13 +1,14 @@
-"""The wire formats of the loop, parsed in one place with one strictness.
+"""The wire formats of the loop, parsed in one place with one strictness, and its topic names.
 
-Beliefs (``std_msgs/Float64MultiArray`` with one dimension labelled "R1|R4|R8"),
-observations (``std_msgs/String``: the stamped JSON ``{"stamp", "room", "seen",
-"confidence"}``, or the older unstamped "R4:seen" / "R4:not_seen", both accepted),
-``/decision`` records (JSON in a ``std_msgs/String``) and the identities of input messages
-that decision records carry
-so that replay feeds the switcher's inputs in the order it consumed them.  The nodes,
-replay and the report all use these functions; messages are duck-typed (``msg.data``,
-``msg.layout``, ``msg.header.stamp``) so this module needs no ROS import.
+The topics (:data:`TOPICS`: every name a node creates, with its message type, and which
+of them the recorder logs), beliefs (``std_msgs/Float64MultiArray`` with one dimension
+labelled "R1|R4|R8"), observations (``std_msgs/String``: the stamped JSON ``{"stamp",
+"room", "seen", "confidence"}``, or the older unstamped "R4:seen" / "R4:not_seen", both
+accepted), ``/decision`` records (JSON in a ``std_msgs/String``) and the identities of
+input messages that decision records carry so that replay feeds the switcher's inputs in
+the order it consumed them.  The nodes, replay and the report all use these functions;
+messages are duck-typed (``msg.data``, ``msg.layout``, ``msg.header.stamp``) so this
+module needs no ROS import.
 """
 from __future__ import annotations
 
@@ -26,17 +27,71 @@ LAYOUT_SEPARATOR = '|'
 OBSERVATION_SEPARATOR = ':'
 SEEN = 'seen'
 NOT_SEEN = 'not_seen'
-#: Topic of the decision records.
-DECISION_TOPIC = '/decision'
-#: Input topics of the switcher (its default names: the map-frame pose of ``pose_source``
-#: amcl, REP 105), with the runtime's ``feed`` kinds.
-INPUT_TOPICS = {'/amcl_pose': 'pose', '/battery_state': 'battery',
-                '/human_observation': 'observation', '/belief': 'belief'}
+
+
+# -- topics ---------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class Topic:
+    """A topic of the loop: ``name`` as the nodes create it (a relative name resolves in the
+    node's namespace and remaps with ``-r``; a "/" name is global), its message type
+    (``pkg/msg/Type``), and whether the recorder logs it by default."""
+
+    name: str
+    msg_type: str
+    recorded: bool = True
+
+    @property
+    def absolute(self) -> str:
+        """The name in a log and in the recorder's topic list ("/goal_pose")."""
+        return self.name if self.name.startswith('/') else f'/{self.name}'
+
+
+CLOCK = Topic('/clock', 'rosgraph_msgs/msg/Clock')
+ODOM = Topic('odom', 'nav_msgs/msg/Odometry')
+AMCL_POSE = Topic('amcl_pose', 'geometry_msgs/msg/PoseWithCovarianceStamped')
+BATTERY_STATE = Topic('battery_state', 'sensor_msgs/msg/BatteryState')
+HUMAN_OBSERVATION = Topic('human_observation', 'std_msgs/msg/String')
+HUMAN_TRUTH = Topic('human_truth', 'std_msgs/msg/String')
+BELIEF = Topic('belief', 'std_msgs/msg/Float64MultiArray')
+BELIEF_POSTERIOR = Topic('belief_posterior', 'std_msgs/msg/Float64MultiArray')
+GOAL_POSE = Topic('goal_pose', 'geometry_msgs/msg/PoseStamped')
+GOAL_ROOM = Topic('goal_room', 'std_msgs/msg/String')
+ACTIVE_STRATEGY = Topic('active_strategy', 'std_msgs/msg/Int32')
+BOUNDS = Topic('bounds', 'std_msgs/msg/Float64MultiArray')
+SWITCH_EVENT = Topic('switch_event', 'std_msgs/msg/String')
+DECISION = Topic('decision', 'std_msgs/msg/String')
+#: A navigator's report of its goals' outcomes (sim_node publishes it).
+NAVIGATION_STATUS = Topic('navigation_status', 'std_msgs/msg/String')
+DIAGNOSTICS = Topic('/diagnostics', 'diagnostic_msgs/msg/DiagnosticArray', recorded=False)
+#: Lock-step acknowledgements (docs/demo.md "Lock-step").
+LOCK_STEP = Topic('/lock_step', 'std_msgs/msg/String', recorded=False)
+CMD_VEL = Topic('cmd_vel', 'geometry_msgs/msg/Twist')
+SCAN = Topic('scan', 'sensor_msgs/msg/LaserScan')
+MAP = Topic('map', 'nav_msgs/msg/OccupancyGrid')
+MAP_MARKERS = Topic('map_markers', 'visualization_msgs/msg/MarkerArray')
+MARKERS = Topic('markers', 'visualization_msgs/msg/MarkerArray')
+TF = Topic('/tf', 'tf2_msgs/msg/TFMessage')
+TF_STATIC = Topic('/tf_static', 'tf2_msgs/msg/TFMessage')
+#: Every topic of the loop (README.md "Topics" and docs/ros.md table them; test_names.py
+#: checks the docs and the nodes' endpoints against this table).
+TOPICS = (CLOCK, ODOM, AMCL_POSE, BATTERY_STATE, HUMAN_OBSERVATION, HUMAN_TRUTH, BELIEF,
+          BELIEF_POSTERIOR, GOAL_POSE, GOAL_ROOM, ACTIVE_STRATEGY, BOUNDS, SWITCH_EVENT,
+          DECISION, NAVIGATION_STATUS, DIAGNOSTICS, LOCK_STEP, CMD_VEL, SCAN, MAP, MAP_MARKERS,
+          MARKERS, TF, TF_STATIC)
+#: What the recorder logs by default (absolute names): every topic of the loop but the
+#: diagnostics and the lock-step acknowledgements.
+RECORDED_TOPICS = tuple(t.absolute for t in TOPICS if t.recorded)
+#: Topic of the decision records in a log.
+DECISION_TOPIC = DECISION.absolute
+#: Input topics of the switcher in a log (its default names: the map-frame pose of
+#: ``pose_source`` amcl, REP 105), with the runtime's ``feed`` kinds.
+INPUT_TOPICS = {AMCL_POSE.absolute: 'pose', BATTERY_STATE.absolute: 'battery',
+                HUMAN_OBSERVATION.absolute: 'observation', BELIEF.absolute: 'belief'}
 #: The input kinds of the runtime, in INPUT_TOPICS order.
 INPUT_KINDS = tuple(INPUT_TOPICS.values())
 #: Older names of input topics (logs from before issue 11: a map-frame ``/odom``, and
 #: ``/battery``), read where a log lacks the current one.
-LEGACY_INPUT_TOPICS = {'/amcl_pose': '/odom', '/battery_state': '/battery'}
+LEGACY_INPUT_TOPICS = {AMCL_POSE.absolute: ODOM.absolute, BATTERY_STATE.absolute: '/battery'}
 #: Keys of a stamped observation (JSON): stamp (s, ROS time of the look), room, seen
 #: (bool), confidence (0..1, the detector's; optional).
 OBSERVATION_KEYS = ('stamp', 'room', 'seen', 'confidence')
@@ -50,15 +105,14 @@ QUOTE = 40
 BELIEF_SEQ_PREFIX = 'seq:'
 #: A sequence number has at most this many digits (int64).
 MAX_SEQ_DIGITS = 18
-#: Topic of the lock-step acknowledgements (docs/demo.md "Lock-step").
-LOCK_STEP_TOPIC = '/lock_step'
 #: Nodes whose acknowledgements gate the simulator in lock-step, and the counts they carry.
 LOCK_STEP_NODES = ('switcher_node', 'belief_node')
 LOCK_STEP_KEYS = ('pose', 'battery', 'observation', 'belief')
 
 
-class BeliefError(UsageError, ValueError):
-    """A bad observation, room name, belief or record message; the message names the problem."""
+class WireError(UsageError, ValueError):
+    """A message not in its wire format (observation, belief, decision record, navigation
+    status, lock-step acknowledgement); the message names the problem."""
 
 
 def room_labels(labels) -> tuple[str, ...]:
@@ -110,55 +164,55 @@ def _number(rec: dict, key: str, text: str, low: float, high: float) -> float | 
         return None
     if isinstance(value, bool) or not isinstance(value, (int, float)) \
             or not math.isfinite(value) or not low <= value <= high:
-        raise BeliefError(f'observation {text[:QUOTE]!r}: {key} must be a number in '
-                          f'[{low:g}, {high:g}], got {str(value)[:20]}')
+        raise WireError(f'observation {text[:QUOTE]!r}: {key} must be a number in '
+                        f'[{low:g}, {high:g}], got {str(value)[:20]}')
     return float(value)
 
 
 def parse_stamped_observation(text) -> Observation:
     """An :class:`Observation` from the stamped JSON or the unstamped "ROOM:seen" form;
-    BeliefError naming the problem."""
+    WireError naming the problem."""
     if not isinstance(text, str):
-        raise BeliefError(f'observation must be a string, got {type(text).__name__}')
+        raise WireError(f'observation must be a string, got {type(text).__name__}')
     if len(text) > MAX_OBSERVATION_CHARS:
-        raise BeliefError(f'observation {text[:QUOTE]!r}… is longer than '
-                          f'{MAX_OBSERVATION_CHARS} characters')
+        raise WireError(f'observation {text[:QUOTE]!r}… is longer than '
+                        f'{MAX_OBSERVATION_CHARS} characters')
     if not text.lstrip().startswith('{'):
         return Observation(*parse_observation(text))
     if _depth(text) > 1:
-        raise BeliefError(f'observation {text[:QUOTE]!r} is not a flat JSON object')
+        raise WireError(f'observation {text[:QUOTE]!r} is not a flat JSON object')
     try:
         rec = json.loads(text)
     except ValueError as exc:
-        raise BeliefError(f'observation {text[:QUOTE]!r} is not JSON: {exc}') from None
+        raise WireError(f'observation {text[:QUOTE]!r} is not JSON: {exc}') from None
     unknown = sorted(set(rec) - set(OBSERVATION_KEYS))
     if unknown:
-        raise BeliefError(f'observation {text[:QUOTE]!r}: unknown key {unknown[0][:20]!r} '
-                          f'(keys: {", ".join(OBSERVATION_KEYS)})')
+        raise WireError(f'observation {text[:QUOTE]!r}: unknown key {unknown[0][:20]!r} '
+                        f'(keys: {", ".join(OBSERVATION_KEYS)})')
     room, seen = rec.get('room'), rec.get('seen')
     if not isinstance(room, str) or not room or not isinstance(seen, bool):
-        raise BeliefError(f'observation {text[:QUOTE]!r} needs "room" (a name) and "seen" '
-                          f'(true/false)')
+        raise WireError(f'observation {text[:QUOTE]!r} needs "room" (a name) and "seen" '
+                        f'(true/false)')
     return Observation(room, seen, _number(rec, 'stamp', text, 0.0, math.inf),
                        _number(rec, 'confidence', text, 0.0, 1.0))
 
 
 def parse_observation(text) -> tuple[str, bool]:
-    """(room, seen) from "ROOM:seen" / "ROOM:not_seen" or the stamped JSON; BeliefError
+    """(room, seen) from "ROOM:seen" / "ROOM:not_seen" or the stamped JSON; WireError
     naming the problem."""
     if not isinstance(text, str):
-        raise BeliefError(f'observation must be a string, got {type(text).__name__}')
+        raise WireError(f'observation must be a string, got {type(text).__name__}')
     if text.lstrip().startswith('{'):
         obs = parse_stamped_observation(text)
         return obs.room, obs.seen
     parts = text.strip().split(OBSERVATION_SEPARATOR)
     if len(parts) != 2 or not parts[0]:
-        raise BeliefError(f'observation {text[:QUOTE]!r} is not "ROOM:{SEEN}" or '
-                          f'"ROOM:{NOT_SEEN}"')
+        raise WireError(f'observation {text[:QUOTE]!r} is not "ROOM:{SEEN}" or '
+                        f'"ROOM:{NOT_SEEN}"')
     room, outcome = parts
     if outcome not in (SEEN, NOT_SEEN):
-        raise BeliefError(f'observation {text[:QUOTE]!r}: outcome {outcome[:20]!r} is not '
-                          f'{SEEN!r} or {NOT_SEEN!r}')
+        raise WireError(f'observation {text[:QUOTE]!r}: outcome {outcome[:20]!r} is not '
+                        f'{SEEN!r} or {NOT_SEEN!r}')
     return room, outcome == SEEN
 
 
@@ -178,14 +232,14 @@ def encode_layout(labels) -> str:
 def decode_layout(label: str, size: int | None = None) -> tuple[str, ...]:
     """Room names from an ``encode_layout`` string; checks ``size`` if given."""
     if not isinstance(label, str):
-        raise BeliefError(f'belief layout label must be a string, got {type(label).__name__}')
+        raise WireError(f'belief layout label must be a string, got {type(label).__name__}')
     try:
         labels = room_labels(label.split(LAYOUT_SEPARATOR))
     except ConfigError as exc:
-        raise BeliefError(f'belief layout label {label[:60]!r}: {exc}') from None
+        raise WireError(f'belief layout label {label[:60]!r}: {exc}') from None
     if size is not None and size != len(labels):
-        raise BeliefError(f'belief layout label {label[:60]!r} names {len(labels)} rooms '
-                          f'but the dimension size is {size}')
+        raise WireError(f'belief layout label {label[:60]!r} names {len(labels)} rooms '
+                        f'but the dimension size is {size}')
     return labels
 
 
@@ -198,20 +252,20 @@ def decode_belief(msg) -> dict[str, float]:
     if len(dims) == 2:
         belief_seq(msg)             # the identity dimension: checked, not a value
     elif len(dims) != 1:
-        raise BeliefError(f'belief layout must have one dimension (rooms) and optionally a '
-                          f'second "{BELIEF_SEQ_PREFIX}N" one, got {len(dims)}')
+        raise WireError(f'belief layout must have one dimension (rooms) and optionally a '
+                        f'second "{BELIEF_SEQ_PREFIX}N" one, got {len(dims)}')
     dim = dims[0]
     labels = decode_layout(dim.label, dim.size)
     if dim.stride != dim.size or msg.layout.data_offset != 0:
-        raise BeliefError(f'belief layout: stride {dim.stride} / data_offset '
-                          f'{msg.layout.data_offset} must be {dim.size} / 0')
+        raise WireError(f'belief layout: stride {dim.stride} / data_offset '
+                        f'{msg.layout.data_offset} must be {dim.size} / 0')
     data = [float(x) for x in msg.data]
     if len(data) != len(labels):
-        raise BeliefError(f'belief has {len(data)} values for {len(labels)} rooms')
+        raise WireError(f'belief has {len(data)} values for {len(labels)} rooms')
     try:
         values = validate_distribution(data, len(labels), 'belief')
     except UsageError as exc:
-        raise BeliefError(f'belief is not a probability vector: {exc}') from None
+        raise WireError(f'belief is not a probability vector: {exc}') from None
     return dict(zip(labels, (float(v) for v in values)))
 
 
@@ -219,7 +273,7 @@ def belief_seq_dimension(seq: int) -> dict:
     """The fields of the belief's identity dimension: label "seq:N", size 1, stride 1 (a
     trailing size-1 dimension: the array's shape [rooms, 1] is the same data)."""
     if isinstance(seq, bool) or not isinstance(seq, int) or seq < 1:
-        raise BeliefError(f'belief sequence number must be an integer >= 1, got {seq!r}')
+        raise WireError(f'belief sequence number must be an integer >= 1, got {seq!r}')
     return {'label': f'{BELIEF_SEQ_PREFIX}{seq}', 'size': 1, 'stride': 1}
 
 
@@ -235,9 +289,9 @@ def belief_seq(msg) -> int | None:
     if (len(dims) != 2 or not label.startswith(BELIEF_SEQ_PREFIX) or not digits.isdigit()
             or len(digits) > MAX_SEQ_DIGITS or dim.size != 1 or dim.stride != 1
             or int(digits) < 1):
-        raise BeliefError(f'belief identity dimension {label[:QUOTE]!r} (size {dim.size}, '
-                          f'stride {dim.stride}) is not "{BELIEF_SEQ_PREFIX}N" with N >= 1, '
-                          f'size 1, stride 1')
+        raise WireError(f'belief identity dimension {label[:QUOTE]!r} (size {dim.size}, '
+                        f'stride {dim.stride}) is not "{BELIEF_SEQ_PREFIX}N" with N >= 1, '
+                        f'size 1, stride 1')
     return int(digits)
 
 
@@ -315,25 +369,23 @@ def _depth(text: str) -> int:
 
 
 def parse_decision_record(text) -> dict:
-    """A ``/decision`` record as a dict; BeliefError for text that is not one (bounded:
+    """A ``/decision`` record as a dict; WireError for text that is not one (bounded:
     a deeply nested text is refused before ``json`` recurses into it)."""
     if not isinstance(text, str):
-        raise BeliefError(f'decision record must be a string, got {type(text).__name__}')
+        raise WireError(f'decision record must be a string, got {type(text).__name__}')
     if _depth(text) > MAX_RECORD_DEPTH:
-        raise BeliefError(f'decision record {text[:QUOTE]!r}… is nested deeper than '
-                          f'{MAX_RECORD_DEPTH}')
+        raise WireError(f'decision record {text[:QUOTE]!r}… is nested deeper than '
+                        f'{MAX_RECORD_DEPTH}')
     try:
         rec = json.loads(text)
     except ValueError as exc:
-        raise BeliefError(f'decision record {text[:QUOTE]!r} is not JSON: {exc}') from None
+        raise WireError(f'decision record {text[:QUOTE]!r} is not JSON: {exc}') from None
     if not isinstance(rec, dict):
-        raise BeliefError(f'decision record {text[:QUOTE]!r} is not a JSON object')
+        raise WireError(f'decision record {text[:QUOTE]!r} is not a JSON object')
     return rec
 
 
 # -- navigation status ----------------------------------------------------------------------
-#: Topic on which a navigator reports its goals' outcomes (sim_node publishes it).
-NAVIGATION_STATUS_TOPIC = 'navigation_status'
 #: The statuses of a goal, as Nav2's NavigateToPose reports them (executing, succeeded,
 #: aborted).
 NAVIGATION_STATUSES = ('active', 'succeeded', 'aborted')
@@ -343,28 +395,28 @@ def format_navigation_status(stamp: float, goal_xy, status: str, reason: str = '
     """JSON (std_msgs/String.data) ``{"stamp": s, "goal": {"x", "y"}, "status", "reason"}``
     for a goal (m, map) becoming ``status`` at simulated/ROS time ``stamp`` (s)."""
     if status not in NAVIGATION_STATUSES:
-        raise BeliefError(f'navigation status {status!r} is not one of {NAVIGATION_STATUSES}')
+        raise WireError(f'navigation status {status!r} is not one of {NAVIGATION_STATUSES}')
     x, y = (float(v) for v in goal_xy)
     return json.dumps({'stamp': float(stamp), 'goal': {'x': x, 'y': y}, 'status': status,
                        'reason': str(reason)}, sort_keys=True, allow_nan=False)
 
 
 def parse_navigation_status(text) -> dict:
-    """The dict of a ``navigation_status`` text; BeliefError naming what is wrong."""
+    """The dict of a ``navigation_status`` text; WireError naming what is wrong."""
     if not isinstance(text, str) or _depth(text) > MAX_RECORD_DEPTH:
-        raise BeliefError(f'navigation status {str(text)[:QUOTE]!r} is not a flat JSON text')
+        raise WireError(f'navigation status {str(text)[:QUOTE]!r} is not a flat JSON text')
     try:
         rec = json.loads(text)
     except ValueError as exc:
-        raise BeliefError(f'navigation status {text[:QUOTE]!r} is not JSON: {exc}') from None
+        raise WireError(f'navigation status {text[:QUOTE]!r} is not JSON: {exc}') from None
     goal = rec.get('goal') if isinstance(rec, dict) else None
     if (not isinstance(rec, dict) or rec.get('status') not in NAVIGATION_STATUSES
             or not isinstance(goal, dict)
             or not all(isinstance(goal.get(k), (int, float)) and not isinstance(goal.get(k), bool)
                        for k in 'xy')
             or not isinstance(rec.get('stamp'), (int, float))):
-        raise BeliefError(f'navigation status {text[:QUOTE]!r} needs stamp, goal {{x, y}} '
-                          f'and status in {NAVIGATION_STATUSES}')
+        raise WireError(f'navigation status {text[:QUOTE]!r} needs stamp, goal {{x, y}} '
+                        f'and status in {NAVIGATION_STATUSES}')
     return rec
 
 
@@ -376,7 +428,7 @@ def format_ack(node: str, counts: dict) -> str:
     and the sequence number of the last belief it consumed (the switcher) or published
     (belief_node); absent keys are 0."""
     if node not in LOCK_STEP_NODES:
-        raise BeliefError(f'lock-step node {node!r} is not one of {LOCK_STEP_NODES}')
+        raise WireError(f'lock-step node {node!r} is not one of {LOCK_STEP_NODES}')
     rec = {'node': node}
     for key in LOCK_STEP_KEYS:
         value = counts.get(key, 0)
@@ -386,18 +438,18 @@ def format_ack(node: str, counts: dict) -> str:
 
 def parse_ack(text) -> dict:
     """A lock-step acknowledgement as a dict (all LOCK_STEP_KEYS, ints >= 0, and node);
-    BeliefError naming what is wrong."""
+    WireError naming what is wrong."""
     if not isinstance(text, str) or len(text) > MAX_OBSERVATION_CHARS or _depth(text) > 1:
-        raise BeliefError(f'lock-step ack {str(text)[:QUOTE]!r} is not a flat JSON text')
+        raise WireError(f'lock-step ack {str(text)[:QUOTE]!r} is not a flat JSON text')
     try:
         rec = json.loads(text)
     except ValueError as exc:
-        raise BeliefError(f'lock-step ack {text[:QUOTE]!r} is not JSON: {exc}') from None
+        raise WireError(f'lock-step ack {text[:QUOTE]!r} is not JSON: {exc}') from None
     if not isinstance(rec, dict) or rec.get('node') not in LOCK_STEP_NODES:
-        raise BeliefError(f'lock-step ack {text[:QUOTE]!r} needs "node" in {LOCK_STEP_NODES}')
+        raise WireError(f'lock-step ack {text[:QUOTE]!r} needs "node" in {LOCK_STEP_NODES}')
     for key in LOCK_STEP_KEYS:
         value = rec.setdefault(key, 0)
         if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-            raise BeliefError(f'lock-step ack {text[:QUOTE]!r}: {key} must be an integer '
-                              f'>= 0')
+            raise WireError(f'lock-step ack {text[:QUOTE]!r}: {key} must be an integer '
+                            f'>= 0')
     return rec

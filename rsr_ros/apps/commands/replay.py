@@ -15,8 +15,8 @@ import os
 
 from rsr_ros.apps.console import console
 from rsr_ros.errors import UsageError
+from rsr_ros.logs.playback import add_play_args
 from rsr_ros.logs.reader import open_log
-from rsr_ros.logs.replay import add_play_args
 
 
 def register(sub) -> None:
@@ -38,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
     if args.publish:
         from rsr_ros.nodes.player_node import play   # optional dependency: rclpy
         ros_args = ['rsr', '--ros-args', *args.ros_args] if args.ros_args is not None else None
-        return play(args.log, args, ros_args)
+        return play(args.log, args, ros_args, name='rsr replay')
     if args.ros_args is not None:
         raise UsageError('--ros-args only applies to --publish')
     from rsr_ros.apps.plots import report

@@ -40,16 +40,18 @@ LOCK_STEP_WALL_PER_ROUND_S = 120.0
 #: load-dependent sim times).
 LOCK_STEP_BELIEF = {'lock_step': True}
 LOCK_STEP_SWITCHER = {'goal_period': 0.0}
-#: Topics the recorder logs in the demo (not /scan: 1.4 kB at 5 Hz, ~20 MB per 30 rounds).
-TOPICS = ['/clock', '/odom', '/battery_state', '/human_observation', '/human_truth', '/belief',
-          '/goal_pose', '/goal_room', '/active_strategy', '/bounds', '/switch_event', '/decision',
-          '/map', '/map_markers', '/markers', '/amcl_pose', '/navigation_status']
+#: Recorded topics (wire.RECORDED_TOPICS) the demo leaves out: /scan (1.4 kB at 5 Hz,
+#: ~20 MB per 30 rounds), TF (tf2_msgs is not pip-installable), the belief posterior, and
+#: cmd_vel (nothing drives the demo's robot but its navigator).
+NOT_RECORDED = (wire.SCAN, wire.TF, wire.TF_STATIC, wire.BELIEF_POSTERIOR, wire.CMD_VEL)
+#: Topics the recorder logs in the demo.
+TOPICS = [t for t in wire.RECORDED_TOPICS if t not in {n.absolute for n in NOT_RECORDED}]
 #: sim_node holds simulated time at 0 until these subscriptions exist: every input of the
 #: switcher has the switcher and the recorder on it, and the recorder has /decision, so the
 #: log holds the whole run from its first message (replay needs every input).
-WAIT_FOR_SUBSCRIBERS = ('/amcl_pose:2,/battery_state:2,/human_observation:3,/belief:2,'
-                        '/goal_pose:2,'
-                        '/decision:1,/active_strategy:1')
+WAIT_FOR_SUBSCRIBERS = ','.join(f'{topic.absolute}:{count}' for topic, count in (
+    (wire.AMCL_POSE, 2), (wire.BATTERY_STATE, 2), (wire.HUMAN_OBSERVATION, 3), (wire.BELIEF, 2),
+    (wire.GOAL_POSE, 2), (wire.DECISION, 1), (wire.ACTIVE_STRATEGY, 1)))
 #: Wall seconds to wait for a process to be ready / to exit after SIGINT.
 READY_TIMEOUT_S = 60.0
 EXIT_TIMEOUT_S = 15.0
@@ -65,7 +67,7 @@ def _seen(cdr: bytes) -> bool:
     n = struct.unpack_from('<I', cdr, 4)[0]
     try:
         return wire.parse_observation(cdr[8:8 + n].rstrip(b'\0').decode('utf-8'))[1]
-    except (UnicodeDecodeError, wire.BeliefError):
+    except (UnicodeDecodeError, wire.WireError):
         return False
 
 
@@ -113,7 +115,7 @@ class LogTail:
         from mcap.records import Channel, Chunk
         from mcap.stream_reader import breakup_chunk
 
-        from rsr_ros.logs.reader import _parse_record
+        from rsr_ros.logs.records import parse_record
         if not os.path.exists(self.path):
             return
         with open(self.path, 'rb') as handle:
@@ -125,7 +127,7 @@ class LogTail:
             if pos + 9 + length > len(data):
                 break
             try:
-                record = _parse_record(data[pos:pos + 9 + length])
+                record = parse_record(data[pos:pos + 9 + length])
                 items = breakup_chunk(record) if isinstance(record, Chunk) else [record]
             except Exception:  # noqa: BLE001 - incomplete tail: read again next time
                 break
@@ -136,7 +138,7 @@ class LogTail:
                     topic = self.channels.get(item.channel_id)
                     self.messages += 1
                     self.topics.add(topic)
-                    if topic == '/human_observation' and _seen(item.data):
+                    if topic == wire.HUMAN_OBSERVATION.absolute and _seen(item.data):
                         self.seen += 1
             pos += 9 + length
         self.offset += pos
@@ -188,9 +190,9 @@ def run(folder: str, rounds: int, seed: int, rtf: float | None = None,
             procs[node] = subprocess.Popen(cmd, env=env, stdout=logs[node],
                                            stderr=subprocess.STDOUT)
             if node == 'recorder_node':     # wait until it logs /clock (it has sim time)
-                _wait(lambda: (tail.poll(), '/clock' in tail.topics)[1], procs,
+                _wait(lambda: (tail.poll(), wire.CLOCK.absolute in tail.topics)[1], procs,
                       'recorder writing /clock')
-        _wait(lambda: (tail.poll(), '/goal_pose' in tail.topics)[1], procs,
+        _wait(lambda: (tail.poll(), wire.GOAL_POSE.absolute in tail.topics)[1], procs,
               'the first /goal_pose')
         limit = timeout_s or READY_TIMEOUT_S + rounds * (
             LOCK_STEP_WALL_PER_ROUND_S if lock else 600.0 / rtf)
