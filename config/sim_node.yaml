@@ -6,7 +6,7 @@ sim_node:
     seed: 0
     config: ""                      # path of service_robot.yaml; "" = packaged config
     real_time_factor: 0.0           # simulated s per wall s; 0 = as fast as possible
-    publish_rate: 20.0              # Hz of simulated time for /odom and /battery
+    publish_rate: 20.0              # Hz of simulated time for odom, amcl_pose and battery_state
     time_step: 0.02                 # s simulated per physics step
     missed_detection: 0.05          # P(not seen | human in view)
     false_alarm: 0.02               # P(seen | human not in view)
@@ -18,8 +18,8 @@ sim_node:
     stall_duration: 5.0             # s an injected stall lasts
     scan_rate: 0.0                  # Hz (sim time) of /scan; 0 = no laser (the loop: speed)
     cmd_vel_timeout: 0.5            # s (sim time) one cmd_vel message drives the robot
-    # REP 105 says `odom`; switcher_node still wants a map-frame odom (until its pose_source
-    # parameter lands), and the sim's odom frame coincides with map (identity map -> odom).
+    # REP 105 says `odom`; the sim's odom frame coincides with map (identity map -> odom), so
+    # a map-frame Odometry consumer (switcher_node with pose_source map) reads odom as is.
     odom_frame: map
     # The human's true distribution over the candidate rooms [R1, R4, R8], per round:
     # YAML list of {from_round, p}; the last entry with from_round <= round applies.

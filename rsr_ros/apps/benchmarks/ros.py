@@ -1,8 +1,8 @@
-"""Benchmark of the ROS path: belief + game input → /goal across processes, runtime step time.
+"""Benchmark of the ROS path: belief + game input → goal_pose across processes, step time.
 
 This process publishes ``belief`` and the input that completes a step (odom at the next
 waypoint, a battery reading, an observation) and measures until the switcher_node in a
-second process answers with ``decision`` and, when the room goal changes, with ``goal``
+second process answers with ``decision`` and, when the room goal changes, with ``goal_pose``
 (loopback, localhost discovery, the default RMW).  A core runtime fed the same inputs
 says what to send next and which inputs change the goal.  Target: goal p99 < 5 ms.
 """
@@ -134,7 +134,7 @@ def run(quick: bool = False) -> dict:
                     wait(lambda: len(arrived['decision']) >= n_dec + len(decisions),
                          f'{len(decisions)} decisions after {kind} {arg}')
                     decision_ms.append(1e-6 * (arrived['decision'][n_dec][1] - t0))
-                if local.goal != last_goal:      # the switcher publishes a new /goal
+                if local.goal != last_goal:      # the switcher publishes a new goal_pose
                     last_goal = local.goal
                     wait(lambda: len(arrived['goal']) > n_goal, 'goal')
                     cb, received, sent, _ = arrived['goal'][n_goal]
