@@ -20,11 +20,12 @@ import numpy as np
 
 from rsr_ros.errors import UsageError
 from rsr_ros.logs.runlog import read_run
+from rsr_ros.runtime.wire import AMCL_POSE, BATTERY_STATE, LEGACY_INPUT_TOPICS
 
 #: Pose topics, preferred first (a map-frame pose; the sim's map-frame odom otherwise).
-POSE_TOPICS = ('/amcl_pose', '/odom')
+POSE_TOPICS = (AMCL_POSE.absolute, LEGACY_INPUT_TOPICS[AMCL_POSE.absolute])
 #: Battery topics, preferred first (REP 2003 / Nav2 name, then the loop's old name).
-BATTERY_TOPICS = ('/battery_state', '/battery')
+BATTERY_TOPICS = (BATTERY_STATE.absolute, LEGACY_INPUT_TOPICS[BATTERY_STATE.absolute])
 #: A rise of more than this (percent) between two readings counts as charging.
 CHARGE_TOL = 1e-6
 #: The robot is at a waypoint within this distance (m): Nav2's default goal tolerance.
