@@ -117,7 +117,7 @@ class TopicGoalOutput(GoalOutput):
     gets no latched goal)."""
 
     name = 'topic'
-    kind = 'goal_pose'
+    kind = wire.GOAL_POSE.name
 
     def __init__(self, node, on_subscriber, attempts: int = GOAL_ATTEMPTS):
         super().__init__(node, attempts)
