@@ -26,8 +26,8 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.executors import MultiThreadedExecutor
 from rclpy.parameter import Parameter
 
-from rsr_ros.nodes.qos import EVENT_QOS
 from rsr_ros.nodes.goal_output import ACTION_NAME, ActionGoalOutput, CANCEL_WAIT_S
+from rsr_ros.nodes.qos import EVENT_QOS
 from rsr_ros.nodes.switcher_node import goal_yaw, SwitcherNode
 
 WAIT_S = 30.0
