@@ -93,7 +93,7 @@ def to_charge_need(rt, *, readings=True, found_first=False) -> float:
             return t
         if kind == 'arrival':
             if readings:
-                rt.on_battery(float(rt.level_of[rt.g]) * rt.domain.battery.resolution, now=t)
+                rt.on_battery(float(rt.states.level[rt.g]) * rt.domain.battery.resolution, now=t)
             rt.on_pose(*rt.fp.positions[arg], now=t)
         elif kind == 'observation':
             rt.on_observation(arg, found_first, now=t)
@@ -103,13 +103,13 @@ def to_charge_need(rt, *, readings=True, found_first=False) -> float:
 
 
 def charges(updates, rt) -> int:
-    return sum(d.a == rt.CHARGE for u in updates for d in u.decisions)
+    return sum(d.a == rt.game.output_names.index('charge') for u in updates for d in u.decisions)
 
 
 def test_a_single_spoofed_full_reading_certifies_no_charge(loaded):
     rt = MissionRuntime(*loaded, belief_timeout=0.0)
     t = to_charge_need(rt)
-    real = float(rt.level_of[rt.g]) * rt.domain.battery.resolution
+    real = float(rt.states.level[rt.g]) * rt.domain.battery.resolution
     ups = [rt.on_battery(real, now=t), rt.on_battery(100.0, now=t + 0.1)]
     assert ups[1].rejected and 'charge_per_second' in ups[1].rejected
     ups.append(rt.on_battery(100.0, now=t + 30.0))       # physically possible, but alone
@@ -136,8 +136,8 @@ def test_a_stalled_battery_driver_certifies_no_charge(loaded):
 def test_full_reading_lets_a_battery_that_never_reports_100_restart_the_round(loaded):
     rt = MissionRuntime(*loaded, belief_timeout=0.0, full_reading=95.0)
     t = to_charge_need(rt, found_first=True)          # found: back at the dock to charge
-    assert rt.phase_of[rt.g] == 'RETURN'
-    real, ups = float(rt.level_of[rt.g]), []
+    assert rt.states.phase[rt.g] == 'RETURN'
+    real, ups = float(rt.states.level[rt.g]), []
     while rt.g != rt.domain.round_start and len(ups) < 400:   # charging at 4 %/s
         t, real = t + 0.5, min(100.0, real + RATE * 0.5)
         ups.append(rt.on_battery(f32(min(real, 95.0) / 100), now=t))   # never above 95 %

@@ -79,7 +79,7 @@ def test_spoofed_and_stale_readings_certify_no_charge_over_ros(ros):
     drive_to_charge_need(ros)
     rt = ros.node.runtime
     need = rt.need[1] * rt.domain.battery.resolution
-    real = float(rt.level_of[rt.g]) * rt.domain.battery.resolution
+    real = float(rt.states.level[rt.g]) * rt.domain.battery.resolution
     base = 1000.0                                   # the battery driver's clock (s)
     ros.battery.publish(reading(real, base))
     ros.battery.publish(reading(100.0, base + 0.1))             # 4 %/s cannot do that

@@ -89,7 +89,7 @@ def test_the_recovery_strategy_is_checked_and_required(loaded, tmp_path):
     del data['recovery']                          # an older bundle: runs, but is stale
     path = str(tmp_path / 'bundle.json')
     bundles.save(path, data)
-    assert MissionRuntime(bundles.load(path), domain).recovery is None
+    assert MissionRuntime(bundles.load(path), domain)._recovery is None
     assert is_stale(domain, path) == 'it has no recovery strategy'
     data['recovery'] = dict(bundle['recovery'], levels=3)
     with pytest.raises(BundleError, match='levels × nodes'):

@@ -119,7 +119,7 @@ def test_a_restarted_switcher_restores_its_state_from_the_measurements(robust):
     assert rt.steps == 0 and 'battery reading' in rt.waiting     # no step before a reading
     got = rt.on_battery(61.0, now=0.0).decisions
     assert got and 'restored from the measurements' in got[0].reason
-    assert rt.node_of[rt.g] == node and rt.level_of[rt.g] <= 61
+    assert rt.states.node[rt.g] == node and rt.states.level[rt.g] <= 61
     assert rt.counts['restores'] == 1
     # a runtime started where the round starts restores nothing
     rt2 = MissionRuntime(bundle, domain, restore_on_start=True)

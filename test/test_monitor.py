@@ -54,7 +54,7 @@ def first_goal(rt):
     ahead = copy.deepcopy(rt)
     ahead.on_pose(*ahead.fp.positions[node], now=1.0)
     name = rt.fp.node_names[node]
-    return node, int(ahead.level_of[ahead.g]), rt.bundle['recovery']['min_level'][name]
+    return node, int(ahead.states.level[ahead.g]), rt.bundle['recovery']['min_level'][name]
 
 
 def drive_to(rt, node, reading, t0=1.0, n=20):
@@ -85,7 +85,7 @@ def test_a_breach_at_arrival_reanchors_and_switches_once_without_reading_noise(l
     assert 'reanchor' in kinds and 'alarm' not in kinds
     d = ups[-1].decisions[kinds.index('reanchor')]
     assert 'battery breach' in d.reason and 'recovery switch' in d.reason
-    assert rt.level_of[d.g_next] == reading and rt.node_of[d.g_next] == node
+    assert rt.states.level[d.g_next] == reading and rt.states.node[d.g_next] == node
     assert rt.switcher.tables.winning[d.active, d.g_next]
     assert 'battery breach' in ups[-1].warning
     c = rt.counts
@@ -98,8 +98,8 @@ def test_outside_every_winning_region_the_alarm_runs_the_recovery_strategy(loade
     """Away from the dock the re-anchored state is in no W_j here (as below a battery
     reserve, where the recovery game still has levels the mission game has not)."""
     rt = MissionRuntime(*loaded, belief_timeout=0.0)
-    winners = rt._winners
-    rt._winners = lambda s: winners(s) if rt.node_of[s] == rt.domain.dock else []
+    winners = rt._anchoring.winners
+    rt._anchoring.winners = lambda s: winners(s) if rt.states.node[s] == rt.domain.dock else []
     node, game, low = first_goal(rt)
     reading = low + 1
     ups = drive_to(rt, node, float(reading))

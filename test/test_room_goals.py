@@ -8,8 +8,8 @@ stops within its goal tolerance; the old runtime waited for every intermediate w
 import numpy as np
 import pytest
 
-from rsr_ros.runtime.mission import (ARRIVAL_TOLERANCE, MissionRuntime,
-                                     NAV2_XY_GOAL_TOLERANCE, WAIT_SLACK)
+from rsr_ros.runtime.mission import ARRIVAL_TOLERANCE, MissionRuntime, NAV2_XY_GOAL_TOLERANCE
+from rsr_ros.runtime.records import WAIT_SLACK
 
 #: Metres between two poses the straight-line navigator reports.
 SAMPLE_M = 0.1
@@ -126,7 +126,7 @@ def test_one_arrival_steps_through_every_intermediate_state(loaded):
     update = rt.on_pose(goal.x, goal.y, now=30.0)
     moves = [d for d in update.decisions if d.kind == 'step']
     assert len(moves) > 2                   # dock → corridor → … → look pose in one burst
-    assert rt.node_of[moves[-1].g_next] == goal.node
+    assert rt.states.node[moves[-1].g_next] == goal.node
     assert all(d.input_name == 'none' for d in moves)
     assert rt.wait.kind == 'observation'
 

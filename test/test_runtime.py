@@ -113,11 +113,11 @@ def test_goal_is_the_next_event_waypoint(loaded):
     drv.send('battery', 100.0)
     got = drv.run(80)
     path = transitions(got)
-    charge, stay = rt.CHARGE, rt.STAY
+    charge, stay = (rt.game.output_names.index(a) for a in ('charge', 'stay'))
     for k, d in enumerate(got[:-20]):
         # the first later step that is a reveal (stay) or charging, from g' on
         event = next(s for s, e, a, _ in path[k + 1:] if a in (charge, stay))
-        assert d.goal.node == rt.node_of[event], (k, d.state_next, d.goal)
+        assert d.goal.node == rt.states.node[event], (k, d.state_next, d.goal)
         assert d.goal.x == rt.fp.positions[d.goal.node][0]
     assert {d.goal.room for d in got} >= {'R1', 'R8', 'dock'}
 
@@ -133,15 +133,16 @@ def test_waits_for_arrival_observation_and_battery(loaded):
     assert rt.on_pose(x - 0.3, y).decisions == ()          # beyond the tolerance
     assert rt.on_pose(*rt.fp.positions[rt.domain.dock]).decisions == ()
     trip = rt.on_pose(x - 0.15, y).decisions        # every move up to the goal at once
-    assert rt.node_of[trip[-1].g_next] == node and {d.e for d in trip} == {NONE}
+    assert rt.states.node[trip[-1].g_next] == node and {d.e for d in trip} == {NONE}
     drv = Driver(rt, 'R4')
     while rt.need[0] != 'observation':
         drv.answer()
     assert rt.need == ('observation', 'R1')
     assert rt.on_observation('R8', False).decisions == ()   # other room: kept for later
     (reveal,) = rt.on_observation('R1', False).decisions
-    assert (reveal.e, reveal.a) == (NOT_HERE, rt.STAY) and reveal.output_name == 'stay'
-    assert rt.on_battery(rt.level_of[rt.g] * per_level).decisions == ()
+    stay = rt.game.output_names.index('stay')
+    assert (reveal.e, reveal.a) == (NOT_HERE, stay) and reveal.output_name == 'stay'
+    assert rt.on_battery(rt.states.level[rt.g] * per_level).decisions == ()
     while rt.need[0] != 'battery':
         drv.answer()
     level = rt.need[1]
@@ -309,7 +310,7 @@ def test_bundle_from_another_game_is_refused(loaded, tmp_path):
 def test_from_files_reports_a_missing_bundle(files, tmp_path):
     config, path = files
     rt = MissionRuntime.from_files(path, config, arrival_tolerance=0.3)
-    assert rt.arrival_tolerance == 0.3 and rt.game.num_states == len(rt.node_of)
+    assert rt.arrival_tolerance == 0.3 and rt.game.num_states == len(rt.states.node)
     with pytest.raises(BundleError, match='no such bundle'):
         MissionRuntime.from_files(str(tmp_path / 'none.json'), config)
 
@@ -318,7 +319,7 @@ def test_reveal_inputs_match_the_game(loaded):
     rt = make(loaded)
     rt.on_belief(loaded[0].P[0], stamp=0.0)
     got = Driver(rt, 'R1').run(10)
-    reveal = [d for d in got if d.a == rt.STAY]
+    reveal = [d for d in got if d.a == rt.game.output_names.index('stay')]
     assert reveal and reveal[0].e == HERE and reveal[0].input_name == 'here'
 
 

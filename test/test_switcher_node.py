@@ -152,7 +152,7 @@ def test_bad_inputs_are_ignored_with_the_last_valid_belief_kept(ros):
     ros.spin_until(lambda: node.rejected == want, f'rejections {want}')
     np.testing.assert_allclose(node.runtime.p, [0.6, 0.3, 0.1])
     assert node.runtime.pose is None and node.runtime.battery is None
-    assert node.runtime.pending == {} and node.runtime.steps == 0
+    assert node.runtime._pending == {} and node.runtime.steps == 0
     # only the start choice of the valid belief
     assert [json.loads(m.data)['kind'] for m in ros.got['decision']] == ['start']
 

@@ -43,6 +43,9 @@ NOISE_TOL = 0.5
 BATTERY_SLACK = 1.0
 #: Accepted docked readings that must agree before a charge is certified.
 CONFIRMATIONS = 2
+#: The fastest drain (percent/s) the battery gate believes without confirmation: this factor
+#: × the drain of driving at nav_speed (a robot may drive faster, a motor may stall).
+DRAIN_RATE_MARGIN = 2.0
 
 
 @dataclass(frozen=True)
@@ -83,6 +86,16 @@ class BatteryGate:
         self.accepted = 0
         self.rejected = 0
         self.last_rejection: tuple[float, str] | None = None    # (receive time, reason)
+        self._expiry_warned = False     # the last accepted reading's expiry was announced
+
+    @classmethod
+    def for_domain(cls, domain, *, timeout: float = BATTERY_TIMEOUT,
+                   full_reading: float | None = None) -> 'BatteryGate':
+        """The gate of a service-robot domain's battery (its levels, charge and drain)."""
+        bat = domain.battery
+        return cls(float(bat.capacity), bat.charge_per_second, domain.battery_level,
+                   timeout=timeout, full_reading=full_reading,
+                   drain_rate=DRAIN_RATE_MARGIN * bat.drain(domain.nav_speed))
 
     @property
     def last(self) -> Reading | None:
@@ -120,6 +133,7 @@ class BatteryGate:
         self.history.append(Reading(raw, self.normalise(raw), t, float(received),
                                     bool(docked)))
         self.accepted += 1
+        self._expiry_warned = False
         return None
 
     def _rise(self, raw: float, t: float, ref: Reading, docked: bool) -> str | None:
@@ -202,3 +216,11 @@ class BatteryGate:
         if r is None or self._fresh(r, now):
             return None
         return now - r.received - self.timeout
+
+    def expiry_warning(self, now: float) -> str | None:
+        """A warning, once per accepted reading, when it has expired."""
+        if self.stale_for(now) is None or self._expiry_warned:
+            return None
+        self._expiry_warned = True
+        return (f'battery reading expired ({self.timeout:g} s battery_timeout): no charge is '
+                f'certified and no move checked until fresh readings arrive')

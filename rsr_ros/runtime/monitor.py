@@ -19,7 +19,7 @@ edge time, along the edge.  The monitor checks exactly that and reports a :class
 It counts every breach and runs *episodes*: a breach of a kind opens an episode (one
 warning); further breaches of that kind in the open episode are counted, not re-announced;
 the episode closes when a check of that kind passes.  What the runtime does on a breach
-(re-anchor, recovery switch, safety alarm) is :mod:`rsr_ros.runtime.mission`'s business.
+(re-anchor, recovery switch, safety alarm) is :mod:`rsr_ros.runtime.anchoring`'s business.
 """
 from __future__ import annotations
 

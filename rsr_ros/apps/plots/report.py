@@ -27,9 +27,10 @@ def analyse(path: str, runtime=None, optimum=True) -> dict:
     poses = run.series('pose')
     dom = runtime.domain
     worst = [dom.worst_costs(s) for s in runtime.strategies]     # the liveness bounds
-    rounds = rounds_mod.split_rounds(res.decisions, obs, truths, dom.round_start, runtime.C,
-                                     dom.labels, runtime.switcher.chooser.members,
-                                     runtime.epsilon, worst=worst)
+    rounds = rounds_mod.split_rounds(res.decisions, obs, truths, dom.round_start,
+                                     runtime.bundle.C, dom.labels,
+                                     runtime.switcher.chooser.members, runtime.epsilon,
+                                     worst=worst)
     done = rounds_mod.completed(rounds)
     for r in done:
         if r.human is None:
