@@ -88,12 +88,15 @@ class Waits:
     @property
     def need(self) -> tuple:
         """:attr:`current` as data: ('arrival', waypoint index), ('observation', room),
-        ('battery', level), ('stuck', state name), ('restore',); () before any."""
-        w = self.current
+        ('battery', level), ('stuck', state index), ('restore',); () before any."""
+        w, game = self.current, self._rt.game
         if w.kind == 'arrival':
             return w.kind, self._rt.fp.node_names.index(w.target)
         if w.kind == 'battery':
             return w.kind, int(w.target)
+        if w.kind == 'stuck':           # by its name (Game.state_name)
+            return w.kind, game.state_names.index(w.target) if game.state_names else \
+                int(w.target[1:])
         return (w.kind, w.target) if w.target else (w.kind,) if w.kind else ()
 
     def stuck_at(self, g: int) -> bool:
