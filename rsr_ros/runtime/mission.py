@@ -45,7 +45,7 @@ class MissionRuntime:
     """Tracks g from poses, battery readings and observations; runs θ/τ and the strategies.
 
     ``domain`` is a :class:`rsr_ros.domains.service_robot.ServiceRobot`, ``bundle`` a loaded
-    :class:`rsr_ros.bundle.format.Bundle` made from that domain's game (same ``fingerprint``).
+    :class:`rsr_ros.bundle.format.Bundle` of its game (same ``fingerprint``; :meth:`from_files`).
     The public surface (everything else is internal):
 
     * inputs, each returning an :class:`~rsr_ros.runtime.records.Update`: :meth:`on_belief`,
