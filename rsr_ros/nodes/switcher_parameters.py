@@ -9,7 +9,8 @@ from rcl_interfaces.msg import ParameterDescriptor
 from rsr_ros.errors import ConfigError
 from rsr_ros.nodes.goal_output import GOAL_ATTEMPTS, GOAL_OUTPUTS
 from rsr_ros.runtime.battery import BATTERY_TIMEOUT
-from rsr_ros.runtime.mission import ARRIVAL_TOLERANCE, BELIEF_TIMEOUT
+from rsr_ros.runtime.belief_gate import BELIEF_TIMEOUT
+from rsr_ros.runtime.mission import ARRIVAL_TOLERANCE
 from rsr_ros.runtime.monitor import BREACH_TOLERANCE
 
 #: Where the pose comes from (REP 105): ``amcl`` PoseWithCovarianceStamped on ``amcl_pose``
