@@ -5,6 +5,8 @@ No test writes to the committed bundle: they write temporary copies (conftest ch
 import json
 import math
 import shutil
+import subprocess
+import sys
 
 from conftest import REPO
 import numpy as np
@@ -77,9 +79,57 @@ def test_every_subcommand_registers_and_a_missing_one_is_an_import_error(monkeyp
         with pytest.raises(SystemExit) as stop:
             parser.parse_args([name, '--help'])
         assert stop.value.code == 0, name
-    monkeypatch.setattr(cli, 'COMMANDS', cli.COMMANDS + ('nowhere',))
+    monkeypatch.setattr(cli, 'COMMANDS', {**cli.COMMANDS, 'nowhere': 'no such module'})
     with pytest.raises(ImportError, match='nowhere'):
         cli.build_parser()
+    with pytest.raises(ImportError, match='nowhere'):
+        cli.main(['nowhere'])
+
+
+def test_the_help_table_is_each_commands_own_help():
+    """``rsr --help`` shows COMMANDS' one-liners without importing the modules: each must be
+    the help its module registers (and no module registers a name outside the table)."""
+    sub = cli.build_parser()._subparsers._group_actions[0]
+    registered = {a.dest: a.help for a in sub._choices_actions}
+    assert registered == cli.COMMANDS
+
+
+def python(code: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, '-c', code], cwd=REPO, capture_output=True,
+                          text=True, timeout=120)
+
+
+#: What the light commands must not import (scipy and numpy: the games; rich: the console;
+#: networkx: dd's graph export).
+HEAVY = ('numpy', 'scipy', 'rich', 'networkx')
+
+
+@pytest.mark.parametrize('argv, code, loads', [
+    (['--help'], 0, ()),
+    (['nowhere'], 2, ()),
+    (['realizable', 'specs/examples/lift.slugsin'], 0, ('dd.cudd',)),
+])
+def test_a_command_imports_only_what_it_needs(argv, code, loads):
+    """``rsr --help`` lists every command and imports no command module; ``rsr realizable``
+    loads the symbolic engine but none of HEAVY (issue 18: start-up in <= 0.3 s)."""
+    out = python('import json, sys\nfrom rsr_ros.apps import cli\ntry:\n'
+                 f'    rc = cli.main({argv!r})\nexcept SystemExit as stop:\n    rc = stop.code\n'
+                 'print(json.dumps([rc, sorted(m for m in sys.modules if m.split(".")[0] in '
+                 f'{HEAVY + ("dd",)!r} or m.startswith("rsr_ros.apps.commands."))]))')
+    rc, loaded = json.loads(out.stdout.strip().splitlines()[-1])
+    assert rc == code, out.stderr
+    assert not [m for m in loaded if m.split('.')[0] in HEAVY], loaded
+    for module in loads:
+        assert module in loaded, loaded
+    commands = [m for m in loaded if m.startswith('rsr_ros.apps.commands.')]
+    assert commands == ([f'rsr_ros.apps.commands.{argv[0]}'] if loads else []), commands
+    if argv == ['--help']:
+        for name, text in cli.COMMANDS.items():
+            assert name in out.stdout and ' '.join(text.split()) in ' '.join(
+                out.stdout.split()), name
+    if code == 2:
+        assert "invalid choice: 'nowhere'" in out.stderr
+        assert len(out.stderr.strip().splitlines()) == 1, out.stderr
 
 
 def test_optimum_json_reports_p_optimum_and_executed_costs(capsys):

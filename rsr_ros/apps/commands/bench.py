@@ -13,7 +13,6 @@ import pkgutil
 import platform
 import time
 
-from rsr_ros.apps.console import console
 from rsr_ros.errors import UsageError
 
 DEFAULT_OUT = os.path.join('bench', 'results.json')
@@ -40,6 +39,7 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    from rsr_ros.apps.console import console  # rich: not for --help
     names = topics() if not args.only else [t.strip() for t in args.only.split(',') if t.strip()]
     if args.gr1:
         names = ['gr1_backends']

@@ -3,10 +3,6 @@ from __future__ import annotations
 
 import json
 
-from rsr_ros import domains
-from rsr_ros.apps.console import console
-from rsr_ros.logs.calibrate import calibrate
-
 
 def register(sub) -> None:
     p = sub.add_parser('calibrate', help='fit the battery model to a recorded run',
@@ -18,6 +14,10 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    # heavy (numpy, the games, rich): imported when the command runs, not for --help
+    from rsr_ros import domains
+    from rsr_ros.apps.console import console
+    from rsr_ros.logs.calibrate import calibrate
     domain = domains.get('service_robot', args.config)
     cal = calibrate(args.path, domain)
     if args.json:

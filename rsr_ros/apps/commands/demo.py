@@ -7,12 +7,7 @@ import argparse
 import os
 import re
 
-from rsr_ros import domains
-from rsr_ros.apps.console import console, print_bundle_summary
-from rsr_ros.bundle import format as bundles
-from rsr_ros.domains.synthesis import is_stale
 from rsr_ros.errors import UsageError
-
 
 #: The closed loop's game (rsr_ros.apps.loop.engine.DEMO_DOMAIN; not imported here so
 #: that ``rsr --help`` stays light).
@@ -58,7 +53,12 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # heavy (numpy, the games, rich): imported when the command runs, not for --help
+    from rsr_ros import domains
+    from rsr_ros.apps.console import console, print_bundle_summary
     from rsr_ros.apps.loop.compare import nav_faults
+    from rsr_ros.bundle import format as bundles
+    from rsr_ros.domains.synthesis import is_stale
     nav_faults(args)                # bad failure rates: one line, before any synthesis
     domain = domains.get(args.domain)
     path = bundles.default_path(args.domain)

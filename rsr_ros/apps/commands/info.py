@@ -3,9 +3,6 @@ from __future__ import annotations
 
 import json
 
-from rsr_ros.apps.console import console
-from rsr_ros.logs.reader import format_summary, summary
-
 
 def register(sub) -> None:
     p = sub.add_parser('info', help='summarise an MCAP log', description=__doc__.splitlines()[0])
@@ -15,6 +12,9 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    # heavy (numpy, the games, rich): imported when the command runs, not for --help
+    from rsr_ros.apps.console import console
+    from rsr_ros.logs.reader import format_summary, summary
     info = summary(args.path)
     print(json.dumps(info, indent=2) if args.json else format_summary(info))
     if info['recovered']:

@@ -4,12 +4,7 @@ from __future__ import annotations
 import json
 import time
 
-import numpy as np
-
-from rsr_ros import domains
 from rsr_ros.apps.commands import add_domain_args
-from rsr_ros.apps.console import console, fmt_vec
-from rsr_ros.core.simplex import parse_distribution
 from rsr_ros.errors import UsageError
 
 
@@ -23,6 +18,12 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    # heavy (numpy, the games, rich): imported when the command runs, not for --help
+    import numpy as np
+
+    from rsr_ros import domains
+    from rsr_ros.apps.console import console, fmt_vec
+    from rsr_ros.core.simplex import parse_distribution
     domain = domains.get(args.domain, args.config)
     if not domain.assumption2:
         raise UsageError(f'domain {domain.name!r}: C(ρ, p) is not linear in p (no Assumption 2), '

@@ -6,15 +6,43 @@ bad spec.
 """
 from __future__ import annotations
 
+import contextlib
 import json
+import sys
 
-from rsr_ros.core.symbolic.gr1 import solve
 from rsr_ros.core.symbolic.spec import SymbolicSpec
 from rsr_ros.errors import UsageError
 from rsr_ros.specs.formats import FORMATS, parser_for
 
 #: --format names → file extension of the parser.
 FORMAT_NAMES = {ext.lstrip('.'): ext for ext in FORMATS}
+#: Modules dd imports at start-up only for what these commands never call (networkx: dd's
+#: graph export ``to_nx``); hidden while the engine is imported, as they are about three
+#: quarters of its import time (issue 18: ``rsr realizable`` on a small spec in <= 0.3 s).
+UNUSED_BY_DD = ('networkx',)
+
+
+@contextlib.contextmanager
+def hidden(names):
+    """``import NAME`` fails inside for the ``names`` not yet imported (a None entry in
+    sys.modules, as the import system documents), so an optional import is skipped; after
+    it they import as usual."""
+    hid = [n for n in names if n not in sys.modules]
+    sys.modules.update(dict.fromkeys(hid))
+    try:
+        yield
+    finally:
+        for n in hid:
+            if n in sys.modules and sys.modules[n] is None:
+                del sys.modules[n]
+
+
+def engine():
+    """The symbolic solver ``rsr_ros.core.symbolic.gr1``, imported here rather than at the
+    top (dd.cudd is the heavy part of start-up), without what dd loads for UNUSED_BY_DD."""
+    with hidden(UNUSED_BY_DD):
+        from rsr_ros.core.symbolic import gr1
+    return gr1
 
 
 def add_spec_args(p) -> None:
@@ -44,7 +72,7 @@ def register(sub) -> None:
 
 def run(args) -> int:
     spec = load_spec(args)
-    sol = solve(spec)
+    sol = engine().solve(spec)
     summary = None if sol.realizable else sol.counter_summary()
     if args.json:
         print(json.dumps({'spec': args.spec, 'realizable': sol.realizable,

@@ -3,11 +3,7 @@ from __future__ import annotations
 
 import argparse
 
-from rsr_ros import domains
 from rsr_ros.apps.commands import add_domain_args, check_output
-from rsr_ros.apps.console import console, print_bundle_summary
-from rsr_ros.bundle import format as bundles
-from rsr_ros.domains.synthesis import is_stale
 
 
 def register(sub) -> None:
@@ -23,6 +19,11 @@ def register(sub) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # heavy (numpy, the games, rich): imported when the command runs, not for --help
+    from rsr_ros import domains
+    from rsr_ros.apps.console import console, print_bundle_summary
+    from rsr_ros.bundle import format as bundles
+    from rsr_ros.domains.synthesis import is_stale
     domain = domains.get(args.domain, args.config)
     path = check_output(args.out or bundles.default_path(args.domain), create_parents=True)
     if args.if_stale:

@@ -4,7 +4,6 @@ from __future__ import annotations
 import argparse
 import os
 
-from rsr_ros.apps.console import console, fmt_vec
 from rsr_ros.errors import UsageError
 
 
@@ -25,6 +24,7 @@ def register(sub) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from rsr_ros import domains
+    from rsr_ros.apps.console import console, fmt_vec
     from rsr_ros.apps.experiments import uam as uam_experiment
     from rsr_ros.bundle import format as bundles
     if args.runs is not None and args.runs < 1:

@@ -12,14 +12,7 @@ from __future__ import annotations
 import argparse
 import time
 
-from rich.markup import escape
-
-from rsr_ros import domains
 from rsr_ros.apps.commands import add_domain_args
-from rsr_ros.apps.console import console
-from rsr_ros.bundle import format as bundles
-from rsr_ros.core.check import check_strategy, format_lasso, strategy_loop
-from rsr_ros.core.verify_switching import demo, demo_contrast, describe_lasso, switched_loop
 from rsr_ros.errors import BundleError, VerificationError
 
 
@@ -37,6 +30,10 @@ def _mark(ok: bool) -> str:
 
 def show_naive_contrast() -> None:
     """Print the demo game's naive counterexample next to θ/τ's verdict."""
+    from rich.markup import escape  # heavy: see run
+
+    from rsr_ros.apps.console import console
+    from rsr_ros.core.verify_switching import demo, demo_contrast, describe_lasso
     game, spec, _, _ = demo()
     naive, theta = demo_contrast()
     console.print(f'[bold]contrast[/] demo game ({game.num_states} states, goals '
@@ -52,6 +49,14 @@ def show_naive_contrast() -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    # heavy (numpy, the games, rich): imported when the command runs, not for --help
+    from rich.markup import escape
+
+    from rsr_ros import domains
+    from rsr_ros.apps.console import console
+    from rsr_ros.bundle import format as bundles
+    from rsr_ros.core.check import check_strategy, format_lasso, strategy_loop
+    from rsr_ros.core.verify_switching import describe_lasso, switched_loop
     domain = domains.get(args.domain, args.config)
     path = args.bundle or bundles.default_path(args.domain)
     b = bundles.load(path)
