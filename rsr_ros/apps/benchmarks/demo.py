@@ -12,13 +12,15 @@ import sys
 import tempfile
 import time
 
+from rsr_ros.apps import progress
 from rsr_ros.apps.loop import engine, launcher
 
 
 def run(quick: bool = False) -> dict:
     rounds = 3 if quick else 30
     t0 = time.perf_counter()
-    r = engine.Engine('switching', seed=1, rounds=rounds).run()
+    with progress.Progress('engine', rounds) as bar:
+        r = engine.Engine('switching', seed=1, rounds=rounds).run(progress=bar)
     out = {'rounds': rounds,
            'engine': {'wall_s': time.perf_counter() - t0, 'sim_s': r.sim_time,
                       'real_time_factor': r.sim_time / r.wall_time, 'steps': r.steps,
@@ -27,8 +29,8 @@ def run(quick: bool = False) -> dict:
     if importlib.util.find_spec('rsr_ros.nodes.switcher_node') is None:
         out['ros_loop'] = {'skipped': 'rsr_ros.nodes.switcher_node is not installed'}
         return out
-    with tempfile.TemporaryDirectory() as folder:
-        info = launcher.run(folder, rounds, seed=1)
+    with tempfile.TemporaryDirectory() as folder, progress.Progress('ROS loop', rounds) as bar:
+        info = launcher.run(folder, rounds, seed=1, progress=bar)
     out['ros_loop'] = {'wall_s': info['wall_time'], 'real_time_factor': info['real_time_factor'],
                        'sim_s_expected': r.sim_time}
     return out

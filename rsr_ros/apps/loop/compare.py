@@ -6,12 +6,12 @@ Modules: ``rsr_ros.apps.loop.engine`` (in-process, deterministic), ``rsr_ros.app
 """
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor
 import json
 import os
 import time
 
 from rsr_ros import domains
+from rsr_ros.apps import executor, progress
 from rsr_ros.apps.console import console
 from rsr_ros.apps.loop import engine as eng
 from rsr_ros.apps.loop import launcher
@@ -41,31 +41,25 @@ def run_loop(folder: str, rounds: int, seed: int, in_process: bool = False,
     """Run the loop into ``folder/run.mcap``; returns what the launcher / engine says.
     ``sim``: extra sim_node parameters (injected navigation failures, ROS loop only)."""
     if in_process:
-        result = eng.Engine('switching', seed, rounds, domain=domains.get(eng.DEMO_DOMAIN)).run()
+        with progress.Progress('closed loop', rounds) as bar:
+            result = eng.Engine('switching', seed, rounds,
+                                domain=domains.get(eng.DEMO_DOMAIN)).run(progress=bar)
         os.makedirs(folder, exist_ok=True)
         mcap = write_run(result, os.path.join(folder, 'run.mcap'))
         return {'mcap': mcap, 'wall_time': result.wall_time, 'mode': 'in-process'}
     game = launcher.game_params(domains.get(eng.DEMO_DOMAIN))
     game['sim_node'] = {**game['sim_node'], **(sim or {})}
-    info = launcher.run(folder, rounds, seed, rtf, progress=_progress(),   # None: lock-step
-                        game=game)
+    with progress.Progress('closed loop', rounds) as bar:
+        info = launcher.run(folder, rounds, seed, rtf, progress=bar,   # rtf None: lock-step
+                            game=game)
     info['mode'] = 'ros'
     return info
 
 
-def _progress():
-    last = [-1]
-
-    def show(done, total):
-        if done != last[0]:
-            last[0] = done
-            console.print(f'  round {done}/{total}')
-    return show
-
-
 def _one(args):
     policy, seed, rounds = args
-    r = eng.Engine(policy, seed, rounds, domain=domains.get(eng.DEMO_DOMAIN)).run()
+    r = eng.Engine(policy, seed, rounds, domain=domains.get(eng.DEMO_DOMAIN)).run(
+        progress=progress.report(policy))
     return policy, r.summary()
 
 
@@ -73,11 +67,8 @@ def compare(seed: int, rounds: int, workers: int | None = None) -> dict:
     """The three policies on the same seed (same human placements), in parallel processes."""
     workers = workers or min(len(eng.POLICIES), os.cpu_count() or 1)
     jobs = [(p, seed, rounds) for p in eng.POLICIES]
-    if workers > 1:
-        with ProcessPoolExecutor(workers) as pool:
-            out = dict(pool.map(_one, jobs))
-    else:
-        out = dict(map(_one, jobs))
+    with progress.Progress('comparison', rounds * len(jobs)) as bar:
+        out = dict(executor.run(_one, jobs, jobs=workers, progress=bar).results)
     # a policy that stops early (a stall or a violation ends its run) met fewer rounds:
     # the placements must agree on the rounds every policy played (the table says how many)
     common = min(len(s['humans'][:rounds]) for s in out.values())

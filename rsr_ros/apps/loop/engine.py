@@ -170,7 +170,9 @@ class Engine:
         return rt
 
     # -- the loop ----------------------------------------------------------------------------
-    def run(self) -> LoopResult:
+    def run(self, progress=None) -> LoopResult:
+        """The loop until ``rounds`` sightings; ``progress(found, rounds, sim_seconds)`` is
+        called at each (rsr_ros.apps.progress)."""
         wall0 = time.perf_counter()
         dom = self.domain
         sim, filt, rt = self._make_sim(), self._make_filter(), self._make_runtime()
@@ -228,6 +230,8 @@ class Engine:
                     filt.observe(obs.room, bool(obs.seen))
                     if obs.seen:
                         found += 1
+                        if progress:
+                            progress(found, self.target, t)
                         filt.end_round(obs.room)
                         res.beliefs.append((t, filt.p.tolist()))
                         if self.policy == 'switching':

@@ -110,6 +110,7 @@ class LogTail:
     def __init__(self, path: str):
         self.path, self.offset, self.channels = path, 8, {}
         self.seen, self.messages, self.topics = 0, 0, set()
+        self.sim_time = 0.0         # s: the latest log time (the recorder logs sim time)
 
     def poll(self) -> None:
         from mcap.records import Channel, Chunk
@@ -138,6 +139,7 @@ class LogTail:
                     topic = self.channels.get(item.channel_id)
                     self.messages += 1
                     self.topics.add(topic)
+                    self.sim_time = max(self.sim_time, item.log_time / 1e9)
                     if topic == wire.HUMAN_OBSERVATION.absolute and _seen(item.data):
                         self.seen += 1
             pos += 9 + length
@@ -204,7 +206,7 @@ def run(folder: str, rounds: int, seed: int, rtf: float | None = None,
             time.sleep(0.5)
             tail.poll()
             if progress:
-                progress(tail.seen, rounds)
+                progress(tail.seen, rounds, tail.sim_time)
         codes = _stop(procs)
     finally:
         for p in procs.values():
