@@ -13,6 +13,7 @@ import sys
 import numpy as np
 import pytest
 
+from rsr_ros.apps.commands import campaign
 from rsr_ros.apps.loop import fault_episodes, faults
 from rsr_ros.runtime.battery import BatteryGate
 from rsr_ros.runtime.mission import MissionRuntime
@@ -151,7 +152,7 @@ def test_campaign_rows_are_safe_and_see_every_injected_breach():
                              100, seed=2, jobs=2)
     for name, row in res['rows'].items():
         assert row.empty_battery == 0 and row.stalls == 0, name
-        assert row.finds == row.rounds == 20, name
+        assert row.finds == row.rounds == row.played == 20, name
         assert row.undetected == 0, (name, row.injected_breaches, row.detected_breaches)
     assert res['rows']['nav_slow'].injected_breaches['progress'] > 0
     assert res['rows']['nav_slow'].detected_breaches['progress'] > 0
@@ -168,8 +169,46 @@ def test_cli_writes_json_and_rejects_bad_input(tmp_path):
     data = json.loads(out.read_text())
     assert set(data['classes']) == {'none', 'belief_nan'}
     assert data['classes']['belief_nan']['rejected_beliefs'] > 0
-    for bad in (['--faults', 'bogus'], ['--rounds', '0'], ['--jobs', '0']):
+    assert data['reserve'] == 5.0 and data['where'] == 'local'
+    for row in data['classes'].values():
+        assert row['played'] == 2 and row['below_reserve'] == (row['min_battery'] < 5.0)
+        assert row['empty_battery_bound'] == campaign.bound(0, 2)
+    assert data['empty_battery_bound']['rounds'] == 4
+    assert 'empty battery: 0 in 4 rounds → p < 5.3·10⁻¹ at 95 %' in r.stdout
+    for bad in (['--faults', 'bogus'], ['--rounds', '0'], ['--jobs', '0'],
+                ['--jobs', '2', '--scheduler', 'tcp://127.0.0.1:8786']):
         r = subprocess.run([sys.executable, '-m', 'rsr_ros', 'campaign', *bad],
                            capture_output=True, text=True, timeout=120)
         assert r.returncode == 2 and 'Traceback' not in r.stderr, bad
         assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+
+
+def test_a_dask_cluster_gives_the_local_rows():
+    """The same seed on a Dask LocalCluster (two workers, in this process, localhost only)
+    gives the rows of the local processes, float for float."""
+    from distributed import LocalCluster
+    classes = ['none', 'battery_spike', 'restart']
+    local = fault_episodes.run(classes, 6, seed=3, jobs=2)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=False,
+                      dashboard_address=None) as cluster:
+        dask = fault_episodes.run(classes, 6, seed=3, scheduler=cluster.scheduler_address)
+    assert dask['where'] == cluster.scheduler_address and dask['jobs'] == 2
+    assert dask['episodes'] == local['episodes'] == 3
+    assert dask['rows'] == local['rows']
+    assert sum(r.played for r in dask['rows'].values()) == 6
+    assert fault_episodes.run(classes, 6, seed=4, jobs=1)['rows'] != local['rows']
+
+
+def test_the_empty_battery_bound_is_exact_clopper_pearson():
+    from scipy.stats import binom
+    for n in (30, 834, 10_008):
+        p = campaign.upper_bound(0, n)
+        assert p == pytest.approx(1 - 0.05 ** (1 / n), rel=1e-9)
+        assert p == pytest.approx(3 / n, rel=0.02 + 3 / n)       # the rule of three
+    for k, n in ((1, 100), (3, 834), (17, 10_008)):
+        p = campaign.upper_bound(k, n)
+        assert binom.cdf(k, n, p) == pytest.approx(0.05, rel=1e-6)
+    assert campaign.upper_bound(5, 5) == 1.0 and campaign.upper_bound(0, 0) == 1.0
+    assert campaign.bound_text(0, 10_008) == '0 in 10 008 rounds → p < 3.0·10⁻⁴ at 95 %'
+    assert campaign.sci(0.0996) == '1.0·10⁻¹' and campaign.sci(2.5) == '2.5'
+    assert campaign.bound(0, 834)['rule_of_three'] == pytest.approx(3 / 834)

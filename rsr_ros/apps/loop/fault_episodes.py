@@ -24,15 +24,13 @@ episode as a stall; the longest round is reported (``longest_round``).
 """
 from __future__ import annotations
 
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass, field
 import math
-import multiprocessing
-import os
 import time
 
 import numpy as np
 
+from rsr_ros.apps import executor
 from rsr_ros.apps.loop import faults as faults_mod
 from rsr_ros.apps.loop import rounds as rounds_mod
 from rsr_ros.apps.loop.engine import make_filter, node_params
@@ -62,7 +60,8 @@ class Row:
     """One fault class's result (summed over its episodes)."""
 
     fault: str
-    rounds: int = 0                 # rounds played (target)
+    rounds: int = 0                 # rounds to play (target)
+    played: int = 0                 # rounds begun: completed, plus the one an episode ended in
     finds: int = 0
     empty_battery: int = 0
     stalls: int = 0
@@ -297,6 +296,7 @@ class Episode:
     def _finish(self) -> Row:
         row, sim = self.row, self.sim
         self._count(self.rt)
+        row.played = min(self.target, sim.round + (sim.round < self.target))
         row.injected = self.inject.injected
         row.sim_seconds = sim.time
         dom = self.domain
@@ -353,26 +353,27 @@ def plan(faults: list[str], rounds: int, seed: int) -> list[tuple]:
 
 
 def run(faults: list[str], rounds: int, seed: int = 1, jobs: int | None = None,
-        domain_name: str = 'service_robot_robust', progress=None) -> dict:
-    """Run the episodes of a campaign; returns {'rows': {fault: Row}, 'wall_seconds', ...}."""
+        domain_name: str = 'service_robot_robust', progress=None,
+        scheduler: str | None = None) -> dict:
+    """Run the episodes of a campaign; returns {'rows': {fault: Row}, 'wall_seconds', ...}.
+
+    In ``jobs`` local processes (default one per CPU) or on the Dask scheduler at
+    ``scheduler``; the rows are summed in episode order, so they are the same either way.
+    ``progress``: a :class:`rsr_ros.apps.progress.Progress` of the rounds.
+    """
     t0 = time.perf_counter()
     _load(domain_name)              # before forking: workers share the loaded game
     tasks = [(f, s, n, domain_name) for f, s, n in plan(faults, rounds, seed)]
     rows = {f: Row(f) for f in faults}
-    jobs = max(1, min(jobs or os.cpu_count() or 1, len(tasks)))
-    if jobs == 1:
-        results = map(_episode, tasks)
-    else:
-        ctx = multiprocessing.get_context('fork')
-        pool = ProcessPoolExecutor(jobs, mp_context=ctx)
-        results = pool.map(_episode, tasks, chunksize=1)
-    try:
-        for k, (task, res) in enumerate(zip(tasks, results)):
-            rows[task[0]].add(res)
-            if progress:
-                progress(k + 1, len(tasks))
-    finally:
-        if jobs > 1:
-            pool.shutdown(cancel_futures=True)
-    return {'rows': rows, 'wall_seconds': time.perf_counter() - t0, 'jobs': jobs,
-            'episodes': len(tasks), 'seed': seed, 'domain': domain_name}
+
+    def done(i, row):
+        if progress is not None:
+            progress.update(row.played, row.sim_seconds, key=i)
+
+    ran = executor.run(_episode, tasks, jobs=jobs, scheduler=scheduler, progress=progress,
+                       done=done)
+    for task, res in zip(tasks, ran.results):
+        rows[task[0]].add(res)
+    return {'rows': rows, 'wall_seconds': time.perf_counter() - t0, 'jobs': ran.workers,
+            'where': ran.where, 'episodes': len(tasks), 'seed': seed, 'domain': domain_name,
+            'reserve': float(_load(domain_name)[0].battery.reserve)}
