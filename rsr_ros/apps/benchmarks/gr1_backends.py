@@ -19,6 +19,7 @@ import subprocess
 import sys
 import time
 
+from rsr_ros.apps import executor, progress
 from rsr_ros.apps.experiments import gr1_backend_run
 from rsr_ros.apps.plots.gr1_growth import plot_growth
 from rsr_ros.core.symbolic.spec import references
@@ -75,34 +76,49 @@ def run_one(backend: str, family: str, n: int, timeout: float) -> dict:
     return {k: round(v, 4) if isinstance(v, float) else v for k, v in res.items()}
 
 
-def run(quick: bool = False) -> dict:
-    """All families × sizes × backends; agreement, ratios and the growth plot."""
+def family_rows(task) -> list:
+    """One family's specs at growing sizes, every backend on each (a sweep point: after a
+    timeout or an error a backend skips the family's larger sizes)."""
+    name, quick = task
+    fam, timeout = FAMILIES[name], QUICK_TIMEOUT_S if quick else TIMEOUT_S
+    report = progress.report(name)
+    stopped, rows = {}, []
+    for n in (fam.sizes[:QUICK_SIZES] if quick else fam.sizes):
+        spec = fam.spec(n)
+        row = {'family': name, 'size': n, 'variables': spec.num_bits,
+               'explicit_entries': explicit_entries(spec), 'backends': {}}
+        for backend in BACKENDS:
+            if backend in stopped:
+                res = {'status': 'skipped', 'reason': stopped[backend]}
+            elif backend == 'explicit' and row['explicit_entries'] > EXPLICIT_MAX_ENTRIES:
+                res = {'status': 'skipped',
+                       'reason': f'explicit game above {EXPLICIT_MAX_ENTRIES} entries'}
+            else:
+                res = run_one(backend, name, n, timeout)
+                if res['status'] in ('timeout', 'error'):
+                    stopped[backend] = f'{res["status"]} at size {n}'
+            row['backends'][backend] = res
+        _compare(row)
+        rows.append(row)
+        report(len(rows))
+        print(json.dumps({k: row[k] for k in ('family', 'size', 'variables', 'agree')}
+                         | {b: r.get('solve_s', r['status'])
+                            for b, r in row['backends'].items()}), file=sys.stderr,
+              flush=True)
+    return rows
+
+
+def run(quick: bool = False, scheduler: str | None = None) -> dict:
+    """All families × sizes × backends; agreement, ratios and the growth plot.  The
+    families run one after another here, or side by side on the Dask ``scheduler``."""
     timeout = QUICK_TIMEOUT_S if quick else TIMEOUT_S
     load_start = os.getloadavg()
-    rows = []
-    for name, fam in FAMILIES.items():
-        stopped = {}
-        for n in (fam.sizes[:QUICK_SIZES] if quick else fam.sizes):
-            spec = fam.spec(n)
-            row = {'family': name, 'size': n, 'variables': spec.num_bits,
-                   'explicit_entries': explicit_entries(spec), 'backends': {}}
-            for backend in BACKENDS:
-                if backend in stopped:
-                    res = {'status': 'skipped', 'reason': stopped[backend]}
-                elif backend == 'explicit' and row['explicit_entries'] > EXPLICIT_MAX_ENTRIES:
-                    res = {'status': 'skipped',
-                           'reason': f'explicit game above {EXPLICIT_MAX_ENTRIES} entries'}
-                else:
-                    res = run_one(backend, name, n, timeout)
-                    if res['status'] in ('timeout', 'error'):
-                        stopped[backend] = f'{res["status"]} at size {n}'
-                row['backends'][backend] = res
-            _compare(row)
-            rows.append(row)
-            print(json.dumps({k: row[k] for k in ('family', 'size', 'variables', 'agree')}
-                             | {b: r.get('solve_s', r['status'])
-                                for b, r in row['backends'].items()}), file=sys.stderr,
-                  flush=True)
+    specs = sum(len(f.sizes[:QUICK_SIZES] if quick else f.sizes) for f in FAMILIES.values())
+    with progress.Progress('gr1 backends', specs, 'specs') as bar:
+        ran = executor.run(family_rows, [(name, quick) for name in FAMILIES], jobs=1,
+                           scheduler=scheduler, progress=bar,
+                           done=lambda i, rows: bar.update(len(rows), key=list(FAMILIES)[i]))
+    rows = [row for family in ran.results for row in family]
     plot_growth(rows, BACKENDS, PLOT)
     return {'specs': rows, 'timeout_s': timeout, 'explicit_max_entries': EXPLICIT_MAX_ENTRIES,
             'plot': PLOT, 'anchors_quoted': ANCHORS, 'summary': _summary(rows),

@@ -20,6 +20,7 @@ import sys
 import time
 import warnings
 
+from rsr_ros.apps import executor, progress
 from rsr_ros.apps.plots.scaling import plot
 from rsr_ros.domains.service_robot import ServiceRobot
 from rsr_ros.domains.service_robot.apartment import scaling_config
@@ -70,10 +71,19 @@ def _child(method: str, c: int) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def run(quick: bool = False) -> dict:
-    """Time and peak memory against c for both methods; the plot; the agreement."""
-    rows = [_child('dp', c) for c in (DP_ROOMS_QUICK if quick else DP_ROOMS)]
-    rows += [_child('explicit', c) for c in (EXPLICIT_ROOMS_QUICK if quick else EXPLICIT_ROOMS)]
+def point(task) -> dict:
+    """One sweep point ``(method, c)``, measured in its own subprocess."""
+    return _child(*task)
+
+
+def run(quick: bool = False, scheduler: str | None = None) -> dict:
+    """Time and peak memory against c for both methods; the plot; the agreement.  The
+    points run one after another here, or side by side on the Dask ``scheduler``."""
+    points = [('dp', c) for c in (DP_ROOMS_QUICK if quick else DP_ROOMS)]
+    points += [('explicit', c) for c in (EXPLICIT_ROOMS_QUICK if quick else EXPLICIT_ROOMS)]
+    with progress.Progress('scaling', len(points), 'points') as bar:
+        rows = executor.run(point, points, jobs=1, scheduler=scheduler, progress=bar,
+                            done=lambda i, row: bar.update(1, key=i)).results
     dp = {r['c']: r for r in rows if r['method'] == 'dp' and 'value' in r}
     ex = {r['c']: r for r in rows if r['method'] == 'explicit' and 'value' in r}
     agree = {c: dp[c]['value'] == ex[c]['value'] for c in sorted(set(dp) & set(ex))}

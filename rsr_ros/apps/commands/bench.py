@@ -2,11 +2,14 @@
 
 Each benchmark module has ``run(quick=False) -> dict``. Results are merged into the
 existing file topic by topic, with the machine they ran on; ratios are computed from
-measurements taken in the same run.
+measurements taken in the same run.  The sweeps (a ``run`` that takes ``scheduler``) run
+their points on a Dask cluster with ``--scheduler ADDRESS`` (default: one after another
+here, so that their timings do not contend).
 """
 from __future__ import annotations
 
 import importlib
+import inspect
 import json
 import os
 import pkgutil
@@ -34,12 +37,22 @@ def register(sub) -> None:
     p.add_argument('--scaling', action='store_true',
                    help='only the service-robot scaling benchmark (scaling: knowledge DP vs '
                         'the explicit game against candidate rooms; plot bench/scaling.png)')
+    p.add_argument('--scheduler', metavar='ADDRESS',
+                   help='run the sweeps (scaling, gr1_backends) on this Dask distributed '
+                        'scheduler (their times are then measured on the workers)')
     p.add_argument('--out', default=DEFAULT_OUT)
     p.set_defaults(func=run)
 
 
+def sweeps() -> list[str]:
+    """The topics whose ``run`` takes ``scheduler`` (their points can run on a cluster)."""
+    return [t for t in topics() if 'scheduler' in inspect.signature(
+        importlib.import_module(f'rsr_ros.apps.benchmarks.{t}').run).parameters]
+
+
 def run(args) -> int:
     from rsr_ros.apps.console import console  # rich: not for --help
+    from rsr_ros.apps.progress import Progress
     names = topics() if not args.only else [t.strip() for t in args.only.split(',') if t.strip()]
     if args.gr1:
         names = ['gr1_backends']
@@ -55,15 +68,20 @@ def run(args) -> int:
             results = json.load(f)
     results['machine'] = {'cpu_count': os.cpu_count(), 'python': platform.python_version(),
                           'platform': platform.platform(), 'processor': platform.processor()}
-    for name in names:
-        console.log(f'benchmark {name} …')
-        t0 = time.perf_counter()
-        module = importlib.import_module(f'rsr_ros.apps.benchmarks.{name}')
-        res = module.run(quick=args.quick)
-        res['wall_seconds'] = round(time.perf_counter() - t0, 3)
-        res['date'] = time.strftime('%Y-%m-%d')
-        results[name] = res
-        console.print_json(json.dumps(res))
+    with Progress('bench', len(names), 'benchmarks') as progress:
+        for k, name in enumerate(names):
+            console.log(f'benchmark {name} …')
+            t0 = time.perf_counter()
+            module = importlib.import_module(f'rsr_ros.apps.benchmarks.{name}')
+            kw = {'scheduler': args.scheduler} if args.scheduler and name in sweeps() else {}
+            res = module.run(quick=args.quick, **kw)
+            res['wall_seconds'] = round(time.perf_counter() - t0, 3)
+            res['date'] = time.strftime('%Y-%m-%d')
+            if kw:
+                res['scheduler'] = args.scheduler
+            results[name] = res
+            console.print_json(json.dumps(res))
+            progress.update(k + 1)
     os.makedirs(os.path.dirname(os.path.abspath(args.out)), exist_ok=True)
     with open(args.out, 'w', encoding='utf-8') as f:
         json.dump(results, f, indent=2, sort_keys=True)
