@@ -52,6 +52,7 @@ def register(sub) -> None:
 def run(args) -> int:
     from rsr_ros.apps.console import console
     from rsr_ros.apps.loop import fault_episodes, faults
+    from rsr_ros.apps.progress import Progress
     names = faults.parse(args.faults)
     if args.rounds < 1:
         raise UsageError(f'--rounds must be >= 1, got {args.rounds}')
@@ -62,7 +63,6 @@ def run(args) -> int:
                          '(the cluster has its own workers)')
     if args.json_out:
         check_output(args.json_out, '--json')
-    from rsr_ros.apps.progress import Progress
     console.print(f'campaign: {args.rounds} rounds over {len(names)} fault classes, seed '
                   f'{args.seed}' + (f', on {args.scheduler}' if args.scheduler else ''))
     total = sum(n for _, _, n in fault_episodes.plan(names, args.rounds, args.seed))
@@ -72,10 +72,10 @@ def run(args) -> int:
     rows = res['rows']
     from rich.console import Console
     Console(width=max(console.width, TABLE_WIDTH), highlight=False).print(
-        table(rows, res.get('reserve')))
+        table(rows, res['reserve']))
     ok = all(r.empty_battery == 0 and r.stalls == 0 and r.undetected == 0
              for r in rows.values())
-    where = (f'{res["jobs"]} processes' if res.get('where', 'local') == 'local' else
+    where = (f'{res["jobs"]} processes' if res['where'] == 'local' else
              f'{res["jobs"]} worker threads on {res["where"]}')
     played = sum(r.played for r in rows.values())
     empty = sum(r.empty_battery for r in rows.values())
@@ -103,12 +103,12 @@ def summary(res: dict) -> dict:
     rows = res['rows'].values()
     played = sum(r.played for r in rows)
     return {'rounds': sum(r.rounds for r in rows), 'seed': res['seed'],
-            'domain': res['domain'], 'jobs': res['jobs'], 'where': res.get('where', 'local'),
-            'episodes': res['episodes'], 'reserve': res.get('reserve'),
+            'domain': res['domain'], 'jobs': res['jobs'], 'where': res['where'],
+            'episodes': res['episodes'], 'reserve': res['reserve'],
             'wall_seconds': round(res['wall_seconds'], 1), 'date': time.strftime('%Y-%m-%d'),
             'empty_battery_bound': bound(sum(r.empty_battery for r in rows), played),
             'classes': {k: {**r.summary(), 'what': faults.CLASSES[k].what,
-                            'below_reserve': _below(r, res.get('reserve')),
+                            'below_reserve': _below(r, res['reserve']),
                             'empty_battery_bound': bound(r.empty_battery, r.played)}
                         for k, r in res['rows'].items()}}
 
