@@ -3,12 +3,12 @@
 every command.
 
 Each command runs REPEATS times as a fresh subprocess (the installed ``rsr`` script when it
-sits next to the interpreter, else ``python -m rsr_ros``); the median, min and max wall
-times (and the median CPU time, the idle-machine estimate) are recorded beside the bare
-interpreter's (``python -c pass``, the floor) and the
-solve time ``rsr realizable --json`` reports, so start-up = wall − solve.  One
-``python -X importtime`` run per command gives the slowest top-level imports.  The
-reference C++ GR(1) tool's times are quoted from issue 18 (it is not installed here).
+sits next to the interpreter, else ``python -m rsr_ros``).  Recorded: the median, min and
+max wall times and the median CPU time (what the wall time would be on an idle core),
+beside the bare interpreter's (``python -c pass``, the floor) and the solve time that
+``rsr realizable --json`` reports (start-up = wall − solve).  One ``python -X importtime``
+run per command gives the slowest top-level imports.  The reference C++ GR(1) tool's times
+are quoted from issue 18 (it is not installed here).
 """
 from __future__ import annotations
 
