@@ -44,12 +44,6 @@ def register(sub) -> None:
     p.set_defaults(func=run)
 
 
-def sweeps() -> list[str]:
-    """The topics whose ``run`` takes ``scheduler`` (their points can run on a cluster)."""
-    return [t for t in topics() if 'scheduler' in inspect.signature(
-        importlib.import_module(f'rsr_ros.apps.benchmarks.{t}').run).parameters]
-
-
 def run(args) -> int:
     from rsr_ros.apps.console import console  # rich: not for --help
     from rsr_ros.apps.progress import Progress
@@ -73,7 +67,8 @@ def run(args) -> int:
             console.log(f'benchmark {name} …')
             t0 = time.perf_counter()
             module = importlib.import_module(f'rsr_ros.apps.benchmarks.{name}')
-            kw = {'scheduler': args.scheduler} if args.scheduler and name in sweeps() else {}
+            sweep = 'scheduler' in inspect.signature(module.run).parameters
+            kw = {'scheduler': args.scheduler} if args.scheduler and sweep else {}
             res = module.run(quick=args.quick, **kw)
             res['wall_seconds'] = round(time.perf_counter() - t0, 3)
             res['date'] = time.strftime('%Y-%m-%d')
