@@ -147,3 +147,61 @@ def test_a_round_with_the_misses_the_game_allows_is_no_liveness_violation(robust
                                 + rounds_mod.LIVENESS_SLACK_S)
     assert res.violations.liveness == 0, res.violations.details
     assert len(rounds_mod.completed(res.rounds)) == 3
+
+
+#: ``rsr demo --only compare --seed 2`` before issue 17 (independent miss draws): the fixed
+#: policy's round 6, human in R1, bound 1.25 · max_j W + 10 s = 740.6 s.  The looks (t, room,
+#: seen) of the run: R4, R8 and R1 cleared (three not-seen looks each), so R1's third miss
+#: broke the game's assumption (max_misses = 2); the runtime reset the counts and searched
+#: again, and found the human at 2887.82 s, 948.1 s after the round start.
+SEED2_ROUND6 = (1939.68, 2887.82, [
+    (1958.84, 'R4'), (1979.9, 'R4'), (2029.14, 'R4'), (2094.42, 'R8'), (2166.44, 'R8'),
+    (2238.48, 'R8'), (2313.22, 'R1'), (2389.84, 'R1'), (2466.18, 'R1'), (2525.66, 'R4'),
+    (2591.0, 'R8'), (2663.16, 'R8'), (2735.22, 'R8'), (2801.0, 'R4'), (2822.08, 'R4')])
+SEED2_WORST = (740.6075400626085 - rounds_mod.LIVENESS_SLACK_S) / rounds_mod.LIVENESS_FACTOR
+
+
+def one_round(start, found, misses, human='R1', labels=('R1', 'R4', 'R8')):
+    """split_rounds' inputs for round 1 from ``start`` whose not-seen looks are ``misses``
+    [(t, room)] and which sees the human at ``found``; W = SEED2_WORST for every room."""
+    decisions = [{'time': 0.0, 'active': 0, 'p': None, 'switched': False, 'kind': 'start',
+                  'g_next': 0},
+                 {'time': start, 'active': 0, 'p': None, 'switched': False, 'kind': 'step',
+                  'g_next': 0}]
+    obs = [(100.0, human, True)]       # round 0 finds the human in 100 s
+    obs += [(t, room, False) for t, room in misses] + [(found, human, True)]
+    C = [[300.0, 100.0, 150.0]]
+    W = [[SEED2_WORST] * len(labels)]
+    return decisions, obs, [(0.0, human)], C, W, labels
+
+
+def test_seed2_round6_broke_the_assumption_and_is_counted_apart():
+    start, found, misses = SEED2_ROUND6
+    decisions, obs, truths, C, W, labels = one_round(start, found, misses)
+    rounds = rounds_mod.split_rounds(decisions, obs, truths, 0, C, labels, worst=W,
+                                     max_misses=2)
+    r = rounds[1]
+    assert r.time_to_find == pytest.approx(948.14) and r.liveness_bound == pytest.approx(740.6,
+                                                                                         abs=0.01)
+    assert r.misses == 3 and r.assumption_breach
+    v = rounds_mod.violations(rounds, [], [], lambda xy: 'R1', found)
+    assert v.liveness == 0 and v.total == 0
+    assert v.assumption_breaches == 1 and 'round 1' in v.breach_details[0]
+    # without the miss model (or before the fix) it was a liveness violation
+    v = rounds_mod.violations(rounds_mod.split_rounds(decisions, obs, truths, 0, C, labels,
+                                                      worst=W), [], [], lambda xy: 'R1', found)
+    assert v.liveness == 1 and v.assumption_breaches == 0
+
+
+def test_a_long_round_within_the_assumption_is_a_violation():
+    # the same long round with R1 missed only twice (R4 and R8 as often): no breach, so the
+    # guarantee is broken and it counts
+    start, found, misses = SEED2_ROUND6
+    kept = [(t, room) for t, room in misses if room != 'R1'][:6] + \
+        [(t, room) for t, room in misses if room == 'R1'][:2]
+    decisions, obs, truths, C, W, labels = one_round(start, found, sorted(kept))
+    rounds = rounds_mod.split_rounds(decisions, obs, truths, 0, C, labels, worst=W,
+                                     max_misses=2)
+    assert rounds[1].misses == 2 and not rounds[1].assumption_breach
+    v = rounds_mod.violations(rounds, [], [], lambda xy: 'R1', found)
+    assert v.liveness == 1 and v.assumption_breaches == 0 and v.total == 1

@@ -8,7 +8,10 @@ The time to find is the measured C(ρ, e_j): round start → arrival at the look
 The liveness check reads the worst case, not C: with sensing misses C(ρ, e_j) is an expected
 time, and a round the game allows (up to ``max_misses`` misses per room) can take longer
 than it; W(ρ, e_j) (``ServiceRobot.worst_costs``, ``core.costs.worst_cost``) is the longest
-such round, so only a stall or a broken assumption trips the bound.
+such round, so only a stall or a broken assumption trips the bound.  A round in which the
+human's room was missed more than ``max_misses`` times broke the game's assumption (the
+simulated misses are independent draws, not bounded): it is an *assumption breach*,
+counted apart, and its length is no violation — the guarantee was never given for it.
 """
 from __future__ import annotations
 
@@ -45,6 +48,8 @@ class Round:
     optimum: float | None = None    # exact C*(p) by re-synthesis (when asked for)
     switched: bool = False          # the strategy changed at this round's start
     liveness_bound: float | None = None   # LIVENESS_FACTOR · max_j W(ρ_active, e_j) + slack
+    misses: int | None = None       # not-seen looks into the human's room before the sighting
+    assumption_breach: bool = False     # misses > the game's max_misses (no bound applies)
 
     def as_dict(self) -> dict:
         return asdict(self)
@@ -52,12 +57,18 @@ class Round:
 
 @dataclass
 class Violations:
-    """Mission violations: must all be 0 (G battery > 0, inside the plan, GF found)."""
+    """Mission violations: must all be 0 (G battery > 0, inside the plan, GF found).
+
+    ``assumption_breaches`` counts the rounds the environment played outside the game's
+    assumption (more misses than ``max_misses`` in the human's room); they are not in
+    ``total``: no guarantee covers them."""
 
     battery_empty: int = 0
     outside_floorplan: int = 0
     liveness: int = 0
     details: list = field(default_factory=list)
+    assumption_breaches: int = 0
+    breach_details: list = field(default_factory=list)
 
     @property
     def total(self) -> int:
@@ -70,7 +81,8 @@ class Violations:
 
 
 def split_rounds(decisions, observations, truths, round_start: int, costs, labels,
-                 members=None, epsilon=None, row_of=None, worst=None) -> list[Round]:
+                 members=None, epsilon=None, row_of=None, worst=None,
+                 max_misses: int | None = None, beliefs=None) -> list[Round]:
     """Rounds from decision dicts (runtime ``Decision.as_dict()``), observations
     ``(t, room, seen)`` and human truths ``(t, room)`` (each in time order).
 
@@ -80,6 +92,10 @@ def split_rounds(decisions, observations, truths, round_start: int, costs, label
     bound is LIVENESS_FACTOR · max_j W[i, j] + LIVENESS_SLACK_S (without it: C, which is
     the worst case only under perfect sensing).
     ``row_of(round, active)`` picks the cost row of a round (default: ``active``).
+    ``max_misses``: the game's bound on misses per room and round; a round whose human was
+    missed more often is an assumption breach (None: not classified).
+    ``beliefs[k]``: p at round k's start, for rounds whose decisions carry none (policies
+    fed no belief): it fills ``Round.p`` and ``expected``.
     """
     starts = []     # (time, active, p, switched) per round
     stepped = False
@@ -102,6 +118,8 @@ def split_rounds(decisions, observations, truths, round_start: int, costs, label
     for k, (t0, active, p, switched) in enumerate(starts):
         if k > 0:       # the strategy that plays this round differs from the last round's
             switched = int(active) != int(starts[k - 1][1])
+        if p is None and beliefs is not None and k < len(beliefs):
+            p = beliefs[k]
         r = Round(k, float(t0), int(active), None if p is None else list(p), switched=switched)
         t1 = starts[k + 1][0] if k + 1 < len(starts) else float('inf')
         r.human = _at(truths, t0)
@@ -109,6 +127,11 @@ def split_rounds(decisions, observations, truths, round_start: int, costs, label
         if seen:
             r.found_at, r.found_room = float(seen[0][0]), seen[0][1]
             r.time_to_find = r.found_at - r.start
+        if r.human is not None:
+            end = r.found_at if r.found_at is not None else t1
+            r.misses = sum(1 for t, room, s in observations
+                           if room == r.human and not s and t0 <= t < end)
+            r.assumption_breach = max_misses is not None and r.misses > max_misses
         i = int(active) if row_of is None else int(row_of(k, active))
         if i < C.shape[0]:
             row = C[i]
@@ -137,7 +160,8 @@ def _at(series, t):
 def violations(rounds, battery, poses, region_of, end_time: float) -> Violations:
     """Count violations: battery readings at 0, poses outside the floor plan, rounds that
     did not find the human within their liveness bound (an unfinished last round counts only
-    if its bound has already passed at ``end_time``)."""
+    if its bound has already passed at ``end_time``); rounds that broke the game's miss
+    assumption are counted apart (``assumption_breaches``), whatever their length."""
     v = Violations()
     empty = [t for t, percent in battery if percent <= 0.0]
     if empty:
@@ -150,9 +174,15 @@ def violations(rounds, battery, poses, region_of, end_time: float) -> Violations
                 v.details.append(f'pose ({x:.2f}, {y:.2f}) outside the floor plan at '
                                  f't = {t:.2f} s')
     for r in rounds:
+        took = r.time_to_find if r.time_to_find is not None else end_time - r.start
+        if r.assumption_breach:
+            v.assumption_breaches += 1
+            what = 'found after' if r.time_to_find is not None else 'not found in'
+            v.breach_details.append(f'round {r.index}: {r.misses} misses in {r.human} (the '
+                                    f'game allows fewer), {what} {took:.1f} s')
+            continue
         if r.liveness_bound is None:
             continue
-        took = r.time_to_find if r.time_to_find is not None else end_time - r.start
         if took > r.liveness_bound:
             v.liveness += 1
             what = 'found after' if r.time_to_find is not None else 'not found in'
