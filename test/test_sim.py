@@ -194,8 +194,9 @@ def test_range_limit(config):
 def test_detection_rates(config):
     n, miss, fa = 4000, 0.2, 0.1
     with Simulation(config.with_sim(missed_detection=miss, false_alarm=fa), 3) as sim:
-        seen = np.mean([sim.sensor.detect(True) for _ in range(n)])
-        alarm = np.mean([sim.sensor.detect(False) for _ in range(n)])
+        # one look per round and room: each reads its own common random number
+        seen = np.mean([sim.sensor.detect(True, r, 'R1') for r in range(n)])
+        alarm = np.mean([sim.sensor.detect(False, r, 'R4') for r in range(n)])
     assert abs(seen - (1 - miss)) < SIGMAS * np.sqrt(miss * (1 - miss) / n)
     assert abs(alarm - fa) < SIGMAS * np.sqrt(fa * (1 - fa) / n)
 

@@ -4,8 +4,9 @@ The same world as :class:`rsr_ros.sim.simulation.Simulation` without physics: th
 drives the floor plan's waypoint graph from its nearest waypoint to the goal at a speed
 set per trip, the battery is :class:`rsr_ros.sim.battery.Battery` (the same drain and charge
 model), a look is made on arrival at a candidate room's look pose and misses a present
-human with probability ``missed_detection`` (i.i.d., like the pybullet sensor: more than the
-game's ``max_misses`` misses can happen), and a round ends on arrival at the dock after a
+human with probability ``missed_detection`` (the pybullet sensor's common random numbers,
+``sensing.LookDraws`` on the same seed: independent, so more than the game's
+``max_misses`` misses can happen), and a round ends on arrival at the dock after a
 sighting, when the human relocates (drawn from the schedule).  A step is ``dt`` seconds
 (default 0.25 s), about 10⁴ times faster than the physics loop, so a campaign of 10⁴
 rounds takes minutes.
@@ -22,7 +23,7 @@ import numpy as np
 from rsr_ros.sim.battery import Battery
 from rsr_ros.sim.config import SimConfig
 from rsr_ros.sim.human import distribution
-from rsr_ros.sim.sensing import Observation
+from rsr_ros.sim.sensing import detected, LookDraws, Observation
 
 #: Simulated seconds per step.
 DT = 0.25
@@ -47,10 +48,10 @@ class PointRobot:
     def __init__(self, config: SimConfig, seed: int = 0, dt: float = DT):
         self.config, self.fp = config, config.floorplan
         self.dt = float(dt)
-        rng_human, self.rng_sensor = (np.random.default_rng(s) for s in
-                                      np.random.SeedSequence(int(seed)).spawn(2))
-        self.rng_human = rng_human
+        # spawn key 0 the human, LOOK_STREAM the looks: as Simulation, so both draw alike
+        self.rng_human = np.random.default_rng(np.random.SeedSequence(int(seed)).spawn(1)[0])
         self.rooms = tuple(config.candidate_rooms)
+        self.draws = LookDraws(int(seed), self.fp.rooms)
         self.schedule = config.sim.schedule
         self.missed = float(config.sim.missed_detection)
         self.false_alarm = float(config.sim.false_alarm)
@@ -135,8 +136,8 @@ class PointRobot:
             if room not in self.rooms:
                 return
             visible = room == self.human_room
-            u = self.rng_sensor.random()        # one draw per look, as the pybullet sensor
-            seen = u >= self.missed if visible else u < self.false_alarm
+            seen = detected(self.draws.draw(self.round, room), visible, self.missed,
+                            self.false_alarm)
             self.observations.append(Observation(self.time, room, seen, visible,
                                                  self.human_room, self.round))
             self.found = self.found or seen

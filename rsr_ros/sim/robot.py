@@ -63,13 +63,18 @@ class Robot:
             friction = WHEEL_FRICTION if j in (self.left, self.right) else CASTER_FRICTION
             p.changeDynamics(self.body, j, lateralFriction=friction, rollingFriction=0.0,
                              spinningFriction=0.0, **c)
+        self._wheels = None         # the wheel targets the motors hold
         self.command(0.0, 0.0)
 
     def command(self, v: float, w: float) -> None:
-        """Drive at v (m/s) forward and w (rad/s) counter-clockwise via the wheel motors."""
+        """Drive at v (m/s) forward and w (rad/s) counter-clockwise via the wheel motors
+        (the motors keep a target until it changes, so an unchanged one is not re-sent)."""
         w = max(-MAX_TURN_RATE, min(MAX_TURN_RATE, w))
-        wl, wr = wheel_speeds(v, w, self.params)
-        for joint, target in ((self.left, wl), (self.right, wr)):
+        wheels = wheel_speeds(v, w, self.params)
+        if wheels == self._wheels:
+            return
+        self._wheels = wheels
+        for joint, target in zip((self.left, self.right), wheels):
             p.setJointMotorControl2(self.body, joint, p.VELOCITY_CONTROL,
                                     targetVelocity=target, force=WHEEL_FORCE,
                                     physicsClientId=self.client)
@@ -78,6 +83,14 @@ class Robot:
         """Ground-truth (xy, yaw) of base_link in ``map``."""
         pos, quat = p.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
         return np.array(pos[:2]), yaw_of(quat)
+
+    def state(self) -> tuple[np.ndarray, float, float, float]:
+        """Ground truth in one read, for the simulator's step: (xy, yaw, forward speed,
+        yaw rate), the values of ``true_pose`` and ``true_velocity``."""
+        pos, quat = p.getBasePositionAndOrientation(self.body, physicsClientId=self.client)
+        lin, ang = p.getBaseVelocity(self.body, physicsClientId=self.client)
+        yaw = yaw_of(quat)
+        return np.array(pos[:2]), yaw, lin[0] * math.cos(yaw) + lin[1] * math.sin(yaw), ang[2]
 
     def true_velocity(self) -> tuple[float, float]:
         """Ground-truth (forward speed m/s, yaw rate rad/s) of base_link."""
@@ -100,10 +113,10 @@ class Odometry:
         self._angles = robot.wheel_angles()
         self.v, self.w = 0.0, 0.0
 
-    def update(self, dt: float) -> None:
+    def update(self, dt: float, state=None) -> None:
+        """Advance by dt; ``state``: the robot's ``state()`` of this step, if read already."""
         if self.noise == 0.0:
-            self.xy, self.yaw = self.robot.true_pose()
-            self.v, self.w = self.robot.true_velocity()
+            self.xy, self.yaw, self.v, self.w = self.robot.state() if state is None else state
             return
         angles = self.robot.wheel_angles()
         r, sep = self.robot.params.wheel_radius, self.robot.params.wheel_separation

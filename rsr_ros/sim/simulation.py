@@ -3,8 +3,10 @@
 ``Simulation(config, seed)`` owns one pybullet DIRECT client.  ``step()`` advances simulated
 time by the fixed ``time_step`` (bullet sub-steps it ``physics_substeps`` times).  Everything
 random (the human's rooms, detections, encoder noise) draws from generators spawned from
-``seed``, so a seed fixes the whole run.  Rounds (paper §V-A): a round ends when the robot,
-having reported the human seen, arrives back at the dock; the human then relocates.
+``seed``, so a seed fixes the whole run; the detections are common random numbers, the same
+for every robot that looks into the same room as often in a round (``sensing.LookDraws``).
+Rounds (paper §V-A): a round ends when the robot, having reported the human seen, arrives
+back at the dock; the human then relocates.
 Observations are made once per arrival at a room's look pose (navigation goal reached).
 """
 from __future__ import annotations
@@ -23,7 +25,7 @@ from rsr_ros.sim.navigation import Navigator, resolve_waypoint
 from rsr_ros.sim.pathnav import ABORTED, ACTIVE, PlannerNavigator, SUCCEEDED
 from rsr_ros.sim.robot import Odometry, Robot
 from rsr_ros.sim.scan import Lidar, Scan
-from rsr_ros.sim.sensing import Observation, Sensor
+from rsr_ros.sim.sensing import LOOK_STREAM, LookDraws, Observation, Sensor
 from rsr_ros.sim.world import World
 
 #: Gravity (m/s²).
@@ -72,8 +74,11 @@ class Simulation:
         self.config = config or SimConfig.load()
         self.seed = int(seed)
         sp = self.config.sim
-        rng_human, rng_sensor, rng_odom, rng_fail = (
-            np.random.default_rng(s) for s in np.random.SeedSequence(self.seed).spawn(4))
+        # spawn keys: 0 the human, 1 the looks (LookDraws, keyed further by round and room),
+        # 2 the encoders, 3 injected navigation failures
+        rng_human, rng_odom, rng_fail = (
+            np.random.default_rng(s) for i, s in
+            enumerate(np.random.SeedSequence(self.seed).spawn(4)) if i != LOOK_STREAM)
         self.client = p.connect(p.DIRECT)
         c = {'physicsClientId': self.client}
         p.resetSimulation(**c)
@@ -107,7 +112,7 @@ class Simulation:
                            sp.schedule, rng_human)
         self.sensor = Sensor(self.client, self.fp, self.robot.body, self.config.robot.radius,
                              sp.sensor_height, sp.sensing_range, sp.missed_detection,
-                             sp.false_alarm, rng_sensor)
+                             sp.false_alarm, LookDraws(self.seed, self.fp.rooms))
         self.dt = sp.time_step
         self.steps = 0
         self.round = 0
@@ -204,8 +209,9 @@ class Simulation:
         return node
 
     def step(self) -> None:
-        """Advance simulated time by one fixed time step."""
-        pose = self.pose
+        """Advance simulated time by one fixed time step (the loop's hot path: the robot's
+        truth is read once per step)."""
+        odometry = self.odometry
         nav = self.navigator
         was_arrived = nav.arrived
         if self.external:
@@ -214,20 +220,21 @@ class Simulation:
             if self._external is not None:
                 self._external = None
                 nav.resume(self.time)
-            v, w = nav.control(pose.xy, pose.yaw, self.time)
+            v, w = nav.control(odometry.xy, odometry.yaw, self.time)
         else:
             self._external = None
-            v, w = nav.control(pose.xy, pose.yaw)
+            v, w = nav.control(odometry.xy, odometry.yaw)
         if self.battery.empty_at is not None:
             v, w = 0.0, 0.0         # an empty battery stops the motors for good
         self.robot.command(v, w)
         p.stepSimulation(physicsClientId=self.client)
         self.steps += 1
-        self.odometry.update(self.dt)
-        xy, _ = self.robot.true_pose()
+        state = self.robot.state()
+        odometry.update(self.dt, state)
+        xy = state[0]
         ds = float(np.hypot(*(xy - self._last_xy)))
         self._last_xy = xy
-        self.battery.update(self.dt, ds, self.docked, self.time)
+        self.battery.update(self.dt, ds, self._docked(*state), self.time)
         sp = self.config.sim
         if sp.scan_rate > 0 and (self.scan is None
                                  or self.time + 1e-9 >= self.scan.time + 1.0 / sp.scan_rate):
@@ -293,7 +300,7 @@ class Simulation:
         if name.endswith('_look'):
             room = name[:-len('_look')]
             visible = self.sensor.visible(self.robot.true_pose()[0], self.human)
-            seen = self.sensor.detect(visible)
+            seen = self.sensor.detect(visible, self.round, room)
             self.observations.append(Observation(self.time, room, seen, visible,
                                                  self.human.room, self.round))
             # A report "seen" ends the round (as in belief_node), even a false alarm; the
@@ -340,8 +347,9 @@ class Simulation:
     @property
     def docked(self) -> bool:
         """Within ``dock_radius`` of the dock and stopped: the charger is connected."""
-        xy, _ = self.robot.true_pose()
-        v, w = self.robot.true_velocity()
+        return self._docked(*self.robot.state())
+
+    def _docked(self, xy, yaw, v, w) -> bool:
         return (float(np.hypot(*(xy - self.fp.dock))) <= self.config.sim.dock_radius
                 and abs(v) < STOPPED_SPEED and abs(w) < 10 * STOPPED_SPEED)
 
