@@ -130,12 +130,14 @@ def test_split_rounds_takes_the_liveness_bound_from_worst():
 
 
 def test_a_round_with_the_misses_the_game_allows_is_no_liveness_violation(robust):
-    # seed 3, switching: round 2 is played by rho_1 with the human in R8, whose first two
-    # looks miss (the game allows max_misses = 2): 524 s, over the expected-cost bound
-    # 1.25 * max_j C(rho_1, e_j) + 10 s = 309 s that flagged it before issue 10's fix
+    # seed 28, switching: round 0 is played by rho_2 with the human in R1, whose first two
+    # looks miss (the game allows max_misses = 2; the seed's common random numbers
+    # u[0, R1, 0..2] = 0.114, 0.089, 0.773): 506 s, over the expected-cost bound
+    # 1.25 * max_j C(rho_2, e_j) + 10 s = 321 s that flagged such rounds before issue 10's
+    # fix (the case issue 10 found: seed 3's round 2, before the draws were common)
     dom, bundle, strategies = robust
-    res = eng.Engine('switching', 3, 3, domain=dom, bundle=bundle).run()
-    r = res.rounds[2]
+    res = eng.Engine('switching', 28, 1, domain=dom, bundle=bundle).run()
+    r = res.rounds[0]
     looks = [seen for t, room, seen in res.observations
              if r.start <= t <= r.found_at and room == r.human]
     assert looks.count(False) == dom.sensing.max_misses and looks[-1]
@@ -146,7 +148,8 @@ def test_a_round_with_the_misses_the_game_allows_is_no_liveness_violation(robust
     assert r.liveness_bound == (rounds_mod.LIVENESS_FACTOR * worst
                                 + rounds_mod.LIVENESS_SLACK_S)
     assert res.violations.liveness == 0, res.violations.details
-    assert len(rounds_mod.completed(res.rounds)) == 3
+    assert not r.assumption_breach and res.violations.assumption_breaches == 0
+    assert len(rounds_mod.completed(res.rounds)) == 1
 
 
 #: ``rsr demo --only compare --seed 2`` before issue 17 (independent miss draws): the fixed

@@ -24,6 +24,18 @@ def distribution(schedule: tuple[ScheduleEntry, ...], round_index: int) -> tuple
     return current
 
 
+def placements(seed: int, rooms, schedule: tuple[ScheduleEntry, ...], rounds: int) -> list:
+    """The human's room in rounds 0 … rounds−1 of a run on ``seed``: the draws of the
+    simulators' human generator (spawn key 0 of the seed; :class:`Human`, the kinematic
+    robot), which depend on the seed and the schedule alone, not on the robot."""
+    rng = np.random.default_rng(np.random.SeedSequence(int(seed)).spawn(1)[0])
+    out = []
+    for k in range(int(rounds)):
+        q = np.asarray(distribution(schedule, k))
+        out.append(rooms[int(rng.choice(len(rooms), p=q / q.sum()))])
+    return out
+
+
 class Human:
     """The human's pybullet body and room; ``relocate(round)`` draws the next room."""
 

@@ -1,5 +1,6 @@
 """``rsr demo``'s closed loop: the ROS multi-process run (or the in-process engine), its
-report from the MCAP, and the three-way comparison (switching / fixed / re-synthesis).
+report from the MCAP, and the comparison of the policies (``rsr_ros.apps.loop.policies``:
+switching / fixed / re-synthesis / oracle) on one seed, with their expected gaps to C*.
 
 Modules: ``rsr_ros.apps.loop.engine`` (in-process, deterministic), ``rsr_ros.apps.loop.launcher``
 (processes), ``rsr_ros.apps.loop.record`` (in-process run → MCAP), ``rsr_ros.apps.plots.report``.
@@ -14,15 +15,21 @@ from rsr_ros import domains
 from rsr_ros.apps import executor, progress
 from rsr_ros.apps.console import console
 from rsr_ros.apps.loop import engine as eng
-from rsr_ros.apps.loop import launcher
+from rsr_ros.apps.loop import launcher, policies
 from rsr_ros.apps.loop.record import write_run
 from rsr_ros.apps.plots import report
 from rsr_ros.bundle import format as bundles
 from rsr_ros.runtime.mission import MissionRuntime
 
 #: Labels of the comparison table.
-POLICY_NAMES = {'switching': '(a) switching θ/τ', 'fixed': '(b) fixed uninformed (GR(1))',
-                'resynth': '(c) exact re-synthesis per round'}
+POLICY_NAMES = policies.LABELS
+#: The order the comparison hands its runs to the worker processes: longest first (the
+#: uninformed strategy searches longest, and its GR(1) synthesis takes ~25 s), so the
+#: processes finish close together.
+RUN_ORDER = ('fixed', 'switching', 'resynth', 'oracle')
+#: Two loops' times of one round are the same round played alike within this (s): the
+#: simulated clock's step and the readings' period apart.
+ROUND_MATCH_S = 0.5
 
 
 def demo_runtime() -> MissionRuntime:
@@ -56,36 +63,66 @@ def run_loop(folder: str, rounds: int, seed: int, in_process: bool = False,
     return info
 
 
+def demo_engine(policy: str, seed: int, rounds: int) -> eng.Engine:
+    """The in-process engine of the demo's domain and bundle for one policy."""
+    domain = domains.get(eng.DEMO_DOMAIN)
+    return eng.Engine(policy, seed, rounds, domain=domain,
+                      bundle=bundles.load(bundles.default_path(domain.name)))
+
+
+def preload() -> None:
+    """Build in this process what every run needs — the demo's domain and its game-state
+    index, the simulator's and the filter's modules — so that the forked workers inherit
+    them (~9 s each otherwise: the index decodes 10⁵ states, scipy.stats loads)."""
+    from rsr_ros.runtime import belief  # noqa: F401  (imports scipy.stats through filterpy)
+    from rsr_ros.sim import simulation  # noqa: F401  (pybullet)
+    demo_engine('switching', 0, 1)._make_runtime()      # StateIndex.of(domain), cached
+
+
 def _one(args):
     policy, seed, rounds = args
-    r = eng.Engine(policy, seed, rounds, domain=domains.get(eng.DEMO_DOMAIN)).run(
-        progress=progress.report(policy))
+    r = demo_engine(policy, seed, rounds).run(progress=progress.report(policy))
     return policy, r.summary()
 
 
-def compare(seed: int, rounds: int, workers: int | None = None) -> dict:
-    """The three policies on the same seed (same human placements), in parallel processes."""
-    workers = workers or min(len(eng.POLICIES), os.cpu_count() or 1)
-    jobs = [(p, seed, rounds) for p in eng.POLICIES]
+def compare(seed: int, rounds: int, workers: int | None = None,
+            which=policies.POLICIES) -> dict:
+    """The policies ``which`` on the same seed (same human placements and miss draws), in
+    parallel processes; each summary gains its expected gap and ratio to the oracle."""
+    workers = workers or min(len(which), os.cpu_count() or 1)
+    order = [p for p in RUN_ORDER if p in which] + [p for p in which if p not in RUN_ORDER]
+    jobs = [(p, seed, rounds) for p in order]
+    if workers > 1:
+        preload()
     with progress.Progress('comparison', rounds * len(jobs)) as bar:
-        out = dict(executor.run(_one, jobs, jobs=workers, progress=bar).results)
+        done = dict(executor.run(_one, jobs, jobs=workers, progress=bar).results)
+    out = {p: done[p] for p in which}
     # a policy that stops early (a stall or a violation ends its run) met fewer rounds:
     # the placements must agree on the rounds every policy played (the table says how many)
     common = min(len(s['humans'][:rounds]) for s in out.values())
     humans = {tuple(s['humans'][:common]) for s in out.values()}
     if len(humans) != 1:
         raise RuntimeError(f'policies met different human placements: {humans}')
+    policies.add_gaps(out, domains.get(eng.DEMO_DOMAIN))
     return out
 
 
 def comparison_table(results: dict) -> str:
-    lines = [f'{"policy":36s} {"rounds":>6s} {"mean time to find (s)":>22s} '
-             f'{"switches":>8s} {"violations":>10s}']
-    for policy in eng.POLICIES:
-        s = results[policy]
-        lines.append(f'{POLICY_NAMES[policy]:36s} {s["rounds"]:6d} '
-                     f'{s["mean_time_to_find"]:22.2f} {s["switches"]:8d} '
-                     f'{s["violations"]["total"]:10d}')
+    """One line per policy: rounds, realised mean time to find, its ratio to the oracle's,
+    the expected gap to C*(p_t), switches, synthesis CPU, violations, assumption breaches
+    and the run's wall time."""
+    lines = [f'{"policy":40s} {"rounds":>6s} {"mean find (s)":>13s} {"/ oracle":>8s} '
+             f'{"exp. gap":>8s} {"switches":>8s} {"synth (s)":>9s} {"violations":>10s} '
+             f'{"breaches":>8s} {"wall (s)":>8s}']
+    for policy, s in results.items():
+        ratio = s.get('ratio_to_oracle')
+        gap = s.get('expected_gap')
+        lines.append(f'{POLICY_NAMES.get(policy, policy):40s} {s["rounds"]:6d} '
+                     f'{s["mean_time_to_find"]:13.2f} '
+                     f'{"–" if ratio is None else f"{ratio:.3f}":>8s} '
+                     f'{"–" if gap is None else f"{gap:.4f}":>8s} {s["switches"]:8d} '
+                     f'{s["synthesis_cpu_s"]:9.1f} {s["violations"]["total"]:10d} '
+                     f'{s["violations"]["assumption_breaches"]:8d} {s["wall_time"]:8.1f}')
     return '\n'.join(lines)
 
 
@@ -145,8 +182,31 @@ def run_demo(args) -> int:
             json.dump(extra, f, indent=1)
     if 'comparison' in extra:
         console.print(f'[bold]comparison[/] (in-process, seed {args.seed}, same human '
-                      'placements):')
+                      'placements and miss draws):')
         print(comparison_table(extra['comparison']))
-        if any(s['violations']['total'] for s in extra['comparison'].values()):
-            code = 1
+        for policy, s in extra['comparison'].items():
+            if s['violations']['assumption_breaches']:      # reported, not a failure
+                breaches = '; '.join(s['violations']['breach_details'])
+                console.print(f"{policy}: the environment broke the game's assumption (not a "
+                              f'violation): {breaches}')
+            if s['violations']['total']:
+                console.print(f'{policy}: violations: {s["violations"]["details"]}')
+                code = 1
+        if 'loop' in extra:
+            print(loops_line(summary, extra['comparison']))
     return code
+
+
+def loops_line(loop: dict, comparison: dict) -> str:
+    """How close the ROS loop's mean time to find is to the in-process switching run's on
+    the same seed (same navigator, humans and miss draws: they differ only where the
+    processes' timing moved a decision, see docs/demo.md)."""
+    ros, inproc = loop.get('mean_time_to_find'), comparison.get('switching', {})
+    if ros is None or not inproc:
+        return 'loops: no switching run to compare the ROS loop with'
+    rounds = min(loop['rounds'], inproc['rounds'])
+    a, b = loop['times_to_find'][:rounds], inproc['times_to_find'][:rounds]
+    same = sum(1 for x, y in zip(a, b) if abs(x - y) <= ROUND_MATCH_S)
+    return (f'loops: ROS {ros:.1f} s vs in-process {inproc["mean_time_to_find"]:.1f} s mean '
+            f'time to find ({100 * (ros / inproc["mean_time_to_find"] - 1):+.1f} %); '
+            f'{same} of {rounds} rounds within {ROUND_MATCH_S:g} s of each other')

@@ -5,20 +5,17 @@ human placements (paper §V-A/§V-B style) and for fast tests.  The data flow an
 are sim_node's: each physics step, then the look observations of that step (the belief filter
 updates and its new p reaches the runtime right after), then every ``publish_period`` of
 simulated time the pose and battery reading; a new room goal from the runtime is handed to
-the simulator as sim_node does (nearest waypoint of the goal position).
+the simulator as sim_node does (nearest waypoint of the goal position).  The simulator is
+sim_node's too (``config/sim_node.yaml``: the planner navigator, its time step), so the
+engine runs the loop ``rsr demo`` runs over ROS, less the processes.
 
-Policies (all play from the same game state tracking, ``rsr_ros.runtime.mission.MissionRuntime``):
-
-* ``switching`` — the bundle's strategies under θ/τ (§IV-B), belief from the filter;
-* ``fixed`` — one uninformed strategy for the whole run: ``gr1.synthesize(game, spec)``, the
-  GR(1) strategy the solver extracts without any cost (it ignores p);
-* ``resynth`` — exact re-synthesis: ``domain.synthesize(p)`` for the current belief at every
-  round start (§III's C*(p); the round start is in every winning region).
-
-The human's room per round is drawn by the simulator's own human generator, which draws
-once per round whatever the robot does: the placements are a function of (seed, schedule)
-only, so every policy — and the multi-process ROS run on the same seed — meets the same
-human.  ``LoopResult.humans`` makes that checkable.
+The policies (switching, fixed, resynth, oracle) are ``rsr_ros.apps.loop.policies``.  The
+human's room per round is drawn by the simulator's own human generator, which draws once
+per round whatever the robot does, and the k-th look into room j in round r reads the
+seed's common random number u[r, j, k] (``rsr_ros.sim.sensing.LookDraws``): placements and
+miss draws are a function of (seed, schedule) only, so every policy — and the
+multi-process ROS run on the same seed — meets the same human with the same luck.
+``LoopResult.humans`` and ``LoopResult.looks`` make that checkable.
 
 Each strategy played gets its cost row C(ρ, e_j) (``domain.costs``: expected times with
 sensing misses) and its worst-case row W(ρ, e_j) (``domain.worst_costs``: the longest round
@@ -34,11 +31,12 @@ import time
 import numpy as np
 import yaml
 
+from rsr_ros.apps.loop import policies
 from rsr_ros.apps.loop import rounds as rounds_mod
 from rsr_ros.domains.config import config_dir as default_dir
 
-#: Policies of the comparison, in table order.
-POLICIES = ('switching', 'fixed', 'resynth')
+#: Policies of the comparison, in table order (``policies.POLICIES``).
+POLICIES = policies.POLICIES
 #: Simulated seconds between pose/battery readings (sim_node's publish_rate 20 Hz).
 PUBLISH_PERIOD = 0.05
 #: The simulated sensor misses a present human as often as the domain's game assumes
@@ -93,9 +91,16 @@ class LoopResult:
     humans: list = field(default_factory=list)        # true room per round
     truths: list = field(default_factory=list)        # (t, room) when the human moved
     beliefs: list = field(default_factory=list)       # (t, p)
+    round_beliefs: list = field(default_factory=list)  # p at each round's start, by round
+    looks: list = field(default_factory=list)         # (sim round, room, seen) per look
     strategies: list = field(default_factory=list)    # describe() per strategy index
+    navigation: str = ''                              # the simulator's navigator
+    synthesis_cpu_s: float = 0.0                      # CPU s the policy spent synthesizing
+    syntheses: int = 0
+    known_optima: dict = field(default_factory=dict)  # p_key -> C*(p) resynth computed
     sim_time: float = 0.0
     wall_time: float = 0.0
+    cpu_time: float = 0.0                             # CPU s of the run (its process)
     steps: int = 0
 
     @property
@@ -108,13 +113,20 @@ class LoopResult:
         return float(np.mean(t)) if t else float('nan')
 
     def summary(self) -> dict:
-        return {'policy': self.policy, 'seed': self.seed,
-                'rounds': len(rounds_mod.completed(self.rounds)),
+        """JSON-able: per completed round its time to find, the belief p_t at its start and
+        C(ρ_played, p_t) (``expected``, for the expected gap), and the run's totals."""
+        done = rounds_mod.completed(self.rounds)
+        return {'policy': self.policy, 'seed': self.seed, 'rounds': len(done),
                 'mean_time_to_find': self.mean_time_to_find,
                 'times_to_find': self.times_to_find,
+                'round_beliefs': [r.p for r in done], 'expected': [r.expected for r in done],
                 'switches': sum(1 for d in self.decisions if d['switched']),
                 'violations': self.violations.as_dict(), 'humans': self.humans,
-                'sim_time': self.sim_time, 'wall_time': self.wall_time,
+                'navigation': self.navigation, 'synthesis_cpu_s': self.synthesis_cpu_s,
+                'syntheses': self.syntheses,
+                'known_optima': [[list(k), v] for k, v in self.known_optima.items()],
+                'sim_time': self.sim_time,
+                'wall_time': self.wall_time, 'cpu_time': self.cpu_time, 'steps': self.steps,
                 'real_time_factor': self.sim_time / self.wall_time if self.wall_time else None}
 
 
@@ -127,11 +139,11 @@ class Engine:
         from rsr_ros.bundle import format as bundles
         from rsr_ros.domains.service_robot import ServiceRobot
         from rsr_ros.errors import UsageError
-        if policy not in POLICIES:
-            raise UsageError(f'policy {policy!r} is not one of {", ".join(POLICIES)}')
+        policies.check(policy)
         if rounds < 1:
             raise UsageError(f'rounds must be >= 1, got {rounds}')
         self.policy, self.seed, self.target = policy, int(seed), int(rounds)
+        self.fed = policy in policies.BELIEF_FED
         self.domain = domain or ServiceRobot.from_config(
             None if config_dir is None else os.path.join(config_dir, 'service_robot.yaml'))
         self.bundle = bundle or bundles.load(bundles.default_path(self.domain.name))
@@ -146,132 +158,163 @@ class Engine:
         from rsr_ros.sim.config import SimConfig
         from rsr_ros.sim.simulation import Simulation
         params = node_params('sim_node', self.config_dir)
-        cfg = SimConfig.load(self.domain.config_path, time_step=params.get('time_step', 0.02))
-        sched = self.sim_overrides.pop('schedule', params.get('schedule') or None)
-        cfg = cfg.with_sim(**self.sim_overrides, **({'schedule': sched} if sched else {}))
+        # sim_node's navigator and rates (config/sim_node.yaml): the ROS loop's, by default
+        cfg = SimConfig.load(self.domain.config_path, time_step=params.get('time_step', 0.02),
+                             navigation=params.get('navigation_mode', 'planner'),
+                             scan_rate=params.get('scan_rate', 0.0))
+        overrides = dict(self.sim_overrides)
+        sched = overrides.pop('schedule', params.get('schedule') or None)
+        cfg = cfg.with_sim(**overrides, **({'schedule': sched} if sched else {}))
         return Simulation(cfg, self.seed)
 
     def _make_filter(self):
         params = node_params('belief_node', self.config_dir)
         rate = float(params.get('publish_rate', 1.0))
         # belief_node republishes p at publish_rate (sim time); without it the runtime's
-        # belief_timeout would expire between sightings.  Only the switching policy uses p.
-        self.belief_period = 1.0 / rate if rate > 0 and self.policy == 'switching' else 0.0
+        # belief_timeout would expire between sightings.  Only belief-fed policies use p.
+        self.belief_period = 1.0 / rate if rate > 0 and self.fed else 0.0
         return make_filter(self.domain, self.config_dir)
 
     def _make_runtime(self):
-        from rsr_ros.core import gr1
+        """The mission runtime on the bundle.  A policy fed no belief keeps its active
+        strategy (θ's "no belief" rule), which it replaces at every round start
+        (policies.RoundStrategies)."""
         from rsr_ros.runtime.mission import MissionRuntime
-        rt = MissionRuntime(self.bundle, self.domain)
-        if self.policy != 'switching':
-            # no belief is ever fed: θ keeps ρ1 (runtime "no belief" rule), and ρ1 is
-            # replaced by the policy's strategy (fixed, or re-synthesized per round)
-            rt.use_strategy(gr1.synthesize(self.domain.game, self.domain.spec))
-        return rt
+        return MissionRuntime(self.bundle, self.domain)
 
     # -- the loop ----------------------------------------------------------------------------
     def run(self, progress=None) -> LoopResult:
         """The loop until ``rounds`` sightings; ``progress(found, rounds, sim_seconds)`` is
         called at each (rsr_ros.apps.progress)."""
-        wall0 = time.perf_counter()
+        from rsr_ros.sim.human import distribution
+        wall0, cpu0 = time.perf_counter(), time.process_time()
         dom = self.domain
         sim, filt, rt = self._make_sim(), self._make_filter(), self._make_runtime()
         res = LoopResult(self.policy, self.seed, [], rounds_mod.Violations())
-        costs = [np.asarray(self.bundle.C)] if self.policy == 'switching' else []
-        worst = ([np.array([dom.worst_costs(s) for s in rt.strategies])]
-                 if self.policy == 'switching' else [])
+        res.navigation = sim.config.sim.navigation
+        labels, start_state, k_misses = filt.labels, dom.round_start, dom.sensing.max_misses
+        choose = None if self.fed else policies.RoundStrategies(
+            self.policy, dom, lambda k: distribution(sim.config.sim.schedule, k))
+        costs = [np.asarray(self.bundle.C)] if self.fed else []
+        worst = [np.array([dom.worst_costs(s) for s in rt.strategies])] if self.fed else []
         stall = STALL_FACTOR * float(np.max(worst)) + STALL_SLACK_S if worst else 0.0
-        descr = ([s.get('describe', '') for s in self.bundle['strategies']]
-                 if self.policy == 'switching' else [])
+        descr = [s.get('describe', '') for s in self.bundle['strategies']] if self.fed else []
         decisions = [rt.start]      # seq 0: the runtime's own start record
+        inputs, trace = res.inputs, res.trace
+        round_t0 = 0.0              # the stall clock: the round start, or its last breach
 
         def feed(kind, t, *args):
-            res.inputs.append((kind, round(t, 9), *args))
-            update = rt.feed(kind, t, *args)
-            decisions.extend(update.decisions)
-            res.trace.append((len(res.inputs) - 1, len(update.decisions)))
-            return update
+            nonlocal round_t0
+            inputs.append((kind, round(t, 9), *args))
+            new = rt.feed(kind, t, *args).decisions
+            trace.append((len(inputs) - 1, len(new)))
+            if new:
+                decisions.extend(new)
+                if any(d.g_next == start_state for d in new):
+                    round_t0 = max(round_t0, new[-1].time)
+            return new
 
-        def restart(p):        # re-synthesis (or the fixed strategy) at a round start
+        def restart():          # the policy's strategy for the round starting now
             nonlocal stall
-            strategy = (dom.synthesize(p) if self.policy == 'resynth' else rt.strategies[0])
+            k = len(costs)      # restart k starts round k
+            if self.policy == 'oracle' and k != sim.round:
+                raise RuntimeError(f'round {k} starts while the simulator is in round '
+                                   f'{sim.round}: the oracle would read the wrong true p')
+            strategy = choose(k, filt.p)
             costs.append(dom.costs(strategy))
             worst.append(dom.worst_costs(strategy))
             stall = max(stall, STALL_FACTOR * float(worst[-1].max()) + STALL_SLACK_S)
             descr.append(dom.describe(strategy))
             decisions.append(rt.use_strategy(strategy))
 
+        def publish_belief(t):
+            feed('belief', t, [float(v) for v in filt.p], list(labels))
+
         try:
             res.humans.append(sim.human_room)
             t = sim.time
             res.truths.append((t, sim.human_room))
+            res.beliefs.append((t, filt.p.tolist()))
+            res.round_beliefs.append(filt.p.tolist())
             feed('battery', t, float(sim.battery.percent))
             feed('pose', t, sim.pose.x, sim.pose.y)
-            if self.policy == 'switching':
-                feed('belief', t, [float(v) for v in filt.p], list(filt.labels))
-                res.beliefs.append((t, filt.p.tolist()))
+            if self.fed:
+                publish_belief(t)
             else:
-                restart(filt.p)
+                restart()
             found, goal, next_publish = 0, None, t + self.period
             next_belief = t + (self.belief_period or 0.0)
-            round_t0 = 0.0
+            misses: dict = {}       # (sim round, room) -> not-seen looks at the human
+            seen_obs = 0
+            observations = sim.observations
             while found < self.target:
                 if rt.goal.node != goal:
                     goal = rt.goal.node
                     sim.set_goal(sim.goal_from_xy([rt.goal.x, rt.goal.y]))
                 sim.step()
-                res.steps += 1
                 t = sim.time
-                for obs in sim.pop_observations():
-                    if obs.room not in filt.labels:
+                while seen_obs < len(observations):
+                    obs = observations[seen_obs]
+                    seen_obs += 1
+                    if obs.room not in labels:
                         continue
-                    res.observations.append((t, obs.room, bool(obs.seen)))
-                    feed('observation', t, obs.room, bool(obs.seen))
-                    filt.observe(obs.room, bool(obs.seen))
-                    if obs.seen:
+                    seen = bool(obs.seen)
+                    res.observations.append((t, obs.room, seen))
+                    res.looks.append((obs.round_index, obs.room, seen))
+                    if not seen and obs.room == obs.human_room:
+                        key = (obs.round_index, obs.room)
+                        misses[key] = misses.get(key, 0) + 1
+                        if misses[key] > k_misses:
+                            round_t0 = t    # outside the assumption: the stall clock restarts
+                    feed('observation', t, obs.room, seen)
+                    filt.observe(obs.room, seen)
+                    if seen:
                         found += 1
                         if progress:
                             progress(found, self.target, t)
                         filt.end_round(obs.room)
                         res.beliefs.append((t, filt.p.tolist()))
-                        if self.policy == 'switching':
-                            feed('belief', t, [float(v) for v in filt.p], list(filt.labels))
+                        res.round_beliefs.append(filt.p.tolist())
+                        if self.fed:
+                            publish_belief(t)
                 if self.belief_period and t + 1e-9 >= next_belief:
                     next_belief = t + self.belief_period    # belief_node's periodic p
-                    feed('belief', t, [float(v) for v in filt.p], list(filt.labels))
+                    publish_belief(t)
                 if len(res.humans) <= sim.round:       # the sim's round ended
                     res.humans.append(sim.human_room)
                     res.truths.append((t, sim.human_room))
                 if t + 1e-9 >= next_publish:
                     next_publish = t + self.period
-                    n = len(decisions)
-                    feed('pose', t, sim.pose.x, sim.pose.y)
-                    feed('battery', t, float(sim.battery.percent))
-                    new = decisions[n:]
-                    if self.policy != 'switching' and any(
-                            d.g_next == dom.round_start for d in new):
-                        if new[-1].g_next != dom.round_start:
+                    pose = sim.pose
+                    new = feed('pose', t, pose.x, pose.y)
+                    new = new + feed('battery', t, float(sim.battery.percent))
+                    if not self.fed and any(d.g_next == start_state for d in new):
+                        if new[-1].g_next != start_state:
                             raise RuntimeError('runtime stepped past the round start in one '
                                                'input; cannot restart the policy there')
-                        restart(filt.p)
-                if any(d.g_next == dom.round_start for d in decisions[-3:]):
-                    round_t0 = max(round_t0, decisions[-1].time)
+                        restart()
                 if sim.battery.empty_at is not None or t - round_t0 > stall:
                     break       # violated: counted below from the records
         finally:
             sim.close()
+        res.steps = sim.steps
         res.sim_time, res.wall_time = sim.time, time.perf_counter() - wall0
+        res.cpu_time = time.process_time() - cpu0
+        if choose is not None:
+            res.synthesis_cpu_s, res.syntheses = choose.cpu_seconds, choose.syntheses
+            res.known_optima = dict(choose.optima)
         res.decisions = [d.as_dict() for d in decisions]
         res.strategies = descr
         cost_rows = np.vstack(costs)
-        eps = self.bundle.get('epsilon') if self.policy == 'switching' else None
-        members = rt.switcher.chooser.members if self.policy == 'switching' else None
+        eps = self.bundle.get('epsilon') if self.fed else None
+        members = rt.switcher.chooser.members if self.fed else None
         row_of = None
-        if self.policy != 'switching':      # restart k (round k) has cost row k
+        if not self.fed:        # restart k (round k) has cost row k
             row_of = lambda k, active: min(k, len(costs) - 1)   # noqa: E731
         res.rounds = rounds_mod.split_rounds(
-            res.decisions, res.observations, res.truths, dom.round_start, cost_rows,
-            dom.labels, members, eps, row_of=row_of, worst=np.vstack(worst))
+            res.decisions, res.observations, res.truths, start_state, cost_rows,
+            dom.labels, members, eps, row_of=row_of, worst=np.vstack(worst),
+            max_misses=k_misses, beliefs=res.round_beliefs)
         poses = [(i[1], i[2], i[3]) for i in res.inputs if i[0] == 'pose']
         battery = [(i[1], i[2]) for i in res.inputs if i[0] == 'battery']
         res.violations = rounds_mod.violations(res.rounds, battery, poses,
@@ -279,10 +322,11 @@ class Engine:
         return res
 
 
-def compare(seed: int = 1, rounds: int = 30, policies=POLICIES, **kw) -> dict:
-    """Run each policy on the same seed (same human placements); results by policy."""
+def compare(seed: int = 1, rounds: int = 30, which=POLICIES, **kw) -> dict:
+    """Run each policy of ``which`` on the same seed (same human placements and miss
+    draws), one after the other; results by policy."""
     out = {}
-    for policy in policies:
+    for policy in which:
         out[policy] = Engine(policy, seed, rounds, **kw).run()
     humans = {p: r.humans[:rounds] for p, r in out.items()}
     first = next(iter(humans.values()))

@@ -30,7 +30,7 @@ def analyse(path: str, runtime=None, optimum=True) -> dict:
     rounds = rounds_mod.split_rounds(res.decisions, obs, truths, dom.round_start,
                                      runtime.bundle.C, dom.labels,
                                      runtime.switcher.chooser.members, runtime.epsilon,
-                                     worst=worst)
+                                     worst=worst, max_misses=dom.sensing.max_misses)
     done = rounds_mod.completed(rounds)
     for r in done:
         if r.human is None:

@@ -1,0 +1,128 @@
+"""The comparison's policies and measures (issue 17, item 4): the oracle, the expected gap
+to C*(p_t) against a hand computation, the ratio to the oracle, and the table."""
+import numpy as np
+import pytest
+
+from rsr_ros import domains
+from rsr_ros.apps.loop import compare as cmp
+from rsr_ros.apps.loop import engine as eng
+from rsr_ros.apps.loop import policies
+from rsr_ros.apps.loop.rounds import completed
+from rsr_ros.bundle import format as bundles
+from rsr_ros.errors import UsageError
+from rsr_ros.sim.config import parse_schedule
+from rsr_ros.sim.human import distribution
+
+#: Expected costs summed in different orders (the cost row's dot product, the value
+#: iteration's V) agree to this relative tolerance.
+COST_TOL = 1e-9
+
+
+def test_expected_gap_by_hand():
+    assert policies.expected_gap([110.0, 120.0], [100.0, 100.0]) == pytest.approx(0.15)
+    assert policies.expected_gap([50.0], [40.0]) == pytest.approx(0.25)
+    assert np.isnan(policies.expected_gap([], []))
+    with pytest.raises(UsageError, match='one each'):
+        policies.expected_gap([1.0, 2.0], [1.0])
+
+
+class Linear:
+    """A stand-in domain: C*(p) = p · OPT, counting its calls."""
+
+    OPT = np.array([100.0, 200.0, 400.0])
+
+    def __init__(self):
+        self.calls = 0
+
+    def optimum(self, p):
+        self.calls += 1
+        return float(np.asarray(p) @ self.OPT)
+
+
+def test_add_gaps_computes_each_optimum_once_and_takes_resynths():
+    p0, p1 = [1.0, 0.0, 0.0], [0.5, 0.5, 0.0]
+    known = 150.0           # resynth's C*(p1), as it synthesized there
+    results = {
+        'switching': {'round_beliefs': [p0, p1], 'expected': [120.0, 180.0],
+                      'mean_time_to_find': 130.0},
+        'resynth': {'round_beliefs': [p0, p1], 'expected': [100.0, 150.0],
+                    'mean_time_to_find': 110.0, 'known_optima': [[p1, known]]},
+        'oracle': {'round_beliefs': [p0, p1], 'expected': [100.0, 160.0],
+                   'mean_time_to_find': 100.0},
+    }
+    dom = Linear()
+    cache = policies.add_gaps(results, dom)
+    assert dom.calls == 1 and len(cache) == 2       # p0 once; p1 from resynth
+    s = results['switching']
+    assert s['optima'] == [100.0, 150.0]
+    assert s['expected_gap'] == pytest.approx(((120 - 100) / 100 + (180 - 150) / 150) / 2)
+    assert results['resynth']['expected_gap'] == 0.0
+    assert s['ratio_to_oracle'] == pytest.approx(1.3)
+    assert results['oracle']['ratio_to_oracle'] == 1.0
+    line = cmp.comparison_table({'switching': {**s, 'rounds': 2, 'switches': 1,
+                                               'synthesis_cpu_s': 0.0, 'wall_time': 3.0,
+                                               'violations': {'total': 0,
+                                                              'assumption_breaches': 1}}})
+    assert '1.300' in line and '0.2000' in line and 'switching' in line
+
+
+def test_round_strategies_rules():
+    dom = domains.get(eng.DEMO_DOMAIN)
+    with pytest.raises(UsageError, match='belief-fed'):
+        policies.RoundStrategies('switching', dom)
+    with pytest.raises(UsageError, match='true p'):
+        policies.RoundStrategies('oracle', dom)
+    with pytest.raises(UsageError, match='not one of'):
+        policies.RoundStrategies('greedy', dom)
+    truth = [np.array([0.7, 0.1, 0.2]), np.array([0.1, 0.7, 0.2])]
+    oracle = policies.RoundStrategies('oracle', dom, lambda k: truth[min(k, 1)])
+    a, b, c = oracle(0, [1 / 3] * 3), oracle(1, [0.9, 0.05, 0.05]), oracle(2, None)
+    assert b is c and a is not b and oracle.syntheses == 2 and oracle.cpu_seconds > 0
+    assert a.meta['p'] == pytest.approx(truth[0].tolist())
+    resynth = policies.RoundStrategies('resynth', dom)
+    s = resynth(0, [0.5, 0.3, 0.2])
+    assert resynth(5, [0.5, 0.3, 0.2]) is s and resynth.syntheses == 1
+    assert resynth.optima[policies.p_key([0.5, 0.3, 0.2])] == pytest.approx(
+        dom.optimum([0.5, 0.3, 0.2]), rel=COST_TOL)
+
+
+@pytest.fixture(scope='module')
+def runs():
+    """switching, resynth and oracle, two rounds on seed 6, the true p changing at round 1."""
+    dom = domains.get(eng.DEMO_DOMAIN)
+    schedule = ('[{from_round: 0, p: [0.7, 0.1, 0.2]}, '
+                '{from_round: 1, p: [0.2, 0.1, 0.7]}]')
+    out = {p: eng.Engine(p, 6, 2, domain=dom, sim_overrides={'schedule': schedule}).run()
+           for p in ('switching', 'resynth', 'oracle')}
+    return dom, parse_schedule(schedule, 3), out
+
+
+def test_the_oracle_plays_the_optimum_of_each_rounds_true_p(runs):
+    dom, schedule, out = runs
+    oracle = out['oracle']
+    rounds = completed(oracle.rounds)
+    assert len(rounds) == 2 and oracle.syntheses == 2
+    for r in rounds:
+        best = dom.synthesize(distribution(schedule, r.index))
+        assert oracle.strategies[r.index] == dom.describe(best)
+        assert r.expected == pytest.approx(float(dom.costs(best) @ np.asarray(r.p)),
+                                           rel=COST_TOL)
+    assert oracle.summary()['navigation'] == 'planner'
+
+
+def test_expected_gaps_of_a_run_against_a_hand_computation(runs):
+    dom, _, out = runs
+    bundle = bundles.load(bundles.default_path(dom.name))
+    results = {p: r.summary() for p, r in out.items()}
+    policies.add_gaps(results, dom)
+    # switching: the bundle's cost row of the strategy playing each round, at the belief
+    hand = [(float(np.asarray(bundle.C)[r.active] @ np.asarray(r.p)) - dom.optimum(r.p))
+            / dom.optimum(r.p) for r in completed(out['switching'].rounds)]
+    assert results['switching']['expected_gap'] == pytest.approx(np.mean(hand), rel=1e-9)
+    assert results['switching']['expected_gap'] >= -COST_TOL
+    # resynth plays the optimum at the belief: no gap; all policies met the same beliefs
+    assert abs(results['resynth']['expected_gap']) < COST_TOL
+    assert results['switching']['round_beliefs'] == results['oracle']['round_beliefs']
+    assert results['oracle']['ratio_to_oracle'] == 1.0
+    assert results['resynth']['ratio_to_oracle'] == pytest.approx(
+        results['resynth']['mean_time_to_find'] / results['oracle']['mean_time_to_find'])
