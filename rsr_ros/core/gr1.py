@@ -22,8 +22,16 @@ from rsr_ros.errors import Unrealizable
 
 def cpre(game: Game, spec: GR1, X: np.ndarray) -> np.ndarray:
     """Cpre(X) = {s | ∀e: env_safe[s,e] → ∃a: sys_safe[s,e,a] ∧ X[δ(s,e,a)]}."""
-    ok = (spec.sys_safe & X[game.delta]).any(axis=2)        # [S, E]
-    return (~spec.env_safe | ok).all(axis=1)
+    G = X[game.delta]
+    G &= spec.sys_safe
+    # ∃a and ∀e slice by slice: numpy's any/all along a short last axis is ~3× slower
+    ok = ~spec.env_safe                                       # [S, E]
+    for a in range(G.shape[2]):
+        ok |= G[:, :, a]
+    out = ok[:, 0].copy()
+    for e in range(1, ok.shape[1]):
+        out &= ok[:, e]
+    return out
 
 
 def attractor(game: Game, spec: GR1, target: np.ndarray,
