@@ -1,5 +1,6 @@
 """``rsr demo``: the main job. Synthesize the bundle if stale and print its summary,
-then run the closed loop (sim, belief, switcher, recorder) and the three-way comparison.
+then run the closed loop (sim, belief, switcher, recorder) and the comparison of the policies
+(switching, fixed, re-synthesis, oracle) on the same seed, humans and miss draws.
 """
 from __future__ import annotations
 
@@ -34,8 +35,8 @@ def register(sub) -> None:
     p.add_argument('--rounds', type=int, default=30, help='rounds of the closed loop')
     p.add_argument('--seed', type=int, default=1)
     p.add_argument('--only', choices=('loop', 'compare'),
-                   help='only the closed loop, or only the in-process three-way comparison '
-                        '(default: both)')
+                   help='only the closed loop, or only the in-process comparison of the '
+                        'policies (default: both)')
     p.add_argument('--in-process', action='store_true',
                    help='run the loop in one process (no ROS) instead of four ROS nodes')
     p.add_argument('--rtf', type=float, default=None,

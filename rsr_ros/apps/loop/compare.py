@@ -117,6 +117,7 @@ def comparison_table(results: dict) -> str:
     for policy, s in results.items():
         ratio = s.get('ratio_to_oracle')
         gap = s.get('expected_gap')
+        gap = None if gap is None else round(gap, 4) + 0.0      # no '-0.0000'
         lines.append(f'{POLICY_NAMES.get(policy, policy):40s} {s["rounds"]:6d} '
                      f'{s["mean_time_to_find"]:13.2f} '
                      f'{"–" if ratio is None else f"{ratio:.3f}":>8s} '

@@ -217,7 +217,10 @@ class Engine:
         def restart():          # the policy's strategy for the round starting now
             nonlocal stall
             k = len(costs)      # restart k starts round k
-            if self.policy == 'oracle' and k != sim.round:
+            # the runtime may see the dock (its arrival tolerance) a few steps before the
+            # simulator ends the round there: then the sim is still in round k − 1, found
+            if self.policy == 'oracle' and not (
+                    k == sim.round or (k == sim.round + 1 and sim.found)):
                 raise RuntimeError(f'round {k} starts while the simulator is in round '
                                    f'{sim.round}: the oracle would read the wrong true p')
             strategy = choose(k, filt.p)
