@@ -28,7 +28,7 @@ def test_log_opens_with_rosbags_and_mcap_ros2(run_log):
     with AnyReader([path], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as reader:
         n = sum(1 for c, _, raw in reader.messages() if reader.deserialize(raw, c.msgtype))
         topics = {c.topic for c in reader.connections}
-    assert n > 1000 and {'/odom', '/decision', '/goal', '/belief'} <= topics
+    assert n > 1000 and {'/amcl_pose', '/decision', '/goal_pose', '/belief'} <= topics
     assert sum(1 for m in read_ros2_messages(str(path)) if m.ros_msg is not None) == n
     records = [json.loads(m.ros_msg.data) for m in read_ros2_messages(str(path), ['/decision'])]
     assert [r['seq'] for r in records] == list(range(len(result.decisions)))
@@ -115,10 +115,10 @@ def test_tampered_observation_changes_the_replay(run_log, tmp_path):
 
     def change(topic, k, data):      # the first look sees nobody where the log saw someone
         if topic == '/human_observation':
-            text = replay_text(data)
-            if text.endswith(':seen'):
-                return encoder('std_msgs/msg/String')({'data': text.replace(':seen',
-                                                                            ':not_seen')})
+            rec = json.loads(replay_text(data))
+            if rec['seen']:
+                return encoder('std_msgs/msg/String')({'data': json.dumps({**rec,
+                                                                          'seen': False})})
         return data
     bad = tmp_path / 'obs.mcap'
     _rewrite(path, bad, change)
@@ -205,7 +205,7 @@ def test_play_schedule_keeps_timing(run_log):
     assert log.intact and items[0].delay == 0.0
     assert all(a.delay <= b.delay for a, b in zip(items, items[1:]))
     assert items[-1].delay == pytest.approx(log.summary()['duration_s'] / 10.0, rel=1e-3)
-    latched = {i.topic: i.qos for i in items}['/goal']
+    latched = {i.topic: i.qos for i in items}['/goal_pose']
     assert latched[0]['durability'] == 'transient_local'
 
 

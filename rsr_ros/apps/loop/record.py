@@ -1,8 +1,9 @@
-"""Write an in-process run as the MCAP the ROS loop records (same topics, types, contents).
+"""Write an in-process run as the MCAP the ROS loop records (same topics, types, contents):
+the pose on ``/amcl_pose`` in ``map``, the battery on ``/battery_state``, stamped observations.
 
 Messages are CDR-encoded from the ``.msg`` definitions (``mcap_ros2``'s dynamic encoder), so
 no rclpy is needed; log time = sim time, as the recorder's with ``use_sim_time``.  The outputs
-are written the way switcher_node publishes them: ``/goal`` (PoseStamped in ``map``) and
+are written the way switcher_node publishes them: ``/goal_pose`` (PoseStamped in ``map``) and
 ``/goal_room`` when the room goal changes, ``/active_strategy`` (Int32, ρ number) when the
 strategy changes, one ``/decision`` record per runtime decision.  For a viewer: ``/map``
 and ``/map_markers`` once at t = 0, ``/markers`` (goal, belief, strategy) on every change
@@ -17,28 +18,29 @@ from rsr_ros.domains.service_robot.floorplan import FloorPlan
 from rsr_ros.logs import msgdefs
 from rsr_ros.logs.replay import ACTIVE_BASE
 from rsr_ros.logs.writer import McapWriter, qos_profile
-from rsr_ros.runtime.wire import decision_record, DECISION_TOPIC, encode_layout
+from rsr_ros.runtime import wire
 from rsr_ros.sim import markers
 from rsr_ros.sim.mapgrid import OccupancyMap
 
 LATCHED = [qos_profile(durability='transient_local', depth=1)]
 STREAM = [qos_profile(depth=10)]
-#: topic → (type, offered QoS), as the nodes publish them (docs/sim.md, belief.md, ros.md).
-TOPICS = {
-    '/clock': ('rosgraph_msgs/msg/Clock', [qos_profile(depth=1)]),
-    '/odom': ('nav_msgs/msg/Odometry', STREAM),
-    '/battery': ('sensor_msgs/msg/BatteryState', STREAM),
-    '/human_observation': ('std_msgs/msg/String', [qos_profile(depth=50)]),
-    '/human_truth': ('std_msgs/msg/String', LATCHED),
-    '/belief': ('std_msgs/msg/Float64MultiArray', LATCHED),
-    '/goal': ('geometry_msgs/msg/PoseStamped', LATCHED),
-    '/goal_room': ('std_msgs/msg/String', LATCHED),
-    '/active_strategy': ('std_msgs/msg/Int32', LATCHED),
-    DECISION_TOPIC: ('std_msgs/msg/String', [qos_profile(depth=100)]),
-    '/map': ('nav_msgs/msg/OccupancyGrid', LATCHED),
-    '/map_markers': ('visualization_msgs/msg/MarkerArray', LATCHED),
-    '/markers': ('visualization_msgs/msg/MarkerArray', LATCHED),
-}
+#: The topics written, as the nodes publish them (rsr_ros.runtime.wire), with the QoS they
+#: offer (docs/ros.md): topic → (type, offered QoS).
+TOPICS = {topic.absolute: (topic.msg_type, qos) for topic, qos in (
+    (wire.CLOCK, [qos_profile(depth=1)]),
+    (wire.AMCL_POSE, STREAM),
+    (wire.BATTERY_STATE, STREAM),
+    (wire.HUMAN_OBSERVATION, [qos_profile(depth=50)]),
+    (wire.HUMAN_TRUTH, LATCHED),
+    (wire.BELIEF, LATCHED),
+    (wire.GOAL_POSE, LATCHED),
+    (wire.GOAL_ROOM, LATCHED),
+    (wire.ACTIVE_STRATEGY, LATCHED),
+    (wire.DECISION, [qos_profile(depth=100)]),
+    (wire.MAP, LATCHED),
+    (wire.MAP_MARKERS, LATCHED),
+    (wire.MARKERS, LATCHED),
+)}
 
 
 @functools.lru_cache(maxsize=None)
@@ -64,32 +66,32 @@ def write_run(result, path: str, floorplan: FloorPlan | None = None) -> str:
 
         def put(topic, t, msg):
             w.write(topic, encoder(TOPICS[topic][0])(msg), int(round(t * 1e9)))
-        put('/map', 0.0, {'header': {'stamp': _stamp(0.0), 'frame_id': 'map'},
-                          **OccupancyMap(fp).grid_fields()})
-        put('/map_markers', 0.0, {'markers': markers.static_markers(fp)})
+        put(wire.MAP.absolute, 0.0, {'header': {'stamp': _stamp(0.0), 'frame_id': 'map'},
+                                     **OccupancyMap(fp).grid_fields()})
+        put(wire.MAP_MARKERS.absolute, 0.0, {'markers': markers.static_markers(fp)})
         shown = {'goal': None, 'belief': None, 'strategy': None}
 
         def draw(t, **changes):
             shown.update(changes)
-            put('/markers', t, {'markers': markers.state_markers(fp, t, **shown)})
+            put(wire.MARKERS.absolute, t, {'markers': markers.state_markers(fp, t, **shown)})
         truths = list(result.truths)
         decisions = iter(result.decisions)
         goal = active = None
 
         def outputs(t, d, seq):
             nonlocal goal, active
-            put(DECISION_TOPIC, t, {'data': decision_record(d, seq)})
+            put(wire.DECISION.absolute, t, {'data': wire.decision_record(d, seq)})
             g = d['goal']
             if goal != (g['x'], g['y']):
                 goal = (g['x'], g['y'])
-                put('/goal', t, {'header': {'stamp': _stamp(t), 'frame_id': 'map'},
-                                 'pose': {'position': {'x': g['x'], 'y': g['y']},
-                                          'orientation': {'w': 1.0}}})
-                put('/goal_room', t, {'data': g['room']})
+                put(wire.GOAL_POSE.absolute, t,
+                    {'header': {'stamp': _stamp(t), 'frame_id': 'map'},
+                     'pose': {'position': {'x': g['x'], 'y': g['y']}, 'orientation': {'w': 1.0}}})
+                put(wire.GOAL_ROOM.absolute, t, {'data': g['room']})
                 draw(t, goal=goal)
             if active != d['active']:
                 active = d['active']
-                put('/active_strategy', t, {'data': active + ACTIVE_BASE})
+                put(wire.ACTIVE_STRATEGY.absolute, t, {'data': active + ACTIVE_BASE})
                 draw(t, strategy=f'ρ{active + ACTIVE_BASE}')
         seq = 0
 
@@ -102,24 +104,26 @@ def write_run(result, path: str, floorplan: FloorPlan | None = None) -> str:
         for index, count in result.trace:
             kind, t, *args = result.inputs[index]
             while truths and truths[0][0] <= t:
-                put('/human_truth', truths[0][0], {'data': truths.pop(0)[1]})
+                put(wire.HUMAN_TRUTH.absolute, truths[0][0], {'data': truths.pop(0)[1]})
             if kind == 'pose':
-                put('/clock', t, {'clock': _stamp(t)})
-                put('/odom', t, {'header': {'stamp': _stamp(t), 'frame_id': 'map'},
-                                 'child_frame_id': 'base_link',
-                                 'pose': {'pose': {'position': {'x': args[0], 'y': args[1]},
-                                                   'orientation': {'w': 1.0}}}})
+                put(wire.CLOCK.absolute, t, {'clock': _stamp(t)})
+                put(wire.AMCL_POSE.absolute, t,
+                    {'header': {'stamp': _stamp(t), 'frame_id': 'map'},
+                     'pose': {'pose': {'position': {'x': args[0], 'y': args[1]},
+                                       'orientation': {'w': 1.0}}}})
             elif kind == 'battery':
-                put('/battery', t, {'header': {'stamp': _stamp(t), 'frame_id': 'base_link'},
-                                    'percentage': args[0] / 100.0, 'present': True})
+                put(wire.BATTERY_STATE.absolute, t,
+                    {'header': {'stamp': _stamp(t), 'frame_id': 'base_link'},
+                     'percentage': args[0] / 100.0, 'present': True})
             elif kind == 'observation':
                 room, seen = args
-                put('/human_observation', t, {'data': f'{room}:{"seen" if seen else "not_seen"}'})
+                put(wire.HUMAN_OBSERVATION.absolute, t,
+                    {'data': wire.format_stamped_observation(room, seen, t)})
             elif kind == 'belief':
                 p, rooms = args
-                put('/belief', t, {'layout': {'dim': [{'label': encode_layout(rooms),
-                                                       'size': len(p), 'stride': len(p)}],
-                                              'data_offset': 0}, 'data': list(p)})
+                dim = {'label': wire.encode_layout(rooms), 'size': len(p), 'stride': len(p)}
+                put(wire.BELIEF.absolute, t,
+                    {'layout': {'dim': [dim], 'data_offset': 0}, 'data': list(p)})
                 draw(t, belief=dict(zip(rooms, (float(q) for q in p))))
             take(count, t)
     return path
