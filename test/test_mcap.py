@@ -252,9 +252,8 @@ def test_every_truncation_yields_a_prefix_or_a_clear_error(tmp_path):
     assert previous >= len(msgs) - 5  # everything but the unflushed tail of the last chunk
 
 
-def test_corrupt_chunk_stops_there_with_offset(tmp_path):
-    path = tmp_path / 'run.mcap'
-    msgs = write_sample(path, chunk_size=1 << 20, flush_every=10)
+def corrupt_second_chunk(path):
+    """Overwrite 16 bytes in the middle of the second chunk; returns its index."""
     with open(path, 'rb') as handle:
         chunks = make_reader(handle).get_summary().chunk_indexes
     data = bytearray(path.read_bytes())
@@ -262,11 +261,30 @@ def test_corrupt_chunk_stops_there_with_offset(tmp_path):
     middle = second.chunk_start_offset + second.chunk_length // 2
     data[middle:middle + 16] = b'\xff' * 16
     path.write_bytes(bytes(data))
+    return second
+
+
+def test_corrupt_chunk_stops_there_with_offset(tmp_path):
+    path = tmp_path / 'run.mcap'
+    msgs = write_sample(path, chunk_size=1 << 20, flush_every=10)
+    second = corrupt_second_chunk(path)
     log = reader.open_log(str(path))
     got = list(log.messages())
     assert len(got) == 10 < len(msgs)
     assert log.recovered and log.stopped_at == second.chunk_start_offset
     assert 'CHUNK' in log.problem
+
+
+@pytest.mark.parametrize('compression', ['zstd', 'lz4', 'none'])
+def test_summary_inflates_every_chunk_of_an_intact_file(tmp_path, compression):
+    # the summary section is whole, but a chunk is not: info says so, as replay would
+    path = tmp_path / 'run.mcap'
+    msgs = write_sample(path, chunk_size=1 << 20, compression=compression, flush_every=10)
+    assert reader.summary(str(path))['intact']
+    second = corrupt_second_chunk(path)
+    info = reader.summary(str(path))
+    assert not info['intact'] and info['recovered'] and info['message_count'] == 10 < len(msgs)
+    assert info['stopped_at'] == second.chunk_start_offset and 'CHUNK' in info['problem']
 
 
 def test_bad_inputs_raise_log_error_naming_file_and_offset(tmp_path):

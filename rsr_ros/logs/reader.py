@@ -10,8 +10,12 @@ the recorder is receive order (rosbag2's default read order).
 
 Any input is read in bounded memory and time: records and chunks as
 :mod:`rsr_ros.logs.records` reads them (a record only when its whole length lies inside the
-file, chunks larger than ``MAX_CHUNK_BYTES`` uncompressed refused), and the YAML inside a
-file and a bag directory's ``metadata.yaml`` as :mod:`rsr_ros.logs.bag` parses them.
+file; a chunk inflated as a stream, capped at the size it declares, itself capped, and a
+file's chunks at a total budget), and the YAML inside a file and a bag directory's
+``metadata.yaml`` as :mod:`rsr_ros.logs.bag` parses them.  A chunk that lies about its size,
+or a file over its budget, is refused (:class:`LogError`) wherever it lies in the file: a
+killed recorder cuts records, it never writes such a chunk.  :meth:`McapLog.summary` inflates
+every chunk of an intact file too, so ``rsr info`` refuses what ``rsr replay`` refuses.
 
 ``python -m rsr_ros.logs.reader FILE`` prints a ``ros2 bag info``-like summary.
 """
@@ -20,7 +24,6 @@ from __future__ import annotations
 import argparse
 from collections import namedtuple
 from datetime import datetime, timezone
-import io
 import json
 import os
 import struct
@@ -28,17 +31,15 @@ import sys
 from typing import Iterable, Iterator
 
 from mcap.opcode import Opcode
-from mcap.reader import SeekingReader
 from mcap.records import Channel, Chunk, Footer, Header, Message, Metadata, Schema
 
 from rsr_ros.errors import UsageError
 from rsr_ros.logs import msgdefs
 from rsr_ros.logs.bag import load_yaml_text, MAX_YAML_BYTES, resolve_log_path
-from rsr_ros.logs.records import (chunk_records, LogError, MAGIC, MAX_CHUNK_BYTES, parse_record,
-                                  read_record)
+from rsr_ros.logs.records import (check_chunk_records, chunk_data, chunk_records, index_fits,
+                                  LogError, MAGIC, MAX_RECORD_BYTES, parse_body, read_record,
+                                  read_summary)
 
-#: Smallest finalised file: magic, header record (≥ 9 + 8 bytes), footer record, magic.
-_FOOTER_RECORD = 1 + 8 + 20
 _KNOWN_OPCODES = {int(op) for op in Opcode}
 #: Records the scan needs; others (attachments, indexes, the summary) are skipped unread.
 _SCANNED = {Opcode.HEADER, Opcode.SCHEMA, Opcode.CHANNEL, Opcode.MESSAGE, Opcode.CHUNK,
@@ -83,39 +84,26 @@ class McapLog:
         self._metadata: dict | None = None   # the 'rosbag2' metadata record, once read
         self.damaged = False                 # the scan stopped at a corrupt record
         self.skipped_types: set = set()      # types decoded(installed_only) skipped
+        self._chunks_checked = False         # check_chunk_records passed (a scan needs it)
 
     # -- opening -----------------------------------------------------------------------------
     def _read_header(self) -> tuple[str, str]:
-        with open(self.path, 'rb') as handle:
-            handle.seek(len(MAGIC))
-            head = handle.read(9)
-            if len(head) < 9 or head[0] != Opcode.HEADER:
-                return '', ''
-            length = struct.unpack('<Q', head[1:])[0]
-            if len(MAGIC) + 9 + length > self.size or length > MAX_YAML_BYTES:
-                return '', ''
-            record = parse_record(head + handle.read(length))
+        try:
+            with open(self.path, 'rb') as handle:
+                record = read_record(handle, len(MAGIC), self.size, MAX_YAML_BYTES)
+        except Exception:  # noqa: BLE001 - no readable header: profile and library unknown
+            return '', ''
         return (record.profile, record.library) if isinstance(record, Header) else ('', '')
 
     def _read_summary(self):
-        if self.size < 2 * len(MAGIC) + _FOOTER_RECORD:
-            return None
         try:
             with open(self.path, 'rb') as handle:
-                handle.seek(-len(MAGIC), io.SEEK_END)
-                if handle.read(len(MAGIC)) != MAGIC:
-                    return None
-                handle.seek(0)
-                summary = SeekingReader(handle).get_summary()
+                summary = read_summary(handle, self.size)
         except Exception:  # noqa: BLE001 - any failure here means "use the linear scan"
             return None
-        if summary is None or summary.statistics is None:
-            return None
-        offsets = [ci.chunk_start_offset for ci in summary.chunk_indexes]
-        if len(set(offsets)) != len(offsets) or any(
-                ci.chunk_start_offset + ci.chunk_length > self.size
-                or ci.uncompressed_size > MAX_CHUNK_BYTES for ci in summary.chunk_indexes):
-            return None             # an index that cannot be right: use the linear scan
+        if summary is None or summary.statistics is None \
+                or not index_fits(summary.chunk_indexes, self.size):
+            return None             # no summary, or an index that cannot be right: scan
         if summary.statistics.message_count and not summary.chunk_indexes:
             return None             # messages outside chunks: only the scan finds them
         return summary
@@ -124,14 +112,19 @@ class McapLog:
         """Messages of an intact file, chunk by chunk in file order, through the index."""
         channels, schemas = self._summary.channels, self._summary.schemas
         for index in sorted(self._summary.chunk_indexes, key=lambda ci: ci.chunk_start_offset):
-            record = read_record(handle, index.chunk_start_offset, self.size)
-            if not isinstance(record, Chunk):
-                raise ValueError(f'no chunk at byte {index.chunk_start_offset}')
-            for item in chunk_records(record):
+            record = self._chunk_at(handle, index)
+            for item in chunk_records(record, self.path, index.chunk_start_offset):
                 if isinstance(item, Message) and item.channel_id in channels:
                     channel = channels[item.channel_id]
                     if topics is None or channel.topic in topics:
                         yield schemas.get(channel.schema_id), channel, item
+
+    def _chunk_at(self, handle, index) -> Chunk:
+        record = read_record(handle, index.chunk_start_offset, self.size)
+        if not isinstance(record, Chunk) or record.uncompressed_size != index.uncompressed_size:
+            raise ValueError(f'no chunk of {index.uncompressed_size} bytes at byte '
+                             f'{index.chunk_start_offset}, as its index says')
+        return record
 
     # -- messages ----------------------------------------------------------------------------
     def _records(self, topics: set | None) -> Iterator[tuple[Schema | None, Channel, Message]]:
@@ -144,6 +137,8 @@ class McapLog:
                         self.intact_messages += 1
                         yield schema, channel, message
                 return
+            except LogError:
+                raise
             except Exception:  # noqa: BLE001 - a damaged chunk: rescan, skip what was yielded
                 self.intact = False
         self.recovered = True
@@ -156,6 +151,9 @@ class McapLog:
         schemas: dict[int, Schema] = {}
         channels: dict[int, Channel] = {}
         with open(self.path, 'rb') as handle:
+            if not self._chunks_checked:
+                check_chunk_records(handle, self.size, self.path)
+                self._chunks_checked = True
             pos = len(MAGIC)
             handle.seek(pos)
             while True:
@@ -167,7 +165,7 @@ class McapLog:
                     return self._stop(pos, 'truncated record header')
                 opcode, length = struct.unpack('<BQ', head)
                 name = Opcode(opcode).name if opcode in _KNOWN_OPCODES else f'opcode {opcode}'
-                if length > MAX_CHUNK_BYTES + 1024:
+                if length > MAX_RECORD_BYTES:
                     return self._stop(pos, f'{name} record claims {length} bytes', True)
                 if pos + 9 + length > self.size:
                     return self._stop(pos, f'truncated {name} record ({self.size - pos} of '
@@ -178,8 +176,11 @@ class McapLog:
                     continue
                 body = handle.read(length)
                 try:
-                    record = parse_record(head + body)
-                    inner = chunk_records(record) if isinstance(record, Chunk) else [record]
+                    record = parse_body(opcode, body)
+                    inner = chunk_records(record, self.path, pos) \
+                        if isinstance(record, Chunk) else [record]
+                except LogError:
+                    raise
                 except Exception as exc:  # noqa: BLE001 - corrupt bytes: stop, report offset
                     return self._stop(pos, f'corrupt {name} record ({exc or type(exc).__name__})',
                                       True)
@@ -200,6 +201,19 @@ class McapLog:
 
     def _stop(self, offset: int, reason: str, damaged: bool = False) -> None:
         self.stopped_at, self.problem, self.damaged = offset, reason, damaged
+
+    def _check_chunks(self) -> None:
+        """Inflate every indexed chunk (capped, CRC checked): one that lies is refused, a
+        damaged one makes the file not intact, so that it is scanned as far as it reads."""
+        try:
+            with open(self.path, 'rb') as handle:
+                for index in self._summary.chunk_indexes:
+                    chunk_data(self._chunk_at(handle, index), self.path,
+                               index.chunk_start_offset)
+        except LogError:
+            raise
+        except Exception:  # noqa: BLE001 - a damaged chunk: scan it like a cut file
+            self.intact = False
 
     def messages(self, topics: Iterable[str] | None = None) -> Iterator[RawMessage]:
         """Every message (of ``topics``, if given) as :class:`RawMessage`."""
@@ -297,6 +311,8 @@ class McapLog:
     def summary(self) -> dict:
         """``ros2 bag info`` facts: topics with types and counts, start, end, duration."""
         topics: dict[str, dict] = {}
+        if self.intact:
+            self._check_chunks()
         if self.intact:
             stats = self._summary.statistics
             for cid, channel in sorted(self._summary.channels.items()):
