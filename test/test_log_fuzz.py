@@ -23,8 +23,7 @@ import zlib
 
 import lz4.frame
 from mcap.data_stream import RecordBuilder
-from mcap.records import (Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, Schema,
-                          Statistics)
+from mcap.records import Channel, Chunk, ChunkIndex, DataEnd, Footer, Header, Schema, Statistics
 from mcap.writer import CompressionType, Writer
 import pytest
 from rclpy import serialization
