@@ -414,3 +414,29 @@ def test_budget_caps_what_all_chunks_declare(tmp_path, monkeypatch):
         monkeypatch.setattr(records, 'MAX_LOG_INFLATED_BYTES', 4 * MAX_CHUNK_BYTES)
         with pytest.raises(LogError, match='inflates to'):   # within budget: the lie is next
             reader.summary(str(path))
+
+
+def test_an_index_that_cannot_be_right_sends_the_reader_to_the_scan(tmp_path):
+    def index(start, length, size=100):
+        return ChunkIndex(chunk_length=length, chunk_start_offset=start, compression='',
+                          compressed_size=0, message_end_time=1, message_index_length=0,
+                          message_index_offsets={}, message_start_time=1, uncompressed_size=size)
+    assert records.index_fits([index(8, 50), index(58, 50)], 108)
+    assert not records.index_fits([index(8, 51), index(58, 50)], 108)     # overlap
+    assert not records.index_fits([index(8, 50), index(8, 50)], 108)      # the same chunk
+    assert not records.index_fits([index(8, 50), index(58, 51)], 108)     # past the end
+    assert not records.index_fits([index(4, 50)], 108)                    # in the magic
+    assert not records.index_fits([index(8, 50, MAX_CHUNK_BYTES + 1)], 108)
+    assert records.index_fits([index(8, 50, MAX_CHUNK_BYTES)], 108)
+    assert not records.index_fits([index(8, 50, MAX_CHUNK_BYTES),               # budget
+                                   index(58, 50, MAX_CHUNK_BYTES)], 108)
+    # a summary whose first chunk's index spans the second: read by the scan, all of it
+    data = bytearray(mcap_file([honest('zstd'), honest('lz4')], indexed=True))
+    first = record_offsets(bytes(data))[1]
+    length = struct.unpack_from('<Q', data, first + 1)[0] + 9
+    at = data.index(struct.pack('<QQ', first, length))
+    struct.pack_into('<Q', data, at + 8, length + 20)
+    path = tmp_path / 'overlap.mcap'
+    path.write_bytes(bytes(data))
+    log = reader.open_log(str(path))
+    assert not log.intact and len(list(log.messages())) == 2 and log.recovered

@@ -120,7 +120,8 @@ class McapLog:
                         yield schemas.get(channel.schema_id), channel, item
 
     def _chunk_at(self, handle, index) -> Chunk:
-        record = read_record(handle, index.chunk_start_offset, self.size)
+        record = read_record(handle, index.chunk_start_offset, self.size,
+                             index.chunk_length - 9)       # no further than its index says
         if not isinstance(record, Chunk) or record.uncompressed_size != index.uncompressed_size:
             raise ValueError(f'no chunk of {index.uncompressed_size} bytes at byte '
                              f'{index.chunk_start_offset}, as its index says')
@@ -294,11 +295,11 @@ class McapLog:
             self._metadata = {}
             try:
                 with open(self.path, 'rb') as handle:
-                    for index in self._summary.metadata_indexes:
-                        if index.name == 'rosbag2':
-                            record = read_record(handle, index.offset, self.size)
-                            if isinstance(record, Metadata):
-                                self._metadata = record.metadata
+                    index = next((i for i in self._summary.metadata_indexes
+                                  if i.name == 'rosbag2'), None)   # one read, however many
+                    record = index and read_record(handle, index.offset, self.size)
+                    if isinstance(record, Metadata):
+                        self._metadata = record.metadata
             except Exception:  # noqa: BLE001 - a bad index: no metadata, like rosbag2
                 self._metadata = {}
         text = (self._metadata or {}).get('serialized_metadata', '')

@@ -113,13 +113,16 @@ def inflation_budget(size: int) -> int:
 
 
 def index_fits(indexes: list, size: int) -> bool:
-    """Whether a summary's chunk indexes can be right: each chunk inside the file at its own
-    offset, none over :data:`MAX_CHUNK_BYTES`, all within the file's budget (if not, a scan
-    reads what the chunks themselves declare)."""
-    return len({ci.chunk_start_offset for ci in indexes}) == len(indexes) and all(
-        ci.chunk_start_offset + ci.chunk_length <= size
-        and ci.uncompressed_size <= MAX_CHUNK_BYTES for ci in indexes) \
-        and sum(ci.uncompressed_size for ci in indexes) <= inflation_budget(size)
+    """Whether a summary's chunk indexes can be right: the chunks inside the file, none
+    overlapping another (so that reading them all reads the file at most once), none over
+    :data:`MAX_CHUNK_BYTES`, all within the file's budget (if not, a scan reads what the
+    chunks themselves declare)."""
+    end = len(MAGIC)
+    for ci in sorted(indexes, key=lambda ci: ci.chunk_start_offset):
+        if ci.chunk_start_offset < end or ci.uncompressed_size > MAX_CHUNK_BYTES:
+            return False
+        end = ci.chunk_start_offset + ci.chunk_length
+    return end <= size and sum(ci.uncompressed_size for ci in indexes) <= inflation_budget(size)
 
 
 def check_chunk_records(handle, size: int, path: str) -> None:
