@@ -5,7 +5,7 @@ import pytest
 from scipy.optimize import linprog
 from scipy.sparse import coo_matrix
 
-from rsr_ros.core import cmdp
+from rsr_ros.core import cmdp, rounding
 
 #: Two exact solutions of the same LP agree this closely.
 TOL = 1e-9
@@ -58,7 +58,7 @@ def test_column_generation_matches_the_direct_lp(seed):
     assert abs(sol.weights.sum() - 1) < TOL and (sol.weights >= -TOL).all()
     mix = sum(w * ev.cost for w, ev in zip(sol.weights, sol.evaluations))
     assert mix.max() <= sol.value + TOL                   # the mixture attains the value
-    pol, ev, _mixed = cmdp.round_mixture(mdp, sol, steps=10, tol=1e-9)
+    pol, ev, _mixed = rounding.round_mixture(mdp, sol, steps=10, tol=1e-9)
     assert mdp.valid(pol) and ev.cost.max() >= sol.value - TOL
     used = [e.cost.max() for w, e in zip(sol.weights, sol.evaluations) if w > 0]
     assert ev.cost.max() <= min(used) + TOL              # no worse than a mixed policy

@@ -11,6 +11,7 @@ from rsr_ros.core.game import Strategy
 from rsr_ros.domains.uam import fifo_table
 from rsr_ros.domains.uam import lp as L
 from rsr_ros.domains.uam import performance
+from rsr_ros.domains.uam import worst_case as W
 from rsr_ros.domains.uam.game import build_game, Hub, NONE
 
 #: Costs computed two ways agree this closely.
@@ -63,7 +64,7 @@ def test_lp_matches_brute_force_and_its_derandomised_strategy():
     st = L.to_strategy(game, spec, fields, hub, product, policy, fifo_table(spec, fields), {})
     exact = performance(game, spec, fields, hub, st, P_TINY)['cost']
     assert mixed == 0 and abs(exact - val) < TOL and abs(exact - brute) < TOL
-    assert L.worst_waits(game, spec, st).max() <= 1
+    assert W.worst_waits(game, spec, st).max() <= 1
 
 
 @pytest.mark.parametrize('p', [[0.2, 0.2, 0.2, 0.4], [0.45, 0.1, 0.1, 0.35]])
@@ -85,7 +86,7 @@ def test_bounded_wait_strategy_is_exact_verified_and_above_the_bound(p):
             assert abs(exact - val) < 1e-6           # the LP vertex is the strategy
         assert check_strategy(game, spec, st, game.init).ok
         assert strategy_region(game, spec, st).all()  # the FIFO fallback: wins everywhere
-        assert (L.worst_waits(game, spec, st) <= d).all()
+        assert (W.worst_waits(game, spec, st) <= d).all()
 
 
 def _realizable(hub, game, spec, fields, bounds):
@@ -130,10 +131,10 @@ def test_worst_case_reading_matches_enumeration():
         best = min(max(p[i] * b[i] for i in range(3))
                    for b in itertools.product(range(cap + 1), repeat=3)
                    if _realizable(hub, game, spec, fields, b))
-        st, value, bounds = L.worst_case_search(game, spec, fields, hub, p,
+        st, value, bounds = W.worst_case_search(game, spec, fields, hub, p,
                                                 fifo_table(spec, fields), cap)
         assert abs(value - best) < TOL
-        waits = L.worst_waits(game, spec, st)
+        waits = W.worst_waits(game, spec, st)
         assert abs((p[:3] * waits).max() - best) < TOL and (waits <= bounds).all()
         assert check_strategy(game, spec, st, game.init).ok
 
@@ -155,7 +156,7 @@ def test_worst_waits_of_fifo_match_a_bounded_search():
                     longest = np.maximum(longest, c2)
                     nxt.add((s2, c2))
         frontier = nxt
-    assert (L.worst_waits(game, spec, st) == longest).all()
+    assert (W.worst_waits(game, spec, st) == longest).all()
 
 
 MEDIUM = {'max_requests': 3, 'max_landings': 1, 'landing_minutes': 2, 'age_cap': 3,
@@ -186,7 +187,7 @@ def test_column_generation_equals_the_lp_and_its_strategy_is_verified(cfg):
             st = L.to_strategy(game, spec, fields, hub, product, policy, fifo, {})
             assert performance(game, spec, fields, hub, st, p)['cost'] >= val - TOL
             assert check_strategy(game, spec, st, game.init).ok
-            assert (L.worst_waits(game, spec, st) <= d).all()
+            assert (W.worst_waits(game, spec, st) <= d).all()
 
 
 SEARCH = {'d_start': 4, 'd_max': 12, 'tol': 1e-6, 'stall_tol': 1e-3, 'stall_steps': 2,
@@ -258,7 +259,7 @@ def test_multichain_falls_back_to_the_lp(monkeypatch):
     product = L.build_product(game, spec, fields, hub, [4] * 3)
     fast = L.exact_policy(game, spec, fields, hub, product, p)[0]
 
-    def refuse(*_args):
+    def refuse(*_args, **_kwargs):
         raise L.cmdp.MultichainError('test')
     monkeypatch.setattr(L.cmdp, 'solve_minmax', refuse)
     val, policy, _mixed = L.exact_policy(game, spec, fields, hub, product, p)

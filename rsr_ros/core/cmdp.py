@@ -1,4 +1,4 @@
-"""min over stationary policies of max_k E[cost_k]: exact column generation, then rounding.
+"""min over stationary policies of max_k E[cost_k]: exact column generation.
 
 The MDP has the game's shape: at node v an input e arrives with probability q(e | v), then
 an allowed action a moves to succ(v, e, a).  The occupation-measure LP min t, c_k·x ≤ t over
@@ -9,10 +9,12 @@ pricing problem, min over policies of λ·c at the master's duals λ, is an aver
 solved exactly by policy iteration (one sparse LU per step).  Both sides are certified: the
 master value is the cost of a mixture of evaluated policies (an upper bound), and any bias h
 gives the lower bound min_v (λ·C(v) + Σ_e q(e|v) min_a h(succ) − h(v)) (LP duality), so the
-loop stops when they meet.  The optimal mixture is then rounded to one deterministic policy by
-an exact-evaluation local search (``round_mixture``).  Unichain policies are assumed (every
-allowed policy reaches ``start`` from every node); a singular or inconsistent chain raises
-:class:`MultichainError` so that a caller can fall back to a general LP solver.
+loop stops when they meet.  The master can be seeded with policies known to be good (the
+optimal mixture of a related problem, ``warm``): they change where the search starts, never
+what it certifies.  The optimal mixture is rounded to one deterministic policy by
+``rsr_ros.core.rounding``.  Unichain policies are assumed (every allowed policy reaches
+``start`` from every node); a singular or inconsistent chain raises :class:`MultichainError`
+so that a caller can fall back to a general LP solver.
 """
 from __future__ import annotations
 
@@ -20,7 +22,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.optimize import linprog
-from scipy.sparse import coo_matrix, csc_matrix, vstack
+from scipy.sparse import csc_matrix
 from scipy.sparse.linalg import splu
 
 #: Column generation stops when the certified upper and lower bounds agree to this (relative).
@@ -34,10 +36,11 @@ CG_STALL_TOL = 1e-6
 PI_TOL = 1e-12
 #: A stationary solve whose balance residual or negative mass exceeds this is rejected.
 CHAIN_TOL = 1e-9
-#: Occupation below this (relative to the slot's mass) counts as "not played".
-SUPPORT_TOL = 1e-10
 #: Most columns (policies) the master may collect, and policy-iteration steps per pricing.
 MAX_COLUMNS, MAX_PI_STEPS = 200, 500
+#: Dual smoothing (Wentges 1997): pricing runs at this mix of the duals with the best lower
+#: bound so far and the master's duals, which damps their oscillation between iterations.
+CG_SMOOTHING = 0.5
 #: HiGHS's tightest feasibility tolerances for the (tiny) master LP.
 MASTER_OPTIONS = {'primal_feasibility_tolerance': 1e-10, 'dual_feasibility_tolerance': 1e-10}
 
@@ -83,6 +86,8 @@ class InputMDP:
         w = q[vv, ee]
         keep = w > 0
         self.vv, self.ee, self.w = vv[keep], ee[keep], w[keep]      # the random slots
+        self._succ = np.maximum(succ[self.vv, self.ee], 0)          # [slots, A]
+        self._allowed = self.allowed[self.vv, self.ee]
         if not self.allowed[self.vv, self.ee].any(axis=1).all():
             raise ValueError('internal: a live node has an input without an allowed action')
         if self.index[self.start] < 0:
@@ -110,9 +115,8 @@ class InputMDP:
         e0 = np.zeros(N)
         e0[j0] = 1.0
         pi = lu.solve(e0, trans='T')                                  # π M = e_start
-        P = coo_matrix((self.w, (src, dst)), shape=(N, N)).tocsr()
         if (not np.all(np.isfinite(pi)) or pi.min() < -CHAIN_TOL
-                or np.abs(P.T @ pi - pi).max() > CHAIN_TOL):
+                or np.abs(np.bincount(dst, self.w * pi[src], N) - pi).max() > CHAIN_TOL):
             raise MultichainError('policy chain is not unichain (inconsistent stationary '
                                   'distribution)')
         pi = np.maximum(pi, 0.0)
@@ -127,36 +131,44 @@ class InputMDP:
                                   'disagree)')
         return Evaluation(cost, bias, mass)
 
-    def _lookahead(self, h) -> np.ndarray:
-        """h(succ(v, e, a)) where allowed, +inf elsewhere [V, E, A]."""
-        return np.where(self.allowed, h[np.maximum(self.succ, 0)], np.inf)
+    def lookahead(self, h) -> np.ndarray:
+        """h(succ(v, e, a)) at every random slot where a is allowed, +inf elsewhere [slots, A]."""
+        return np.where(self._allowed, h[self._succ], np.inf)
 
-    def improve(self, policy, h) -> tuple[np.ndarray, int]:
-        """One policy-iteration improvement on bias h; returns (policy, number of changes)."""
-        Q = self._lookahead(h)
+    def improve(self, policy, h, Q=None) -> tuple[np.ndarray, int]:
+        """One policy-iteration improvement on bias h (``Q``: its ``lookahead`` if known);
+        returns (policy, number of changes)."""
+        Q = self.lookahead(h) if Q is None else Q
         vv, ee = self.vv, self.ee
-        cur = Q[vv, ee, policy[vv, ee]]
-        best = Q[vv, ee].min(axis=1)
+        cur = Q[np.arange(len(vv)), policy[vv, ee]]
+        best = Q.min(axis=1)
         better = best < cur - PI_TOL * (1.0 + np.abs(cur))
         new = policy.copy()
-        new[vv[better], ee[better]] = Q[vv[better], ee[better]].argmin(axis=1)
+        new[vv[better], ee[better]] = Q[better].argmin(axis=1)
         return new, int(better.sum())
 
-    def lower_bound(self, h, lam) -> float:
-        """min_v (λ·C(v) + Σ_e q(e|v) min_a h(succ) − h(v)): a dual-feasible gain (LP duality)."""
-        Q = self._lookahead(h)[self.vv, self.ee].min(axis=1)
+    def lower_bound(self, h, lam, Q=None) -> float:
+        """min_v (λ·C(v) + Σ_e q(e|v) min_a h(succ) − h(v)): a dual-feasible gain (LP duality).
+
+        ``Q``: the ``lookahead`` of h if known."""
+        Q = (self.lookahead(h) if Q is None else Q).min(axis=1)
         Th = self.cost @ lam
         np.add.at(Th, self.vv, self.w * Q)
         return float((Th - h)[self.nodes].min())
 
-    def price(self, policy, lam):
-        """Policy iteration on λ·cost from ``policy``: (policy, evaluation, lower bound)."""
+    def price(self, policy, lam, ev: Evaluation | None = None):
+        """Policy iteration on λ·cost from ``policy``: (policy, evaluation, lower bound).
+
+        ``ev``: the evaluation of ``policy`` if known (its biases do not depend on λ), which
+        saves the first solve.
+        """
         for _ in range(MAX_PI_STEPS):
-            ev = self.evaluate(policy)
+            ev = self.evaluate(policy) if ev is None else ev
             h = ev.bias @ lam
             policy, changes = self.improve(policy, h)
             if changes == 0:
                 return policy, ev, self.lower_bound(h, lam)
+            ev = None
         raise ValueError(f'internal: policy iteration did not stop in {MAX_PI_STEPS} steps')
 
     def valid(self, policy) -> bool:
@@ -187,115 +199,132 @@ def _master(columns):
     return float((w @ Cm).max()), w, lam
 
 
-def solve_minmax(mdp: InputMDP, policy) -> Solution:
-    """The occupation LP's optimum by column generation, starting from an allowed ``policy``."""
+class _Columns:
+    """The master's columns: distinct deterministic policies (by their random slots) and
+    their exact evaluations."""
+
+    def __init__(self, mdp: InputMDP):
+        self.mdp, self.policies, self.evals, self._index = mdp, [], [], {}
+
+    def find(self, policy) -> int:
+        """The column index of ``policy``, -1 if it is not one."""
+        return self._index.get(policy[self.mdp.vv, self.mdp.ee].tobytes(), -1)
+
+    def add(self, policy, ev: Evaluation) -> bool:
+        """Add a column unless it is one already; True if added."""
+        key = policy[self.mdp.vv, self.mdp.ee].tobytes()
+        if key in self._index:
+            return False
+        self._index[key] = len(self.policies)
+        self.policies.append(policy.copy())
+        self.evals.append(ev)
+        return True
+
+    def master(self):
+        """(value, weights, duals) of the master over these columns."""
+        return _master([e.cost for e in self.evals])
+
+    def solution(self, value, lower, lam, weights) -> Solution:
+        """The certified optimum over these columns."""
+        return Solution(value, lower, lam, weights, self.policies, self.evals)
+
+
+def _close(value: float, lower: float, tol: float) -> bool:
+    """The bounds agree to ``tol`` (relative)."""
+    return value - lower <= tol * max(abs(value), 1e-300)
+
+
+def _seed(mdp: InputMDP, cols: _Columns, warm) -> None:
+    """Add the ``warm`` policies that are allowed and unichain here, each evaluated."""
+    for pol in warm:
+        pol = np.asarray(pol)
+        if (pol.shape != mdp.q.shape or (pol[mdp.vv, mdp.ee] < 0).any() or not mdp.valid(pol)
+                or cols.find(pol) >= 0):
+            continue
+        try:
+            ev = mdp.evaluate(pol)
+        except MultichainError:             # a hint only: a multichain seed is dropped
+            continue
+        cols.add(pol, ev)
+
+
+def _solve_cold(mdp: InputMDP, policy) -> Solution:
+    """The method before (for comparisons): full policy iteration from the last priced
+    policy at the master's duals, its start evaluated again, its last policy the column."""
     K = mdp.cost.shape[1]
     lam = np.full(K, 1.0 / K)
-    policies, evals, lower, value, weights = [], [], -np.inf, np.inf, None
+    cols = _Columns(mdp)
+    lower, value, weights = -np.inf, np.inf, None
     for _ in range(MAX_COLUMNS):
         policy, ev, lb = mdp.price(policy, lam)
         lower = max(lower, lb)
-        slots = policy[mdp.vv, mdp.ee]
-        if evals and (lam @ ev.cost >= value - CG_TOL * max(abs(value), 1e-300)
-                      or any((q[mdp.vv, mdp.ee] == slots).all() for q in policies)):
-            if value - lower <= CG_STALL_TOL * max(abs(value), 1e-300):
-                return Solution(value, lower, lam, weights, policies, evals)
+        if cols.evals and (lam @ ev.cost >= value - CG_TOL * max(abs(value), 1e-300)
+                           or cols.find(policy) >= 0):
+            if _close(value, lower, CG_STALL_TOL):
+                return cols.solution(value, lower, lam, weights)
             raise ValueError(f'internal: column generation stalled {value - lower:.3g} above '
                              'its lower bound')
-        policies.append(policy.copy())
-        evals.append(ev)
-        value, weights, lam = _master([e.cost for e in evals])
-        if value - lower <= CG_TOL * max(abs(value), 1e-300):
-            return Solution(value, lower, lam, weights, policies, evals)
+        cols.add(policy, ev)
+        value, weights, lam = cols.master()
+        if _close(value, lower, CG_TOL):
+            return cols.solution(value, lower, lam, weights)
     raise ValueError(f'internal: column generation did not converge in {MAX_COLUMNS} columns')
 
 
-def occupation(mdp: InputMDP, sol: Solution) -> np.ndarray:
-    """The optimal mixture's occupation measure x(v, e, a) [V, E, A]."""
-    V, E, A = mdp.succ.shape
-    x = np.zeros((V, E, A))
-    for wj, pol, ev in zip(sol.weights, sol.policies, sol.evaluations):
-        if wj > 0:
-            np.add.at(x, (mdp.vv, mdp.ee, pol[mdp.vv, mdp.ee]), wj * ev.mass[mdp.vv] * mdp.w)
-    return x
+def solve_minmax(mdp: InputMDP, policy, warm=(), cold: bool = False) -> Solution:
+    """The occupation LP's optimum by column generation, starting from an allowed ``policy``.
 
-
-def _switch_step(mdp: InputMDP, policy, ev: Evaluation, radius: float):
-    """The linearised best set of single-slot switches (a multiple-choice LP), rounded.
-
-    Switching slot (v, e) to action a changes E[cost] by ≈ μ(v) q(e|v) (h(s') − h(s)) (exact
-    to first order in the moved mass); the LP picks switches that minimise the max of the
-    predicted costs, moving at most ``radius`` probability mass; its few fractional switches
-    are dropped.
+    ``warm``: deterministic policies [V, E] that seed the master (those not allowed here, not
+    unichain, or repeated are skipped).  Each pricing step is one policy-iteration step at the
+    smoothed duals (``CG_SMOOTHING``) from the column cheapest there, whose evaluation is
+    known (its biases do not depend on λ): its bias gives a lower bound (valid for any bias),
+    its improvement a new column, evaluated once.  Policy iteration continues through
+    columns already known; where it has converged at smoothed duals the step is repeated at
+    the master's, and where it has converged there the bounds have met.  The value and its
+    certificate do not depend on the seeds or the path.  ``cold``: the method before
+    (``_solve_cold``), for comparisons.
     """
-    vv, ee = mdp.vv, mdp.ee
-    m = ev.mass[vv] * mdp.w
-    cur = policy[vv, ee]
-    h_old = ev.bias[mdp.succ[vv, ee, cur]]
-    cand = [np.flatnonzero(mdp.allowed[vv, ee, a] & (cur != a) & (m > 0))
-            for a in range(mdp.succ.shape[2])]
-    k = np.concatenate(cand)
-    act = np.concatenate([np.full(len(c), a) for a, c in enumerate(cand)])
-    D = m[k, None] * (ev.bias[mdp.succ[vv[k], ee[k], act]] - h_old[k])   # [n, K]
-    live = np.abs(D).max(axis=1) > 0
-    k, act, D = k[live], act[live], D[live]
-    if not len(k):
-        return policy
-    slots, slot = np.unique(k, return_inverse=True)
-    n, K = len(k), D.shape[1]
-    A_ub = vstack([coo_matrix(np.c_[D.T, -np.ones(K)]),
-                   coo_matrix((np.ones(n), (slot, np.arange(n))), shape=(len(slots), n + 1)),
-                   coo_matrix(np.r_[m[k], 0.0][None, :])])
-    res = linprog(np.r_[np.zeros(n), 1.0], A_ub=A_ub,
-                  b_ub=np.r_[-ev.cost, np.ones(len(slots)), radius], bounds=(0, None),
-                  method='highs')
-    if res.status != 0:
-        return policy
-    take = res.x[:n] > 0.5
-    new = policy.copy()
-    new[vv[k[take]], ee[k[take]]] = act[take]
-    return new
-
-
-def round_mixture(mdp: InputMDP, sol: Solution, steps: int, tol: float):
-    """A deterministic policy near the optimal mixture, by exact cost (max_k E[cost_k]).
-
-    Start: the mixture's most used action at every slot (its heaviest policy where it puts no
-    mass); candidates: that and every policy in the mixture.  Then up to ``steps`` linearised
-    switch steps (``_switch_step``) with a trust radius that doubles on an exact improvement
-    and shrinks fourfold otherwise; stop once within ``tol`` (relative) of the LP value.
-
-    Returns (policy, its evaluation, the number of slots where the mixture randomises).
-    """
-    x = occupation(mdp, sol)
-    vv, ee = mdp.vv, mdp.ee
-    slot_x = x[vv, ee]                                                 # [slots, A]
-    tot = slot_x.sum(axis=1)
-    mixed = int(((slot_x > SUPPORT_TOL * np.maximum(tot, 1e-300)[:, None]).sum(1) > 1)
-                [tot > SUPPORT_TOL].sum())
-    heavy = sol.policies[int(np.argmax(sol.weights))]
-    start = heavy.copy()
-    played = tot > SUPPORT_TOL
-    start[vv[played], ee[played]] = slot_x[played].argmax(axis=1)
-    best_pol, best_ev = start, mdp.evaluate(start)
-    for wj, pol, ev in zip(sol.weights, sol.policies, sol.evaluations):
-        if wj > 0 and ev.cost.max() < best_ev.cost.max():
-            best_pol, best_ev = pol, ev
-    target = sol.value
-    radius = max(best_ev.cost.max() - target, 0.0) * 50.0 / max(target, 1e-300)
-    pol, ev = best_pol, best_ev
-    for _ in range(steps):
-        if best_ev.cost.max() <= target * (1 + tol) or radius <= 1e-15:
+    if cold:
+        return _solve_cold(mdp, policy)
+    cols = _Columns(mdp)
+    _seed(mdp, cols, warm)
+    if not cols.evals:
+        cols.add(policy, mdp.evaluate(policy))
+    value, weights, lam = cols.master()
+    lower, center, smooth = -np.inf, None, CG_SMOOTHING
+    for _ in range(2 * MAX_COLUMNS):            # each step adds a column or goes unsmoothed
+        if _close(value, lower, CG_TOL):
+            return cols.solution(value, lower, lam, weights)
+        if len(cols.evals) >= MAX_COLUMNS:
             break
-        new = _switch_step(mdp, pol, ev, radius)
-        if (new == pol).all():
-            radius /= 4.0
-            continue
-        new_ev = mdp.evaluate(new)
-        if new_ev.cost.max() < best_ev.cost.max():
-            best_pol, best_ev = new, new_ev
-            radius *= 2.0
+        at = lam if center is None or smooth == 0 else smooth * center + (1 - smooth) * lam
+        j = int(np.argmin([at @ e.cost for e in cols.evals]))
+        pol, ev = cols.policies[j], cols.evals[j]      # the column cheapest at ``at``
+        for _ in range(MAX_PI_STEPS):
+            h = ev.bias @ at
+            Q = mdp.lookahead(h)
+            lb = mdp.lower_bound(h, at, Q)
+            if lb > lower:
+                lower, center = lb, at
+            new, changes = mdp.improve(pol, h, Q)
+            if changes == 0 or cols.find(new) < 0:
+                break
+            pol, ev = cols.policies[cols.find(new)], cols.evals[cols.find(new)]  # known: go on
         else:
-            radius /= 4.0
-        pol, ev = new, new_ev                   # explore on from the new policy either way
-    return best_pol, best_ev, mixed
+            raise ValueError(f'internal: policy iteration did not stop in {MAX_PI_STEPS} steps')
+        if changes == 0:                            # converged at ``at``
+            if at is not lam:
+                smooth = 0.0                        # mis-priced: the next step at the duals
+                continue
+            if _close(value, lower, CG_STALL_TOL):
+                return cols.solution(value, lower, lam, weights)
+            raise ValueError(f'internal: column generation stalled {value - lower:.3g} above '
+                             'its lower bound')
+        ev = mdp.evaluate(new)
+        cols.add(new, ev)
+        lb = mdp.lower_bound(ev.bias @ at, at)
+        if lb > lower:
+            lower, center = lb, at
+        value, weights, lam = cols.master()
+        smooth = CG_SMOOTHING
+    raise ValueError(f'internal: column generation did not converge in {MAX_COLUMNS} columns')

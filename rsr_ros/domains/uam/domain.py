@@ -12,16 +12,15 @@ import hashlib
 import os
 
 import numpy as np
-from scipy.sparse import csr_matrix, identity, vstack
-from scipy.sparse.csgraph import breadth_first_order
-from scipy.sparse.linalg import spsolve
+from scipy.sparse import csc_matrix, csr_matrix, identity
+from scipy.sparse.linalg import splu
 
 from rsr_ros.core.check import check_strategy
 from rsr_ros.core.game import Game, GR1, NO_ACTION, Strategy
 from rsr_ros.core.gr1 import synthesize as gr1_synthesize, winning_region
 from rsr_ros.domains.config import config_dir, load_yaml, need
 from rsr_ros.domains.protocol import Domain, Progress
-from rsr_ros.domains.uam import bundle as uam_bundle, lp as uam_lp
+from rsr_ros.domains.uam import bundle as uam_bundle, lp as uam_lp, worst_case
 from rsr_ros.domains.uam.game import build_game, HOLD, Hub, LABELS, NONE, probability, VERTIPORTS
 from rsr_ros.errors import ConfigError, UsageError, VerificationError
 
@@ -33,6 +32,27 @@ def effective_input(spec: GR1) -> np.ndarray:
     return np.where(spec.env_safe, np.arange(E)[None, :], NONE)
 
 
+def _reached(game: Game, spec: GR1, strategy: Strategy, p) -> np.ndarray:
+    """The (memory, state) nodes k = m·S + s, sorted, that the closed loop reaches from the
+    initial node with positive probability (breadth first on the strategy's tables)."""
+    S, E = spec.env_safe.shape
+    eff = effective_input(spec)
+    inputs = np.flatnonzero(np.asarray(p, dtype=float) > 0)
+    seen = np.zeros(strategy.num_memory * S, dtype=bool)
+    frontier = np.array([strategy.initial_memory * S + int(np.flatnonzero(game.init)[0])])
+    seen[frontier] = True
+    while len(frontier):
+        m, st = np.divmod(frontier, S)
+        e = eff[st[:, None], inputs[None, :]]                            # [n, inputs]
+        act = strategy.action[m[:, None], st[:, None], e]
+        nxt = (strategy.memory[m[:, None], st[:, None], e].astype(np.int64) * S
+               + game.delta[st[:, None], e, np.where(act == NO_ACTION, HOLD, act)])
+        nxt = np.unique(nxt)
+        frontier = nxt[~seen[nxt]]
+        seen[frontier] = True
+    return np.flatnonzero(seen)
+
+
 def stationary(game: Game, spec: GR1, strategy: Strategy, p) -> tuple[np.ndarray, np.ndarray]:
     """Stationary distribution of the closed loop under i.i.d. inputs p.
 
@@ -42,41 +62,46 @@ def stationary(game: Game, spec: GR1, strategy: Strategy, p) -> tuple[np.ndarray
     """
     p = np.asarray(p, dtype=float)
     S, E = spec.env_safe.shape
-    Mm = strategy.num_memory
     eff = effective_input(spec)                                         # [S, E]
-    m_i = np.repeat(np.arange(Mm), S * E)
-    s_i = np.tile(np.repeat(np.arange(S), E), Mm)
-    e_i = np.tile(eff.reshape(-1), Mm)
-    w = np.tile(np.broadcast_to(p, (S, E)).reshape(-1), Mm)
-    act = strategy.action[m_i, s_i, e_i]
-    if np.any(act[w > 0] == NO_ACTION):
+    w_e = np.broadcast_to(p, (S, E))
+    if np.any((strategy.action[:, np.arange(S)[:, None], eff] == NO_ACTION) & (w_e > 0)):
         raise ValueError('strategy undefined on an input of positive probability')
+    nodes = _reached(game, spec, strategy, p)
+    k = len(nodes)
+    m_i, s_i = np.repeat(np.divmod(nodes, S), E, axis=1)
+    e_i = eff[s_i, np.tile(np.arange(E), k)]
+    w = np.tile(p, k)
+    act = strategy.action[m_i, s_i, e_i]
     act = np.where(act == NO_ACTION, HOLD, act)
     dst = strategy.memory[m_i, s_i, e_i].astype(np.int64) * S + game.delta[s_i, e_i, act]
-    src = m_i * S + s_i
     keep = w > 0
-    N = Mm * S
-    P = csr_matrix((w[keep], (src[keep], dst[keep])), shape=(N, N))
+    src = np.repeat(np.arange(k), E)[keep]
+    Q = csr_matrix((w[keep], (src, np.searchsorted(nodes, dst[keep]))), shape=(k, k))
     start = strategy.initial_memory * S + int(np.flatnonzero(game.init)[0])
-    nodes = np.sort(breadth_first_order(P, start, directed=True, return_predecessors=False))
-    Q = P[nodes][:, nodes].tocsc()
-    return _solve_stationary(Q), nodes % S
+    return _solve_stationary(Q, int(np.searchsorted(nodes, start))), nodes % S
 
 
 #: Stationary distributions are accepted when π Q = π holds to this tolerance.
 STATIONARY_TOL = 1e-9
 
 
-def _solve_stationary(Q) -> np.ndarray:
-    """π with π Q = π, Σπ = 1, for a row-stochastic sparse Q with one recurrent class."""
+def _solve_stationary(Q, start: int) -> np.ndarray:
+    """π with π Q = π, Σπ = 1, for a row-stochastic sparse Q with one recurrent class.
+
+    π M = e_start with M = I − Q, its ``start`` column replaced by ones (the columns of I − Q
+    sum to 0, so any one of them may go): one sparse LU and a transposed solve.
+    """
     k = Q.shape[0]
     if k == 1:
         return np.ones(1)
-    balance = (Q.T - identity(k, format='csc')).tocsr()[:k - 1]
-    A = vstack([balance, np.ones((1, k))]).tocsc()          # one balance row → Σπ = 1
-    b = np.zeros(k)
-    b[-1] = 1.0
-    pi = spsolve(A, b, permc_spec='MMD_AT_PLUS_A')
+    coo = (identity(k, format='csr') - Q).tocoo()
+    keep = coo.col != start
+    M = csc_matrix((np.r_[coo.data[keep], np.ones(k)],
+                    (np.r_[coo.row[keep], np.arange(k)], np.r_[coo.col[keep], np.full(k, start)])),
+                   shape=(k, k))
+    e = np.zeros(k)
+    e[start] = 1.0
+    pi = splu(M).solve(e, trans='T')
     pi = np.maximum(pi, 0.0)
     pi /= pi.sum()
     if np.abs(Q.T @ pi - pi).max() > STATIONARY_TOL:
@@ -283,7 +308,7 @@ class UAM(Domain):
         """d_i(ρ): most consecutive minutes V_i's goal fails from the empty hub (cached)."""
         key = hashlib.sha1(strategy.action.tobytes() + strategy.memory.tobytes()).hexdigest()
         if key not in self._worst:
-            self._worst[key] = uam_lp.worst_waits(self.game, self.spec, strategy)
+            self._worst[key] = worst_case.worst_waits(self.game, self.spec, strategy)
         return self._worst[key]
 
     def lp(self, p) -> float:
@@ -304,9 +329,9 @@ class UAM(Domain):
         (expected reading) or the exact optimum T* (worst-case reading)."""
         if self.cost == 'worst_case':
             fifo = fifo_table(self.spec, self.fields)
-            return uam_lp.worst_case_search(self.game, self.spec, self.fields, self.hub,
-                                            np.asarray(p, dtype=float), fifo,
-                                            self.exact.d_cap)[1]
+            return worst_case.worst_case_search(self.game, self.spec, self.fields, self.hub,
+                                                np.asarray(p, dtype=float), fifo,
+                                                self.exact.d_cap)[1]
         return self.lp(p)
 
     # -- strategies -------------------------------------------------------------------
@@ -335,20 +360,25 @@ class UAM(Domain):
             self._family = out
         return self._family
 
-    def synthesize(self, p, with_costs: bool = False, method: str = 'cg'):
+    def synthesize(self, p, with_costs: bool = False, method: str = 'cg', warm=None):
         """The optimal verified strategy at p under the configured cost (``uam_lp``).
 
         expected: the bounded-wait LP raised in d, derandomised (``method``: ``cg`` column
-        generation, or ``highs``, the reference path, for comparison); worst_case: the least
-        max_i q_i·d_i by binary search over safety games.  Off the strategy's safety region
+        generation; ``cg-cold`` and ``highs``, the previous and the reference paths, for
+        comparison); worst_case: the least max_i q_i·d_i by binary search over safety games.
+        ``warm``: strategies already held (e.g. synthesized at other p, a runtime library's)
+        that seed the column generation where they fit (``bounded_wait_search``); the value
+        reached and its certificate do not depend on them.  Off the strategy's safety region
         (only after a switch) it plays FIFO.  With ``with_costs``: (strategy, trace).
         """
         p = np.asarray(p, dtype=float)
         fifo = fifo_table(self.spec, self.fields)
         if self.cost == 'worst_case':
-            st, value, bounds = uam_lp.worst_case_search(self.game, self.spec, self.fields,
-                                                         self.hub, p, fifo, self.exact.d_cap)
+            st, value, bounds = worst_case.worst_case_search(self.game, self.spec, self.fields,
+                                                             self.hub, p, fifo,
+                                                             self.exact.d_cap)
             trace = [{'value': value, 'bounds': bounds.tolist()}]
+            cost = float(self.evaluate(st, p))
         else:
             bound = (self.lower_bound(p) if method == 'cg' else
                      uam_lp.lp_value(self.game, self.spec, self.fields, self.hub,
@@ -356,13 +386,14 @@ class UAM(Domain):
                                      method))
             st, trace = uam_lp.bounded_wait_search(
                 self.game, self.spec, self.fields, self.hub, p, bound, fifo,
-                lambda s: self.evaluate(s, p), method=method, **self.exact.search())
+                lambda s: self.evaluate(s, p), method=method, warm=list(warm or ()),
+                **self.exact.search())
+            cost = trace[-1]['exact']                   # self.evaluate(st, p), just computed
         res = check_strategy(self.game, self.spec, st, self.game.init)
         if not res.ok:
             raise VerificationError(f'exact UAM strategy at p = {p.tolist()} fails the '
                                     f'checker: {res.message}')
-        st.meta.update({'p': [float(x) for x in p], 'cost': float(self.evaluate(st, p)),
-                        'reading': self.cost})
+        st.meta.update({'p': [float(x) for x in p], 'cost': cost, 'reading': self.cost})
         return (st, trace) if with_costs else st
 
     def uninformed(self) -> Strategy:

@@ -7,11 +7,13 @@ sure-winning region the request MDP's occupation-measure LP (Puterman 1994, §8.
 Altman 1999 for the max-of-expectations constraint form) gives the least expected cost
 max_i (L_i + q_i·P(full)·H) of the domain's reading.  It is solved exactly by column
 generation over deterministic policies (``rsr_ros.core.cmdp``: policy-iteration pricing,
-certified upper and lower bounds), its optimal mixture rounded to one deterministic policy by
-exact evaluation, and turned into a finite-memory strategy whose memory is the counters'
-excess over the hub's age cap.  ``product_lp`` (HiGHS on the sparse LP, with max-probability
-derandomisation) is the general reference path, used where a chain is not unichain.  See
-docs/uam.md ("Exact synthesis").
+certified upper and lower bounds; strategies already held, ``warm``, can seed it), its
+optimal mixture rounded to one deterministic policy by exact evaluation
+(``rsr_ros.core.rounding``), and turned into a finite-memory strategy whose memory is the
+counters' excess over the hub's age cap.
+``product_lp`` (HiGHS on the sparse LP, with max-probability derandomisation) is the general
+reference path, used where a chain is not unichain.  The worst-case reading is
+``rsr_ros.domains.uam.worst_case``.  See docs/uam.md ("Exact synthesis").
 """
 from __future__ import annotations
 
@@ -21,8 +23,7 @@ import numpy as np
 from scipy.optimize import linprog
 from scipy.sparse import coo_matrix, vstack
 
-from rsr_ros.core import cmdp
-from rsr_ros.core.check import strategy_loop
+from rsr_ros.core import cmdp, rounding
 from rsr_ros.core.game import NO_ACTION, Strategy
 from rsr_ros.domains.uam.game import HOLD, NONE
 
@@ -34,9 +35,11 @@ ROUND_STEPS, ROUND_TOL = 30, 1e-6
 #: The bound search raises d_i for each vertiport whose counter the LP optimum drives to its
 #: bound with at least this fraction of the largest such mass (``bound_mass``).
 BIND_FRACTION = 0.1
-#: The two ways to solve the occupation LP: column generation (fast, the default) and HiGHS
-#: on the sparse LP with max-probability derandomisation (the general reference path).
-METHODS = ('cg', 'highs')
+#: The ways to solve the occupation LP: column generation seeded across the bound search and
+#: rounded on the LP's face (the default); 'cg-cold', the method before (every LP from the
+#: most urgent policy, the LP-relaxation rounding), kept for comparison; HiGHS on the sparse
+#: LP with max-probability derandomisation (the general reference path).
+METHODS = ('cg', 'cg-cold', 'highs')
 
 
 @dataclass
@@ -58,38 +61,41 @@ def _excess_tuples(bounds, K):
 
 
 def build_product(game, spec, fields, hub, bounds) -> Product:
-    """The product game with counters bounded by ``bounds`` and its safety fixpoint."""
+    """The product game with counters bounded by ``bounds`` and its safety fixpoint.
+
+    Nodes are numbered by excess tuple (``_excess_tuples`` order), then hub state.
+    """
     bounds = np.asarray(bounds, dtype=np.int64)
     K, a = hub.K, fields['a']
     S, E, A = game.delta.shape
-    index, st, ex = {}, [], []
-    count = 0
-    for x in _excess_tuples(bounds, K):
-        xv = np.array(x)
-        valid = np.all((xv == 0) | (a == K), axis=1) & np.all(a + xv <= bounds, axis=1)
-        idx = np.full(S, -1, dtype=np.int64)
-        k = np.flatnonzero(valid)
-        idx[k] = count + np.arange(len(k))
-        count += len(k)
-        index[x] = idx
-        st.append(k)
-        ex.append(np.broadcast_to(xv, (len(k), 3)))
-    state, excess = np.concatenate(st), np.concatenate(ex)
-    c = fields['a'][state] + excess                                  # [V, 3]
+    top = np.maximum(bounds - K, 0)
+    # excess x_i > 0 only where a_i is capped at K, and a_i + x_i <= d_i: [x_i, s] per i
+    valid = [((np.arange(t + 1)[:, None] == 0) | (a[None, :, i] == K))
+             & (a[None, :, i] + np.arange(t + 1)[:, None] <= bounds[i])
+             for i, t in enumerate(top)]
+    grid = (valid[0][:, None, None] & valid[1][None, :, None]
+            & valid[2][None, None, :]).reshape(-1, S)                # [X, S]
+    flat = np.flatnonzero(grid)
+    table = np.full(grid.shape, -1, dtype=np.int64)
+    table.flat[flat] = np.arange(len(flat))
+    index = dict(zip(_excess_tuples(bounds, K), table))
+    code, state = np.divmod(flat, S)
+    excess = np.stack([code // ((top[1] + 1) * (top[2] + 1)),
+                       code // (top[2] + 1) % (top[1] + 1), code % (top[2] + 1)], axis=1)
+    c = a[state] + excess                                            # [V, 3]
     s2 = game.delta[state]                                           # [V, E, A]
-    a2 = fields['a'][s2]                                             # [V, E, A, 3]
+    a2 = a[s2]                                                       # [V, E, A, 3]
     c2 = np.where(a2 == 0, 0, c[:, None, None, :] + 1)
     safe = np.all(c2 <= bounds, axis=3)
     x2 = np.where(safe[..., None], c2 - a2, 0)
-    radix = np.array([(b + 1) for b in np.maximum(bounds - K, 0)])
-    code2 = (x2[..., 0] * radix[1] + x2[..., 1]) * radix[2] + x2[..., 2]
-    table = np.stack([index[x] for x in _excess_tuples(bounds, K)])   # [X, S]
+    code2 = (x2[..., 0] * (top[1] + 1) + x2[..., 1]) * (top[2] + 1) + x2[..., 2]
     succ = np.where(safe, table[code2, s2], -1)
-    sys_ok = spec.sys_safe[state]
+    sys_ok = spec.sys_safe[state] & (succ >= 0)
+    env = spec.env_safe[state]
     win = np.ones(len(state), dtype=bool)
     while True:                                   # greatest fixpoint: ν W. Cpre(W)
-        ok = sys_ok & (succ >= 0) & win[np.maximum(succ, 0)]
-        new = win & np.all(~spec.env_safe[state] | ok.any(axis=2), axis=1)
+        ok = sys_ok & win[np.maximum(succ, 0)]
+        new = win & np.all(~env | ok.any(axis=2), axis=1)
         if (new == win).all():
             break
         win = new
@@ -111,6 +117,17 @@ def init_node(game, product: Product) -> int:
     """The product node of the empty hub with zero counters (-1 if it loses)."""
     v = int(product.index[(0, 0, 0)][int(np.flatnonzero(game.init)[0])])
     return v if v >= 0 and product.win[v] else -1
+
+
+def node_of(product: Product, K: int, state, excess) -> np.ndarray:
+    """The product nodes of (hub state, counter excess) pairs, -1 where there is none."""
+    state, excess = np.asarray(state), np.asarray(excess).reshape(-1, 3)
+    top = np.maximum(product.bounds - K, 0)
+    inside = np.all((excess >= 0) & (excess <= top), axis=1)
+    x = np.where(inside[:, None], excess, 0)
+    code = (x[:, 0] * (top[1] + 1) + x[:, 1]) * (top[2] + 1) + x[:, 2]
+    table = np.stack([product.index[t] for t in _excess_tuples(product.bounds, K)])
+    return np.where(inside, table[code, state], -1)
 
 
 def effective_q(spec, p) -> np.ndarray:
@@ -170,6 +187,62 @@ def urgent_policy(fields, product: Product) -> np.ndarray:
     return np.where(product.ok.any(axis=2), score.argmax(axis=2), NO_ACTION).astype(np.int64)
 
 
+# -- warm starts: policies of other products and strategies as seeds ---------------------
+def seed_policy(fields, K: int, product: Product, state, excess, rows, whole: bool = False):
+    """A policy [V, E] on ``product`` that plays ``rows`` [n, E] at the nodes (state, excess)
+    and the most urgent safe grant elsewhere (and where a row's action is not allowed here).
+
+    With ``whole``: None unless every given node exists, wins and allows its row (the seed is
+    then exactly that policy where it was played).
+    """
+    v = node_of(product, K, state, excess)
+    keep = v >= 0
+    keep[keep] = product.win[v[keep]]
+    v, rows = v[keep], np.asarray(rows)[keep]
+    v, first = np.unique(v, return_index=True)
+    rows = rows[first]
+    E = rows.shape[1] if rows.ndim == 2 else 0
+    ok = (rows >= 0) & product.ok[v[:, None], np.arange(E)[None, :], np.maximum(rows, 0)]
+    played = (rows >= 0) & product.ok[v].any(axis=2)
+    if whole and (not keep.all() or (played & ~ok).any()):
+        return None
+    policy = urgent_policy(fields, product)
+    policy[v] = np.where(ok, rows, policy[v])
+    return policy
+
+
+def strategy_nodes(game, spec, fields, strategy: Strategy):
+    """(state, counter excess [n, 3], action rows [n, E]) of the (memory, state) pairs that
+    ``strategy`` reaches from the empty hub in its initial memory, with the wait counters
+    c_i of the first play that reaches each pair (breadth first)."""
+    S, E = spec.env_safe.shape
+    a = fields['a']
+    s0 = int(np.flatnonzero(game.init)[0])
+    m_of, s_of = [np.array([strategy.initial_memory])], [np.array([s0])]
+    c_of = [a[[s0]]]
+    seen = np.zeros(strategy.num_memory * S, dtype=bool)
+    seen[strategy.initial_memory * S + s0] = True
+    m, st, c = m_of[0], s_of[0], c_of[0]
+    while len(m):
+        act = strategy.action[m, st]                                  # [n, E]
+        live = spec.env_safe[st] & (act >= 0)
+        i, e = np.nonzero(live)
+        s2 = game.delta[st[i], e, act[i, e]]
+        m2 = strategy.memory[m[i], st[i], e].astype(np.int64)
+        c2 = np.where(a[s2] == 0, 0, c[i] + 1)
+        key = m2 * S + s2
+        key, first = np.unique(key, return_index=True)
+        new = ~seen[key]
+        key, first = key[new], first[new]
+        seen[key] = True
+        m, st, c = key // S, key % S, c2[first]
+        m_of.append(m)
+        s_of.append(st)
+        c_of.append(c)
+    m, st, c = np.concatenate(m_of), np.concatenate(s_of), np.concatenate(c_of)
+    return st, c - a[st], strategy.action[m, st]
+
+
 def derandomise(spec, fields, product: Product, y) -> tuple[np.ndarray, int]:
     """A deterministic policy [V, E]: the LP's most used action; elsewhere the most urgent.
 
@@ -197,33 +270,28 @@ def product_mdp(game, spec, fields, hub, product: Product, p) -> cmdp.InputMDP:
 
 def lp_value(game, spec, fields, hub, product: Product, p, method: str = 'cg') -> float:
     """The LP optimum of ``product_lp``, exactly by column generation (HiGHS if multichain)."""
-    if init_node(game, product) < 0:
-        return float('inf')
-    if method == 'highs':
-        return product_lp(game, spec, fields, hub, product, p)[0]
-    try:
-        mdp = product_mdp(game, spec, fields, hub, product, p)
-        return cmdp.solve_minmax(mdp, urgent_policy(fields, product)).value
-    except cmdp.MultichainError:
-        return product_lp(game, spec, fields, hub, product, p)[0]
+    return solve_product(game, spec, fields, hub, product, p, method)[0]
 
 
-def solve_product(game, spec, fields, hub, product: Product, p, method: str = 'cg'):
+def solve_product(game, spec, fields, hub, product: Product, p, method: str = 'cg',
+                  warm=()):
     """The occupation LP on ``product``: (value, node mass [V], solution for ``round_product``).
 
-    ``cg``: column generation (``rsr_ros.core.cmdp``), and where a chain is not unichain, or
-    with ``highs``: HiGHS on ``product_lp``.  (inf, None, None) if the empty hub loses.
+    ``cg``/``cg-cold``: column generation (``rsr_ros.core.cmdp``; ``cg`` seeds its master
+    with the product policies ``warm``), and where a chain is not unichain, or with
+    ``highs``: HiGHS on ``product_lp``.  (inf, None, None) if the empty hub loses.
     """
     if method not in METHODS:
         raise ValueError(f'method must be one of {list(METHODS)}, got {method!r}')
     if init_node(game, product) < 0:
         return float('inf'), None, None
-    if method == 'cg':
+    if method != 'highs':
         try:
             mdp = product_mdp(game, spec, fields, hub, product, p)
-            sol = cmdp.solve_minmax(mdp, urgent_policy(fields, product))
+            sol = cmdp.solve_minmax(mdp, urgent_policy(fields, product), warm,
+                                    cold=method == 'cg-cold')
             mass = sum(w * ev.mass for w, ev in zip(sol.weights, sol.evaluations))
-            return sol.value, mass, ('cg', mdp, sol)
+            return sol.value, mass, (method, mdp, sol)
         except cmdp.MultichainError:
             pass                                # not unichain: the general LP below
     val, y = product_lp(game, spec, fields, hub, product, p)
@@ -233,23 +301,25 @@ def solve_product(game, spec, fields, hub, product: Product, p, method: str = 'c
 def round_product(spec, fields, product: Product, solution) -> tuple[np.ndarray, int]:
     """(deterministic policy [V, E], slots where the optimal solution randomises).
 
-    Column generation's mixture is rounded by exact evaluation (``cmdp.round_mixture``),
-    HiGHS's occupation by ``derandomise``.  Off the random slots (inputs of probability 0,
-    losing nodes) the most urgent safe grant is played.
+    Column generation's mixture is rounded by exact evaluation (``rounding.round_mixture``;
+    ``cg-cold``: ``rounding.round_mixture_lp``), HiGHS's occupation by ``derandomise``.  Off
+    the random slots (inputs of probability 0, losing nodes) the most urgent safe grant is
+    played.
     """
-    if solution[0] == 'cg':
-        _kind, mdp, sol = solution
+    if solution[0] != 'highs':
+        kind, mdp, sol = solution
         base = urgent_policy(fields, product)
-        pol, _ev, mixed = cmdp.round_mixture(mdp, sol, ROUND_STEPS, ROUND_TOL)
+        how = rounding.round_mixture if kind == 'cg' else rounding.round_mixture_lp
+        pol, _ev, mixed = how(mdp, sol, ROUND_STEPS, ROUND_TOL)
         base[mdp.vv, mdp.ee] = pol[mdp.vv, mdp.ee]
         return base, mixed
     return derandomise(spec, fields, product, solution[1])
 
 
-def exact_policy(game, spec, fields, hub, product: Product, p, method: str = 'cg'):
+def exact_policy(game, spec, fields, hub, product: Product, p, method: str = 'cg', warm=()):
     """(LP value, deterministic policy [V, E], slots where the optimal solution randomises):
     ``solve_product`` then ``round_product``.  (inf, None, 0) if the empty hub loses."""
-    val, _mass, solution = solve_product(game, spec, fields, hub, product, p, method)
+    val, _mass, solution = solve_product(game, spec, fields, hub, product, p, method, warm)
     if solution is None:
         return val, None, 0
     policy, mixed = round_product(spec, fields, product, solution)
@@ -289,34 +359,28 @@ def to_strategy(game, spec, fields, hub, product: Product, policy, fallback,
     used = sorted({tuple(x) for x in product.excess[seen].tolist()} | {(0, 0, 0)})
     used.remove((0, 0, 0))
     used = [(0, 0, 0)] + used
-    mem_of = {x: m for m, x in enumerate(used)}
     FB = len(used)
-    action = np.full((FB + 1, S, E), NO_ACTION, dtype=np.int64)
-    memory = np.zeros((FB + 1, S, E), dtype=np.int64)
-    s_all = np.arange(S)
+    top = np.maximum(product.bounds - hub.K, 0) + 1
+
+    def code(x):                                # an excess vector's index in ``memory_of``
+        return (x[..., 0] * top[1] + x[..., 1]) * top[2] + x[..., 2]
+    memory_of = np.full(int(np.prod(top)), FB, dtype=np.int64)
+    memory_of[code(np.array(used))] = np.arange(FB)
     back = product.index[(0, 0, 0)]
     exact = np.all(fields['a'] < hub.K, axis=1) & (back >= 0)
     exact[exact] = product.win[back[exact]]
-
-    def fallback_rows(m, rows):
-        act = fallback[rows]
-        action[m, rows] = act
-        s2 = game.delta[rows[:, None], np.arange(E)[None, :], np.where(act >= 0, act, HOLD)]
-        memory[m, rows] = np.where(exact[s2], 0, FB)
-
-    for m, x in enumerate(used):
-        v = product.index[x]
-        good = (v >= 0)
-        good[good] = product.win[v[good]]
-        rows = s_all[good]
-        pol = policy[v[rows]]
-        action[m, rows] = pol
-        nxt = product.succ[v[rows][:, None], np.arange(E)[None, :], np.maximum(pol, 0)]
-        ex = product.excess[np.maximum(nxt, 0)]
-        code = np.array([mem_of.get(tuple(r), FB) for r in ex.reshape(-1, 3).tolist()])
-        memory[m, rows] = np.where(nxt >= 0, code.reshape(nxt.shape), FB)
-        fallback_rows(m, s_all[~good])
-    fallback_rows(FB, s_all)
+    # the fallback table in every memory, then the policy at the winning nodes of used excess
+    s2 = game.delta[np.arange(S)[:, None], np.arange(E)[None, :],
+                    np.where(fallback >= 0, fallback, HOLD)]
+    action = np.repeat(fallback[None].astype(np.int64), FB + 1, axis=0)
+    memory = np.repeat(np.where(exact[s2], 0, FB)[None], FB + 1, axis=0)
+    m_of = memory_of[code(product.excess)]
+    v = np.flatnonzero(product.win & (m_of < FB))
+    pol = policy[v]
+    nxt = product.succ[v[:, None], np.arange(E)[None, :], np.maximum(pol, 0)]
+    action[m_of[v], product.state[v]] = pol
+    memory[m_of[v], product.state[v]] = np.where(
+        nxt >= 0, memory_of[code(product.excess[np.maximum(nxt, 0)])], FB)
     action = np.where(spec.env_safe[None], action, NO_ACTION)
     memory = np.where(spec.env_safe[None], memory, 0)
     return Strategy(action.astype(np.int32), memory.astype(np.int32), 0, meta=meta)
@@ -337,7 +401,7 @@ def raised_bounds(bounds, at_bound, K: int, d_max: int, growth: float) -> np.nda
 
 def bounded_wait_search(game, spec, fields, hub, p, lower_bound: float, fallback, evaluate,
                         *, d_start: int, d_max: int, tol: float, stall_tol: float,
-                        stall_steps: int, growth: float, method: str = 'cg'):
+                        stall_steps: int, growth: float, method: str = 'cg', warm=()):
     """Raise the wait bounds d = (d_A, d_B, d_C) from ``d_start`` until the LP value meets
     ``lower_bound`` or stops improving, then derandomise the last (least) LP's optimum.
 
@@ -346,14 +410,21 @@ def bounded_wait_search(game, spec, fields, hub, p, lower_bound: float, fallback
     the value is within ``tol`` (relative) of ``lower_bound`` ('met'), when each of the last
     ``stall_steps`` raises lowered it by less than ``stall_tol`` (relative; 'stalled'), or when
     no bound can be raised below ``d_max`` ('cap', a safety cap).  ``evaluate(strategy)`` is
-    the exact Markov-chain cost; ``method`` as in ``solve_product``.  Returns (the strategy,
-    the per-step trace [{d, lp, at_bound}], the last step with exact, mixed, memory).
+    the exact Markov-chain cost; ``method`` as in ``solve_product``.  With ``cg`` each
+    strategy of ``warm`` (hub strategies, e.g. synthesized at other p) seeds the master of the
+    first LP whose product admits it whole (``seed_policy``): the values and bounds found do
+    not depend on them.  Returns (the strategy, the per-step trace [{d, lp, at_bound}], the
+    last step with exact, mixed, memory).
     """
     bounds = np.full(3, d_start, dtype=np.int64)
     trace, values, last = [], [], None
+    held = [strategy_nodes(game, spec, fields, st) for st in warm] if method == 'cg' else []
     while True:
         product = build_product(game, spec, fields, hub, bounds)
-        val, mass, solution = solve_product(game, spec, fields, hub, product, p, method)
+        fits = [seed_policy(fields, hub.K, product, *h, whole=True) for h in held]
+        seeds = [pol for pol in fits if pol is not None]
+        held = [h for h, pol in zip(held, fits) if pol is None]
+        val, mass, solution = solve_product(game, spec, fields, hub, product, p, method, seeds)
         at = bound_mass(fields, product, mass) if solution is not None else np.zeros(3)
         trace.append({'d': bounds.tolist(), 'lp': None if solution is None else val,
                       'at_bound': at.tolist()})
@@ -386,75 +457,3 @@ def bounded_wait_search(game, spec, fields, hub, p, lower_bound: float, fallback
                     'relative_gap': (exact - lower_bound) / lower_bound if lower_bound > 0
                     else 0.0})
     return st, trace
-
-
-def worst_waits(game, spec, strategy: Strategy) -> np.ndarray:
-    """Compute d_i(ρ), the most consecutive minutes F_i fails on a play from the empty hub.
-
-    Longest paths in the closed loop's F_i-free part (a DAG when ρ wins); inf if unbounded.
-    """
-    node_state, src, dst, _bad, node_memory = strategy_loop(game, spec, strategy)
-    N = len(node_state)
-    start = np.flatnonzero(game.init[node_state] & (node_memory == strategy.initial_memory))
-    reach = np.zeros(N, dtype=bool)
-    reach[start] = True
-    while True:
-        new = reach.copy()
-        new[dst[reach[src]]] = True
-        if (new == reach).all():
-            break
-        reach = new
-    out = np.zeros(3)
-    for i, F in enumerate(spec.guarantees):
-        off = reach & ~F[node_state]
-        e = off[src] & off[dst]
-        s_e, d_e = src[e], dst[e]
-        length = off.astype(np.int64)
-        for _ in range(N + 1):
-            new = length.copy()
-            np.maximum.at(new, d_e, length[s_e] + 1)
-            if (new == length).all():
-                break
-            length = new
-        else:
-            out[i] = np.inf
-            continue
-        out[i] = float(length.max()) if off.any() else 0.0
-    return out
-
-
-def worst_case_search(game, spec, fields, hub, p, fallback, d_cap: int):
-    """Find min over strategies of max_i q_i·d_i (the paper's worst-case reading).
-
-    Binary search over the value T, each T a safety game with bounds d_i = floor(T / q_i)
-    (capped at ``d_cap``); its winner plays the most urgent safe grant.
-
-    Returns (strategy, value T*, bounds).
-    """
-    q = np.asarray(p, dtype=float)[:3]
-    values = sorted({float(qi * k) for qi in q if qi > 0 for k in range(d_cap + 1)})
-
-    def bounds_for(T):
-        return np.array([min(int(np.floor(T / qi + 1e-9)), d_cap) if qi > 0 else d_cap
-                         for qi in q])
-
-    def wins(T):
-        pr = build_product(game, spec, fields, hub, bounds_for(T))
-        return pr if init_node(game, pr) >= 0 else None
-
-    lo, hi = 0, len(values) - 1
-    if wins(values[hi]) is None:
-        raise ValueError(f'no strategy bounds every wait by {d_cap} minutes')
-    while lo < hi:
-        mid = (lo + hi) // 2
-        if wins(values[mid]) is not None:
-            hi = mid
-        else:
-            lo = mid + 1
-    T = values[lo]
-    pr = wins(T)
-    policy, _ = derandomise(spec, fields, pr, np.zeros(pr.succ.shape))
-    b = bounds_for(T)
-    st = to_strategy(game, spec, fields, hub, pr, policy, fallback,
-                     {'kind': 'worst-case', 'bounds': b.tolist(), 'value': T})
-    return st, T, b
