@@ -88,3 +88,46 @@ def test_multichain_policy_is_refused():
                         np.ones((2, 1)), np.ones(2, dtype=bool), 0)
     with pytest.raises(cmdp.MultichainError):
         mdp.evaluate(np.zeros((2, 1), dtype=np.int64))
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_warm_and_cold_paths_reach_the_same_certified_value(seed):
+    """The previous loop (cold) and the seeded one give the direct LP's value; seeds that are
+    not policies here (wrong shape, a disallowed or missing action) are skipped."""
+    succ, allowed, q, cost = random_mdp(seed)
+    mdp = cmdp.InputMDP(succ, allowed, q, cost, np.ones(len(succ), dtype=bool), 0)
+    start = np.zeros(q.shape, dtype=np.int64)
+    exact = direct_lp(succ, allowed, q, cost)
+    cold = cmdp.solve_minmax(mdp, start, cold=True)
+    v, e, a = np.argwhere(~allowed)[0]
+    disallowed = start.copy()
+    disallowed[v, e] = a
+    bad = [np.zeros((2, 2), dtype=np.int64), np.full(q.shape, -1), disallowed]
+    warm = cmdp.solve_minmax(mdp, start, warm=bad + cold.policies)
+    for sol in (cold, warm):
+        assert abs(sol.value - exact) < TOL and sol.value - sol.lower < TOL
+        mix = sum(w * ev.cost for w, ev in zip(sol.weights, sol.evaluations))
+        assert mix.max() <= sol.value + TOL
+        assert all(mdp.valid(pol) for pol in sol.policies)
+    assert len(warm.policies) >= len(cold.policies)           # every cold column was a seed
+
+
+@pytest.mark.parametrize('seed', range(4))
+def test_face_holds_the_mixture_and_both_roundings_are_valid(seed):
+    """Every policy of the optimal mixture plays greedy actions (the face) where it has mass,
+    the face's own policy has the LP value as its λ-weighted gain, and both roundings return
+    an allowed policy between the value and the best mixed policy."""
+    succ, allowed, q, cost = random_mdp(seed)
+    mdp = cmdp.InputMDP(succ, allowed, q, cost, np.ones(len(succ), dtype=bool), 0)
+    sol = cmdp.solve_minmax(mdp, np.zeros(q.shape, dtype=np.int64))
+    greedy, base = rounding.face(mdp, sol)
+    for w, pol, ev in zip(sol.weights, sol.policies, sol.evaluations):
+        if w > 1e-9:
+            played = ev.mass[mdp.vv] > 1e-12
+            assert greedy[np.arange(len(mdp.vv)), pol[mdp.vv, mdp.ee]][played].all()
+    assert abs(sol.lam @ mdp.evaluate(base).cost - sol.value) < TOL
+    used = min(e.cost.max() for w, e in zip(sol.weights, sol.evaluations) if w > 0)
+    for how in (rounding.round_mixture, rounding.round_mixture_lp):
+        pol, ev, _mixed = how(mdp, sol, 10, 1e-9)
+        assert mdp.valid(pol) and sol.value - TOL <= ev.cost.max() <= used + TOL
+        assert np.allclose(ev.cost, mdp.evaluate(pol).cost)

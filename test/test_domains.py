@@ -1,5 +1,6 @@
 """The Domain protocol: both domains implement it, one fingerprint helper, no import cycle."""
 import ast
+import inspect
 import json
 import subprocess
 import sys
@@ -63,6 +64,8 @@ def test_both_domains_declare_and_satisfy_the_protocol(domain):
     assert domain.game.init[domain.round_start] and win[domain.round_start]
     assert domain.config_path.endswith(f'{domain.name}.yaml')
     assert type(domain).from_config(domain.config_path).fingerprint() == domain.fingerprint()
+    warm = inspect.signature(domain.synthesize).parameters['warm']    # optional, everywhere
+    assert warm.default is None and warm.kind is inspect.Parameter.POSITIONAL_OR_KEYWORD
 
 
 def test_cost_model_says_whether_assumption2_holds(domain):
@@ -93,6 +96,8 @@ def test_service_robot_details_and_optimum_agree_with_its_strategy():
         ' → '.join(order)
     assert robot.optimum(robot.candidates[0]) == pytest.approx(
         robot.evaluate(st, robot.candidates[0]))
+    again = robot.synthesize(robot.candidates[0], warm=[st])     # ignored: the same strategy
+    assert np.array_equal(again.action, st.action) and np.array_equal(again.memory, st.memory)
 
 
 def test_a_domain_missing_a_member_cannot_be_built():

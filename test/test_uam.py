@@ -116,6 +116,21 @@ def test_each_candidate_optimal_at_its_own_p(small):
         assert abs(st.meta['cost'] - small.lower_bound(p)) < 1e-6
 
 
+def test_synthesis_warm_started_from_held_strategies_is_as_good(small):
+    """synthesize(p, warm=...) with the candidates' strategies (a library's): the same bounds
+    and LP value as a cold start, a verified strategy whose exact cost (checked by power
+    iteration) is no lower than the LP value and within the rounding's tolerance of it."""
+    held = [small.synthesize(q) for q in small.candidates]
+    p = np.array([0.05, 0.5, 0.15, 0.3])
+    cold, warm = small.synthesize(p), small.synthesize(p, warm=held)
+    assert warm.meta['d'] == cold.meta['d']
+    assert abs(warm.meta['lp_value'] - cold.meta['lp_value']) < 1e-9
+    assert check_strategy(small.game, small.spec, warm, small.win).ok
+    assert abs(power_cost(small, warm, p) - warm.meta['cost']) < 1e-6
+    assert warm.meta['lp_value'] - EXACT_TOL <= warm.meta['cost'] <= warm.meta['lp_value'] * (
+        1 + 1e-4)
+
+
 def _padded(strategies):
     """Action and memory tables of strategies stacked to a common memory size."""
     M = max(s.num_memory for s in strategies)

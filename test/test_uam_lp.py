@@ -195,9 +195,10 @@ SEARCH = {'d_start': 4, 'd_max': 12, 'tol': 1e-6, 'stall_tol': 1e-3, 'stall_step
 
 
 def test_fast_and_slow_paths_trace_the_same_bounds_and_values():
-    """bounded_wait_search on both paths (the slow one: HiGHS + max-probability rounding)
-    raises the same bounds d through the same LP values, which never rise; the strategy is
-    the last LP's, derandomised, verified, and no cheaper than the bound."""
+    """bounded_wait_search on every path (cg, the previous cg-cold, and HiGHS with
+    max-probability rounding) raises the same bounds d through the same LP values, which
+    never rise; the strategy is the last LP's, derandomised, verified, and no cheaper than
+    the bound."""
     hub, game, spec, fields = _hub(MEDIUM)
     fifo = fifo_table(spec, fields)
     p = np.array([0.3, 0.15, 0.15, 0.4])
@@ -208,18 +209,75 @@ def test_fast_and_slow_paths_trace_the_same_bounds_and_values():
     runs = {m: L.bounded_wait_search(game, spec, fields, hub, p, bound, fifo, cost, method=m,
                                      **SEARCH) for m in L.METHODS}
     (fast_st, fast), (slow_st, slow) = runs['cg'], runs['highs']
-    assert [t['d'] for t in fast] == [t['d'] for t in slow]
-    for t, u in zip(fast, slow):
-        assert (t['lp'] is None) == (u['lp'] is None)
-        assert t['lp'] is None or abs(t['lp'] - u['lp']) < VALUE_TOL
+    for other in (slow, runs['cg-cold'][1]):
+        assert [t['d'] for t in fast] == [t['d'] for t in other]
+        for t, u in zip(fast, other):
+            assert (t['lp'] is None) == (u['lp'] is None)
+            assert t['lp'] is None or abs(t['lp'] - u['lp']) < VALUE_TOL
     values = [t['lp'] for t in fast if t['lp'] is not None]
     assert all(b <= a + VALUE_TOL for a, b in zip(values, values[1:]))
-    for st in (fast_st, slow_st):
+    for st in (fast_st, slow_st, runs['cg-cold'][0]):
         assert st.meta['d'] == fast[-1]['d'] and st.meta['stop'] in ('met', 'stalled', 'cap')
         assert st.meta['lp_value'] >= bound - VALUE_TOL
         assert cost(st) >= st.meta['lp_value'] - VALUE_TOL
         assert check_strategy(game, spec, st, game.init).ok
     assert abs(cost(fast_st) - fast[-1]['exact']) < TOL
+
+
+def test_a_strategy_maps_back_to_its_product_policy():
+    """strategy_nodes + seed_policy invert to_strategy: the product policy is recovered at
+    every node the strategy reaches; a product with a smaller bound does not admit it whole,
+    and one whose nodes all exist admits it (the rest plays the most urgent grant)."""
+    hub, game, spec, fields = _hub(MEDIUM)
+    p = np.array([0.3, 0.15, 0.15, 0.4])
+    product = L.build_product(game, spec, fields, hub, [6, 6, 6])
+    _val, policy, _mixed = L.exact_policy(game, spec, fields, hub, product, p)
+    st = L.to_strategy(game, spec, fields, hub, product, policy, fifo_table(spec, fields), {})
+    state, excess, rows = L.strategy_nodes(game, spec, fields, st)
+    v = L.node_of(product, hub.K, state, excess)
+    assert (v >= 0).all() and len(np.unique(v)) == len(v)
+    seed = L.seed_policy(fields, hub.K, product, state, excess, rows, whole=True)
+    live = spec.env_safe[product.state[v]]
+    assert (seed[v][live] == policy[v][live]).all()
+    urgent = L.urgent_policy(fields, product)
+    rest = np.setdiff1d(np.flatnonzero(product.win), v)
+    assert (seed[rest] == urgent[rest]).all()
+    small = L.build_product(game, spec, fields, hub, [4, 4, 4])
+    assert L.seed_policy(fields, hub.K, small, state, excess, rows, whole=True) is None
+    bigger = L.build_product(game, spec, fields, hub, [7, 6, 8])
+    assert L.seed_policy(fields, hub.K, bigger, state, excess, rows, whole=True) is not None
+
+
+def test_warm_search_gives_the_same_values_and_a_verified_strategy(monkeypatch):
+    """Seeded with strategies already held (the cold run's own, and one at another p), the
+    search raises the same bounds through the same LP values, and its strategy passes the
+    checker at a cost no lower than its LP value; the own strategy seeds the last LP."""
+    hub, game, spec, fields = _hub(MEDIUM)
+    fifo = fifo_table(spec, fields)
+    p = np.array([0.3, 0.15, 0.15, 0.4])
+    bound = L.lp_value(game, spec, fields, hub, L.free_product(game, spec, hub), p)
+
+    def cost(st):
+        return performance(game, spec, fields, hub, st, p)['cost']
+    cold_st, cold = L.bounded_wait_search(game, spec, fields, hub, p, bound, fifo, cost,
+                                          **SEARCH)
+    other, _ = L.bounded_wait_search(game, spec, fields, hub, [0.1, 0.4, 0.1, 0.4], bound,
+                                     fifo, cost, **SEARCH)
+    seeded, solve = [], L.solve_product
+
+    def spy(*args):
+        seeded.append(len(args[-1]))
+        return solve(*args)
+    monkeypatch.setattr(L, 'solve_product', spy)
+    st, warm = L.bounded_wait_search(game, spec, fields, hub, p, bound, fifo, cost,
+                                     warm=[cold_st, other], **SEARCH)
+    assert seeded[-1] >= 1 and sum(seeded) <= 2             # each seeds one LP at most
+    assert [t['d'] for t in warm] == [t['d'] for t in cold]
+    for t, u in zip(warm, cold):
+        assert (t['lp'] is None) == (u['lp'] is None)
+        assert t['lp'] is None or abs(t['lp'] - u['lp']) < VALUE_TOL
+    assert check_strategy(game, spec, st, game.init).ok
+    assert cost(st) >= st.meta['lp_value'] - VALUE_TOL and st.meta['lp_value'] >= bound - TOL
 
 
 def test_raised_bounds_grow_only_where_the_optimum_binds():

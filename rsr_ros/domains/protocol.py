@@ -72,8 +72,13 @@ class Domain(Protocol):
         return game_fingerprint(self.game, self.spec)
 
     @abstractmethod
-    def synthesize(self, p) -> Strategy:
-        """The domain's cost-optimal (or best searched) winning strategy for p."""
+    def synthesize(self, p, warm=None) -> Strategy:
+        """The domain's cost-optimal (or best searched) winning strategy for p.
+
+        ``warm``: strategies already held (e.g. synthesized at other p, a runtime library's),
+        which a domain may use to start its search; the result's optimality does not depend
+        on them, and a domain without a use for them ignores them.
+        """
 
     @abstractmethod
     def costs(self, strategy: Strategy) -> np.ndarray:

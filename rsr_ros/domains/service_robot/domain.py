@@ -72,8 +72,11 @@ class ServiceRobot(KnowledgeGame, LinearDomain):
         strategy.meta.update({'p': q.tolist(), 'value': float(V[self.round_start])})
         return strategy, V
 
-    def synthesize(self, p) -> Strategy:
-        """The cost-optimal winning strategy for p (memoryless, lowest output on ties)."""
+    def synthesize(self, p, warm=None) -> Strategy:
+        """The cost-optimal winning strategy for p (memoryless, lowest output on ties).
+
+        ``warm`` is ignored: value iteration reaches the same exact fixed point from any start.
+        """
         return self._optimise(p)[0]
 
     def optimum(self, p) -> float:
