@@ -1,9 +1,12 @@
 """UAM benchmark: synthesis time per strategy (paper: 213 s each with Slugs) and the wall
 time of the 100-run Fig.-4 experiment, measured in one process on this machine.
 
-Exact synthesis (column generation, ``uam_lp`` method ``cg``) is timed at every candidate;
-the previous method (HiGHS on the sparse LP, method ``highs``) at one candidate (rush at A,
-whose bounds go 8/8/8, 8/9/9, 8/11/11) in the same run, for the ratio (skipped with ``quick``)."""
+Exact synthesis (column generation, ``uam_lp`` method ``cg``) is timed at every candidate and
+at the experiment's changed p (its bounds go up to 33/8/24 in seven LPs).  In the same run,
+for the ratios (skipped with ``quick``): the method before issue 17 (``cg-cold``: every LP's
+column generation cold, the LP-relaxation rounding) at the changed p and at every candidate,
+each measured right before the current one; and HiGHS on the sparse LP (``highs``) at one
+candidate (rush at A, whose bounds go 8/8/8, 8/9/9, 8/11/11)."""
 from __future__ import annotations
 
 import os
@@ -18,6 +21,26 @@ from rsr_ros.domains.uam import UAM
 
 #: The candidate timed with both methods (rush at A: three LPs, the slowest before).
 BASELINE_CANDIDATE = 1
+
+
+def _timed(d, p, method: str) -> dict:
+    """Wall and CPU seconds of one exact synthesis at p (the bound LP included), its bounds,
+    LP value, exact cost and relative gap to the liveness-free bound."""
+    d._lp.clear()                                         # time the bound's LP too
+    t, c = time.perf_counter(), time.process_time()
+    st = d.synthesize(p, method=method)
+    return {'seconds': round(time.perf_counter() - t, 3),
+            'cpu_seconds': round(time.process_time() - c, 3), 'd': st.meta['d'],
+            'lp_value': st.meta['lp_value'], 'cost': st.meta['cost'],
+            'relative_gap': round(st.meta['relative_gap'], 12)}
+
+
+def _previous_vs_current(d, p) -> dict:
+    """The method before (``cg-cold``) and the current one at p, back to back."""
+    old, new = _timed(d, p, 'cg-cold'), _timed(d, p, 'cg')
+    return {'p': [float(x) for x in p], 'previous': old, 'current': new,
+            'ratio_wall': round(old['seconds'] / new['seconds'], 1),
+            'ratio_cpu': round(old['cpu_seconds'] / new['cpu_seconds'], 1)}
 
 
 def run(quick: bool = False) -> dict:
@@ -41,6 +64,12 @@ def run(quick: bool = False) -> dict:
         per_strategy.append(round(time.perf_counter() - t, 3))
         cpu.append(round(time.process_time() - c, 3))
         gaps.append(round(st.meta['relative_gap'], 9))
+    changed = uam_experiment.Setup(d.experiment_cfg, d.candidates).changed
+    at_changed = _timed(d, changed, 'cg')
+    previous = None
+    if not quick:
+        previous = {'changed_p': _previous_vs_current(d, changed),
+                    'candidates': [_previous_vs_current(d, p) for p in d.candidates]}
     side = None
     if not quick:
         k = BASELINE_CANDIDATE
@@ -78,6 +107,8 @@ def run(quick: bool = False) -> dict:
         'synthesis_method': 'column generation (uam_lp method cg)',
         'relative_gap_to_bound': gaps,
         'target_seconds_per_strategy': 10,
+        'changed_p_synthesis': at_changed,
+        'side_by_side_previous': previous,
         'side_by_side_highs': side,
         'paper_slugs_seconds_per_strategy': 213,
         'experiment_runs': runs, 'experiment_wall_seconds': round(experiment, 2),
