@@ -10,8 +10,9 @@ improvement and shrinks fourfold otherwise; the best policy evaluated is returne
 
 * ``round_mixture`` (the default) stays on the *face* of the LP's duals λ: a policy that plays,
   at every slot, an action greedy for the λ-weighted bias of a λ-optimal policy has the least
-  λ-weighted gain, the LP value (unichain), and every policy of the optimal mixture is one
-  where it is played.  On the face only the balance of the K costs is left to fix, so its
+  λ-weighted gain, the LP value (unichain), and every policy of the optimal mixture plays
+  such actions wherever it has mass.  On the face only the balance of the K costs is left to
+  fix, so its
   switches (the most useful towards the mixture's cost vector, at most ``MILP_CANDIDATES``)
   are picked by a small mixed-integer program (HiGHS via ``scipy.optimize.milp``, stopped at
   a node limit and a gap, both deterministic), not by an LP whose fractional switches are
