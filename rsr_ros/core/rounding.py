@@ -112,9 +112,9 @@ def _milp_step(mdp: InputMDP, policy, ev: Evaluation, radius: float, greedy, tar
     useful = np.flatnonzero(score > 0)
     useful = useful[np.argsort(-score[useful], kind='stable')[:MILP_CANDIDATES]]
     k, act, D = k[useful], act[useful], D[useful]
-    if not len(k):
-        return policy
     g = ev.cost.max() - value
+    if not len(k) or g <= 0:
+        return policy
     slots, slot = np.unique(k, return_inverse=True)
     n, K = len(k), D.shape[1]
     A = vstack([coo_matrix(np.c_[D.T / g, -np.ones(K)]),
