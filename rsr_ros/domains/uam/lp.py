@@ -10,10 +10,10 @@ generation over deterministic policies (``rsr_ros.core.cmdp``: policy-iteration 
 certified upper and lower bounds; strategies already held, ``warm``, can seed it), its
 optimal mixture rounded to one deterministic policy by exact evaluation
 (``rsr_ros.core.rounding``), and turned into a finite-memory strategy whose memory is the
-counters' excess over the hub's age cap.
-``product_lp`` (HiGHS on the sparse LP, with max-probability derandomisation) is the general
-reference path, used where a chain is not unichain.  The worst-case reading is
-``rsr_ros.domains.uam.worst_case``.  See docs/uam.md ("Exact synthesis").
+counters' excess over the hub's age cap.  ``product_lp`` (HiGHS on the sparse LP, with
+max-probability derandomisation) is the general reference path, used where a chain is not
+unichain.  The worst-case reading is ``rsr_ros.domains.uam.worst_case``.  See docs/uam.md
+("Exact synthesis").
 """
 from __future__ import annotations
 
@@ -35,10 +35,11 @@ ROUND_STEPS, ROUND_TOL = 30, 1e-6
 #: The bound search raises d_i for each vertiport whose counter the LP optimum drives to its
 #: bound with at least this fraction of the largest such mass (``bound_mass``).
 BIND_FRACTION = 0.1
-#: The ways to solve the occupation LP: column generation seeded across the bound search and
-#: rounded on the LP's face (the default); 'cg-cold', the method before (every LP from the
-#: most urgent policy, the LP-relaxation rounding), kept for comparison; HiGHS on the sparse
-#: LP with max-probability derandomisation (the general reference path).
+#: The ways to solve the occupation LP: column generation (one policy-iteration step per
+#: pricing at smoothed duals, optional warm seeds) rounded on the LP's face (the default);
+#: 'cg-cold', the method before (full policy iteration at every pricing, the LP-relaxation
+#: rounding), kept for comparison; HiGHS on the sparse LP with max-probability
+#: derandomisation (the general reference path).
 METHODS = ('cg', 'cg-cold', 'highs')
 
 
