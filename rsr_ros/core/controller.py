@@ -91,6 +91,29 @@ class SwitchedController:
         strategies = [bundle.strategy(i) for i in range(len(bundle['strategies']))]
         return cls(strategies, Switcher.from_bundle(bundle, **switcher_kw), game)
 
+    def regrow(self, strategies: Sequence[Strategy], switcher: Switcher, active: int) -> None:
+        """Play on over another strategy set (the runtime library adopted or evicted).
+
+        ``active`` is the active strategy's index in the new set: it keeps its memory and
+        θ keeps V, so the rule "switch only once every goal was visited" is unaffected;
+        only the strategies τ can choose from change.  Never on a fixed controller.
+        """
+        if self.fixed:
+            raise TypeError('a fixed controller plays one strategy: it has no set to regrow')
+        active = int(active)
+        if not 0 <= active < len(strategies) or len(strategies) != switcher.tables.N:
+            raise ValueError(f'{len(strategies)} strategies, {switcher.tables.N} winning '
+                             f'regions, active {active}')
+        if strategies[active] is not self.strategies[self.active]:
+            raise ValueError(f'strategy {active + 1} of the new set is not the active one')
+        visited = self.switcher.state.visited if self.switcher.state is not None else None
+        self.strategies = list(strategies)
+        self.switcher, self._tables = switcher, switcher.tables
+        self.act, self.mem, self.initial, self.M = stack(self.strategies)
+        self.active = active
+        if visited is not None:
+            switcher.state = SwitchState(visited, active)
+
     def with_fixed(self, strategy: Strategy) -> 'SwitchedController':
         """A controller over the same game that plays only ``strategy`` (no switching)."""
         return SwitchedController([strategy], self.switcher, self.game, fixed=True)

@@ -191,6 +191,14 @@ class Switcher:
         polys, winning, guarantees, costs, chooser = _bundle_arrays(bundle, tol)
         return cls(polys, winning, guarantees, costs, tol=tol, chooser=chooser, **kw)
 
+    def regrown(self, winning, costs, chooser: Chooser) -> 'Switcher':
+        """θ/τ over another strategy set (the runtime library grew or shrank): the same
+        guarantees, goal names and θ reading; W_k, C and the S_k test of the new set.  The
+        automaton state is the caller's to carry over (indices may have shifted)."""
+        goals = [(self.tables.goal_bits >> j & 1).astype(bool) for j in range(self.n)]
+        return Switcher([], winning, goals, costs, goal_names=self._goal_names,
+                        chooser=chooser, reset_on_stay=self.tables.reset_on_stay)
+
     # -- helpers -------------------------------------------------------------------------
     def _set_text(self, V: int) -> str:
         return '{' + ', '.join(self._goal_names[j] for j in range(self.n) if V >> j & 1) + '}'

@@ -6,11 +6,10 @@ it happened (:mod:`~rsr_ros.runtime.waits`; a move on arrival at the goal,
 :mod:`~rsr_ros.runtime.goals`) and runs the :class:`~rsr_ros.core.controller.SwitchedController`
 (θ/τ, paper §IV-B).  Bad inputs come back as ``Update.rejected``.  The robot contract
 (docs/robot_contract.md): battery and belief gates, :mod:`~rsr_ros.runtime.anchoring` and,
-after a safety alarm, :mod:`~rsr_ros.runtime.recovery_play`.
+after a safety alarm, :mod:`~rsr_ros.runtime.recovery_play`.  With ``library`` the strategy set
+grows at runtime (:mod:`~rsr_ros.runtime.library`); without it, it is the bundle's.
 """
 from __future__ import annotations
-
-import math
 
 import numpy as np
 
@@ -20,14 +19,16 @@ from rsr_ros.core.controller import SwitchedController
 from rsr_ros.core.game import NO_ACTION
 from rsr_ros.domains.integrity import check_bundle
 from rsr_ros.domains.service_robot import HERE, NONE, NOT_HERE, ServiceRobot
-from rsr_ros.errors import BundleError
+from rsr_ros.errors import BundleError, UsageError
 from rsr_ros.runtime import diagnostics
 from rsr_ros.runtime.anchoring import Anchoring
 from rsr_ros.runtime.battery import BATTERY_TIMEOUT, BatteryGate
 from rsr_ros.runtime.belief_gate import BELIEF_TIMEOUT, BeliefGate
 from rsr_ros.runtime.goals import GoalPlanner
+from rsr_ros.runtime.inputs import RuntimeInputs
+from rsr_ros.runtime.library import LibrarySettings, RuntimeLibrary
 from rsr_ros.runtime.monitor import AbstractionMonitor, BREACH_TOLERANCE
-from rsr_ros.runtime.records import Decision, Update, Wait
+from rsr_ros.runtime.records import Decision, Wait
 from rsr_ros.runtime.recovery_play import RecoveryPlay
 from rsr_ros.runtime.state_index import StateIndex
 from rsr_ros.runtime.waits import Waits
@@ -41,7 +42,7 @@ LOCALISATION_SLACK = 0.10
 ARRIVAL_TOLERANCE = NAV2_XY_GOAL_TOLERANCE + LOCALISATION_SLACK
 
 
-class MissionRuntime:
+class MissionRuntime(RuntimeInputs):
     """Tracks g from poses, battery readings and observations; runs θ/τ and the strategies.
 
     ``domain`` is a :class:`rsr_ros.domains.service_robot.ServiceRobot`, ``bundle`` a loaded
@@ -49,12 +50,15 @@ class MissionRuntime:
     The public surface (everything else is internal):
 
     * inputs, each returning an :class:`~rsr_ros.runtime.records.Update`: :meth:`on_belief`,
-      :meth:`on_pose`, :meth:`on_battery`, :meth:`on_observation`, :meth:`tick`, :meth:`feed`
-      (a logged input); :meth:`reset` and :meth:`use_strategy` restart θ/τ;
+      :meth:`on_pose`, :meth:`on_battery`, :meth:`on_observation`, :meth:`tick`,
+      :meth:`forecast`, :meth:`feed` (a logged input), all in
+      :class:`~rsr_ros.runtime.inputs.RuntimeInputs`; :meth:`reset` and :meth:`use_strategy`
+      restart θ/τ; with the library, :meth:`poll_library` / :meth:`wait_library` release a
+      hold (:attr:`holding`) and :meth:`close` ends its worker;
     * outputs: ``start`` (the start :class:`~rsr_ros.runtime.records.Decision`), ``goal``
       and ``next_waypoint`` (:class:`~rsr_ros.runtime.records.Goal`), :attr:`wait`,
       :attr:`need`, :attr:`waiting`, :meth:`status`, :meth:`diagnostics`, :attr:`counts`,
-      :meth:`bounds`;
+      :meth:`bounds`, :meth:`certificate`, :attr:`library`;
     * the state (read-only): ``g``, :attr:`state`, :attr:`active`, :attr:`strategies`,
       :attr:`switcher`, ``steps``, ``replans`` (re-anchors and alarms: the navigator must
       replan), ``miss_bound_exceeded``, ``alarm`` (why the safety alarm holds, else None),
@@ -68,7 +72,8 @@ class MissionRuntime:
                  arrival_tolerance: float = ARRIVAL_TOLERANCE, now: float = 0.0,
                  battery_timeout: float = BATTERY_TIMEOUT, full_reading: float | None = None,
                  breach_tolerance: float = BREACH_TOLERANCE, reset_on_stay: bool = False,
-                 restore_on_start: bool = False):
+                 restore_on_start: bool = False, library: LibrarySettings | None = None,
+                 library_source=None):
         check_bundle(domain, bundle)        # fingerprint, every strategy re-checked
         if list(bundle['labels']) != list(domain.labels):
             raise BundleError(f'bundle labels {bundle["labels"]} differ from the domain\'s '
@@ -99,6 +104,9 @@ class MissionRuntime:
         self.steps = self.replans = 0
         self.miss_bound_exceeded = 0   # looks the miss assumption forbids (counts reset)
         self._waits = Waits(self)
+        self._library = None        # before any record: records name the library's ids
+        if library is not None:
+            self._library = RuntimeLibrary(self, library, library_source)
         self.start: Decision | None = None
         self._goals = GoalPlanner(domain, self.states)
         self._anchoring = Anchoring(self, restore_on_start)
@@ -152,6 +160,16 @@ class MissionRuntime:
         return self._controller.strategies
 
     @property
+    def library(self) -> RuntimeLibrary | None:
+        """The runtime strategy library (None: the bundle's strategies only)."""
+        return self._library
+
+    @property
+    def holding(self) -> bool:
+        """The library holds the inputs (deterministic mode): :meth:`poll` / :meth:`wait`."""
+        return self._library is not None and self._library.holding
+
+    @property
     def active(self) -> int:
         """The active strategy, 0-based."""
         return self._controller.active
@@ -191,7 +209,11 @@ class MissionRuntime:
             return None
         if not self.switcher.chooser.members(p)[self.active]:
             return None
-        return polytopes.bounds(self.bundle.C, self.active, p, float(self.epsilon))
+        return polytopes.bounds(self.switcher.C, self.active, p, float(self.epsilon))
+
+    def certificate(self):
+        """The library's certified interval on C*(p) for the current belief, else None."""
+        return None if self._library is None else self._library.certificate(self.current_p())
 
     def reset(self, g0: int) -> Decision:
         """Start at g0: τ's start choice for the current belief, strategy 1 without one."""
@@ -207,103 +229,11 @@ class MissionRuntime:
 
     def use_strategy(self, strategy) -> Decision:
         """Play one given strategy from g on, without switching (fixed or re-synthesized)."""
+        if self._library is not None:
+            raise UsageError('use_strategy: a runtime with the strategy library switches')
         self._controller = self._controller.with_fixed(strategy)
         self._goals.clear()        # cached goals belong to the strategies they came from
         return self.reset(self.g)
-
-    # -- inputs ------------------------------------------------------------------------------
-    def _time(self, now) -> None:
-        if now is not None and math.isfinite(float(now)):
-            self.now = float(now)
-
-    def on_belief(self, p, stamp: float | None = None, labels=None) -> Update:
-        """A belief over the candidate rooms: a {room: prob} dict, or values (+ labels)."""
-        self._time(stamp)
-        rejected, notice = self._belief.offer(p, self.now, labels)
-        if rejected is not None:
-            return Update(rejected=rejected)
-        decisions = []
-        if self._started_without_belief and self.steps == 0 and (
-                self.pose is None or self._at(int(self.states.node[self.g]))):
-            # τ's real start choice, while the robot is still where the round starts (it
-            # may be driving to strategy 1's first room already: no step is taken before)
-            decisions.append(self.reset(self.g))
-        decisions += self._advance()
-        return self._update(decisions, notice=notice)
-
-    def on_pose(self, x: float, y: float, now: float | None = None) -> Update:
-        """The robot's position in the map frame (m)."""
-        self._time(now)
-        try:
-            x, y = float(x), float(y)
-        except (TypeError, ValueError):
-            return Update(rejected=f'pose ({x!r}, {y!r}) is not a pair of numbers')
-        if not (math.isfinite(x) and math.isfinite(y)):
-            return Update(rejected=f'pose ({x}, {y}) is not finite')
-        if self.fp.region_of((x, y)) is None:
-            return Update(rejected=f'pose ({x:.2f}, {y:.2f}) m is outside the floor plan')
-        self.pose = (x, y)
-        decisions = self._advance()
-        self._anchoring.check_projection(decisions)
-        return self._update(decisions, self._monitor.progress(self.now, self.pose,
-                                                              self._state_text()))
-
-    def on_battery(self, percent: float, now: float | None = None,
-                   stamp: float | None = None) -> Update:
-        """A battery reading (percent of capacity); ``stamp``: its own time (its header)."""
-        self._time(now)
-        reason = self.gate.offer(percent, self.now, stamp, docked=self._at(self.domain.dock))
-        if reason is not None:
-            return Update(rejected=reason)
-        self.battery = self.gate.last.percent
-        return self._update(self._advance())
-
-    def on_observation(self, room: str, seen: bool, now: float | None = None) -> Update:
-        """A look into ``room``: the human seen there or not (the reveal of the game)."""
-        self._time(now)
-        if room not in self.labels:
-            return Update(rejected=f'unknown room {str(room)[:40]!r} (candidate rooms: '
-                                   f'{", ".join(self.labels)})')
-        phase, searched = self.states.phase[self.g], self.states.searched[self.g]
-        if phase != 'SEARCH':
-            return Update(rejected=f'observation of {room} ignored: not searching '
-                                   f'(phase {phase})')
-        if room in searched:
-            return Update(rejected=f'observation of {room} ignored: already searched '
-                                   f'this round')
-        self._pending[room] = bool(seen)
-        return self._update(self._advance())
-
-    def tick(self, now: float) -> Update:
-        """Advance the clock: beliefs and readings expire, a move may be late."""
-        self._time(now)
-        breaches = self._monitor.progress(self.now, None, self._state_text())
-        expired = self.gate.expiry_warning(self.now)
-        if expired:
-            self._warnings.append(expired)
-        return self._update((), breaches, notice=self._belief.expired(self.now, self.active))
-
-    def feed(self, kind: str, now: float, *args) -> Update:
-        """Dispatch a logged input: ('belief', t, p[, labels]), ('pose', t, x, y),
-        ('battery', t, percent), ('observation', t, room, seen), ('tick', t)."""
-        if kind == 'belief':
-            return self.on_belief(args[0], now, *args[1:])
-        if kind == 'pose':
-            return self.on_pose(*args, now=now)
-        if kind == 'battery':
-            return self.on_battery(args[0], now, *args[1:])
-        if kind == 'observation':
-            return self.on_observation(*args, now=now)
-        if kind == 'tick':
-            return self.tick(now)
-        return Update(rejected=f'unknown input kind {kind!r}')
-
-    def _update(self, decisions, breaches=(), notice=None) -> Update:
-        """An Update with one warning per newly opened breach episode (and the alarm)."""
-        warn = [f'{b.kind} breach: {b.reason}' for b in breaches if b.new_episode]
-        warn += self._warnings
-        self._warnings = []
-        return Update(tuple(decisions), notice=notice, warning='; '.join(warn) or None)
 
     def _state_text(self) -> str:
         if self.recovering is not None:
@@ -329,7 +259,9 @@ class MissionRuntime:
             names.input_names[e] if e >= 0 else '', names.output_names[a] if a >= 0 else '',
             names.state_name(g_next), int(previous), int(self.active), bool(switched), reason,
             self.goal, None if p is None else tuple(float(v) for v in p), self.wait,
-            self.domain.name if kind == 'start' else None)
+            self.domain.name if kind == 'start' else None,
+            None if self._library is None else self._library.record(kind, p, previous,
+                                                                    self.active))
 
     def _note(self, kind: str, reason: str, a: int = -1) -> Decision:
         """A record that takes no game step (an alarm, a recovery step) at g."""
@@ -377,6 +309,8 @@ class MissionRuntime:
             g_next, node = int(self.game.delta[g, e, a]), self.goal.node
             if self._waits.blocks(g, a, g_next):
                 break                   # a charge not certified yet, a move not arrived
+            if self._library is not None and not self._library.checkpoint():
+                break                   # deterministic: a requested strategy is due here
             out.append(self._step(g, e))
             if a not in (self._charge, self._stay) and self.states.node[g_next] == node:
                 self._anchoring.check_arrival(out)    # the move to the decision point completed
@@ -397,4 +331,7 @@ class MissionRuntime:
         if self.states.phase[g_next] != 'SEARCH' or g_next == self.domain.round_start:
             self._pending.clear()       # a round ended: no observation carries over
         self._refresh()
-        return self._record('step', g, e, a, g_next, previous, switched, reason, p)
+        decision = self._record('step', g, e, a, g_next, previous, switched, reason, p)
+        if self._library is not None:
+            self._library.after_step()      # recency; a request if V is (still) full
+        return decision

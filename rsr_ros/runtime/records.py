@@ -68,12 +68,16 @@ class Decision:
     p: tuple | None             # the belief θ/τ used (None: absent or stale)
     wait: Wait | None = None    # what the runtime waits for after this decision
     domain: str | None = None   # start records only: the domain played (for rsr replay)
+    library: dict | None = None     # with the strategy library only (RuntimeLibrary.record)
 
     def as_dict(self) -> dict:
-        """JSON-able record (1-based strategy numbers as in the paper, as ``from``/``to``)."""
+        """JSON-able record (1-based strategy numbers as in the paper, as ``from``/``to``;
+        with the strategy library they index the set as it stands after this decision's
+        adoptions, and ``library`` names the strategies by their stable ids)."""
         d = asdict(self)
-        if d['domain'] is None:
-            del d['domain']
+        for key in ('domain', 'library'):
+            if d[key] is None:
+                del d[key]
         d['from'], d['to'] = self.previous + 1, self.active + 1
         d['goal'] = asdict(self.goal)
         d['p'] = None if self.p is None else list(self.p)
@@ -88,3 +92,4 @@ class Update:
     rejected: str | None = None     # the input was invalid and ignored (node: warning)
     notice: str | None = None       # something worth an info log (belief absent, ...)
     warning: str | None = None      # a breach episode began or an alarm (node: one warning)
+    library: tuple = ()             # strategy library messages (dicts), one per outcome
