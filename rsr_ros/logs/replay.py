@@ -9,7 +9,9 @@ the recorder runs with ``use_sim_time``).  The log is streamed into a
 :class:`~rsr_ros.logs.runlog.RunLog` of compact tuples.  **Decisions** are compared with
 ``/decision`` records (:func:`rsr_ros.runtime.wire.decision_record`, one JSON per runtime
 decision, published by switcher_node) field by field — kind, g, e, a, g', the strategy
-before/after, switched, the reason, the goal waypoint and the exact p used.  Logs without
+before/after, switched, the reason, the goal waypoint and the exact p used (with the strategy
+library also its ids, adoptions and certificate: :mod:`~rsr_ros.logs.replay_library`, which
+hands the runtime the logged strategies, re-checked, instead of a worker).  Logs without
 ``/decision`` are checked against the ``/goal_pose`` (older logs: ``/goal``) and
 ``/active_strategy`` sequences instead.
 
@@ -24,10 +26,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import math
 
+from rsr_ros.logs import replay_library
 from rsr_ros.logs.reader import LogError
 from rsr_ros.logs.runlog import input_events, OUTPUT_TOPICS, read_run, RunLog
 from rsr_ros.runtime import wire
-from rsr_ros.runtime.wire import DECISION_TOPIC
+from rsr_ros.runtime.library import merge
+from rsr_ros.runtime.wire import DECISION_TOPIC, INPUT_KINDS
 
 #: /active_strategy carries the paper's 1-based strategy number ρ_i.
 ACTIVE_BASE = 1
@@ -101,6 +105,11 @@ def consumption_order(events: list, records, keys: dict | None = None) -> list:
     records = list(records)
     if any(rec is None or 'consumed' not in rec for rec in records):
         return events
+    named = {kind for rec in records for kind in rec['consumed']}
+    loose = [ev for ev in events if ev[3] not in INPUT_KINDS and ev[3] not in named]
+    if loose:       # a kind no record names (a library forecast): at its log time
+        ordered = consumption_order([ev for ev in events if ev not in loose], records, keys)
+        return _merged(ordered, loose)
     by_kind: dict = {}
     for ev in events:
         by_kind.setdefault(ev[3], []).append(ev)
@@ -140,21 +149,46 @@ def consumption_order(events: list, records, keys: dict | None = None) -> list:
     return out + sorted(tail, key=lambda e: e[0])      # what came after the last decision
 
 
+def _merged(ordered: list, loose: list) -> list:
+    """``loose`` events (by log time) inserted into ``ordered`` before the first later one."""
+    out, k = [], 0
+    for ev in ordered:
+        while k < len(loose) and loose[k][0] < ev[0]:
+            out.append(loose[k])
+            k += 1
+        out.append(ev)
+    return out + loose[k:]
+
+
 #: The domain of a log whose start record names none (older logs): switcher_node's default.
 DEFAULT_DOMAIN = 'service_robot'
 
 
-def runtime_for(records: list, **kw):
+def library_kw(records: list, run: RunLog | None, domain) -> dict:
+    """The MissionRuntime arguments that replay a log's strategy library: its settings and
+    a :class:`~rsr_ros.runtime.worker.ReplaySource` of its re-checked outcomes ({} for a
+    log without the library)."""
+    settings = replay_library.settings(records)
+    if settings is None:
+        return {}
+    return {'library': settings, 'library_source': replay_library.source(domain, run)}
+
+
+def runtime_for(records: list, run: RunLog | None = None, domain=None, bundle=None, **kw):
     """A fresh MissionRuntime of the domain the log's first start record names (its packaged
-    config and default bundle, as ``rsr demo`` and switcher_node load them)."""
+    config and default bundle, as ``rsr demo`` and switcher_node load them, unless
+    ``domain`` / ``bundle`` are given), with the log's strategy library (``library_kw``)."""
     from rsr_ros import domains
     from rsr_ros.bundle import format as bundles
     from rsr_ros.runtime.mission import MissionRuntime
     name = next((r.get('domain') for r in records if r.get('kind') == 'start'), None)
     if name is not None and not isinstance(name, str):
         raise LogError(f'the start record names domain {name!r}, not a domain name')
-    domain = domains.get(name or DEFAULT_DOMAIN)
-    return MissionRuntime(bundles.load(bundles.default_path(domain.name)), domain, **kw)
+    domain = domain or domains.get(name or DEFAULT_DOMAIN)
+    if run is not None:
+        kw = {**library_kw(records, run, domain), **kw}
+    bundle = bundle or bundles.load(bundles.default_path(domain.name))
+    return MissionRuntime(bundle, domain, **kw)
 
 
 def replay(path: str, runtime=None, **runtime_kw) -> ReplayResult:
@@ -170,7 +204,7 @@ def replay(path: str, runtime=None, **runtime_kw) -> ReplayResult:
     records = [_record(log.path, index, t, text) for index, (t, text) in
                enumerate(run.decisions)]
     if runtime is None:
-        runtime = runtime_for(records, **runtime_kw)
+        runtime = runtime_for(records, run, **runtime_kw)
     res = ReplayResult(log.path, 'decision' if run.decisions else 'outputs', run=run,
                        runtime=runtime)
     first = {}                      # seq → the first record of it, for the early stop
@@ -183,6 +217,8 @@ def replay(path: str, runtime=None, **runtime_kw) -> ReplayResult:
     events = consumption_order(input_events(run), records, run.keys) if not diverged else []
     for t, topic, index, kind, args in events:
         update = runtime.feed(kind, t, *args)
+        if getattr(runtime, 'holding', False):      # the log's outcome, handed out now
+            update = merge([update, runtime.wait_library()])
         res.inputs += 1
         if update.rejected:
             res.rejected.append((topic, index, update.rejected))
@@ -215,7 +251,8 @@ def _same_decision(rec: dict | None, mine: dict) -> bool:
     if rec is None:
         return True
     return all(rec.get(name) == mine.get(name) for name in EXACT_FIELDS) and \
-        (rec.get('goal') or {}).get('node') == mine['goal']['node']
+        (rec.get('goal') or {}).get('node') == mine['goal']['node'] and \
+        replay_library.differs(rec, mine) is None
 
 
 def _compare_decisions(res: ReplayResult, recorded: list, produced: list) -> None:
@@ -237,6 +274,10 @@ def _compare_decisions(res: ReplayResult, recorded: list, produced: list) -> Non
             res.divergence = Divergence(DECISION_TOPIC, index, t, 'goal',
                                         (rec.get('goal') or {}).get('name'),
                                         mine['goal']['name'])
+            return
+        library = replay_library.differs(rec, mine)
+        if library is not None:
+            res.divergence = Divergence(DECISION_TOPIC, index, t, *library)
             return
         res.checked += 1
     _compare_outputs(res, res.run, produced, None, decisions_checked=True)

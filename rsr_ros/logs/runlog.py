@@ -21,6 +21,9 @@ OUTPUT_TOPICS = (wire.GOAL_POSE.absolute, wire.ACTIVE_STRATEGY.absolute)
 LEGACY_GOAL_TOPIC = '/goal'
 #: The human's true room (evaluation only).
 TRUTH_TOPIC = wire.HUMAN_TRUTH.absolute
+#: The strategy library's outcomes, and its forecast input (kind 'forecast').
+LIBRARY_TOPIC = wire.STRATEGY_LIBRARY.absolute
+FORECAST_TOPIC = wire.BELIEF_FORECAST.absolute
 
 
 def _secs(ns: int) -> float:
@@ -31,7 +34,7 @@ def _secs(ns: int) -> float:
 #: /markers and /map are more than half of its messages and none of its decisions).
 REPLAY_TOPICS = frozenset({*INPUT_TOPICS, *LEGACY_INPUT_TOPICS.values(), DECISION_TOPIC,
                            *OUTPUT_TOPICS, LEGACY_GOAL_TOPIC, wire.GOAL_ROOM.absolute,
-                           TRUTH_TOPIC})
+                           TRUTH_TOPIC, LIBRARY_TOPIC, FORECAST_TOPIC})
 
 
 @dataclass
@@ -45,7 +48,9 @@ class RunLog:
     :func:`~rsr_ros.runtime.wire.message_key` of every message by index (what /decision
     records name); ``decisions``: ``(t, text)`` of ``/decision``; ``goals``: ``(t, (x, y))``
     of ``goal_topic``; ``active``: ``(t, ρ number)``; ``truths``: ``(t, room)``;
-    ``beliefs``: ``(t, values)`` of every /belief message.
+    ``beliefs``: ``(t, values)`` of every /belief message; ``library``: ``(t, text)`` of
+    the strategy library's messages; ``forecasts``: ``(t, topic, index, 'forecast',
+    (rows, labels))`` input events of the library's forecast.
     """
 
     path: str
@@ -58,6 +63,8 @@ class RunLog:
     active: list = field(default_factory=list)
     truths: list = field(default_factory=list)
     beliefs: list = field(default_factory=list)
+    library: list = field(default_factory=list)
+    forecasts: list = field(default_factory=list)
     counts: Counter = field(default_factory=Counter)    # messages read per topic
     last: dict = field(default_factory=dict)            # topic → its last log time
 
@@ -118,6 +125,16 @@ def _take(run: RunLog, topic: str, t: float, msg) -> None:
             run.beliefs.append((t, tuple(_field(wire.belief_values, msg, topic, index, t))))
     elif topic == DECISION_TOPIC:
         run.decisions.append((t, _field(lambda m: m.data, msg, topic, index, t)))
+    elif topic == LIBRARY_TOPIC:
+        run.library.append((t, _field(lambda m: m.data, msg, topic, index, t)))
+    elif topic == FORECAST_TOPIC:
+        _field(lambda m: (m.layout.dim, m.data), msg, topic, index, t)
+        run.keys.setdefault('forecast', []).append(index + 1)
+        try:
+            rows, labels = wire.decode_forecast(msg)
+        except wire.WireError:
+            return                  # the switcher does not take it either
+        run.forecasts.append((t, topic, index, 'forecast', (rows, list(labels))))
     elif topic in (OUTPUT_TOPICS[0], LEGACY_GOAL_TOPIC):
         if topic == OUTPUT_TOPICS[0] and index == 0:
             run.goals.clear()       # a log with both: the current one is compared
@@ -148,7 +165,7 @@ def _input_args(kind: str, msg, topic: str, index: int, t: float):
 
 def input_events(run: RunLog) -> list:
     """The runtime inputs of a log, in log order: (t, topic, index, kind, args)."""
-    events = [ev for kind in INPUT_TOPICS.values() for ev in run.inputs[kind]]
+    events = [ev for kind in INPUT_TOPICS.values() for ev in run.inputs[kind]] + run.forecasts
     events.sort(key=lambda e: (e[0], _order(e[1]), e[2]))
     return events
 
@@ -166,7 +183,8 @@ def _field(read, msg, topic: str, index: int, t: float):
 #: sim_node's publishing order (observation before pose and battery), then the belief.
 _ORDER = {wire.HUMAN_OBSERVATION.absolute: 0, wire.AMCL_POSE.absolute: 1,
           LEGACY_INPUT_TOPICS[wire.AMCL_POSE.absolute]: 1, wire.BATTERY_STATE.absolute: 2,
-          LEGACY_INPUT_TOPICS[wire.BATTERY_STATE.absolute]: 2, wire.BELIEF.absolute: 3}
+          LEGACY_INPUT_TOPICS[wire.BATTERY_STATE.absolute]: 2, wire.BELIEF.absolute: 3,
+          FORECAST_TOPIC: 4}
 
 
 def _order(topic: str) -> int:

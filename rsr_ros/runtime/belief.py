@@ -199,6 +199,17 @@ class BeliefFilter:
         self.looks = 0
         return self._p.copy()
 
+    def forecast(self) -> np.ndarray:
+        """The p each room's find would give (row j: ``end_round(labels[j])``), state kept.
+
+        The habit update depends only on the room the human is found in, so the belief at
+        the next round start is one of these c points, known while the round runs (the
+        strategy library prefetches them).
+        """
+        rows = self._counts * self.forgetting + np.eye(len(self._labels))
+        h = rows + self.pseudo_count
+        return h / h.sum(axis=1, keepdims=True)
+
     def min_probability(self) -> float:
         """A lower bound on every entry of p from now on (positive: the pseudo-count's job).
 

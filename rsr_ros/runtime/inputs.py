@@ -104,14 +104,15 @@ class RuntimeInputs:
         return self._update((), breaches, notice=self._belief.expired(self.now, self.active))
 
     @held_input
-    def forecast(self, points, now: float | None = None) -> Update:
-        """The beliefs that can hold at the next round start (``BeliefFilter.forecast``):
-        the library requests those it wants now, so they are ready when p gets there."""
+    def forecast(self, points, now: float | None = None, labels=None) -> Update:
+        """The beliefs that can hold at the next round start (``BeliefFilter.forecast``,
+        rows in the order of ``labels``, default the runtime's): the library requests those
+        it wants now, so they are ready when p gets there."""
         self._time(now)
         if self._library is None:
             return Update(notice='forecast ignored: the strategy library is off')
         try:
-            n = self._library.forecast(points)
+            n = self._library.forecast(points, labels)
         except UsageError as exc:
             return Update(rejected=str(exc))
         return Update(notice=f'forecast: {n} strategies requested' if n else None)
@@ -147,7 +148,7 @@ class RuntimeInputs:
     def feed(self, kind: str, now: float, *args) -> Update:
         """Dispatch a logged input: ('belief', t, p[, labels]), ('pose', t, x, y),
         ('battery', t, percent), ('observation', t, room, seen), ('tick', t),
-        ('forecast', t, points)."""
+        ('forecast', t, points[, labels])."""
         if kind == 'belief':
             return self.on_belief(args[0], now, *args[1:])
         if kind == 'pose':
@@ -159,7 +160,7 @@ class RuntimeInputs:
         if kind == 'tick':
             return self.tick(now)
         if kind == 'forecast':
-            return self.forecast(args[0], now)
+            return self.forecast(args[0], now, *args[1:])
         return Update(rejected=f'unknown input kind {kind!r}')
 
     def _update(self, decisions, breaches=(), notice=None) -> Update:

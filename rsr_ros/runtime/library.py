@@ -189,14 +189,19 @@ class RuntimeLibrary:
         if self.set.wanted(p, self.settings.gap_threshold, self._known()):
             self._request([p], 'trigger')
 
-    def forecast(self, points) -> int:
+    def forecast(self, points, labels=None) -> int:
         """Request the beliefs that can hold at the next round start (each as for
         :meth:`consider`, without waiting for the legal switching point); returns how many
-        were requested.  UsageError for a point that is not a distribution over p's labels."""
-        n = len(self._rt.labels)
+        were requested.  UsageError for a point that is not a distribution over p's labels
+        (``labels``: the points' order, default the runtime's)."""
+        mine = list(self._rt.labels)
+        labels = mine if labels is None else [str(x) for x in labels]
+        if sorted(labels) != sorted(mine):
+            raise UsageError(f'forecast labels {labels} do not match the rooms {mine}')
+        order = [labels.index(r) for r in mine]
         wanted = []
         for k, q in enumerate(points):
-            q = validate_distribution(q, n, f'forecast[{k}]')
+            q = validate_distribution(q, len(mine), f'forecast[{k}]')[order]
             if self.set.wanted(q, self.settings.gap_threshold, self._known() + wanted):
                 wanted.append(tuple(float(v) for v in q))
         self._request(wanted, 'forecast')

@@ -72,6 +72,11 @@ MAP_MARKERS = Topic('map_markers', 'visualization_msgs/msg/MarkerArray')
 MARKERS = Topic('markers', 'visualization_msgs/msg/MarkerArray')
 TF = Topic('/tf', 'tf2_msgs/msg/TFMessage')
 TF_STATIC = Topic('/tf_static', 'tf2_msgs/msg/TFMessage')
+#: The strategy library's outcomes (JSON records, :func:`library_record`) and the beliefs that
+#: can hold at the next round start (a c × n array, :func:`forecast_fields`); the ROS wiring
+#: of the library adds them to TOPICS.
+STRATEGY_LIBRARY = Topic('strategy_library', 'std_msgs/msg/String')
+BELIEF_FORECAST = Topic('belief_forecast', 'std_msgs/msg/Float64MultiArray')
 #: Every topic of the loop (README.md "Topics" and docs/ros.md table them; test_names.py
 #: checks the docs and the nodes' endpoints against this table).
 TOPICS = (CLOCK, ODOM, AMCL_POSE, BATTERY_STATE, HUMAN_OBSERVATION, HUMAN_TRUTH, BELIEF,
@@ -295,6 +300,28 @@ def belief_seq(msg) -> int | None:
     return int(digits)
 
 
+def forecast_fields(points, labels) -> dict:
+    """A forecast's ``Float64MultiArray`` fields: rows "forecast" (one per room found), columns
+    labelled like a belief."""
+    rows = [[float(v) for v in q] for q in points]
+    n = len(room_labels(labels))
+    return {'layout': {'dim': [{'label': 'forecast', 'size': len(rows), 'stride': len(rows) * n},
+                               {'label': encode_layout(labels), 'size': n, 'stride': n}],
+                       'data_offset': 0}, 'data': [v for q in rows for v in q]}
+
+
+def decode_forecast(msg) -> tuple[list, tuple[str, ...]]:
+    """(rows, labels) of a forecast message; WireError when its shape is not c × n."""
+    dims = list(msg.layout.dim)
+    if len(dims) != 2 or dims[0].label != 'forecast':
+        raise WireError('forecast layout must be two dimensions, "forecast" × rooms')
+    labels = decode_layout(dims[1].label, dims[1].size)
+    data, n = [float(x) for x in msg.data], len(labels)
+    if len(data) != dims[0].size * n or msg.layout.data_offset != 0:
+        raise WireError(f'forecast has {len(data)} values for {dims[0].size} × {n}')
+    return [data[k:k + n] for k in range(0, len(data), n)], labels
+
+
 def belief_values(msg) -> list[float]:
     """The raw values of a belief message (for plots of what was published)."""
     return [float(v) for v in msg.data]
@@ -334,7 +361,7 @@ def message_key(kind: str, msg, count: int):
     """
     if kind in ('pose', 'battery'):
         return stamp_ns(msg)
-    if kind == 'observation':
+    if kind in ('observation', 'forecast'):
         return int(count)
     seq = belief_seq(msg)
     return belief_values(msg) if seq is None else seq
@@ -368,21 +395,28 @@ def _depth(text: str) -> int:
     return int(np.cumsum(step).max(initial=0))
 
 
-def parse_decision_record(text) -> dict:
-    """A ``/decision`` record as a dict; WireError for text that is not one (bounded:
-    a deeply nested text is refused before ``json`` recurses into it)."""
+def parse_decision_record(text, what: str = 'decision record') -> dict:
+    """A ``/decision`` record (or another JSON record, ``what``) as a dict; WireError for
+    text that is not one (bounded: a deeply nested text is refused before ``json``
+    recurses into it)."""
     if not isinstance(text, str):
-        raise WireError(f'decision record must be a string, got {type(text).__name__}')
+        raise WireError(f'{what} must be a string, got {type(text).__name__}')
     if _depth(text) > MAX_RECORD_DEPTH:
-        raise WireError(f'decision record {text[:QUOTE]!r}… is nested deeper than '
-                        f'{MAX_RECORD_DEPTH}')
+        raise WireError(f'{what} {text[:QUOTE]!r}… is nested deeper than {MAX_RECORD_DEPTH}')
     try:
         rec = json.loads(text)
     except ValueError as exc:
-        raise WireError(f'decision record {text[:QUOTE]!r} is not JSON: {exc}') from None
+        raise WireError(f'{what} {text[:QUOTE]!r} is not JSON: {exc}') from None
     if not isinstance(rec, dict):
-        raise WireError(f'decision record {text[:QUOTE]!r} is not a JSON object')
+        raise WireError(f'{what} {text[:QUOTE]!r} is not a JSON object')
     return rec
+
+
+def library_record(message: dict) -> str:
+    """The JSON text of one strategy library message (``Update.library``: an outcome with
+    its request, the decision ``seq`` it was applied at and, for a strategy, the bundle
+    entry, cost rows and W's hash)."""
+    return json.dumps(message, sort_keys=True, allow_nan=False)
 
 
 # -- navigation status ----------------------------------------------------------------------

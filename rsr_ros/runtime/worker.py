@@ -28,7 +28,7 @@ from rsr_ros.bundle import format as bundles
 from rsr_ros.core.check import check_strategy, strategy_region
 from rsr_ros.core.game import Strategy
 from rsr_ros.core.library import strategy_hash
-from rsr_ros.errors import VerificationError
+from rsr_ros.errors import BundleError, VerificationError
 
 #: Default seconds one synthesis (with its check and cost rows) may take before the worker
 #: is killed and the request fails.
@@ -42,6 +42,11 @@ START_METHOD = 'spawn'
 #: Outcome statuses: a strategy, or why there is none.
 OK, FAILED, TIMEOUT, CRASHED, SUPERSEDED = 'ok', 'failed', 'timeout', 'crashed', 'superseded'
 STATUSES = (OK, FAILED, TIMEOUT, CRASHED, SUPERSEDED)
+#: A logged cost row (and worst-case row) must equal the recomputed one within this (cost
+#: units): the rows are float64 sums of the same terms in the same order, so equal in practice.
+LOGGED_COST_TOL = 1e-6
+#: Library message events that carry a strategy (the others say why there is none).
+WITH_STRATEGY = ('adopted', 'duplicate', 'full')
 
 
 @dataclass(frozen=True)
@@ -116,6 +121,55 @@ def synthesize_checked(domain, p) -> tuple[dict, object, np.ndarray]:
                'costs': costs.tolist(), 'worst': None if worst is None else worst.tolist(),
                'winning_size': int(win.sum()), 'winning_sha256': mask_sha256(win)}
     return message, strategy, win
+
+
+def outcome_from_message(domain, msg: dict, where: str = 'strategy library message') -> Outcome:
+    """A logged library message as the outcome it was, its strategy re-checked independently.
+
+    The tables are decoded from the bundle format, hashed (= the logged id), W recomputed
+    by the checker (its sha256 = the logged one) and checked from every state of it, and
+    the cost row and worst-case row recomputed and compared within LOGGED_COST_TOL.
+    BundleError (one line, naming ``where`` and the field) on any mismatch.
+    """
+    try:
+        event, serial, p, seq = msg['event'], int(msg['request']), tuple(msg['p']), msg['seq']
+    except (KeyError, TypeError, ValueError) as exc:
+        raise BundleError(f'{where}: not a library message ({exc})') from None
+    seconds = (float(msg.get('seconds', 0.0)), float(msg.get('cpu_seconds', 0.0)))
+    if event not in WITH_STRATEGY:
+        status = event if event in STATUSES else FAILED
+        return Outcome(serial, p, status, str(msg.get('reason', '')), seconds=seconds[0],
+                       seq=seq, cpu_seconds=seconds[1])
+    try:
+        entry = msg['strategy']
+        strategy = Strategy(action=bundles.decode_table(entry['action'], f'{where}.action'),
+                            memory=bundles.decode_table(entry['next_memory'],
+                                                        f'{where}.next_memory'),
+                            initial_memory=int(entry['initial_memory']))
+        logged = {k: msg[k] for k in ('id', 'hash', 'costs', 'worst', 'winning_sha256')}
+    except (KeyError, TypeError, ValueError) as exc:
+        raise BundleError(f'{where}: malformed strategy ({exc})') from None
+    if strategy.action.shape[1:] != domain.game.delta.shape[:2]:
+        raise BundleError(f'{where}: strategy tables {strategy.action.shape} do not fit the game')
+    h = strategy_hash(strategy)
+    if logged['id'] != h or logged['hash'] != h:
+        raise BundleError(f'{where}: content hash {h[:12]} differs from the logged id '
+                          f'{str(logged["id"])[:12]}')
+    win = strategy_region(domain.game, domain.spec, strategy)
+    if mask_sha256(win) != logged['winning_sha256'] or not win[domain.round_start]:
+        raise BundleError(f'{where}: W recomputed by the checker differs from winning_sha256')
+    result = check_strategy(domain.game, domain.spec, strategy, win)
+    if not result.ok:
+        raise BundleError(f'{where}: strategy {h[:8]} fails the checker: {result.message}')
+    rows = [('costs', domain.costs)]
+    if getattr(domain, 'worst_costs', None) is not None and logged['worst'] is not None:
+        rows.append(('worst', domain.worst_costs))
+    for key, recompute in rows:
+        mine, theirs = np.asarray(recompute(strategy), float), np.asarray(logged[key], float)
+        if mine.shape != theirs.shape or np.max(np.abs(mine - theirs)) > LOGGED_COST_TOL:
+            raise BundleError(f'{where}: {key} {theirs.tolist()} differ from the recomputed '
+                              f'{mine.tolist()}')
+    return Outcome(serial, p, OK, '', dict(msg), strategy, win, seconds[0], seq, seconds[1])
 
 
 def _serve(spec: WorkerSpec, conn) -> None:

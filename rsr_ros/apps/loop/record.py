@@ -40,6 +40,8 @@ TOPICS = {topic.absolute: (topic.msg_type, qos) for topic, qos in (
     (wire.MAP, LATCHED),
     (wire.MAP_MARKERS, LATCHED),
     (wire.MARKERS, LATCHED),
+    (wire.STRATEGY_LIBRARY, [qos_profile(depth=100)]),
+    (wire.BELIEF_FORECAST, LATCHED),
 )}
 
 
@@ -56,8 +58,9 @@ def _stamp(t: float) -> dict:
 
 
 def write_run(result, path: str, floorplan: FloorPlan | None = None) -> str:
-    """Write a switching-policy :class:`LoopResult` (its inputs, decisions, truths) to
-    ``path``; returns the path.  ``floorplan`` (default: the packaged one, the demo's)
+    """Write a switching-policy :class:`LoopResult` (its inputs, decisions, truths and, with
+    the strategy library, its ``library`` messages as (t, message) and ``forecast`` inputs)
+    to ``path``; returns the path.  ``floorplan`` (default: the packaged one, the demo's)
     draws the map and markers."""
     fp = floorplan or FloorPlan.from_file()
     with McapWriter(path) as w:
@@ -75,6 +78,7 @@ def write_run(result, path: str, floorplan: FloorPlan | None = None) -> str:
             shown.update(changes)
             put(wire.MARKERS.absolute, t, {'markers': markers.state_markers(fp, t, **shown)})
         truths = list(result.truths)
+        library = list(getattr(result, 'library', ()))
         decisions = iter(result.decisions)
         goal = active = None
 
@@ -103,6 +107,9 @@ def write_run(result, path: str, floorplan: FloorPlan | None = None) -> str:
         take(1, 0.0)    # the runtime's start record
         for index, count in result.trace:
             kind, t, *args = result.inputs[index]
+            while library and library[0][0] <= t:
+                put(wire.STRATEGY_LIBRARY.absolute, library[0][0],
+                    {'data': wire.library_record(library.pop(0)[1])})
             while truths and truths[0][0] <= t:
                 put(wire.HUMAN_TRUTH.absolute, truths[0][0], {'data': truths.pop(0)[1]})
             if kind == 'pose':
@@ -125,5 +132,10 @@ def write_run(result, path: str, floorplan: FloorPlan | None = None) -> str:
                 put(wire.BELIEF.absolute, t,
                     {'layout': {'dim': [dim], 'data_offset': 0}, 'data': list(p)})
                 draw(t, belief=dict(zip(rooms, (float(q) for q in p))))
+            elif kind == 'forecast':
+                points, rooms = args
+                put(wire.BELIEF_FORECAST.absolute, t, wire.forecast_fields(points, rooms))
             take(count, t)
+        for t, message in library:
+            put(wire.STRATEGY_LIBRARY.absolute, t, {'data': wire.library_record(message)})
     return path
