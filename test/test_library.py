@@ -372,6 +372,21 @@ def test_deterministic_decisions_do_not_depend_on_the_workers_speed(loaded, fast
     assert all(m['seconds'] >= 0.5 for _, m in slow.library)
 
 
+def test_a_strategy_of_another_game_is_refused(loaded):
+    class OtherGame(InlineSource):
+        def submit(self, requests):
+            super().submit(requests)
+            for o in self.done:
+                o.message['fingerprint'] = 'another game'
+    rt = runtime(loaded, source=OtherGame(loaded[1]))
+    drv = LibraryDriver(rt, ['R4'], forecast=False)
+    drv.send('belief', FAR, LABELS)
+    drv.run(3)
+    assert events(drv) == ['failed'] and len(rt.strategies) == 3
+    assert ('strategy library', 'WARN') == rt.diagnostics()[-1][:2]
+    assert 'another game' in rt.diagnostics()[-1][2]
+
+
 def test_a_crashing_worker_leaves_the_runtime_deciding_with_a_warning(loaded):
     rt = runtime(loaded, delay_s=60.0, source=None)
     try:
@@ -388,6 +403,8 @@ def test_a_crashing_worker_leaves_the_runtime_deciding_with_a_warning(loaded):
         update = rt.wait_library(timeout=30.0)
         assert not rt.holding and 'crashed' in update.warning and update.decisions
         assert [m['event'] for m in update.library] == ['crashed']
+        name, level, why = rt.diagnostics()[-1]
+        assert (name, level) == ('strategy library', 'WARN') and 'crashed' in why
         n = len(drv.decisions)
         drv.run(n + 20)
         assert len(rt.strategies) == 3 and not rt.holding
@@ -439,6 +456,32 @@ def test_replay_reproduces_a_library_run_without_synthesis(loaded, fast_run, mon
         assert abs(mine['time'] - rec['time']) < 1e-8
     assert res.runtime.library.stats()['strategies_added'] == \
         drv.rt.library.stats()['strategies_added'] > 0
+
+
+def test_replay_reproduces_a_free_running_run(loaded, tmp_path):
+    """Free-running, an outcome is applied at whichever switching point follows its arrival;
+    the log says which, and replay applies it there."""
+    bundle, domain = loaded
+    rt = runtime(loaded, mode='free', source=None)
+    deadline = time.monotonic() + 120.0
+    try:
+        while not rt.library.source.ready:
+            assert time.monotonic() < deadline, 'the worker did not start'
+            time.sleep(0.05)
+        drv = LibraryDriver(rt, ['R4', 'R8', 'R1'])
+        drv.begin()
+        while drv.found < 3 or 'adopted' not in events(drv):
+            assert time.monotonic() < deadline, events(drv)
+            time.sleep(0.01)            # the robot's inputs take time; the worker runs
+            drv.answer()
+    finally:
+        rt.close()
+    path = tmp_path / 'free.mcap'
+    write_run(drv.result(), str(path))
+    res = replay.replay(str(path), domain=domain, bundle=bundle, belief_timeout=0.0)
+    assert res.ok, res.divergence
+    assert len(res.decisions) == len(drv.result().decisions)
+    assert res.runtime.library.set.ids == rt.library.set.ids
 
 
 def tampered(path, tmp_path, change, name):

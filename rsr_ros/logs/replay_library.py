@@ -12,7 +12,7 @@ synthesis.  ``rsr synth --from-log`` reads the same outcomes (:func:`learned`).
 """
 from __future__ import annotations
 
-from rsr_ros.errors import BundleError
+from rsr_ros.errors import BundleError, ConfigError
 from rsr_ros.logs.reader import LogError
 from rsr_ros.runtime import wire
 from rsr_ros.runtime.library import LibrarySettings
@@ -35,7 +35,7 @@ def settings(records: list) -> LibrarySettings | None:
         return None
     try:
         return LibrarySettings.from_dict(lib['settings'])
-    except BundleError as exc:
+    except ConfigError as exc:
         raise LogError(f'library settings of the start record: {exc}') from None
 
 

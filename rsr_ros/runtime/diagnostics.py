@@ -12,14 +12,31 @@ def counts(rt) -> dict:
 
 def statuses(rt) -> list[tuple[str, str, str]]:
     """(name, 'OK' | 'WARN' | 'ERROR', why) for the battery input, the abstraction monitor,
-    safety (ERROR while the alarm holds) and the wait (WARN when overdue)."""
+    safety (ERROR while the alarm holds), the wait (WARN when overdue) and, when enabled, the
+    strategy library."""
     safety = ('ERROR', f'SAFETY ALARM: {rt.alarm}; recovery: {rt.waiting}') \
         if rt.alarm else ('OK', f'ρ{rt.active + 1} at {rt._state_text()}')
     w = rt.wait
     wait = ('WARN' if w.overdue(rt.now) else 'OK',
             f'{w.text} for {rt.now - w.since:.1f} s (game: {w.expected:.1f} s)')
-    return [('battery input', *rt.gate.status(rt.now)),
-            ('abstraction', *rt._monitor.status()), ('safety', *safety), ('wait', *wait)]
+    out = [('battery input', *rt.gate.status(rt.now)),
+           ('abstraction', *rt._monitor.status()), ('safety', *safety), ('wait', *wait)]
+    if rt.library is not None:
+        out.append(('strategy library', *library_status(rt.library)))
+    return out
+
+
+def library_status(lib) -> tuple[str, str]:
+    """The strategy library's size, pending requests, last adoption; WARN while it holds the
+    runtime's inputs or when its latest outcome was a failure."""
+    s = lib.status()
+    text = (f'{s["size"]}/{s["cap"]} strategies ({s["mode"]}); pending: '
+            f'{len(s["pending"])}; last adoption: {s["last_adoption"] or "none"}')
+    if s['holding']:
+        return 'WARN', f'holding inputs for a due strategy; {text}'
+    if s['last_failure']:
+        return 'WARN', f'{text}; last outcome: {s["last_failure"]}'
+    return 'OK', text
 
 
 def wait_status(rt) -> dict:

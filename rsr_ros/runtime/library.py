@@ -120,6 +120,7 @@ class RuntimeLibrary:
             WorkerSpec(domain.name, domain.config_path, settings.time_limit,
                        settings.delay_s), supersede=settings.mode == FREE)
         self.source.start()
+        self._fingerprint = domain.fingerprint()
         self.open: dict = {}                # serial → Request not applied yet
         self._serial = 0
         self._failed: list = []             # points whose request failed (not retried)
@@ -135,6 +136,7 @@ class RuntimeLibrary:
         self.size_max = len(held)
         self.cpu_seconds = self.wall_seconds = 0.0
         self.last_adoption: str | None = None
+        self.last_failure: str | None = None    # the latest outcome's failure, else None
 
     # -- state ---------------------------------------------------------------------------------
     def legal(self) -> bool:
@@ -153,7 +155,8 @@ class RuntimeLibrary:
         """For ``/diagnostics``: the size, the open requests, the last adoption, a hold."""
         return {'size': len(self.set.held), 'cap': self.settings.cap,
                 'pending': [r.p for r in self.open.values()], 'holding': self.holding,
-                'last_adoption': self.last_adoption, 'mode': self.settings.mode}
+                'last_adoption': self.last_adoption, 'last_failure': self.last_failure,
+                'mode': self.settings.mode}
 
     def certificate(self, p):
         """The certified interval at p (:meth:`StrategyLibrary.certificate`), or None."""
@@ -258,9 +261,11 @@ class RuntimeLibrary:
                    'seq': seq, 'seconds': o.seconds, 'cpu_seconds': o.cpu_seconds}
             self.cpu_seconds += o.cpu_seconds
             self.wall_seconds += o.seconds
+            self.last_failure = None
             if o.status != OK:
                 msg['reason'] = o.reason
                 if o.status != SUPERSEDED:
+                    self.last_failure = f'request #{serial} {o.status}: {o.reason}'
                     self._failed.append(req.p)
                     self.warnings.append(f'strategy library: request #{serial} at p = '
                                          f'{_fmt(req.p)} {o.status}: {o.reason}; playing on '
@@ -268,6 +273,14 @@ class RuntimeLibrary:
                 self.events.append(msg)
                 continue
             msg.update(o.message)
+            if o.message.get('fingerprint') != self._fingerprint:
+                msg.update(event='failed', reason='the worker synthesized for another game '
+                                                  '(fingerprint differs)')
+                self.last_failure = f'request #{serial} failed: {msg["reason"]}'
+                self._failed.append(req.p)
+                self.warnings.append(f'strategy library: request #{serial} {msg["reason"]}')
+                self.events.append(msg)
+                continue
             row = np.asarray(o.message['costs'], dtype=float)
             self.set.note(req.p, row)           # C*(p) = row·p is known now, kept or not
             dup = self.set.duplicate(row)
@@ -324,7 +337,10 @@ class RuntimeLibrary:
             left = None if end is None else end - time.monotonic()
             if left is not None and left <= 0:
                 break
-            for o in self.source.wait(left):
+            got = self.source.wait(left)
+            if not got and not self.source.pending:
+                break                       # nothing more can come (a replay off its log)
+            for o in got:
                 self._arrived[o.serial] = o
         return Update()
 

@@ -94,12 +94,14 @@ def mask_sha256(mask: np.ndarray) -> str:
     return hashlib.sha256(np.packbits(np.asarray(mask, dtype=bool)).tobytes()).hexdigest()
 
 
-def synthesize_checked(domain, p) -> tuple[dict, object, np.ndarray]:
+def synthesize_checked(domain, p,
+                       fingerprint: str | None = None) -> tuple[dict, object, np.ndarray]:
     """ρ_p by ``domain.synthesize``, checked: (message, strategy, W).
 
     W is the strategy's winning region in its initial memory; the independent checker must
     accept every play from W, and W must hold the domain's start state (the cost rows are
-    from there).  VerificationError otherwise.
+    from there).  VerificationError otherwise.  The message names the game's ``fingerprint``
+    (computed when not given), so that a runtime never adopts a strategy of another game.
     """
     q = np.asarray(p, dtype=float)
     strategy = domain.synthesize(q)
@@ -119,7 +121,8 @@ def synthesize_checked(domain, p) -> tuple[dict, object, np.ndarray]:
     h = strategy_hash(strategy)
     message = {'id': h, 'hash': h, 'p': q.tolist(), 'strategy': entry,
                'costs': costs.tolist(), 'worst': None if worst is None else worst.tolist(),
-               'winning_size': int(win.sum()), 'winning_sha256': mask_sha256(win)}
+               'winning_size': int(win.sum()), 'winning_sha256': mask_sha256(win),
+               'fingerprint': fingerprint or domain.fingerprint()}
     return message, strategy, win
 
 
@@ -133,6 +136,8 @@ def outcome_from_message(domain, msg: dict, where: str = 'strategy library messa
     """
     try:
         event, serial, p, seq = msg['event'], int(msg['request']), tuple(msg['p']), msg['seq']
+        if isinstance(seq, bool) or not isinstance(seq, int):
+            raise ValueError(f'seq {seq!r} is not a decision number')
     except (KeyError, TypeError, ValueError) as exc:
         raise BundleError(f'{where}: not a library message ({exc})') from None
     seconds = (float(msg.get('seconds', 0.0)), float(msg.get('cpu_seconds', 0.0)))
@@ -176,6 +181,7 @@ def _serve(spec: WorkerSpec, conn) -> None:
     """The worker process: build the domain once, then answer (serial, p) until None."""
     domain = domains.get(spec.domain, spec.config)
     domain.win                                      # once, before the first request
+    fingerprint = domain.fingerprint()
     conn.send(('ready',))
     while True:
         job = conn.recv()
@@ -186,7 +192,7 @@ def _serve(spec: WorkerSpec, conn) -> None:
         if spec.delay_s > 0:
             time.sleep(spec.delay_s)
         try:
-            message, strategy, win = synthesize_checked(domain, p)
+            message, strategy, win = synthesize_checked(domain, p, fingerprint)
         except Exception as exc:  # noqa: BLE001 - any failure is the request's outcome
             conn.send((FAILED, serial, f'{type(exc).__name__}: {exc}'[:300],
                        (time.perf_counter() - t0, time.process_time() - c0)))
@@ -255,6 +261,12 @@ class SynthesisWorker:
     @property
     def pid(self) -> int | None:
         return None if self._proc is None else self._proc.pid
+
+    @property
+    def ready(self) -> bool:
+        """The process has built its domain and takes requests (never blocks)."""
+        self._pump()
+        return self._ready
 
     # -- requests ------------------------------------------------------------------------------
     def submit(self, requests) -> None:
