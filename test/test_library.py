@@ -323,6 +323,9 @@ def test_the_cap_evicts_and_records_stay_readable(loaded):
     offline = [strategy_hash(bundle.strategy(i)) for i in range(3)]
     assert rt.library.set.ids == offline + [msgs[2]['id']]
     assert rt.library.stats()['library_size_max'] == 4 and len(rt.strategies) == 4
+    for m in msgs:                                  # evicted ones can still be costed by id
+        row, worst = rt.library.rows[short_id(m['id'])]
+        assert row.tolist() == m['costs'] and worst == m['worst']
     ids = [short_id(i) for i in rt.library.set.ids]
     for d in drv.decisions[-5:]:                    # from/to index the set after the step
         assert d.library['to_id'] == ids[d.active] and d.as_dict()['to'] == d.active + 1

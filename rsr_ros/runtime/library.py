@@ -37,8 +37,8 @@ from rsr_ros.core.library import (DEFAULT_CAP, DEFAULT_GAP_THRESHOLD, Held, Libr
 from rsr_ros.core.simplex import validate_distribution
 from rsr_ros.errors import ConfigError, UsageError
 from rsr_ros.runtime.records import Update
-from rsr_ros.runtime.worker import (DEFAULT_TIME_LIMIT_S, OK, Request, SUPERSEDED,
-                                    SynthesisWorker, WorkerSpec)
+from rsr_ros.runtime.worker import (DEFAULT_TIME_LIMIT_S, OK, Request, SUPERSEDED, SynthesisWorker,
+                                    WorkerSpec)
 
 #: The two modes (docs/switching.md): answered at the next checkpoint, or adopted when ready.
 DETERMINISTIC, FREE = 'deterministic', 'free'
@@ -116,6 +116,9 @@ class RuntimeLibrary:
                             [w[domain.round_start] for w in self._winning])
         self.set = StrategyLibrary(held, bundle.ell, float(bundle['epsilon']), settings.cap)
         self.worst: list = [None] * len(held)       # worst-case rows W(ρ, e_j) of learned ones
+        #: every strategy ever held, evicted ones too: short id → (cost row, worst row or
+        #: None for an offline one), so that records naming an id can be costed later
+        self.rows = {short_id(h.id): (h.row.copy(), None) for h in held}
         self.source = source if source is not None else SynthesisWorker(
             WorkerSpec(domain.name, domain.config_path, settings.time_limit,
                        settings.delay_s), supersede=settings.mode == FREE)
@@ -301,6 +304,7 @@ class RuntimeLibrary:
             self._strategies = [self._strategies[k] for k in keep] + [o.strategy]
             self._winning = [self._winning[k] for k in keep] + [o.winning]
             self.worst = [self.worst[k] for k in keep] + [o.message.get('worst')]
+            self.rows[short_id(held.id)] = (row, o.message.get('worst'))
             msg.update(event='adopted', evicted=[short_id(i) for i in evicted])
             self.events.append(msg)
             self.adopted_now.append(short_id(held.id))
