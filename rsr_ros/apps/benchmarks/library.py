@@ -11,6 +11,7 @@ on the set grown by the learned strategies (θ/τ over the library's S_k, ``Swit
 """
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -108,4 +109,5 @@ def run(quick: bool = False) -> dict:
         'step_idle': {'N': sw.N, **_stats(idle)},
         'step_during_synthesis': {'N': sw.N, **_stats(busy_us)},
         'step_grown': grown, 'target_p99_us': TARGET_P99_US,
+        'load_average_1min': round(os.getloadavg()[0], 2),    # a shared machine: say so
     }
