@@ -58,7 +58,9 @@ class Tables:
     """θ's precomputed data: W_i as bool [N, S], the goal bitmask of each state, full V."""
 
     def __init__(self, winning: Sequence[np.ndarray], guarantees: Sequence[np.ndarray],
-                 reset_on_stay: bool = False):
+                 reset_on_stay: bool = False, reuse: 'Tables | None' = None):
+        """``reuse``: tables whose W_i sets may be shared (by the identity of the W array:
+        a grown strategy set rebuilds only the new strategies' sets)."""
         W = np.array([np.asarray(w, dtype=bool) for w in winning])
         F = np.array([np.asarray(f, dtype=bool) for f in guarantees])
         if W.ndim != 2 or W.shape[0] == 0:
@@ -75,7 +77,10 @@ class Tables:
         self.goal_bits = (F.astype(np.int64) << np.arange(self.n)[:, None]).sum(axis=0)
         # plain-Python copies: scalar θ without numpy scalar overhead
         self._bits = self.goal_bits.tolist()
-        self._win = [set(np.flatnonzero(w).tolist()) for w in W]
+        known = {} if reuse is None else {id(w): k for k, w in enumerate(reuse._sources)}
+        self._sources = list(winning)
+        self._win = [reuse._win[known[id(w)]] if id(w) in known else
+                     set(np.flatnonzero(W[k]).tolist()) for k, w in enumerate(winning)]
         self.winners = W.T.copy()                                # [S, N]: who wins from s
         self.reset_on_stay = bool(reset_on_stay)                 # the paper's j = i reset
 
@@ -168,8 +173,9 @@ class Switcher:
 
     def __init__(self, polytopes, winning, guarantees, costs=None, *,
                  tol: float = MEMBERSHIP_TOL, goal_names: Sequence[str] = (),
-                 chooser: Chooser | None = None, reset_on_stay: bool = False):
-        self.tables = Tables(winning, guarantees, reset_on_stay)
+                 chooser: Chooser | None = None, reset_on_stay: bool = False,
+                 reuse: Tables | None = None):
+        self.tables = Tables(winning, guarantees, reset_on_stay, reuse)
         self.chooser = Chooser(polytopes, tol=tol) if chooser is None else chooser
         if self.chooser.N != self.tables.N:
             raise ValueError(f'{self.chooser.N} polytopes but {self.tables.N} winning regions')
@@ -197,7 +203,8 @@ class Switcher:
         automaton state is the caller's to carry over (indices may have shifted)."""
         goals = [(self.tables.goal_bits >> j & 1).astype(bool) for j in range(self.n)]
         return Switcher([], winning, goals, costs, goal_names=self._goal_names,
-                        chooser=chooser, reset_on_stay=self.tables.reset_on_stay)
+                        chooser=chooser, reset_on_stay=self.tables.reset_on_stay,
+                        reuse=self.tables)
 
     # -- helpers -------------------------------------------------------------------------
     def _set_text(self, V: int) -> str:
