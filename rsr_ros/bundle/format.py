@@ -28,6 +28,7 @@ Schema (``schema_version`` 1; other tools read these names)::
 from __future__ import annotations
 
 import base64
+import hashlib
 import json
 import os
 import zlib
@@ -294,14 +295,28 @@ def load(path: str) -> Bundle:
         raise BundleError(f'{path}: {exc}') from None
 
 
+def canonical_text(data: dict) -> str:
+    """The bundle as :func:`save` writes it: compact JSON, keys in their order, a newline."""
+    return json.dumps(data, separators=(',', ':')) + '\n'
+
+
+def content_digest(data: dict) -> str:
+    """sha256 of :func:`canonical_text`: of a file ``save`` wrote, what ``sha256sum`` says.
+
+    Computed from the content every time (never read from a field), so a bundle changed in
+    memory or on disk never keeps the digest of what it was; the integrity cache and the
+    switcher's start record key a bundle by it.
+    """
+    return hashlib.sha256(canonical_text(data).encode('utf-8')).hexdigest()
+
+
 def save(path: str, data: dict) -> None:
     """Validate, then write atomically (a crash never leaves a half-written bundle)."""
     validate(data)
     os.makedirs(os.path.dirname(os.path.abspath(path)), exist_ok=True)
     tmp = path + '.tmp'
     with open(tmp, 'w', encoding='utf-8') as f:
-        json.dump(data, f, separators=(',', ':'))
-        f.write('\n')
+        f.write(canonical_text(data))
     os.replace(tmp, path)
 
 

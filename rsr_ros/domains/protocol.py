@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from abc import abstractmethod
 import hashlib
+import os
 from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
@@ -36,6 +37,32 @@ def game_fingerprint(game: Game, spec: GR1) -> str:
         h.update(str(arr.shape).encode())
         h.update(np.ascontiguousarray(arr).tobytes())
     return h.hexdigest()
+
+
+def config_digest(domain) -> str:
+    """sha256 of the domain's config file ('' without one); a bundle records it
+    (``config_sha256``) and is stale when it changes."""
+    path = domain.config_path
+    if not path or not os.path.exists(path):
+        return ''
+    with open(path, 'rb') as f:
+        return hashlib.sha256(f.read()).hexdigest()
+
+
+def game_summary(domain) -> dict:
+    """The bundle's ``game`` entry: sizes, spec, fingerprint, initial states, goals."""
+    game, spec = domain.game, domain.spec
+    return {
+        'num_states': game.num_states, 'num_inputs': game.num_inputs,
+        'num_outputs': game.num_outputs,
+        'num_transitions': int(spec.sys_safe.sum()),
+        'm': spec.m, 'n': spec.n, 'spec': domain.spec_text,
+        'fingerprint': domain.fingerprint(),
+        'initial': np.flatnonzero(game.init).tolist(),
+        'round_start': int(domain.round_start),
+        'guarantees': [np.flatnonzero(f).tolist() for f in spec.guarantees],
+        'input_names': list(game.input_names), 'output_names': list(game.output_names),
+    }
 
 
 @runtime_checkable
@@ -109,6 +136,11 @@ class Domain(Protocol):
     @abstractmethod
     def from_config(cls, path: str | None = None) -> 'Domain':
         """Build from a YAML file (None: the packaged ``config/<name>.yaml``)."""
+
+    def rederive_claims(self, bundle, strategies: list) -> None:
+        """Re-derive the bundle fields this domain's ``build_bundle`` adds to those
+        :func:`rsr_ros.domains.rederive.rederive` checks for every domain (default: none);
+        a mismatch is a BundleError naming the field."""
 
 
 @runtime_checkable

@@ -1,13 +1,13 @@
-"""The bundle pipeline's shared steps: verified strategies, the game entry, staleness.
+"""The bundle pipeline's shared steps: verified strategies and staleness.
 
-Each domain builds its own bundle (``Domain.build_bundle``) from these.  Every strategy is
-checked by the independent checker (``rsr_ros.core.check``) before it goes into a bundle; a
-strategy that fails is never written.  :func:`merge_learned` adds strategies a run's
+Each domain builds its own bundle (``Domain.build_bundle``) from these (the ``game`` entry
+is :func:`rsr_ros.domains.protocol.game_summary`).  Every strategy is checked by the
+independent checker (``rsr_ros.core.check``) before it goes into a bundle; a strategy that
+fails is never written.  :func:`merge_learned` adds strategies a run's
 library learned (``rsr synth --from-log``).
 """
 from __future__ import annotations
 
-import hashlib
 import os
 
 import numpy as np
@@ -17,17 +17,8 @@ from rsr_ros.core import polytopes
 from rsr_ros.core.check import check_strategy, strategy_region
 from rsr_ros.core.library import ROW_TOL
 from rsr_ros.domains.integrity import check_bundle, missing
-from rsr_ros.domains.protocol import Domain
+from rsr_ros.domains.protocol import config_digest, Domain
 from rsr_ros.errors import VerificationError
-
-
-def config_digest(domain: Domain) -> str:
-    """sha256 of the domain's config file (a bundle is stale when it changes)."""
-    path = domain.config_path
-    if not path or not os.path.exists(path):
-        return ''
-    with open(path, 'rb') as f:
-        return hashlib.sha256(f.read()).hexdigest()
 
 
 def is_stale(domain: Domain, path: str) -> str | None:
@@ -59,22 +50,6 @@ def verified_strategy(domain: Domain, p, index: int):
         raise VerificationError(f'strategy {index + 1} for p = {list(p)} fails the checker: '
                                 f'{result.message}')
     return strategy, strategy_region(domain.game, domain.spec, strategy)
-
-
-def game_summary(domain: Domain) -> dict:
-    """The bundle's ``game`` entry: sizes, spec, fingerprint, initial states, goals."""
-    game, spec = domain.game, domain.spec
-    return {
-        'num_states': game.num_states, 'num_inputs': game.num_inputs,
-        'num_outputs': game.num_outputs,
-        'num_transitions': int(spec.sys_safe.sum()),
-        'm': spec.m, 'n': spec.n, 'spec': domain.spec_text,
-        'fingerprint': domain.fingerprint(),
-        'initial': np.flatnonzero(game.init).tolist(),
-        'round_start': int(domain.round_start),
-        'guarantees': [np.flatnonzero(f).tolist() for f in spec.guarantees],
-        'input_names': list(game.input_names), 'output_names': list(game.output_names),
-    }
 
 
 def merge_learned(domain: Domain, bundle, learned, epsilon: float | None = None) -> dict:

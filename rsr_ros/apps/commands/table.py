@@ -17,7 +17,7 @@ from rsr_ros.bundle import format as bundle_mod
 from rsr_ros.core.cover import ConcaveEnvelopeBound, TriangulationBound
 from rsr_ros.core.polytopes import bounds, Chooser, dominating
 from rsr_ros.core.simplex import parse_distribution
-from rsr_ros.domains.synthesis import config_digest
+from rsr_ros.domains.protocol import config_digest
 from rsr_ros.errors import UsageError, VerificationError
 
 #: The query points of the paper's Table I (service robot, p over R1, R4, R8).

@@ -19,10 +19,10 @@ from rsr_ros.core.game import Strategy
 from rsr_ros.core.optimal import optimal_strategy
 from rsr_ros.core.simplex import validate_distribution
 from rsr_ros.domains.config import config_dir, load_yaml
-from rsr_ros.domains.protocol import LinearDomain, Progress
+from rsr_ros.domains.protocol import config_digest, game_summary, LinearDomain, Progress
 from rsr_ros.domains.recovery import build_recovery
 from rsr_ros.domains.service_robot.game import HERE, INPUTS, KnowledgeGame, NONE, NOT_HERE
-from rsr_ros.domains.synthesis import config_digest, game_summary, verified_strategy
+from rsr_ros.domains.synthesis import verified_strategy
 
 
 class ServiceRobot(KnowledgeGame, LinearDomain):

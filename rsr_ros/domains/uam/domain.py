@@ -437,3 +437,7 @@ class UAM(Domain):
             raise UsageError(f'--epsilon {epsilon}: the UAM cost is not linear in p '
                              '(no Assumption 2), so its bundle has no polytopes')
         return uam_bundle.build_bundle(self, progress=progress)
+
+    def rederive_claims(self, bundle, strategies: list) -> None:
+        """The UAM fields of a loaded bundle, re-derived (``uam_bundle.rederive``)."""
+        uam_bundle.rederive(self, bundle, strategies)
