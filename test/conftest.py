@@ -29,7 +29,9 @@ import yaml  # noqa: E402
 from rsr_ros import domains  # noqa: E402
 from rsr_ros.bundle import format as bundles  # noqa: E402
 from rsr_ros.core import polytopes as pt  # noqa: E402
+from rsr_ros.core.game import Game, GR1, Strategy  # noqa: E402
 from rsr_ros.domains.config import config_dir  # noqa: E402
+from rsr_ros.domains.protocol import game_fingerprint, game_summary  # noqa: E402
 from rsr_ros.domains.service_robot import ServiceRobot  # noqa: E402
 from rsr_ros.nodes.switcher_node import SwitcherNode  # noqa: E402
 
@@ -285,42 +287,90 @@ def optimum(R, p):
     return float(np.min(R @ p))
 
 
-def write_bundle(folder, C, ell, cand, eps, labels=('R1', 'R4', 'R8')) -> str:
-    """A bundle of one-state strategies with costs C, for the table/partition/cover commands."""
-    one = {'index': 0, 'p': [], 'memory': 1, 'initial_memory': 0, 'action': [[[0]]],
-           'next_memory': [[[0]]], 'winning': [0]}
-    data = {'schema_version': 1, 'domain': 'synthetic', 'labels': list(labels),
-            'candidates': np.asarray(cand).tolist(), 'costs': np.asarray(C).tolist(),
-            'vertex_optimum': np.asarray(ell).tolist(), 'epsilon': float(eps),
-            'assumption2': True,
-            'polytopes': [{'H': H.tolist(), 'b': b.tolist()}
-                          for H, b in pt.halfspaces(C, ell, eps)],
-            'strategies': [dict(one, index=i, p=list(map(float, p)))
-                           for i, p in enumerate(cand)],
-            'game': {'num_states': 1, 'num_inputs': 1, 'num_outputs': 1,
-                     'guarantees': [[0]], 'initial': [0]}}
-    path = Path(folder) / 'bundle.json'
-    bundles.save(str(path), data)
-    return str(path)
+class TableDomain:
+    """The synthetic strategy set as a domain whose claims re-derive: one state, one input,
+    K outputs; the strategy playing output k costs R[k] (C(ρ, e_j) = R[k][j]), so
+    C*(p) = min_k R[k]·p and the optimal strategy at p plays the minimising row."""
 
+    name = 'synthetic'
+    assumption2 = True
+    costs_meaning = 'costs[i][j] = R[k][j] for the row k strategy i plays'
+    config_path = None
+    round_start = 0
+    spec_text = 'GF(s)'
 
-class FakeDomain:
-    """C*(p) = min_k R[k]·p, the oracle returns the minimising row."""
+    def __init__(self, R, candidates, labels=('R1', 'R4', 'R8')):
+        self.R = np.asarray(R, dtype=float)
+        self.candidates = np.asarray(candidates, dtype=float)
+        self.labels = list(labels)
+        K = len(self.R)
+        self.game = Game(delta=np.zeros((1, 1, K), dtype=np.int32), init=np.array([True]),
+                         state_names=('s',), input_names=('-',),
+                         output_names=tuple(f'row{k}' for k in range(K)))
+        self.spec = GR1(env_safe=np.ones((1, 1), bool), sys_safe=np.ones((1, 1, K), bool),
+                        guarantees=(np.array([True]),), guarantee_names=('s',))
+        self.win = np.ones(1, dtype=bool)
 
-    def __init__(self, R):
-        self.R = R
+    def fingerprint(self):
+        return game_fingerprint(self.game, self.spec)
+
+    def synthesize(self, p):
+        return Strategy.memoryless(np.array([[int(np.argmin(self.R @ np.asarray(p)))]]))
+
+    def costs(self, strategy):
+        return self.R[int(strategy.action[0, 0, 0])]
+
+    def describe(self, strategy):
+        return f'row {int(strategy.action[0, 0, 0])}'
+
+    def details(self, strategy):
+        return {}
 
     def optimal_costs(self, p):
-        return self.R[int(np.argmin(self.R @ p))]
+        return self.costs(self.synthesize(p))
 
     def optimum(self, p):
-        return float(np.min(self.R @ p))
+        return float(np.min(self.R @ np.asarray(p, dtype=float)))
+
+    def vertex_optimum(self):
+        return self.R.min(axis=0)
+
+    def rederive_claims(self, bundle, strategies):
+        """No fields beyond the common and the linear ones."""
+
+    def build_bundle(self, epsilon=None):
+        """The bundle, as a LinearDomain builds one: strategies, C, ℓ, ε, S_i."""
+        entries, rows = [], []
+        for i, p in enumerate(self.candidates):
+            st = self.synthesize(p)
+            rows.append(self.costs(st))
+            entries.append(bundles.strategy_entry(i, p, st, self.win, describe=self.describe(st),
+                                                  costs=rows[-1].tolist()))
+        C, ell = np.array(rows), self.vertex_optimum()
+        eps_min = pt.proposition1_epsilon(C, ell, self.candidates)
+        eps = eps_min if epsilon is None else float(epsilon)
+        return {'schema_version': 1, 'domain': self.name, 'labels': self.labels,
+                'candidates': self.candidates.tolist(), 'costs': C.tolist(),
+                'vertex_optimum': ell.tolist(), 'assumption2': True, 'epsilon': eps,
+                'epsilon_source': 'proposition1' if epsilon is None else 'given',
+                'proposition1_epsilon': eps_min,
+                'polytopes': [{'H': H.tolist(), 'b': b.tolist()}
+                              for H, b in pt.halfspaces(C, ell, eps)],
+                'strategies': entries, 'game': game_summary(self)}
+
+
+def write_bundle(folder, domain, epsilon=None) -> str:
+    """``domain.build_bundle(epsilon)`` saved as ``folder/bundle.json``."""
+    path = Path(folder) / 'bundle.json'
+    bundles.save(str(path), domain.build_bundle(epsilon))
+    return str(path)
 
 
 @pytest.fixture
 def synthetic_cli(tmp_path, monkeypatch):
-    """(bundle path, R, C, ell, candidates, ε): a synthetic bundle; domains.get → FakeDomain."""
+    """(bundle path, R, C, ell, candidates, ε): a synthetic bundle; domains.get → TableDomain."""
     R, C, ell, cand, _ = synthetic(n=3, K=15, N=3, seed=11)
     eps = pt.proposition1_epsilon(C, ell, cand)
-    monkeypatch.setattr(domains, 'get', lambda name, config=None: FakeDomain(R))
-    return write_bundle(tmp_path, C, ell, cand, eps), R, C, ell, cand, eps
+    domain = TableDomain(R, cand)
+    monkeypatch.setattr(domains, 'get', lambda name, config=None: domain)
+    return write_bundle(tmp_path, domain), R, C, ell, cand, eps

@@ -170,10 +170,12 @@ def test_polygon_vertices_satisfy_constraints():
 
 
 def test_table_without_domain_module_is_usage_error(synthetic_cli, monkeypatch, capsys):
+    """Without its domain a bundle's claims cannot be re-derived: refused, --no-exact too
+    (its bounds would be the file's word)."""
 
     def missing(name, config=None):
         raise ModuleNotFoundError('no module', name='rsr_ros.domains.synthetic')
     monkeypatch.setattr(domains, 'get', missing)
     assert main(['table', '--bundle', synthetic_cli[0]]) == 2
-    assert '--no-exact' in capsys.readouterr().err
-    assert main(['table', '--bundle', synthetic_cli[0], '--no-exact']) == 0
+    assert 'cannot be re-derived' in capsys.readouterr().err
+    assert main(['table', '--bundle', synthetic_cli[0], '--no-exact']) == 2

@@ -146,8 +146,9 @@ def test_replay_plays_the_domain_the_log_names(tmp_path, capsys):
         def change(topic, k, data):
             if topic == '/decision' and k == 0:
                 rec = json.loads(replay_text(data))
-                if name is None:
-                    del rec['domain']
+                if name is None:            # an older log: no domain, game or bundle named
+                    for key in ('domain', 'fingerprint', 'bundle_sha256'):
+                        del rec[key]
                 else:
                     rec['domain'] = name
                 return encoder('std_msgs/msg/String')({'data': json.dumps(rec)})

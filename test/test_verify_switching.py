@@ -132,29 +132,67 @@ def test_random_games_theta_always_verifies():
 
 # -- `rsr verify` on a bundle of the demo game (a stand-in domain) -------------------------
 class DemoDomain:
+    """The demo game as a domain whose bundle claims re-derive: C(ρ, e_j) is the number of
+    steps from the hub until ρ first visits goal j, C* the least over the demo's two
+    strategies (their vertex optima are the paper's ℓ: one step to either room)."""
+
+    name = 'demo'
+    labels = ['k', 'o']
+    candidates = np.eye(2)
+    assumption2 = True
+    costs_meaning = 'steps from the hub until goal j is first visited'
+    config_path = None
+    round_start = 0
+    spec_text = 'GF kitchen & GF office'
+
     def __init__(self):
         self.game, self.spec, self.strategies, self.winning = demo()
 
     def fingerprint(self):
         return 'demo-fingerprint'
 
+    def costs(self, strategy):
+        g, m, first = 0, strategy.initial_memory, {}
+        for step in range(1, 2 * self.game.num_states + 1):
+            a, m = strategy.move(m, g, 0)
+            g = int(self.game.delta[g, 0, a])
+            for j, goal in enumerate(self.spec.guarantees):
+                if goal[g]:
+                    first.setdefault(j, step)
+        return np.array([first.get(j, np.inf) for j in range(self.spec.n)], dtype=float)
+
+    def describe(self, strategy):
+        return ' → '.join(self.labels[j] for j in np.argsort(self.costs(strategy)))
+
+    def details(self, strategy):
+        return {}
+
+    def optimum(self, p):
+        return float(min(self.costs(s) @ p for s in self.strategies))
+
+    def vertex_optimum(self):
+        return np.array([self.optimum(e) for e in np.eye(2)])
+
+    def rederive_claims(self, bundle, strategies):
+        """No fields beyond the common and the linear ones."""
+
 
 def demo_bundle(path, strategies, winning):
     from rsr_ros.bundle import format as bundles
     from rsr_ros.core import polytopes as pt
-    game, spec, _, _ = demo()
-    C = np.array([[2.0, 6.0], [6.0, 2.0]])
-    ell = C.min(axis=0)
+    dom = DemoDomain()
+    C = np.array([dom.costs(s) for s in dom.strategies])
+    ell, eps = dom.vertex_optimum(), 2.0        # a given ε, above Proposition 1's 0
     data = {
         'schema_version': bundles.SCHEMA_VERSION, 'domain': 'demo', 'labels': ['k', 'o'],
         'candidates': [[1.0, 0.0], [0.0, 1.0]], 'costs': C.tolist(),
-        'vertex_optimum': ell.tolist(), 'epsilon': 2.0,
-        'polytopes': [{'H': H.tolist(), 'b': b.tolist()} for H, b in pt.halfspaces(C, ell, 2.0)],
+        'vertex_optimum': ell.tolist(), 'epsilon': eps, 'epsilon_source': 'given',
+        'polytopes': [{'H': H.tolist(), 'b': b.tolist()} for H, b in pt.halfspaces(C, ell, eps)],
         'strategies': [bundles.strategy_entry(i, [1.0 - i, float(i)], s, w)
                        for i, (s, w) in enumerate(zip(strategies, winning))],
         'game': {'num_states': 3, 'num_inputs': 1, 'num_outputs': 2, 'm': 0, 'n': 2,
                  'fingerprint': 'demo-fingerprint', 'initial': [0],
-                 'guarantees': [np.flatnonzero(f).tolist() for f in spec.guarantees]},
+                 'guarantees': [np.flatnonzero(f).tolist() for f in dom.spec.guarantees]},
     }
     bundles.save(str(path), data)
 

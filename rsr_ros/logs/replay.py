@@ -162,6 +162,8 @@ def _merged(ordered: list, loose: list) -> list:
 
 #: The domain of a log whose start record names none (older logs): switcher_node's default.
 DEFAULT_DOMAIN = 'service_robot'
+#: What a start record says made the log: (field, what it is), beside ``domain``.
+MADE_BY = (('fingerprint', 'game'), ('bundle_sha256', 'bundle'))
 
 
 def library_kw(records: list, run: RunLog | None, domain) -> dict:
@@ -174,21 +176,48 @@ def library_kw(records: list, run: RunLog | None, domain) -> dict:
     return {'library': settings, 'library_source': replay_library.source(domain, run)}
 
 
-def runtime_for(records: list, run: RunLog | None = None, domain=None, bundle=None, **kw):
-    """A fresh MissionRuntime of the domain the log's first start record names (its packaged
-    config and default bundle, as ``rsr demo`` and switcher_node load them, unless
-    ``domain`` / ``bundle`` are given), with the log's strategy library (``library_kw``)."""
+def runtime_for(records: list, run: RunLog | None = None, **kw):
+    """A fresh MissionRuntime of what the log's first start record says made it: its domain
+    (the packaged config and default bundle, as ``rsr demo`` and switcher_node load them),
+    refused (LogError, one line naming both) when the record names a domain without a
+    mission runtime, or the local bundle is missing or is not the one the log was made with
+    (game fingerprint, content digest; older logs name neither: not compared); with the
+    log's strategy library (``library_kw``) when ``run`` is given."""
     from rsr_ros import domains
     from rsr_ros.bundle import format as bundles
-    from rsr_ros.runtime.mission import MissionRuntime
-    name = next((r.get('domain') for r in records if r.get('kind') == 'start'), None)
-    if name is not None and not isinstance(name, str):
-        raise LogError(f'the start record names domain {name!r}, not a domain name')
-    domain = domain or domains.get(name or DEFAULT_DOMAIN)
+    from rsr_ros.errors import BundleError
+    from rsr_ros.runtime.mission import MissionRuntime, RUNTIME_DOMAINS
+    start = next((r for r in records if r.get('kind') == 'start'), {})
+    name = start.get('domain', DEFAULT_DOMAIN)
+    made = {key: start.get(key) for key, _ in MADE_BY}
+    if not isinstance(name, str) or not all(v is None or isinstance(v, str)
+                                            for v in made.values()):
+        raise LogError(f'the start record names domain {name!r}, fingerprint '
+                       f'{made["fingerprint"]!r}, bundle {made["bundle_sha256"]!r}: not names')
+    if name not in RUNTIME_DOMAINS:
+        what = 'no mission runtime' if name in domains.REGISTRY else 'not a domain here'
+        raise LogError(f'the log was made by domain {name!r} ({what}); rsr replay replays the '
+                       f'mission runtime of {", ".join(RUNTIME_DOMAINS)}')
+    path = bundles.default_path(name)
+    logged = ', '.join(f'{what} {made[key][:12]}' for key, what in MADE_BY if made[key])
+    try:
+        bundle = bundles.load(path)
+    except BundleError as exc:
+        raise LogError(f'the log was made by {name}{f" ({logged})" if logged else ""}, but '
+                       f'its bundle is not available here: {exc}') from None
+    local = {'fingerprint': bundle['game'].get('fingerprint'),
+             'bundle_sha256': bundles.content_digest(bundle)}
+    if any(made[key] is not None and made[key] != local[key] for key, _ in MADE_BY):
+        here = ', '.join(f'{what} {str(local[key])[:12]}' for key, what in MADE_BY)
+        raise LogError(f'the log was made by {name} ({logged}), the local {path} is another '
+                       f'({here}): replay needs the bundle the switcher ran')
+    domain = domains.get(name)
     if run is not None:
         kw = {**library_kw(records, run, domain), **kw}
-    bundle = bundle or bundles.load(bundles.default_path(domain.name))
-    return MissionRuntime(bundle, domain, **kw)
+    try:
+        return MissionRuntime(bundle, domain, **kw)
+    except BundleError as exc:
+        raise BundleError(f'{path}: {exc}') from None
 
 
 def replay(path: str, runtime=None, **runtime_kw) -> ReplayResult:
@@ -204,7 +233,10 @@ def replay(path: str, runtime=None, **runtime_kw) -> ReplayResult:
     records = [_record(log.path, index, t, text) for index, (t, text) in
                enumerate(run.decisions)]
     if runtime is None:
-        runtime = runtime_for(records, run, **runtime_kw)
+        try:
+            runtime = runtime_for(records, run, **runtime_kw)
+        except LogError as exc:
+            raise LogError(f'{log.path}: {exc}') from None
     res = ReplayResult(log.path, 'decision' if run.decisions else 'outputs', run=run,
                        runtime=runtime)
     first = {}                      # seq → the first record of it, for the early stop

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from rsr_ros import domains
 from rsr_ros.bundle import format as bundles
 from rsr_ros.core import polytopes
 from rsr_ros.core.controller import SwitchedController
@@ -40,6 +41,10 @@ NAV2_XY_GOAL_TOLERANCE = 0.25
 LOCALISATION_SLACK = 0.10
 #: Default distance (m) within which the robot has arrived at its goal (a decision point).
 ARRIVAL_TOLERANCE = NAV2_XY_GOAL_TOLERANCE + LOCALISATION_SLACK
+#: The domains a mission runtime plays (service robots: a floor plan, a dock, rooms).
+RUNTIME_DOMAINS = ('service_robot', 'service_robot_robust')
+#: The domain of ``from_files`` without a bundle path (switcher_node's default).
+DEFAULT_DOMAIN = 'service_robot'
 
 
 class MissionRuntime(RuntimeInputs):
@@ -74,7 +79,11 @@ class MissionRuntime(RuntimeInputs):
                  breach_tolerance: float = BREACH_TOLERANCE, reset_on_stay: bool = False,
                  restore_on_start: bool = False, library: LibrarySettings | None = None,
                  library_source=None):
-        check_bundle(domain, bundle)        # fingerprint, every strategy re-checked
+        if not isinstance(domain, ServiceRobot):
+            raise BundleError(f'domain {domain.name!r} has no mission runtime (it plays '
+                              f'{", ".join(RUNTIME_DOMAINS)})')
+        #: the content digest of the bundle (``bundles.content_digest``), for the start record
+        self.bundle_sha256 = check_bundle(domain, bundle)   # fingerprint, checker, claims
         if list(bundle['labels']) != list(domain.labels):
             raise BundleError(f'bundle labels {bundle["labels"]} differ from the domain\'s '
                               f'candidate rooms {domain.labels}')
@@ -116,9 +125,23 @@ class MissionRuntime(RuntimeInputs):
     @classmethod
     def from_files(cls, bundle_path: str | None = None, config_path: str | None = None,
                    **kw) -> 'MissionRuntime':
-        """Load the domain from ``config_path`` and the bundle (default paths when None)."""
-        domain = ServiceRobot.from_config(config_path)
-        return cls(bundles.load(bundle_path or bundles.default_path(domain.name)), domain, **kw)
+        """The runtime of the bundle at ``bundle_path`` (default: DEFAULT_DOMAIN's) on the
+        domain it names, built from ``config_path`` (default: that domain's packaged config).
+
+        The bundle's ``domain`` only picks which domain to build (so the start record names
+        the game really played, e.g. service_robot_robust); the file is then checked against
+        that domain like any other (``check_bundle``), errors naming the file.
+        """
+        path = bundle_path or bundles.default_path(DEFAULT_DOMAIN)
+        bundle = bundles.load(path)
+        if bundle['domain'] not in RUNTIME_DOMAINS:
+            raise BundleError(f'{path}: domain {bundle["domain"]!r} has no mission runtime '
+                              f'(it plays {", ".join(RUNTIME_DOMAINS)})')
+        domain = domains.get(bundle['domain'], config_path)
+        try:
+            return cls(bundle, domain, **kw)
+        except BundleError as exc:
+            raise BundleError(f'{path}: {exc}') from None
 
     # -- state and outputs -------------------------------------------------------------------
     @property
@@ -259,9 +282,10 @@ class MissionRuntime(RuntimeInputs):
             names.input_names[e] if e >= 0 else '', names.output_names[a] if a >= 0 else '',
             names.state_name(g_next), int(previous), int(self.active), bool(switched), reason,
             self.goal, None if p is None else tuple(float(v) for v in p), self.wait,
-            self.domain.name if kind == 'start' else None,
-            None if self._library is None else self._library.record(kind, p, previous,
-                                                                    self.active))
+            **({'domain': self.domain.name, 'fingerprint': self.bundle['game']['fingerprint'],
+                'bundle_sha256': self.bundle_sha256} if kind == 'start' else {}),
+            library=None if self._library is None else self._library.record(kind, p, previous,
+                                                                            self.active))
 
     def _note(self, kind: str, reason: str, a: int = -1) -> Decision:
         """A record that takes no game step (an alarm, a recovery step) at g."""

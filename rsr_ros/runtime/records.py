@@ -7,6 +7,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+#: Fields of a start record only (absent from the others' ``as_dict``).
+START_ONLY = ('domain', 'fingerprint', 'bundle_sha256')
 #: A wait is overdue (a warning) after WAIT_FACTOR × the game's time for it + WAIT_SLACK s.
 WAIT_FACTOR = 1.5
 WAIT_SLACK = 10.0
@@ -67,7 +69,11 @@ class Decision:
     goal: Goal
     p: tuple | None             # the belief θ/τ used (None: absent or stale)
     wait: Wait | None = None    # what the runtime waits for after this decision
-    domain: str | None = None   # start records only: the domain played (for rsr replay)
+    # start records only, what made the log (rsr replay rebuilds it): the domain played,
+    # its bundle's game fingerprint and content digest (bundle.format.content_digest)
+    domain: str | None = None
+    fingerprint: str | None = None
+    bundle_sha256: str | None = None
     library: dict | None = None     # with the strategy library only (RuntimeLibrary.record)
 
     def as_dict(self) -> dict:
@@ -75,7 +81,7 @@ class Decision:
         with the strategy library they index the set as it stands after this decision's
         adoptions, and ``library`` names the strategies by their stable ids)."""
         d = asdict(self)
-        for key in ('domain', 'library'):
+        for key in (*START_ONLY, 'library'):
             if d[key] is None:
                 del d[key]
         d['from'], d['to'] = self.previous + 1, self.active + 1

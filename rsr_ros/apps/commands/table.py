@@ -18,7 +18,7 @@ from rsr_ros.core.cover import ConcaveEnvelopeBound, TriangulationBound
 from rsr_ros.core.polytopes import bounds, Chooser, dominating
 from rsr_ros.core.simplex import parse_distribution
 from rsr_ros.domains.protocol import config_digest
-from rsr_ros.errors import UsageError, VerificationError
+from rsr_ros.errors import BundleError, UsageError, VerificationError
 
 #: The query points of the paper's Table I (service robot, p over R1, R4, R8).
 PAPER_POINTS = ([0.1, 0.8, 0.1], [0.0, 0.1, 0.9], [0.6, 0.3, 0.1])
@@ -27,40 +27,45 @@ BOUND_CHECK_TOL = 1e-6
 
 
 def load_linear_bundle(args):
-    """The bundle for ``args``, checked to carry polytopes (Assumption 2 holds) and, for a
-    bundle of ``args.domain`` that records its game's fingerprint, to be current: its costs,
-    ℓ and ε describe the game the domain's config builds now (also with ``--no-exact``)."""
+    """The bundle for ``args``, checked to carry polytopes (Assumption 2 holds), to be of
+    ``--domain`` and current (its game's fingerprint and config), and then believed only
+    after every claim is re-derived (``check_bundle``: costs, ℓ, ε, S_i, W_i, optimality),
+    also with ``--no-exact``: the bounds are printed from those numbers."""
+    # heavy (the checker, the recovery game): imported when a command runs, not for --help
+    from rsr_ros.domains.integrity import check_bundle
     path = args.bundle or bundle_mod.default_path(args.domain)
     b = bundle_mod.load(path)
     if not b.get('assumption2', True) or 'polytopes' not in b:
         raise UsageError(f'bundle for domain {b["domain"]!r} has no polytopes '
                          f'(Assumption 2 does not hold): no Theorem-1 bounds')
-    fingerprint = b['game'].get('fingerprint')
-    if fingerprint is not None and b['domain'] == args.domain:
-        try:
-            dom = domains.get(args.domain, getattr(args, 'config', None))
-        except ModuleNotFoundError:
-            return b                # no domain to compare with (an exported bundle)
-        if fingerprint != dom.fingerprint():
-            raise UsageError(f'{path}: stale bundle: its game fingerprint differs from the '
-                             f'game of the {args.domain} config (run `rsr synth`)')
-        if b.get('config_sha256', '') != config_digest(dom):
-            raise UsageError(f'{path}: stale bundle: the {args.domain} config changed since '
-                             f'it was synthesized (run `rsr synth`)')
+    try:
+        dom = domains.get(args.domain, getattr(args, 'config', None))
+    except ModuleNotFoundError as exc:
+        raise UsageError(f'{path}: domain {args.domain!r} is not available ({exc.name}), so '
+                         f"the bundle's claims cannot be re-derived") from None
+    if b['domain'] != dom.name:
+        raise UsageError(f'{path}: a bundle of domain {b["domain"]!r}, not of {dom.name!r} '
+                         f'(give --domain {b["domain"]})')
+    if b['game'].get('fingerprint') != dom.fingerprint():
+        raise UsageError(f'{path}: stale bundle: its game fingerprint differs from the '
+                         f'game of the {args.domain} config (run `rsr synth`)')
+    if b.get('config_sha256', '') != config_digest(dom):
+        raise UsageError(f'{path}: stale bundle: the {args.domain} config changed since '
+                         f'it was synthesized (run `rsr synth`)')
+    try:
+        check_bundle(dom, b)
+    except BundleError as exc:
+        raise BundleError(f'{path}: {exc}') from None
     return b
 
 
 def domain_oracle(args):
     """(C*(p), optimal cost vector at p) functions by exact re-synthesis in the domain.
 
-    Only for a bundle with polytopes (``load_linear_bundle``), i.e. a domain whose cost
-    satisfies Assumption 2 (:class:`rsr_ros.domains.protocol.LinearDomain`).
+    Only for a bundle with polytopes (``load_linear_bundle``, which built the domain), i.e.
+    a domain whose cost satisfies Assumption 2 (:class:`rsr_ros.domains.protocol.LinearDomain`).
     """
-    try:
-        dom = domains.get(args.domain, getattr(args, 'config', None))
-    except ModuleNotFoundError as exc:
-        raise UsageError(f'domain {args.domain!r} is not available for re-synthesis '
-                         f'({exc.name}); use --no-exact') from None
+    dom = domains.get(args.domain, getattr(args, 'config', None))
     return dom.optimum, (lambda p: np.asarray(dom.optimal_costs(np.asarray(p, float)), float))
 
 

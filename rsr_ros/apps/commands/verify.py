@@ -3,9 +3,11 @@
 Rebuilds the domain's game, checks that the bundle was made from it (fingerprint),
 verifies each strategy from its claimed winning region W_i and the product
 game × strategies × θ with p abstracted to any region (``rsr_ros.core.verify_switching``).
-Exit 0 only if everything verifies; otherwise VerificationError (exit 1) with the
-counterexample.  Also shows, as a contrast that does not affect the exit code, the
-naive switcher failing on a two-goal demo game.
+Then every other claim of the file is re-derived (``rsr_ros.domains.rederive``: costs,
+ℓ, ε, polytopes, W_i, descriptions, optimality).  Exit 0 only if everything verifies;
+otherwise VerificationError (exit 1) with the counterexample, or BundleError (exit 2)
+naming the field that does not re-derive.  Also shows, as a contrast that does not affect
+the exit code, the naive switcher failing on a two-goal demo game.
 """
 from __future__ import annotations
 
@@ -57,6 +59,7 @@ def run(args: argparse.Namespace) -> int:
     from rsr_ros.bundle import format as bundles
     from rsr_ros.core.check import check_strategy, format_lasso, strategy_loop
     from rsr_ros.core.verify_switching import describe_lasso, switched_loop
+    from rsr_ros.domains.integrity import check_bundle
     domain = domains.get(args.domain, args.config)
     path = args.bundle or bundles.default_path(args.domain)
     b = bundles.load(path)
@@ -95,5 +98,13 @@ def run(args: argparse.Namespace) -> int:
         show_naive_contrast()
     if failures:
         raise VerificationError(' | '.join(failures))
+    t = time.perf_counter()
+    try:                        # what the file claims beyond φ: costs, ℓ, ε, S_i, W_i, ...
+        check_bundle(domain, b)
+    except BundleError as exc:
+        raise BundleError(f'{path}: {exc}') from None
+    linear = ', ℓ, ε, polytopes, optimality' if b.get('assumption2', True) else ''
+    console.print(f'  claims (costs, W_i, descriptions{linear}) re-derived from the strategies '
+                  f'and the game: {_mark(True)} [{time.perf_counter() - t:.2f} s]')
     console.print(f'[green]all {len(strategies)} strategies and the switched loop satisfy φ[/]')
     return 0

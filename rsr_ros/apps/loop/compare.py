@@ -17,19 +17,10 @@ from rsr_ros.apps.loop import engine as eng
 from rsr_ros.apps.loop import launcher
 from rsr_ros.apps.loop.record import write_run
 from rsr_ros.apps.plots import report
-from rsr_ros.bundle import format as bundles
-from rsr_ros.runtime.mission import MissionRuntime
 
 #: Labels of the comparison table.
 POLICY_NAMES = {'switching': '(a) switching θ/τ', 'fixed': '(b) fixed uninformed (GR(1))',
                 'resynth': '(c) exact re-synthesis per round'}
-
-
-def demo_runtime() -> MissionRuntime:
-    """A fresh runtime of the demo's domain and bundle (replay of a demo log)."""
-    domain = domains.get(eng.DEMO_DOMAIN)
-    return MissionRuntime(bundles.load(bundles.default_path(domain.name)), domain,
-                          restore_on_start=True)       # as switcher_node runs it
 
 
 def run_id(seed: int) -> str:
@@ -124,7 +115,8 @@ def run_demo(args) -> int:
         info = run_loop(folder, args.rounds, args.seed, args.in_process, args.rtf, faults)
         extra['nav_faults'] = faults
         console.print(f'loop finished in {info["wall_time"]:.1f} s wall; replaying the log')
-        summary = report.analyse(info['mcap'], demo_runtime())
+        # the plain `rsr replay LOG`: the runtime its start record names (replay.runtime_for)
+        summary = report.analyse(info['mcap'])
         extra['loop'] = {k: v for k, v in info.items() if k != 'mcap'}
         if args.only != 'loop':
             cmp = compare(args.seed, args.rounds)
