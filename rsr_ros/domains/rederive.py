@@ -8,10 +8,10 @@ and the domain's game, and compared within named tolerances:
 * every domain: ``domain``, ``labels``, ``candidates``, ``assumption2``, ``costs_meaning``,
   the ``game`` entry (sizes, spec, fingerprint, initial states, round start, goals, names),
   each strategy's ``index``, ``p``, ``memory`` and ``winning`` (W_i, the strategy's own
-  region by the checker, which must hold the round start) and the cost matrix ``costs``
-  (``Domain.costs`` of each table);
-* a domain with Assumption 2 (:func:`_linear`): each strategy's ``costs``,
-  ``expected_cost``, ``describe``, its ``details`` fields (``visit_order``) and
+  region by the checker, which must hold the round start), its ``costs`` and the cost
+  matrix ``costs`` (``Domain.costs`` of each table);
+* a domain with Assumption 2 (:func:`_linear`): each strategy's ``expected_cost``,
+  ``describe``, its ``details`` fields (``visit_order``) and
   ``worst_costs`` when present; the ``recovery`` entry's W, levels and per-waypoint minimum
   level; ℓ = ``vertex_optimum`` (C*(e_j) by exact synthesis); ε (Proposition 1, or a
   ``given`` ε that Proposition 1 and the LP of each S_i ∩ P accept), the
@@ -111,7 +111,9 @@ def rederive(domain, bundle) -> None:
     for i, st in enumerate(strategies):
         _strategy(domain, bundle, i, st)
         C.append(_costs(domain, i, st))
-    same_numbers('costs', bundle['costs'], C)
+        if 'costs' in bundle['strategies'][i]:
+            same_numbers(strategy_field(i, 'costs'), bundle['strategies'][i]['costs'], C[i])
+        same_numbers(f'costs[{i}]', bundle['costs'][i], C[i])
     if domain.assumption2:
         _linear(domain, bundle, strategies, np.asarray(C, dtype=float))
     domain.rederive_claims(bundle, strategies)
@@ -167,8 +169,6 @@ def _linear(domain, bundle, strategies, C: np.ndarray) -> None:
     P = np.asarray(domain.candidates, dtype=float)
     for i, st in enumerate(strategies):
         entry = bundle['strategies'][i]
-        if 'costs' in entry:
-            same_numbers(strategy_field(i, 'costs'), entry['costs'], C[i])
         if 'expected_cost' in entry:
             same_numbers(strategy_field(i, 'expected_cost'), entry['expected_cost'], C[i] @ P[i])
         if 'describe' in entry:
