@@ -64,12 +64,41 @@ def need(cfg: dict, key: str, kind, where: str):
     return value
 
 
+def in_range(value, field: str, low=None, high=None, *, above: bool = False,
+             below: bool = False):
+    """``value`` if low <= value <= high (``above``: low < value; ``below``: value < high;
+    None: no bound), else a ConfigError naming ``field`` and the range."""
+    words = []
+    if low is not None:
+        words.append(f'{">" if above else ">="} {low:g}')
+    if high is not None:
+        words.append(f'{"<" if below else "<="} {high:g}')
+    ok = (low is None or (value > low if above else value >= low)) and \
+        (high is None or (value < high if below else value <= high))
+    if not ok:
+        raise ConfigError(f'config key {field} must be {" and ".join(words)}, got {value!r}')
+    return value
+
+
+def need_in(cfg: dict, key: str, kind, where: str, low=None, high=None, **open_ends):
+    """``need(cfg, key, kind, where)`` checked by :func:`in_range` (a physical parameter's
+    range: a drain >= 0, a speed > 0, a probability in [0, 1], a count >= 1, ...)."""
+    return in_range(need(cfg, key, kind, where), f'{where}.{key}', low, high, **open_ends)
+
+
+def positive(cfg: dict, key: str, where: str) -> float:
+    """A number > 0 (a speed, a length, a capacity, a duration)."""
+    return need_in(cfg, key, float, where, 0.0, above=True)
+
+
+def nonnegative(cfg: dict, key: str, where: str) -> float:
+    """A number >= 0 (a drain, a time, a rate)."""
+    return need_in(cfg, key, float, where, 0.0)
+
+
 def optional_nonnegative(cfg: dict, key: str, where: str, default: float = 0.0) -> float:
     """An optional non-negative number ``cfg[key]`` (``default`` when absent)."""
-    value = need(cfg, key, float, where) if key in cfg else float(default)
-    if not value >= 0:
-        raise ConfigError(f'config key {where}.{key} must be >= 0, got {value}')
-    return value
+    return nonnegative(cfg, key, where) if key in cfg else float(default)
 
 
 def point(value, where: str) -> np.ndarray:

@@ -12,8 +12,9 @@ import os
 import numpy as np
 import yaml
 
-from rsr_ros.domains.config import config_dir, load_yaml, need, point
+from rsr_ros.domains.config import config_dir, load_yaml, need, nonnegative, point, positive
 from rsr_ros.domains.service_robot.floorplan import FloorPlan
+from rsr_ros.domains.service_robot.robot import check_robot
 from rsr_ros.errors import ConfigError
 from rsr_ros.sim.failures import FailureRates
 
@@ -158,14 +159,12 @@ class SimConfig:
     def from_dict(cls, data: dict, folder: str, **sim_overrides) -> 'SimConfig':
         fp = FloorPlan(need(data, 'floorplan', dict, 'service_robot'))
         r = need(data, 'robot', dict, 'service_robot')
-        robot = RobotParams(need(r, 'urdf', str, 'robot'),
-                            *(need(r, k, float, 'robot') for k in
-                              ('wheel_radius', 'wheel_separation', 'max_speed', 'nav_speed',
-                               'radius')))
+        robot = RobotParams(need(r, 'urdf', str, 'robot'), **check_robot(r))
         b = need(data, 'battery', dict, 'service_robot')
-        battery = BatteryParams(*(need(b, k, float, 'battery') for k in
-                                  ('capacity', 'drain_per_metre', 'drain_per_second',
-                                   'charge_per_second')))
+        battery = BatteryParams(positive(b, 'capacity', 'battery'),
+                                nonnegative(b, 'drain_per_metre', 'battery'),
+                                nonnegative(b, 'drain_per_second', 'battery'),
+                                positive(b, 'charge_per_second', 'battery'))
         h = need(data, 'human', dict, 'service_robot')
         rooms = tuple(need(h, 'candidate_rooms', list, 'human'))
         spots_cfg = need(h, 'spots', dict, 'human')

@@ -20,7 +20,7 @@ from rsr_ros.bundle import format as bundles
 from rsr_ros.core.controller import SwitchedController
 from rsr_ros.core.game import NO_ACTION, Strategy
 from rsr_ros.core.switching import Tables
-from rsr_ros.domains.config import need
+from rsr_ros.domains.config import need, need_in
 from rsr_ros.domains.synthesis import is_stale
 from rsr_ros.domains.uam.bundle import verified
 from rsr_ros.domains.uam.game import HOLD, NONE, probability, VERTIPORTS
@@ -106,16 +106,16 @@ class Setup:
     """The experiment section of config/uam.yaml, validated."""
 
     def __init__(self, cfg: dict, candidates: np.ndarray, where: str = 'uam.experiment'):
-        self.minutes = need(cfg, 'minutes', int, where)
-        self.runs = need(cfg, 'runs', int, where)
-        self.seed = need(cfg, 'seed', int, where)
+        self.minutes = need_in(cfg, 'minutes', int, where, 1)      # counts >= 1
+        self.runs = need_in(cfg, 'runs', int, where, 1)
+        self.seed = need_in(cfg, 'seed', int, where, 0)             # numpy seeds are >= 0
         self.initial = need(cfg, 'initial', int, where)
         self.change_at = need(cfg, 'change_at', int, where)
         self.return_at = need(cfg, 'return_at', int, where)
         self.changed = probability(need(cfg, 'changed', list, where), f'{where}.changed')
         self.forgetting = need(cfg, 'forgetting', float, where)
         self.prior = np.asarray(need(cfg, 'prior', list, where), dtype=float)
-        self.window = need(cfg, 'window', int, where)
+        self.window = need_in(cfg, 'window', int, where, 1)
         if not 0 <= self.initial < len(candidates):
             raise ConfigError(f'config key {where}.initial must index a candidate, '
                               f'got {self.initial}')

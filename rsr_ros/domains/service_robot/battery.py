@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import math
 
-from rsr_ros.domains.config import need, optional_nonnegative
+from rsr_ros.domains.config import nonnegative, optional_nonnegative, positive
 from rsr_ros.errors import ConfigError
 
 #: Slack for float rounding in ceil/floor of battery levels (levels, not percent).
@@ -21,20 +21,16 @@ class Battery:
 
     def __init__(self, cfg: dict, nav_speed: float, where: str = 'battery'):
         """Read and validate ``cfg`` (the config's ``battery`` mapping)."""
-        self.capacity = need(cfg, 'capacity', float, where)
-        self.drain_per_metre = need(cfg, 'drain_per_metre', float, where)
-        self.drain_per_second = need(cfg, 'drain_per_second', float, where)
-        self.charge_per_second = need(cfg, 'charge_per_second', float, where)
-        self.resolution = need(cfg, 'resolution', float, where)
-        self.charge_step = need(cfg, 'charge_step', float, where)
+        self.capacity = positive(cfg, 'capacity', where)                  # percent
+        self.drain_per_metre = nonnegative(cfg, 'drain_per_metre', where)  # percent / m
+        self.drain_per_second = nonnegative(cfg, 'drain_per_second', where)
+        self.charge_per_second = positive(cfg, 'charge_per_second', where)
+        self.resolution = positive(cfg, 'resolution', where)
+        self.charge_step = positive(cfg, 'charge_step', where)            # s
         # optional: 0 keeps the paper's model (Table I)
         self.reserve = optional_nonnegative(cfg, 'reserve', where)
         self.idle_drain = optional_nonnegative(cfg, 'idle_drain', where)
         self.nav_speed = nav_speed
-        for key in ('capacity', 'resolution', 'charge_step', 'charge_per_second'):
-            if getattr(self, key) <= 0:
-                raise ConfigError(f'config key {where}.{key} must be > 0, '
-                                  f'got {getattr(self, key)}')
         levels = self.capacity / self.resolution
         if abs(levels - round(levels)) > LEVEL_TOL * max(1.0, levels):
             raise ConfigError(f'config key {where}.resolution {self.resolution} must divide '

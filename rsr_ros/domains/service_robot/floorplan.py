@@ -13,7 +13,7 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from rsr_ros.domains.config import config_dir, interval, load_yaml, need, point
+from rsr_ros.domains.config import config_dir, in_range, interval, load_yaml, need, point, positive
 from rsr_ros.errors import ConfigError
 
 #: Corridor nodes keep this distance (m) from the corridor's end walls.
@@ -40,9 +40,11 @@ class FloorPlan:
 
     def __init__(self, cfg: dict, where: str = 'floorplan'):
         self.size = point(need(cfg, 'size', list, where), f'{where}.size')
-        self.wall_thickness = need(cfg, 'wall_thickness', float, where)
-        self.wall_height = need(cfg, 'wall_height', float, where)
-        self.door_width = need(cfg, 'door_width', float, where)
+        for k, axis in enumerate('xy'):
+            in_range(float(self.size[k]), f'{where}.size ({axis})', 0.0, above=True)
+        self.wall_thickness = positive(cfg, 'wall_thickness', where)      # m
+        self.wall_height = positive(cfg, 'wall_height', where)
+        self.door_width = positive(cfg, 'door_width', where)
         corridor = need(cfg, 'corridor', dict, where)
         self.corridor_x = interval(need(corridor, 'x', list, f'{where}.corridor'),
                                    f'{where}.corridor.x')
@@ -68,7 +70,19 @@ class FloorPlan:
         if not self.in_corridor(self.dock):
             raise ConfigError(f'config key {where}.dock {self.dock.tolist()} '
                               'is not in the corridor')
+        self._inside_outline(where)
         self._build_graph()
+
+    def _inside_outline(self, where: str) -> None:
+        """Every room, the corridor and the dock lie in the apartment [0, size] (metres)."""
+        spans = [(f'{where}.corridor', self.corridor_x, self.corridor_y),
+                 (f'{where}.dock', (self.dock[0],) * 2, (self.dock[1],) * 2)]
+        spans += [(f'{where}.rooms.{r.name}', r.x, r.y) for r in self.rooms.values()]
+        for field, xs, ys in spans:
+            for axis, (lo, hi), top in (('x', xs, self.size[0]), ('y', ys, self.size[1])):
+                if lo < 0 or hi > top:
+                    raise ConfigError(f'config key {field} {axis} = [{lo:g}, {hi:g}] lies '
+                                      f'outside the apartment [0, {top:g}] ({where}.size)')
 
     @classmethod
     def from_file(cls, path: str | None = None) -> 'FloorPlan':

@@ -27,6 +27,7 @@ from rsr_ros.domains.config import need
 from rsr_ros.domains.service_robot.battery import Battery
 from rsr_ros.domains.service_robot.floorplan import FloorPlan
 from rsr_ros.domains.service_robot.knowledge_dp import KnowledgeDP
+from rsr_ros.domains.service_robot.robot import check_robot
 from rsr_ros.domains.service_robot.sensing import Sensing
 from rsr_ros.errors import ConfigError, Unrealizable, UsageError
 
@@ -55,10 +56,12 @@ class KnowledgeGame:
         where = os.path.basename(config_path) if config_path else 'config'
         self.config_path = config_path
         self.floorplan = FloorPlan(need(cfg, 'floorplan', dict, where), 'floorplan')
-        robot = need(cfg, 'robot', dict, where)
-        self.nav_speed = need(robot, 'nav_speed', float, 'robot')
-        if self.nav_speed <= 0:
-            raise ConfigError(f'config key robot.nav_speed must be > 0, got {self.nav_speed}')
+        robot = check_robot(need(cfg, 'robot', dict, where))
+        self.nav_speed = robot['nav_speed']
+        if self.floorplan.door_width <= 2 * robot['radius']:
+            raise ConfigError(f'config key floorplan.door_width {self.floorplan.door_width:g} '
+                              f'm does not let the robot (robot.radius {robot["radius"]:g} m) '
+                              f'through')
         self.battery = Battery(need(cfg, 'battery', dict, where), self.nav_speed)
         human = need(cfg, 'human', dict, where)
         self.labels = list(need(human, 'candidate_rooms', list, 'human'))
