@@ -41,6 +41,8 @@ from rsr_ros.errors import BundleError, UsageError
 #: absolute part covers a bundle's rounding (UAM writes 9 decimals).
 CLAIM_RTOL = 1e-9
 CLAIM_ATOL = 1e-8
+#: A message quotes at most this many characters of a value (a region, a goal list).
+QUOTE = 80
 
 
 def fmt(value) -> str:
@@ -54,8 +56,8 @@ def same_numbers(field: str, claimed, recomputed) -> None:
     try:
         have = np.asarray(claimed, dtype=float)
     except (TypeError, ValueError):
-        raise BundleError(f'{field}: file says {claimed!r}, not numbers; recomputed '
-                          f'{np.round(want, 6).tolist()}') from None
+        raise BundleError(f'{field}: file says {quote(claimed)}, not numbers; recomputed '
+                          f'{quote(np.round(want, 6).tolist())}') from None
     if have.shape != want.shape:
         raise BundleError(f'{field}: file has shape {have.shape}, recomputed {want.shape}')
     bad = ~np.isclose(have, want, rtol=CLAIM_RTOL, atol=CLAIM_ATOL)
@@ -67,10 +69,16 @@ def same_numbers(field: str, claimed, recomputed) -> None:
                           f'recomputed {text[1]}')
 
 
+def quote(value) -> str:
+    """``repr(value)``, cut to QUOTE characters (one line stays readable)."""
+    text = repr(value)
+    return text if len(text) <= QUOTE else f'{text[:QUOTE]}…'
+
+
 def same_value(field: str, claimed, recomputed) -> None:
     """Raise a BundleError when a non-numeric claim (a name, a list of names) differs."""
     if claimed != recomputed:
-        raise BundleError(f'{field}: file says {claimed!r}, recomputed {recomputed!r}')
+        raise BundleError(f'{field}: file says {quote(claimed)}, recomputed {quote(recomputed)}')
 
 
 def same_tree(field: str, claimed, recomputed) -> None:
@@ -79,18 +87,20 @@ def same_tree(field: str, claimed, recomputed) -> None:
     if isinstance(recomputed, dict):
         if not isinstance(claimed, dict) or set(claimed) != set(recomputed):
             have = sorted(claimed) if isinstance(claimed, dict) else claimed
-            raise BundleError(f'{field}: file has {have!r}, recomputed keys '
-                              f'{sorted(recomputed)}')
+            raise BundleError(f'{field}: file has {quote(have)}, recomputed keys '
+                              f'{quote(sorted(recomputed))}')
         for key in recomputed:
             same_tree(f'{field}.{key}', claimed[key], recomputed[key])
     elif isinstance(recomputed, (list, tuple)):
         if not isinstance(claimed, list) or len(claimed) != len(recomputed):
-            raise BundleError(f'{field}: file says {claimed!r}, recomputed {list(recomputed)!r}')
+            raise BundleError(f'{field}: file says {quote(claimed)}, recomputed '
+                              f'{quote(list(recomputed))}')
         for k, (a, b) in enumerate(zip(claimed, recomputed)):
             same_tree(f'{field}[{k}]', a, b)
     elif isinstance(recomputed, (int, float, np.number)) and not isinstance(recomputed, bool):
         if isinstance(claimed, bool) or not isinstance(claimed, (int, float)):
-            raise BundleError(f'{field}: file says {claimed!r}, recomputed {recomputed!r}')
+            raise BundleError(f'{field}: file says {quote(claimed)}, recomputed '
+                              f'{quote(recomputed)}')
         same_numbers(field, claimed, recomputed)
     else:
         same_value(field, claimed, recomputed)
