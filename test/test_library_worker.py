@@ -174,8 +174,9 @@ def tampered(path, tmp_path, change, name):
     return bad
 
 
-def test_replay_rejects_a_tampered_logged_strategy(loaded, fast_run, tmp_path, capsys):
+def test_replay_rejects_a_tampered_logged_strategy(loaded, files, fast_run, tmp_path, capsys):
     bundle, domain = loaded
+    config, bundle_path = files
     _, path = fast_run
 
     def cost(msg):
@@ -193,7 +194,8 @@ def test_replay_rejects_a_tampered_logged_strategy(loaded, fast_run, tmp_path, c
     bad = tampered(path, tmp_path, action, 'action')
     with pytest.raises(LogError, match='content hash'):
         replay.replay(str(bad), domain=domain, bundle=bundle, belief_timeout=0.0)
-    assert rsr(['replay', str(bad), '--no-plot']) == 2
+    assert rsr(['replay', str(bad), '--no-plot', '--bundle', bundle_path,
+                '--config', config]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and '/strategy_library message #' in err[0]
 

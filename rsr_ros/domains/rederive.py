@@ -5,7 +5,8 @@ can say ρ1 costs a tenth of what it costs, or carry ρ2's table under ρ1's bou
 number and word the file states about its strategies is recomputed here from the tables
 and the domain's game, and compared within named tolerances:
 
-* every domain: ``domain``, ``labels``, ``candidates``, ``assumption2``, ``costs_meaning``,
+* every domain: ``domain``, ``labels``, ``candidates`` (the config's, then any a run's
+  library learned, entries marked ``learned``), ``assumption2``, ``costs_meaning``,
   the ``game`` entry (sizes, spec, fingerprint, initial states, round start, goals, names),
   each strategy's ``index``, ``p``, ``memory`` and ``winning`` (W_i, the strategy's own
   region by the checker, which must hold the round start), its ``costs`` and the cost
@@ -32,6 +33,7 @@ import numpy as np
 
 from rsr_ros.core import polytopes
 from rsr_ros.core.check import strategy_region
+from rsr_ros.core.simplex import validate_distribution
 from rsr_ros.domains.protocol import game_summary
 from rsr_ros.domains.recovery import load_recovery, TARGET
 from rsr_ros.errors import BundleError, UsageError
@@ -129,10 +131,31 @@ def rederive(domain, bundle) -> None:
     domain.rederive_claims(bundle, strategies)
 
 
+def candidates(domain, bundle) -> np.ndarray:
+    """The bundle's candidates p_i, checked: the config's, in order, then those of strategies
+    a run's library learned (``rsr synth --from-log``: entries marked ``learned``), each a
+    distribution over the labels (their optimality is re-derived with everyone's)."""
+    config = np.asarray(domain.candidates, dtype=float)
+    P = np.asarray(bundle['candidates'], dtype=float)
+    n = len(config)
+    if P.ndim != 2 or len(P) < n:
+        same_numbers('candidates', bundle['candidates'], domain.candidates)
+    same_numbers('candidates', P[:n].tolist(), config)
+    for i in range(n, len(P)):
+        if not bundle['strategies'][i].get('learned', False):
+            raise BundleError(f'candidates[{i}]: not a candidate of the config and '
+                              f'{strategy_field(i, "learned")} is not set')
+        try:
+            validate_distribution(P[i], len(domain.labels), f'candidates[{i}]')
+        except UsageError as exc:
+            raise BundleError(str(exc)) from None
+    return P
+
+
 def _header(domain, bundle) -> None:
     same_value('domain', bundle['domain'], domain.name)
     same_value('labels', list(bundle['labels']), list(domain.labels))
-    same_numbers('candidates', bundle['candidates'], domain.candidates)
+    candidates(domain, bundle)
     same_value('assumption2', bool(bundle.get('assumption2', True)), bool(domain.assumption2))
     if 'costs_meaning' in bundle:
         same_value('costs_meaning', bundle['costs_meaning'], domain.costs_meaning)
@@ -148,7 +171,7 @@ def _strategy(domain, bundle, i: int, st) -> None:
     if 'index' in entry:
         same_value(strategy_field(i, 'index'), entry['index'], i)
     if 'p' in entry:
-        same_numbers(strategy_field(i, 'p'), entry['p'], domain.candidates[i])
+        same_numbers(strategy_field(i, 'p'), entry['p'], bundle['candidates'][i])
     if 'memory' in entry:
         same_value(strategy_field(i, 'memory'), entry['memory'], st.num_memory)
     region = strategy_region(domain.game, domain.spec, st)
@@ -176,7 +199,7 @@ def _costs(domain, i: int, st) -> np.ndarray:
 
 def _linear(domain, bundle, strategies, C: np.ndarray) -> None:
     """The claims of a domain with Assumption 2: per strategy, recovery, ℓ, ε, S_i, optimality."""
-    P = np.asarray(domain.candidates, dtype=float)
+    P = candidates(domain, bundle)
     for i, st in enumerate(strategies):
         entry = bundle['strategies'][i]
         if 'expected_cost' in entry:

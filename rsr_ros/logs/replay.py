@@ -176,13 +176,16 @@ def library_kw(records: list, run: RunLog | None, domain) -> dict:
     return {'library': settings, 'library_source': replay_library.source(domain, run)}
 
 
-def runtime_for(records: list, run: RunLog | None = None, **kw):
+def runtime_for(records: list, run: RunLog | None = None, domain=None, bundle=None,
+                config: str | None = None, **kw):
     """A fresh MissionRuntime of what the log's first start record says made it: its domain
     (the packaged config and default bundle, as ``rsr demo`` and switcher_node load them),
     refused (LogError, one line naming both) when the record names a domain without a
     mission runtime, or the local bundle is missing or is not the one the log was made with
     (game fingerprint, content digest; older logs name neither: not compared); with the
-    log's strategy library (``library_kw``) when ``run`` is given."""
+    log's strategy library (``library_kw``) when ``run`` is given.  ``domain`` / ``bundle``
+    replace the packaged ones (the bundle is compared with the log all the same); ``config``
+    builds the log's domain from another config file."""
     from rsr_ros import domains
     from rsr_ros.bundle import format as bundles
     from rsr_ros.errors import BundleError
@@ -198,20 +201,21 @@ def runtime_for(records: list, run: RunLog | None = None, **kw):
         what = 'no mission runtime' if name in domains.REGISTRY else 'not a domain here'
         raise LogError(f'the log was made by domain {name!r} ({what}); rsr replay replays the '
                        f'mission runtime of {", ".join(RUNTIME_DOMAINS)}')
-    path = bundles.default_path(name)
+    path = bundles.default_path(name) if bundle is None else 'bundle given'
     logged = ', '.join(f'{what} {made[key][:12]}' for key, what in MADE_BY if made[key])
-    try:
-        bundle = bundles.load(path)
-    except BundleError as exc:
-        raise LogError(f'the log was made by {name}{f" ({logged})" if logged else ""}, but '
-                       f'its bundle is not available here: {exc}') from None
+    if bundle is None:
+        try:
+            bundle = bundles.load(path)
+        except BundleError as exc:
+            raise LogError(f'the log was made by {name}{f" ({logged})" if logged else ""}, '
+                           f'but its bundle is not available here: {exc}') from None
     local = {'fingerprint': bundle['game'].get('fingerprint'),
              'bundle_sha256': bundles.content_digest(bundle)}
     if any(made[key] is not None and made[key] != local[key] for key, _ in MADE_BY):
         here = ', '.join(f'{what} {str(local[key])[:12]}' for key, what in MADE_BY)
         raise LogError(f'the log was made by {name} ({logged}), the local {path} is another '
                        f'({here}): replay needs the bundle the switcher ran')
-    domain = domains.get(name)
+    domain = domain or domains.get(name, config)
     if run is not None:
         kw = {**library_kw(records, run, domain), **kw}
     try:

@@ -29,6 +29,11 @@ def register(sub) -> None:
     p.add_argument('--out', default=None,
                    help='folder for summary.json / timeline.png (default: next to the log)')
     p.add_argument('--no-plot', action='store_true')
+    p.add_argument('--bundle', default=None,
+                   help='the bundle the switcher ran (default: the packaged one of the '
+                        "log's domain); it must be the one the log names")
+    p.add_argument('--config', default=None,
+                   help='the domain config the switcher ran (default: the packaged one)')
     p.add_argument('--ros-args', nargs=argparse.REMAINDER, default=None, dest='ros_args',
                    help='the rest goes to rclpy (remaps, parameters) with --publish')
     p.set_defaults(func=run)
@@ -47,7 +52,11 @@ def run(args: argparse.Namespace) -> int:
         for _ in log.messages():
             pass
         log.check_readable()
-    summary = report.analyse(args.log)
+    kw = {'config': args.config}
+    if args.bundle is not None:
+        from rsr_ros.bundle import format as bundles
+        kw['bundle'] = bundles.load(args.bundle)
+    summary = report.analyse(args.log, **kw)
     rp = summary['replay']
     if rp['recovered']:
         console.print(f'warning: {args.log} is not intact ({rp["problem"]}); replayed the '

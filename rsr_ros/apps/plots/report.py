@@ -16,9 +16,10 @@ from rsr_ros.apps.loop import rounds as rounds_mod
 from rsr_ros.logs import replay
 
 
-def analyse(path: str, runtime=None, optimum=True) -> dict:
+def analyse(path: str, runtime=None, optimum=True, **runtime_kw) -> dict:
     """Replay ``path`` and summarise it (JSON-able).  ``optimum``: also C*(p) per round."""
-    res = replay.replay(path, runtime, restore_on_start=True)     # as switcher_node runs it
+    res = replay.replay(path, runtime, restore_on_start=True,     # as switcher_node runs it
+                        **runtime_kw)
     runtime = res.runtime
     run = res.run                   # compact tuples, streamed from the log (bounded memory)
     obs = run.series('observation')     # (t, room, seen): those the switcher could parse
