@@ -42,6 +42,11 @@ from rsr_ros.errors import BundleError
 SCHEMA_VERSION = 1
 #: Tables with more entries than this are stored compressed.
 DENSE_LIMIT = 200_000
+#: Bytes per entry of a compressed table (little-endian int32).
+TABLE_ITEM_BYTES = 4
+#: Largest table a compressed entry may declare (the committed bundles' largest is 2.6 MB;
+#: a crafted shape must not license a zlib bomb).
+MAX_TABLE_BYTES = 256 * 1024 * 1024
 REQUIRED = ('schema_version', 'domain', 'labels', 'candidates', 'costs', 'strategies', 'game')
 
 
@@ -69,15 +74,52 @@ def encode_table(arr: np.ndarray):
     return {'encoding': 'zlib-int32', 'shape': list(arr.shape), 'data': data}
 
 
+def _declared_bytes(obj, field: str) -> int:
+    """The bytes a compressed table's ``shape`` declares (3 non-negative integers, at most
+    MAX_TABLE_BYTES): the most its data may inflate to."""
+    shape = obj.get('shape')
+    if not isinstance(shape, list) or len(shape) != 3 or not all(
+            isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in shape):
+        raise BundleError(f'{field}: shape must be 3 non-negative integers [M, S, E], '
+                          f'got {str(shape)[:60]}')
+    size = int(np.prod(shape, dtype=object)) * TABLE_ITEM_BYTES
+    if size > MAX_TABLE_BYTES:
+        raise BundleError(f'{field}: shape {shape} declares {size} bytes, more than '
+                          f'{MAX_TABLE_BYTES}')
+    return size
+
+
+def _inflate(data: bytes, size: int, field: str) -> bytes:
+    """The zlib ``data`` inflated to at most ``size`` bytes (a zlib bomb stops there)."""
+    inflater = zlib.decompressobj()
+    raw = inflater.decompress(data, size + 1)    # one byte more: room for the stream's end
+    if len(raw) > size:
+        raise BundleError(f'{field}: compressed table inflates beyond its declared shape '
+                          f'({size} bytes)')
+    if not inflater.eof:
+        raise BundleError(f'{field}: compressed table is truncated')
+    if len(raw) != size:
+        raise BundleError(f'{field}: compressed table inflates to {len(raw)} bytes, its '
+                          f'shape declares {size}')
+    return raw
+
+
 def decode_table(obj, field: str) -> np.ndarray:
+    """An integer table from nested lists or the compressed form (inflated no further
+    than its declared shape); BundleError naming ``field``."""
     if isinstance(obj, dict):
         if obj.get('encoding') != 'zlib-int32':
             raise BundleError(f'{field}: unknown table encoding {obj.get("encoding")!r}')
+        size = _declared_bytes(obj, field)
         try:
-            raw = zlib.decompress(base64.b64decode(obj['data']))
-            return np.frombuffer(raw, dtype='<i4').reshape(obj['shape']).astype(np.int32)
-        except (KeyError, ValueError, zlib.error) as exc:
+            data = base64.b64decode(obj['data'], validate=True)
+        except (KeyError, TypeError, ValueError) as exc:
             raise BundleError(f'{field}: corrupt compressed table ({exc})') from None
+        try:
+            raw = _inflate(data, size, field)
+        except zlib.error as exc:
+            raise BundleError(f'{field}: corrupt compressed table ({exc})') from None
+        return np.frombuffer(raw, dtype='<i4').reshape(obj['shape']).astype(np.int32)
     try:
         arr = np.asarray(obj, dtype=np.int64)
     except (TypeError, ValueError):
