@@ -227,6 +227,7 @@ class SwitcherNode(LifecycleNode):
         self.runtime.belief_timeout = float(values['belief_timeout'])
         self.runtime.arrival_tolerance = float(values['arrival_tolerance'])
         self.runtime.gate.timeout = float(values['battery_timeout'])
+        self.runtime.gate.stamp_tolerance = float(values['stamp_tolerance'])
 
     # -- inputs -----------------------------------------------------------------------
     def _now(self) -> float:
@@ -311,9 +312,19 @@ class SwitcherNode(LifecycleNode):
             self._resend('overdue')
 
     def _on_battery(self, msg: BatteryState) -> None:
+        """A reading, judged on the receiver's time: the node clock, and for its rates the
+        clock of :meth:`_rate_clock` (the header stamp is only checked against them)."""
         self._consumed.count('battery', msg)
-        self._handle('battery', self.runtime.on_battery(wire.battery_percent(msg), self._now(),
-                                                        wire.battery_stamp(msg)))
+        self._handle('battery', self.runtime.on_battery(
+            wire.battery_percent(msg), self._now(), wire.battery_stamp(msg), self._rate_clock()))
+
+    def _rate_clock(self) -> float | None:
+        """The receiver's clock for battery charge rates: None (the node clock) under
+        use_sim_time, where /clock is the physics' time; else the steady clock (a robot's
+        system time may step; docs/robot_contract.md)."""
+        if self.get_clock().ros_time_is_active:
+            return None
+        return self._steady.now().nanoseconds * 1e-9
 
     def _on_observation(self, msg: String) -> None:
         self._consumed.count('observation', msg)

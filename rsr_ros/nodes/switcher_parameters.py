@@ -8,7 +8,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 
 from rsr_ros.errors import ConfigError
 from rsr_ros.nodes.goal_output import GOAL_ATTEMPTS, GOAL_OUTPUTS
-from rsr_ros.runtime.battery import BATTERY_TIMEOUT
+from rsr_ros.runtime.battery import BATTERY_TIMEOUT, STAMP_TOLERANCE
 from rsr_ros.runtime.belief_gate import BELIEF_TIMEOUT
 from rsr_ros.runtime.mission import ARRIVAL_TOLERANCE
 from rsr_ros.runtime.monitor import BREACH_TOLERANCE
@@ -33,6 +33,9 @@ PARAMETERS = {
         description='m; the robot is at a waypoint within this distance (> 0)')),
     'battery_timeout': (BATTERY_TIMEOUT, ParameterDescriptor(
         description='s; a battery reading older than this counts as absent (> 0)')),
+    'stamp_tolerance': (STAMP_TOLERANCE, ParameterDescriptor(
+        description="s; a battery reading stamped further ahead of the node's clock is "
+                    'rejected (clock skew, /clock arriving after the reading; >= 0)')),
     'full_reading': (100.0, ParameterDescriptor(
         description='percent a full battery reports (robots that never report 100 %); '
                     'readings at or above it count as full', read_only=True)),
@@ -92,6 +95,9 @@ def check_parameters(values: dict) -> None:
     if not 0.0 < values['battery_timeout'] < math.inf:
         raise ConfigError(f'battery_timeout must be a finite number > 0 s, got '
                           f'{values["battery_timeout"]!r}')
+    if not 0.0 <= values['stamp_tolerance'] < math.inf:
+        raise ConfigError(f'stamp_tolerance must be a finite number >= 0 s, got '
+                          f'{values["stamp_tolerance"]!r}')
     if not 0.0 < values['full_reading'] <= 100.0:
         raise ConfigError(f'full_reading must be in (0, 100] %, got {values["full_reading"]!r}')
     if not 0.0 <= values['breach_tolerance'] < math.inf:

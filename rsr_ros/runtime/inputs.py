@@ -67,10 +67,13 @@ class RuntimeInputs:
 
     @held_input
     def on_battery(self, percent: float, now: float | None = None,
-                   stamp: float | None = None) -> Update:
-        """A battery reading (percent of capacity); ``stamp``: its own time (its header)."""
+                   stamp: float | None = None, clock: float | None = None) -> Update:
+        """A battery reading (percent of capacity) received at ``now`` (the receiver's
+        clock); ``stamp``: its header stamp (only checked against ``now``); ``clock``: the
+        receiver's steady clock for charge rates (default ``now``; docs/robot_contract.md)."""
         self._time(now)
-        reason = self.gate.offer(percent, self.now, stamp, docked=self._at(self.domain.dock))
+        reason = self.gate.offer(percent, self.now, stamp, docked=self._at(self.domain.dock),
+                                 clock=clock)
         if reason is not None:
             return Update(rejected=reason)
         self.battery = self.gate.last.percent

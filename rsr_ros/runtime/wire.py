@@ -113,6 +113,8 @@ MAX_SEQ_DIGITS = 18
 #: Nodes whose acknowledgements gate the simulator in lock-step, and the counts they carry.
 LOCK_STEP_NODES = ('switcher_node', 'belief_node')
 LOCK_STEP_KEYS = ('pose', 'battery', 'observation', 'belief')
+#: Nanoseconds per second: a header stamp's ``nanosec`` is below it.
+NS_PER_S = 1_000_000_000
 
 
 class WireError(UsageError, ValueError):
@@ -341,12 +343,15 @@ def battery_percent(msg) -> float:
 
 def stamp_ns(msg) -> int:
     """A header stamp in integer nanoseconds."""
-    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+    return int(msg.header.stamp.sec) * NS_PER_S + int(msg.header.stamp.nanosec)
 
 
 def battery_stamp(msg) -> float | None:
-    """A ``BatteryState``'s own time (s) for the runtime's charge-rate check; None when
-    unstamped (the runtime then uses the receive time)."""
+    """A ``BatteryState``'s header stamp (s), which the battery gate checks against the
+    receiver's clock; None when unstamped, NaN when it is not a time (nanosec ≥ 10⁹: the
+    gate rejects it, live and in replay alike)."""
+    if not 0 <= int(msg.header.stamp.nanosec) < NS_PER_S:
+        return math.nan
     return stamp_ns(msg) * 1e-9 or None
 
 
