@@ -38,6 +38,7 @@ from rsr_ros.nodes.spin import spin_main
 from rsr_ros.runtime import wire
 from rsr_ros.sim import markers
 from rsr_ros.sim.config import parse_schedule
+from rsr_ros.sim.robot import MAX_TURN_RATE
 
 #: Wall seconds between two stepping callbacks.
 TICK_S = 0.01
@@ -50,6 +51,35 @@ MAX_STEPS_PER_TICK = 500
 MARKER_PERIOD = 0.5
 #: Seconds between two warnings about one kind of bad input (goal frame, cmd_vel, belief).
 WARN_THROTTLE_S = 5.0
+#: A cmd_vel may exceed the robot's top speed and turn rate by this much (float rounding of
+#: a controller that commands exactly the limit), no more.
+CMD_VEL_TOL = 1e-6
+
+
+def goal_problem(msg, fp) -> str | None:
+    """Why a goal_pose cannot be driven to (frame, non-finite or outside the floor plan)."""
+    if msg.header.frame_id not in (messages.MAP_FRAME, ''):
+        return f'goal in frame {msg.header.frame_id[:40]!r}: expected map'
+    xy = [msg.pose.position.x, msg.pose.position.y]
+    if not all(math.isfinite(v) for v in xy):
+        return f'goal at non-finite position {xy}'
+    if fp.region_of(xy) is None:
+        return f'goal ({xy[0]:.3g}, {xy[1]:.3g}) m outside the floor plan'
+    return None
+
+
+def command_problem(msg, max_speed: float) -> str | None:
+    """Why a cmd_vel Twist cannot drive the robot: a non-finite component, or a speed or
+    turn rate the robot does not have (a diff drive ignores the other components)."""
+    parts = (msg.linear.x, msg.linear.y, msg.linear.z, msg.angular.x, msg.angular.y,
+             msg.angular.z)
+    if not all(math.isfinite(v) for v in parts):
+        return 'non-finite cmd_vel'
+    v, w = msg.linear.x, msg.angular.z
+    if abs(v) > max_speed + CMD_VEL_TOL or abs(w) > MAX_TURN_RATE + CMD_VEL_TOL:
+        return (f"cmd_vel ({v:.3g} m/s, {w:.3g} rad/s) beyond the robot's "
+                f'{max_speed:g} m/s, {MAX_TURN_RATE:g} rad/s')
+    return None
 
 
 class SimNode(Node):
@@ -92,6 +122,9 @@ class SimNode(Node):
         self.odom_frame = values['odom_frame']
         self.cmd_vel_timeout = values['cmd_vel_timeout']
         self._belief: dict | None = None
+        #: inputs rejected so far, per kind (goal, cmd_vel, belief, active_strategy)
+        self.rejected: dict[str, int] = {}
+        self._warn_loggers: dict = {}
         self._strategy: str | None = None
         self._markers_shown = None
         self._markers_t = -math.inf
@@ -131,15 +164,20 @@ class SimNode(Node):
         self.cmd_vel_timeout = values['cmd_vel_timeout']
 
     # -- data flow ----------------------------------------------------------------------
+    def _warn(self, kind: str, text: str) -> None:
+        """Count a rejected input of ``kind`` and warn at most every WARN_THROTTLE_S per
+        kind (a child logger each, kept: rclpy throttles per logger object and call site)."""
+        self.rejected[kind] = self.rejected.get(kind, 0) + 1
+        if kind not in self._warn_loggers:
+            self._warn_loggers[kind] = self.get_logger().get_child(kind)
+        self._warn_loggers[kind].warning(text, throttle_duration_sec=WARN_THROTTLE_S)
+
     def _on_goal(self, msg: PoseStamped) -> None:
-        if msg.header.frame_id not in (messages.MAP_FRAME, ''):
-            self.get_logger().warning(f'ignoring goal in frame {msg.header.frame_id!r}: '
-                                      'expected map', throttle_duration_sec=WARN_THROTTLE_S)
+        why = goal_problem(msg, self.sim.fp)
+        if why is not None:
+            self._warn('goal', f'ignoring {why}')
             return
         xy = [msg.pose.position.x, msg.pose.position.y]
-        if not all(math.isfinite(v) for v in xy):
-            self.get_logger().warning(f'ignoring goal at non-finite position {xy}')
-            return
         if xy == self._goal_xy and self.sim.nav_status != 'aborted':
             return                      # the switcher re-sent its goal: keep driving
         self._goal_xy = xy
@@ -159,21 +197,23 @@ class SimNode(Node):
         self.get_logger().info(f'goal {self.sim.fp.node_names[node]}')
 
     def _on_cmd_vel(self, msg: Twist) -> None:
-        v, w = msg.linear.x, msg.angular.z
-        if not (math.isfinite(v) and math.isfinite(w)):
-            self.get_logger().warning('ignoring non-finite cmd_vel',
-                                      throttle_duration_sec=WARN_THROTTLE_S)
+        why = command_problem(msg, self.sim.config.robot.max_speed)
+        if why is not None:
+            self._warn('cmd_vel', f'ignoring {why}')
             return
-        self.sim.drive(v, w, self.cmd_vel_timeout)
+        self.sim.drive(msg.linear.x, msg.angular.z, self.cmd_vel_timeout)
 
     def _on_belief(self, msg: Float64MultiArray) -> None:
         try:
             self._belief = wire.decode_belief(msg)
         except wire.WireError as exc:
-            self.get_logger().warning(f'not drawing belief: {exc}',
-                                      throttle_duration_sec=WARN_THROTTLE_S)
+            self._warn('belief', f'not drawing belief: {exc}')
 
     def _on_strategy(self, msg: Int32) -> None:
+        if msg.data < 1:
+            self._warn('active_strategy', f'not drawing strategy {msg.data}: strategies are '
+                                          f'numbered from 1')
+            return
         self._strategy = f'ρ{msg.data}'
 
     def _tick(self) -> None:

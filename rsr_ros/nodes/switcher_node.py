@@ -27,13 +27,15 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from sensor_msgs.msg import BatteryState
 from std_msgs.msg import Float64MultiArray, Int32, String
 
-from rsr_ros.errors import ConfigError, RsrError
+from rsr_ros.errors import BundleError, ConfigError, RsrError
 from rsr_ros.nodes.belief_node import labelled_array
 from rsr_ros.nodes.consumed import Consumed
 from rsr_ros.nodes.diagnostics import Diagnostics
 from rsr_ros.nodes.goal_output import (ACTION_NAME, ActionGoalOutput, navigate_to_pose,
                                        TopicGoalOutput)
+from rsr_ros.nodes.goal_sources import GoalSources, GRAPH_CHECK_S
 from rsr_ros.nodes.lock_step import Acker
+from rsr_ros.nodes.param_paths import input_file
 from rsr_ros.nodes.parameters import ParameterTable
 from rsr_ros.nodes.qos import (DECISION_QOS, EVENT_QOS, OBSERVATION_QOS, publisher, SENSOR_QOS,
                                STATE_QOS, STATE_SUB_QOS, subscription)
@@ -71,6 +73,13 @@ def odom_to_map(tf, x: float, y: float) -> tuple[float, float]:
 def bounds_msg(bounds) -> Float64MultiArray:
     """[lower, upper] labelled "lower|upper"; no data when p is in no S_i (Theorem 1 n/a)."""
     return labelled_array('lower|upper', [] if bounds is None else bounds)
+
+
+def input_files(values: dict) -> tuple[str | None, str | None]:
+    """(bundle, config) of the parameters, resolved and checked (None: the packaged one);
+    at configure, not at start, so a lifecycle manager may configure once they exist."""
+    return (input_file('bundle', values['bundle'], BundleError) or None,
+            input_file('config', values['config']) or None)
 
 
 class SwitcherNode(LifecycleNode):
@@ -122,6 +131,7 @@ class SwitcherNode(LifecycleNode):
         self._switch_pub = pub(String, wire.SWITCH_EVENT, EVENT_QOS)
         self._decision_pub = pub(String, wire.DECISION, DECISION_QOS)
         self._diagnostics = Diagnostics(self, self._steady)
+        self._goal_sources = GoalSources(self, wire.GOAL_POSE.name)    # a second switcher?
         self._seq = 0                       # decisions published
         self._consumed = Consumed()         # what each decision record says it consumed
         self._acker = Acker(self, 'switcher_node')     # lock-step (rsr_ros.nodes.lock_step)
@@ -136,7 +146,7 @@ class SwitcherNode(LifecycleNode):
         values = self.params.values()
         try:
             self.runtime = self._injected or MissionRuntime.from_files(
-                values['bundle'] or None, values['config'] or None, now=self._now(),
+                *input_files(values), now=self._now(),
                 full_reading=values['full_reading'],
                 breach_tolerance=values['breach_tolerance'],
                 restore_on_start=values['restore_on_start'])
@@ -167,6 +177,8 @@ class SwitcherNode(LifecycleNode):
         sub(String, wire.HUMAN_OBSERVATION, self._on_observation, OBSERVATION_QOS)
         sub(String, wire.NAVIGATION_STATUS, self._on_navigation, OBSERVATION_QOS)
         self._timers.append(self.create_timer(TICK_PERIOD_S, self._on_tick))
+        self._timers.append(self.create_timer(GRAPH_CHECK_S, self._check_goal_sources,
+                                              clock=self._steady))
         if values['goal_period'] > 0.0:
             self._timers.append(self.create_timer(
                 values['goal_period'], lambda: self._resend('period'), clock=self._steady))
@@ -335,6 +347,11 @@ class SwitcherNode(LifecycleNode):
             return
         self._handle('observation', self.runtime.on_observation(room, seen, self._now()))
 
+    def _check_goal_sources(self) -> None:
+        """Another publisher on goal_pose (a second switcher): ERROR on /diagnostics."""
+        if self._goal_sources.check():
+            self._publish_diagnostics()
+
     def _on_tick(self) -> None:
         self._output.poll()
         self._check_progress()
@@ -388,10 +405,12 @@ class SwitcherNode(LifecycleNode):
 
     def _publish_diagnostics(self) -> None:
         """``/diagnostics``: one status per robot-contract concern (battery input,
-        abstraction monitor, safety, wait, navigation) with the runtime's counters."""
+        abstraction monitor, safety, wait, navigation, goal sources) with the runtime's
+        counters."""
         rt = self.runtime
-        self._diagnostics.publish(rt.diagnostics() + [('navigation', *self._output.status())],
-                                  rt.counts, rt.domain.name)
+        self._diagnostics.publish(rt.diagnostics() + [
+            ('navigation', *self._output.status()),
+            ('goal sources', *self._goal_sources.status())], rt.counts, rt.domain.name)
 
     def _publish_state(self) -> None:
         """Publish goal, goal room, active strategy and bounds when any of them changed."""

@@ -102,6 +102,8 @@ LEGACY_INPUT_TOPICS = {AMCL_POSE.absolute: ODOM.absolute, BATTERY_STATE.absolute
 OBSERVATION_KEYS = ('stamp', 'room', 'seen', 'confidence')
 #: Longest observation text parsed (a JSON observation is under 100 characters).
 MAX_OBSERVATION_CHARS = 1024
+#: Longest navigation status parsed (a goal, a status and a navigator's one-line reason).
+MAX_NAVIGATION_CHARS = 4096
 #: A decision record nested deeper than this is rejected (it is flat: depth 3 at most).
 MAX_RECORD_DEPTH = 8
 #: Longest observation / record text quoted in an error message.
@@ -362,13 +364,18 @@ def message_key(kind: str, msg, count: int):
     reading of a fast stream, so counts would not do), observations by their count (a
     reliable low-rate event stream), beliefs by the sequence number belief_node carries
     in them (:func:`belief_seq`; equal values repeat, so values do not identify one),
-    by their values for a belief without one (older logs, other publishers).
+    by their values for a belief without one (older logs, other publishers) or with a
+    malformed one (counted before it is parsed, so it must not raise: decode_belief rejects
+    it).
     """
     if kind in ('pose', 'battery'):
         return stamp_ns(msg)
     if kind in ('observation', 'forecast'):
         return int(count)
-    seq = belief_seq(msg)
+    try:
+        seq = belief_seq(msg)
+    except WireError:
+        seq = None
     return belief_values(msg) if seq is None else seq
 
 
@@ -440,22 +447,31 @@ def format_navigation_status(stamp: float, goal_xy, status: str, reason: str = '
                        'reason': str(reason)}, sort_keys=True, allow_nan=False)
 
 
+def _finite(value) -> bool:
+    """A JSON number (not a bool) that is finite (json reads NaN and Infinity)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) \
+        and math.isfinite(value)
+
+
 def parse_navigation_status(text) -> dict:
-    """The dict of a ``navigation_status`` text; WireError naming what is wrong."""
-    if not isinstance(text, str) or _depth(text) > MAX_RECORD_DEPTH:
-        raise WireError(f'navigation status {str(text)[:QUOTE]!r} is not a flat JSON text')
+    """The dict of a ``navigation_status`` text; WireError naming what is wrong (a goal or
+    stamp that is not a finite number, a negative stamp, a reason that is not text)."""
+    if not isinstance(text, str) or len(text) > MAX_NAVIGATION_CHARS \
+            or _depth(text) > MAX_RECORD_DEPTH:
+        raise WireError(f'navigation status {str(text)[:QUOTE]!r} is not a flat JSON text '
+                        f'of at most {MAX_NAVIGATION_CHARS} characters')
     try:
         rec = json.loads(text)
     except ValueError as exc:
         raise WireError(f'navigation status {text[:QUOTE]!r} is not JSON: {exc}') from None
     goal = rec.get('goal') if isinstance(rec, dict) else None
     if (not isinstance(rec, dict) or rec.get('status') not in NAVIGATION_STATUSES
-            or not isinstance(goal, dict)
-            or not all(isinstance(goal.get(k), (int, float)) and not isinstance(goal.get(k), bool)
-                       for k in 'xy')
-            or not isinstance(rec.get('stamp'), (int, float))):
-        raise WireError(f'navigation status {text[:QUOTE]!r} needs stamp, goal {{x, y}} '
-                        f'and status in {NAVIGATION_STATUSES}')
+            or not isinstance(goal, dict) or not all(_finite(goal.get(k)) for k in 'xy')
+            or not _finite(rec.get('stamp')) or rec['stamp'] < 0
+            or not isinstance(rec.get('reason', ''), str)):
+        raise WireError(f'navigation status {text[:QUOTE]!r} needs stamp (s >= 0), goal '
+                        f'{{x, y}} (finite m), status in {NAVIGATION_STATUSES} and a text '
+                        f'reason')
     return rec
 
 
