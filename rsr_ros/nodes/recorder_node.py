@@ -38,6 +38,7 @@ from rsr_ros.errors import ConfigError, RsrError
 from rsr_ros.logs import msgdefs
 from rsr_ros.logs.writer import (COMPRESSIONS, DEFAULT_CHUNK_SIZE, default_output, McapWriter,
                                  qos_profile)
+from rsr_ros.nodes import param_paths
 from rsr_ros.nodes.qos import subscription
 from rsr_ros.nodes.spin import spin_main
 from rsr_ros.runtime import wire
@@ -118,6 +119,11 @@ def check_parameter(name: str, value) -> str | None:
         return "parameter 'discovery_period' must be > 0 s"
     if name == 'compression' and value not in COMPRESSIONS:
         return f"parameter 'compression' must be one of {sorted(COMPRESSIONS)}, got {value!r}"
+    if name == 'output':
+        try:
+            param_paths.output_path(name, value)
+        except ConfigError as exc:
+            return str(exc)
     return None
 
 
@@ -148,7 +154,8 @@ class RecorderNode(Node):
             if reason:
                 raise ConfigError(reason)
         self.add_on_set_parameters_callback(self._on_set)
-        self.writer = McapWriter(values['output'] or default_output(),
+        self.writer = McapWriter(param_paths.output_path('output', values['output'])
+                                 or default_output(),
                                  chunk_size=values['chunk_size'],
                                  compression=values['compression'])
         try:        # a stop (SIGINT) while starting must leave a whole file too

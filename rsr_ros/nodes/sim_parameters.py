@@ -7,6 +7,7 @@ import math
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 
 from rsr_ros.errors import ConfigError
+from rsr_ros.nodes import param_paths
 from rsr_ros.sim.config import NAVIGATION_MODES, SimConfig
 from rsr_ros.sim.simulation import Simulation
 
@@ -21,7 +22,8 @@ def _unit(description: str, read_only: bool = False) -> ParameterDescriptor:
 PARAMETERS = {
     'seed': (0, ParameterDescriptor(description='seed of every random draw', read_only=True)),
     'config': ('', ParameterDescriptor(
-        description='path of service_robot.yaml; empty = packaged config', read_only=True)),
+        description='path of service_robot.yaml; empty = packaged config; ~ expanded, '
+                    'relative to the current directory', read_only=True)),
     'schedule': ('', ParameterDescriptor(
         description='YAML list of {from_round, p}: true distribution of the human per '
                     'round; empty = uniform', read_only=True)),
@@ -78,7 +80,9 @@ def parse_waits(text: str) -> list[tuple[str, int]]:
 
 def check_parameters(values: dict) -> None:
     """Raise ConfigError naming the parameter when ``values`` are out of range (the schedule
-    needs the candidate rooms: it is checked by make_sim and the on-set callback)."""
+    needs the candidate rooms: it is checked by make_sim and the on-set callback); a
+    ``config`` that is not a readable file is named (:mod:`rsr_ros.nodes.param_paths`)."""
+    param_paths.input_file('config', values['config'])
     rtf, rate = values['real_time_factor'], values['publish_rate']
     if not (0.0 <= rtf < math.inf):
         raise ConfigError(f'real_time_factor must be a finite number >= 0, got {rtf!r}')
@@ -102,7 +106,8 @@ def check_parameters(values: dict) -> None:
 
 def make_sim(values: dict) -> Simulation:
     """The core simulator from node parameters (ConfigError names a bad one)."""
-    cfg = SimConfig.load(values['config'] or None, time_step=values['time_step'],
+    cfg = SimConfig.load(param_paths.resolve(values['config']) or None,
+                         time_step=values['time_step'],
                          missed_detection=values['missed_detection'],
                          false_alarm=values['false_alarm'],
                          sensing_range=values['sensing_range'],

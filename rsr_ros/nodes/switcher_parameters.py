@@ -23,10 +23,11 @@ POSE_SOURCES = ('amcl', 'odom', 'map')
 PARAMETERS = {
     'bundle': ('', ParameterDescriptor(
         description='strategy bundle JSON; empty = share/rsr_ros/strategies/service_robot/'
-                    'bundle.json (rsr_ros.bundle.format.default_path)', read_only=True)),
+                    'bundle.json (rsr_ros.bundle.format.default_path); ~ expanded, relative '
+                    'to the current directory', read_only=True)),
     'config': ('', ParameterDescriptor(
-        description='domain config service_robot.yaml; empty = the packaged one',
-        read_only=True)),
+        description='domain config service_robot.yaml; empty = the packaged one; ~ '
+                    'expanded, relative to the current directory', read_only=True)),
     'belief_timeout': (BELIEF_TIMEOUT, ParameterDescriptor(
         description='s; a belief older than this counts as absent (0 = never)')),
     'arrival_tolerance': (ARRIVAL_TOLERANCE, ParameterDescriptor(
@@ -86,7 +87,8 @@ PARAMETERS = {
 
 
 def check_parameters(values: dict) -> None:
-    """Raise ConfigError naming the parameter when a value is out of range."""
+    """Raise ConfigError naming the parameter when a value is out of range (``bundle``
+    and ``config`` are checked at configure: the switcher's ``input_files``)."""
     t, tol = values['belief_timeout'], values['arrival_tolerance']
     if not 0.0 <= t < math.inf:
         raise ConfigError(f'belief_timeout must be a finite number >= 0 s, got {t!r}')
