@@ -5,8 +5,8 @@ and ``odom``), ``battery_state``, ``belief``, ``human_observation`` and
 ``navigation_status``, belief_node's ``human_observation`` and sim_node's ``goal_pose``,
 ``cmd_vel``, ``belief`` and ``active_strategy``: each message is rejected (counted per
 input kind), warned about at most once per kind within the throttle period, and changes
-no state of the node or its runtime.  (The recorder subscribes raw and records what
-arrives, bit for bit; the player subscribes nothing.)
+no state of the node or its runtime.  The recorder subscribes raw and records what
+arrives, values as they came (tested here); the player subscribes nothing.
 """
 import math
 import time
@@ -17,11 +17,14 @@ from nav_msgs.msg import Odometry
 import pytest
 import rclpy
 from rclpy.parameter import Parameter
+from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import BatteryState
 from std_msgs.msg import Float64MultiArray, Int32, MultiArrayDimension, MultiArrayLayout, String
 
+from rsr_ros.logs import reader
 from rsr_ros.nodes.belief_node import BeliefNode
 from rsr_ros.nodes.qos import OBSERVATION_QOS, STATE_QOS, STREAM_QOS
+from rsr_ros.nodes.recorder_node import RecorderNode
 from rsr_ros.nodes.sim_node import SimNode
 from rsr_ros.nodes.switcher_node import WARN_THROTTLE_S
 from rsr_ros.runtime import wire
@@ -266,6 +269,34 @@ def test_sim_node_rejects_every_bad_input_and_changes_nothing(capfd):
             assert throttled(err, f'sim_node.{kind}', took[kind]), (kind, err[-3000:])
     finally:
         r.close()
+
+
+# -- recorder_node ----------------------------------------------------------------------------
+def test_the_recorder_records_bad_values_bit_for_bit(tmp_path):
+    """The recorder parses nothing: a NaN or out-of-range message is logged with the values
+    it came with (a replay then rejects it as the switcher did), and the recorder goes on."""
+    r = RosHarness(WAIT_S)
+    path = tmp_path / 'run.mcap'
+    try:
+        node = r.add(RecorderNode(context=r.context, parameter_overrides=[
+            Parameter('output', value=str(path)), Parameter('topics', value=['/battery_state']),
+            Parameter('discovery_period', value=0.05)]))
+        probe = r.add(rclpy.create_node('fuzz_probe', context=r.context))
+        pub = probe.create_publisher(BatteryState, 'battery_state', STREAM_QOS)
+        r.spin_until(lambda: pub.get_subscription_count() > 0, 'the recorder subscribed')
+        sent = [battery(v, sec=s) for v, s in ((NAN, 1), (INF, 2), (-0.5, 3), (4.0, -4))]
+        for msg in sent:
+            pub.publish(msg)
+        r.spin_until(lambda: node.writer.message_count >= len(sent), 'every message logged')
+        node.close()
+    finally:
+        r.close()
+    logged = [deserialize_message(m.data, BatteryState)
+              for m in reader.read_messages(str(path), ['/battery_state'])]
+
+    def values(msg):            # repr: NaN equals NaN; CDR padding bytes are not compared
+        return msg.header.stamp.sec, repr(msg.percentage)
+    assert [values(m) for m in logged] == [values(m) for m in sent]
 
 
 def test_a_valid_input_does_change_state(switcher):
