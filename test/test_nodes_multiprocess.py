@@ -35,6 +35,9 @@ GOALS_QOS = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 EVENTS_QOS = QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.VOLATILE)
+#: Seconds waited beyond what the charger needs for a rise (delivery jitter: the switcher
+#: receives each reading a little after it is published).
+RISE_MARGIN_S = 0.1
 #: The switcher's belief subscription (state: latched, depth 1), fed by this test.
 RELAY_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -107,22 +110,26 @@ def test_belief_and_switcher_processes_follow_the_core(colcon_install, files, tm
                                             got['goal'][-1].pose.position.y)
                    == (local.goal.x, local.goal.y), 'the goal of the start choice')
         expected = []
-        clock = {'t': 0.0, 'last': 100.0}       # the battery's own stamps (s)
+        clock = {'t': None, 'last': 100.0}     # the last reading (steady s) and its percent
+        t0 = time.monotonic()
 
         def reading(fraction):
             """Two stamped readings, as a docked charger gives them: the rise takes its time
-            at charge_per_second (the switcher's battery gate certifies nothing faster)."""
+            at charge_per_second on the receiver's clock (the switcher's battery gate
+            measures rates on its own steady clock, never on the stamps, and certifies
+            nothing faster), so the test waits that long."""
             percent = 100.0 * float(np.float32(fraction))
             rise = max(0.0, percent - clock['last'])
-            clock['t'] += rise / local.domain.battery.charge_per_second + 0.1
+            if clock['t'] is not None:
+                ready = clock['t'] + rise / local.domain.battery.charge_per_second + RISE_MARGIN_S
+                spin_until(lambda: time.monotonic() >= ready, "the charger's time")
+            clock['t'] = time.monotonic()
             out = []
-            for dt in (0.0, 0.05):
+            for _ in range(2):
                 msg = BatteryState(percentage=fraction)
-                stamp = clock['t'] + dt
-                msg.header.stamp.sec, msg.header.stamp.nanosec = int(stamp), \
-                    int(round((stamp - int(stamp)) * 1e9)) % 1_000_000_000
+                msg.header.stamp = node.get_clock().now().to_msg()
                 battery_pub.publish(msg)
-                out += local.on_battery(percent, stamp=wire.battery_stamp(msg)).decisions
+                out += local.on_battery(percent, now=time.monotonic() - t0).decisions
             clock['last'] = percent
             return out
         expected += reading(1.0)
