@@ -78,7 +78,7 @@ def run_node(node: str, params_yaml: str, tmp_path, cwd=None) -> subprocess.Comp
 @pytest.mark.parametrize('node, params, needle', [
     ('switcher_node', 'bundle: ~/no/such/bundle.json',
      "switcher_node: error: parameter 'bundle': '~/no/such/bundle.json' ({home}/no/such/"
-     'bundle.json): no such file'),
+     'bundle.json): no such bundle (run `rsr synth` first)'),
     ('switcher_node', 'config: cfg',
      "switcher_node: error: parameter 'config': 'cfg' ({tmp}/cfg): is a directory, not a file"),
     ('sim_node', 'config: missing.yaml',

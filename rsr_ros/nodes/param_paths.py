@@ -27,15 +27,16 @@ def _named(name: str, value: str, path: str) -> str:
     return f'parameter {name!r}: {value!r}' + ('' if value == path else f' ({path})')
 
 
-def input_file(name: str, value: str, error=ConfigError) -> str:
+def input_file(name: str, value: str, error=ConfigError, missing: str = 'no such file') -> str:
     """``value`` resolved, checked to be an existing readable regular file (``error``
-    naming ``name`` otherwise); '' (the packaged default) passes unchecked."""
+    naming ``name`` otherwise, ``missing`` what it says of a file that is not there); ''
+    (the packaged default) passes unchecked."""
     path = resolve(value)
     if not path:
         return path
     where = _named(name, value, path)
     if not os.path.exists(path):
-        raise error(f'{where}: no such file')
+        raise error(f'{where}: {missing}')
     if os.path.isdir(path):
         raise error(f'{where}: is a directory, not a file')
     if not os.path.isfile(path):

@@ -78,7 +78,8 @@ def bounds_msg(bounds) -> Float64MultiArray:
 def input_files(values: dict) -> tuple[str | None, str | None]:
     """(bundle, config) of the parameters, resolved and checked (None: the packaged one);
     at configure, not at start, so a lifecycle manager may configure once they exist."""
-    return (input_file('bundle', values['bundle'], BundleError) or None,
+    return (input_file('bundle', values['bundle'], BundleError,
+                       'no such bundle (run `rsr synth` first)') or None,
             input_file('config', values['config']) or None)
 
 
