@@ -9,7 +9,9 @@ the recorder runs with ``use_sim_time``).  The log is streamed into a
 :class:`~rsr_ros.logs.runlog.RunLog` of compact tuples.  **Decisions** are compared with
 ``/decision`` records (:func:`rsr_ros.runtime.wire.decision_record`, one JSON per runtime
 decision, published by switcher_node) field by field — kind, g, e, a, g', the strategy
-before/after, switched, the reason, the goal waypoint and the exact p used.  Logs without
+before/after, switched, the reason, the goal waypoint and the exact p used (with the strategy
+library also its ids, adoptions and certificate: :mod:`~rsr_ros.logs.replay_library`, which
+hands the runtime the logged strategies, re-checked, instead of a worker).  Logs without
 ``/decision`` are checked against the ``/goal_pose`` (older logs: ``/goal``) and
 ``/active_strategy`` sequences instead.
 
@@ -24,10 +26,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 import math
 
+from rsr_ros.logs import replay_library
 from rsr_ros.logs.reader import LogError
 from rsr_ros.logs.runlog import input_events, OUTPUT_TOPICS, read_run, RunLog
 from rsr_ros.runtime import wire
-from rsr_ros.runtime.wire import DECISION_TOPIC
+from rsr_ros.runtime.library import merge
+from rsr_ros.runtime.wire import DECISION_TOPIC, INPUT_KINDS
 
 #: /active_strategy carries the paper's 1-based strategy number ρ_i.
 ACTIVE_BASE = 1
@@ -101,6 +105,11 @@ def consumption_order(events: list, records, keys: dict | None = None) -> list:
     records = list(records)
     if any(rec is None or 'consumed' not in rec for rec in records):
         return events
+    named = {kind for rec in records for kind in rec['consumed']}
+    loose = [ev for ev in events if ev[3] not in INPUT_KINDS and ev[3] not in named]
+    if loose:       # a kind no record names (a library forecast): at its log time
+        ordered = consumption_order([ev for ev in events if ev not in loose], records, keys)
+        return _merged(ordered, loose)
     by_kind: dict = {}
     for ev in events:
         by_kind.setdefault(ev[3], []).append(ev)
@@ -140,21 +149,79 @@ def consumption_order(events: list, records, keys: dict | None = None) -> list:
     return out + sorted(tail, key=lambda e: e[0])      # what came after the last decision
 
 
+def _merged(ordered: list, loose: list) -> list:
+    """``loose`` events (by log time) inserted into ``ordered`` before the first later one."""
+    out, k = [], 0
+    for ev in ordered:
+        while k < len(loose) and loose[k][0] < ev[0]:
+            out.append(loose[k])
+            k += 1
+        out.append(ev)
+    return out + loose[k:]
+
+
 #: The domain of a log whose start record names none (older logs): switcher_node's default.
 DEFAULT_DOMAIN = 'service_robot'
+#: What a start record says made the log: (field, what it is), beside ``domain``.
+MADE_BY = (('fingerprint', 'game'), ('bundle_sha256', 'bundle'))
 
 
-def runtime_for(records: list, **kw):
-    """A fresh MissionRuntime of the domain the log's first start record names (its packaged
-    config and default bundle, as ``rsr demo`` and switcher_node load them)."""
+def library_kw(records: list, run: RunLog | None, domain) -> dict:
+    """The MissionRuntime arguments that replay a log's strategy library: its settings and
+    a :class:`~rsr_ros.runtime.worker.ReplaySource` of its re-checked outcomes ({} for a
+    log without the library)."""
+    settings = replay_library.settings(records)
+    if settings is None:
+        return {}
+    return {'library': settings, 'library_source': replay_library.source(domain, run)}
+
+
+def runtime_for(records: list, run: RunLog | None = None, domain=None, bundle=None,
+                config: str | None = None, **kw):
+    """A fresh MissionRuntime of what the log's first start record says made it: its domain
+    (the packaged config and default bundle, as ``rsr demo`` and switcher_node load them),
+    refused (LogError, one line naming both) when the record names a domain without a
+    mission runtime, or the local bundle is missing or is not the one the log was made with
+    (game fingerprint, content digest; older logs name neither: not compared); with the
+    log's strategy library (``library_kw``) when ``run`` is given.  ``domain`` / ``bundle``
+    replace the packaged ones (the bundle is compared with the log all the same); ``config``
+    builds the log's domain from another config file."""
     from rsr_ros import domains
     from rsr_ros.bundle import format as bundles
-    from rsr_ros.runtime.mission import MissionRuntime
-    name = next((r.get('domain') for r in records if r.get('kind') == 'start'), None)
-    if name is not None and not isinstance(name, str):
-        raise LogError(f'the start record names domain {name!r}, not a domain name')
-    domain = domains.get(name or DEFAULT_DOMAIN)
-    return MissionRuntime(bundles.load(bundles.default_path(domain.name)), domain, **kw)
+    from rsr_ros.errors import BundleError
+    from rsr_ros.runtime.mission import MissionRuntime, RUNTIME_DOMAINS
+    start = next((r for r in records if r.get('kind') == 'start'), {})
+    name = start.get('domain', DEFAULT_DOMAIN)
+    made = {key: start.get(key) for key, _ in MADE_BY}
+    if not isinstance(name, str) or not all(v is None or isinstance(v, str)
+                                            for v in made.values()):
+        raise LogError(f'the start record names domain {name!r}, fingerprint '
+                       f'{made["fingerprint"]!r}, bundle {made["bundle_sha256"]!r}: not names')
+    if name not in RUNTIME_DOMAINS:
+        what = 'no mission runtime' if name in domains.REGISTRY else 'not a domain here'
+        raise LogError(f'the log was made by domain {name!r} ({what}); rsr replay replays the '
+                       f'mission runtime of {", ".join(RUNTIME_DOMAINS)}')
+    path = bundles.default_path(name) if bundle is None else 'bundle given'
+    logged = ', '.join(f'{what} {made[key][:12]}' for key, what in MADE_BY if made[key])
+    if bundle is None:
+        try:
+            bundle = bundles.load(path)
+        except BundleError as exc:
+            raise LogError(f'the log was made by {name}{f" ({logged})" if logged else ""}, '
+                           f'but its bundle is not available here: {exc}') from None
+    local = {'fingerprint': bundle['game'].get('fingerprint'),
+             'bundle_sha256': bundles.content_digest(bundle)}
+    if any(made[key] is not None and made[key] != local[key] for key, _ in MADE_BY):
+        here = ', '.join(f'{what} {str(local[key])[:12]}' for key, what in MADE_BY)
+        raise LogError(f'the log was made by {name} ({logged}), the local {path} is another '
+                       f'({here}): replay needs the bundle the switcher ran')
+    domain = domain or domains.get(name, config)
+    if run is not None:
+        kw = {**library_kw(records, run, domain), **kw}
+    try:
+        return MissionRuntime(bundle, domain, **kw)
+    except BundleError as exc:
+        raise BundleError(f'{path}: {exc}') from None
 
 
 def replay(path: str, runtime=None, **runtime_kw) -> ReplayResult:
@@ -170,7 +237,10 @@ def replay(path: str, runtime=None, **runtime_kw) -> ReplayResult:
     records = [_record(log.path, index, t, text) for index, (t, text) in
                enumerate(run.decisions)]
     if runtime is None:
-        runtime = runtime_for(records, **runtime_kw)
+        try:
+            runtime = runtime_for(records, run, **runtime_kw)
+        except LogError as exc:
+            raise LogError(f'{log.path}: {exc}') from None
     res = ReplayResult(log.path, 'decision' if run.decisions else 'outputs', run=run,
                        runtime=runtime)
     first = {}                      # seq → the first record of it, for the early stop
@@ -183,6 +253,8 @@ def replay(path: str, runtime=None, **runtime_kw) -> ReplayResult:
     events = consumption_order(input_events(run), records, run.keys) if not diverged else []
     for t, topic, index, kind, args in events:
         update = runtime.feed(kind, t, *args)
+        if getattr(runtime, 'holding', False):      # the log's outcome, handed out now
+            update = merge([update, runtime.wait_library()])
         res.inputs += 1
         if update.rejected:
             res.rejected.append((topic, index, update.rejected))
@@ -215,7 +287,8 @@ def _same_decision(rec: dict | None, mine: dict) -> bool:
     if rec is None:
         return True
     return all(rec.get(name) == mine.get(name) for name in EXACT_FIELDS) and \
-        (rec.get('goal') or {}).get('node') == mine['goal']['node']
+        (rec.get('goal') or {}).get('node') == mine['goal']['node'] and \
+        replay_library.differs(rec, mine) is None
 
 
 def _compare_decisions(res: ReplayResult, recorded: list, produced: list) -> None:
@@ -237,6 +310,10 @@ def _compare_decisions(res: ReplayResult, recorded: list, produced: list) -> Non
             res.divergence = Divergence(DECISION_TOPIC, index, t, 'goal',
                                         (rec.get('goal') or {}).get('name'),
                                         mine['goal']['name'])
+            return
+        library = replay_library.differs(rec, mine)
+        if library is not None:
+            res.divergence = Divergence(DECISION_TOPIC, index, t, *library)
             return
         res.checked += 1
     _compare_outputs(res, res.run, produced, None, decisions_checked=True)

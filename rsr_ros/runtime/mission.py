@@ -6,28 +6,30 @@ it happened (:mod:`~rsr_ros.runtime.waits`; a move on arrival at the goal,
 :mod:`~rsr_ros.runtime.goals`) and runs the :class:`~rsr_ros.core.controller.SwitchedController`
 (θ/τ, paper §IV-B).  Bad inputs come back as ``Update.rejected``.  The robot contract
 (docs/robot_contract.md): battery and belief gates, :mod:`~rsr_ros.runtime.anchoring` and,
-after a safety alarm, :mod:`~rsr_ros.runtime.recovery_play`.
+after a safety alarm, :mod:`~rsr_ros.runtime.recovery_play`.  With ``library`` the strategy set
+grows at runtime (:mod:`~rsr_ros.runtime.library`); without it, it is the bundle's.
 """
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
+from rsr_ros import domains
 from rsr_ros.bundle import format as bundles
 from rsr_ros.core import polytopes
 from rsr_ros.core.controller import SwitchedController
 from rsr_ros.core.game import NO_ACTION
 from rsr_ros.domains.integrity import check_bundle
 from rsr_ros.domains.service_robot import HERE, NONE, NOT_HERE, ServiceRobot
-from rsr_ros.errors import BundleError
+from rsr_ros.errors import BundleError, UsageError
 from rsr_ros.runtime import diagnostics
 from rsr_ros.runtime.anchoring import Anchoring
 from rsr_ros.runtime.battery import BATTERY_TIMEOUT, BatteryGate
 from rsr_ros.runtime.belief_gate import BELIEF_TIMEOUT, BeliefGate
 from rsr_ros.runtime.goals import GoalPlanner
+from rsr_ros.runtime.inputs import RuntimeInputs
+from rsr_ros.runtime.library import LibrarySettings, RuntimeLibrary
 from rsr_ros.runtime.monitor import AbstractionMonitor, BREACH_TOLERANCE
-from rsr_ros.runtime.records import Decision, Update, Wait
+from rsr_ros.runtime.records import Decision, Wait
 from rsr_ros.runtime.recovery_play import RecoveryPlay
 from rsr_ros.runtime.state_index import StateIndex
 from rsr_ros.runtime.waits import Waits
@@ -39,9 +41,13 @@ NAV2_XY_GOAL_TOLERANCE = 0.25
 LOCALISATION_SLACK = 0.10
 #: Default distance (m) within which the robot has arrived at its goal (a decision point).
 ARRIVAL_TOLERANCE = NAV2_XY_GOAL_TOLERANCE + LOCALISATION_SLACK
+#: The domains a mission runtime plays (service robots: a floor plan, a dock, rooms).
+RUNTIME_DOMAINS = ('service_robot', 'service_robot_robust')
+#: The domain of ``from_files`` without a bundle path (switcher_node's default).
+DEFAULT_DOMAIN = 'service_robot'
 
 
-class MissionRuntime:
+class MissionRuntime(RuntimeInputs):
     """Tracks g from poses, battery readings and observations; runs θ/τ and the strategies.
 
     ``domain`` is a :class:`rsr_ros.domains.service_robot.ServiceRobot`, ``bundle`` a loaded
@@ -49,12 +55,15 @@ class MissionRuntime:
     The public surface (everything else is internal):
 
     * inputs, each returning an :class:`~rsr_ros.runtime.records.Update`: :meth:`on_belief`,
-      :meth:`on_pose`, :meth:`on_battery`, :meth:`on_observation`, :meth:`tick`, :meth:`feed`
-      (a logged input); :meth:`reset` and :meth:`use_strategy` restart θ/τ;
+      :meth:`on_pose`, :meth:`on_battery`, :meth:`on_observation`, :meth:`tick`,
+      :meth:`forecast`, :meth:`feed` (a logged input), all in
+      :class:`~rsr_ros.runtime.inputs.RuntimeInputs`; :meth:`reset` and :meth:`use_strategy`
+      restart θ/τ; with the library, :meth:`poll_library` / :meth:`wait_library` release a
+      hold (:attr:`holding`) and :meth:`close` ends its worker;
     * outputs: ``start`` (the start :class:`~rsr_ros.runtime.records.Decision`), ``goal``
       and ``next_waypoint`` (:class:`~rsr_ros.runtime.records.Goal`), :attr:`wait`,
       :attr:`need`, :attr:`waiting`, :meth:`status`, :meth:`diagnostics`, :attr:`counts`,
-      :meth:`bounds`;
+      :meth:`bounds`, :meth:`certificate`, :attr:`library`;
     * the state (read-only): ``g``, :attr:`state`, :attr:`active`, :attr:`strategies`,
       :attr:`switcher`, ``steps``, ``replans`` (re-anchors and alarms: the navigator must
       replan), ``miss_bound_exceeded``, ``alarm`` (why the safety alarm holds, else None),
@@ -68,8 +77,13 @@ class MissionRuntime:
                  arrival_tolerance: float = ARRIVAL_TOLERANCE, now: float = 0.0,
                  battery_timeout: float = BATTERY_TIMEOUT, full_reading: float | None = None,
                  breach_tolerance: float = BREACH_TOLERANCE, reset_on_stay: bool = False,
-                 restore_on_start: bool = False):
-        check_bundle(domain, bundle)        # fingerprint, every strategy re-checked
+                 restore_on_start: bool = False, library: LibrarySettings | None = None,
+                 library_source=None):
+        if not isinstance(domain, ServiceRobot):
+            raise BundleError(f'domain {domain.name!r} has no mission runtime (it plays '
+                              f'{", ".join(RUNTIME_DOMAINS)})')
+        #: the content digest of the bundle (``bundles.content_digest``), for the start record
+        self.bundle_sha256 = check_bundle(domain, bundle)   # fingerprint, checker, claims
         if list(bundle['labels']) != list(domain.labels):
             raise BundleError(f'bundle labels {bundle["labels"]} differ from the domain\'s '
                               f'candidate rooms {domain.labels}')
@@ -99,6 +113,9 @@ class MissionRuntime:
         self.steps = self.replans = 0
         self.miss_bound_exceeded = 0   # looks the miss assumption forbids (counts reset)
         self._waits = Waits(self)
+        self._library = None        # before any record: records name the library's ids
+        if library is not None:
+            self._library = RuntimeLibrary(self, library, library_source)
         self.start: Decision | None = None
         self._goals = GoalPlanner(domain, self.states)
         self._anchoring = Anchoring(self, restore_on_start)
@@ -108,9 +125,23 @@ class MissionRuntime:
     @classmethod
     def from_files(cls, bundle_path: str | None = None, config_path: str | None = None,
                    **kw) -> 'MissionRuntime':
-        """Load the domain from ``config_path`` and the bundle (default paths when None)."""
-        domain = ServiceRobot.from_config(config_path)
-        return cls(bundles.load(bundle_path or bundles.default_path(domain.name)), domain, **kw)
+        """The runtime of the bundle at ``bundle_path`` (default: DEFAULT_DOMAIN's) on the
+        domain it names, built from ``config_path`` (default: that domain's packaged config).
+
+        The bundle's ``domain`` only picks which domain to build (so the start record names
+        the game really played, e.g. service_robot_robust); the file is then checked against
+        that domain like any other (``check_bundle``), errors naming the file.
+        """
+        path = bundle_path or bundles.default_path(DEFAULT_DOMAIN)
+        bundle = bundles.load(path)
+        if bundle['domain'] not in RUNTIME_DOMAINS:
+            raise BundleError(f'{path}: domain {bundle["domain"]!r} has no mission runtime '
+                              f'(it plays {", ".join(RUNTIME_DOMAINS)})')
+        domain = domains.get(bundle['domain'], config_path)
+        try:
+            return cls(bundle, domain, **kw)
+        except BundleError as exc:
+            raise BundleError(f'{path}: {exc}') from None
 
     # -- state and outputs -------------------------------------------------------------------
     @property
@@ -152,6 +183,16 @@ class MissionRuntime:
         return self._controller.strategies
 
     @property
+    def library(self) -> RuntimeLibrary | None:
+        """The runtime strategy library (None: the bundle's strategies only)."""
+        return self._library
+
+    @property
+    def holding(self) -> bool:
+        """The library holds the inputs (deterministic mode): :meth:`poll` / :meth:`wait`."""
+        return self._library is not None and self._library.holding
+
+    @property
     def active(self) -> int:
         """The active strategy, 0-based."""
         return self._controller.active
@@ -191,7 +232,11 @@ class MissionRuntime:
             return None
         if not self.switcher.chooser.members(p)[self.active]:
             return None
-        return polytopes.bounds(self.bundle.C, self.active, p, float(self.epsilon))
+        return polytopes.bounds(self.switcher.C, self.active, p, float(self.epsilon))
+
+    def certificate(self):
+        """The library's certified interval on C*(p) for the current belief, else None."""
+        return None if self._library is None else self._library.certificate(self.current_p())
 
     def reset(self, g0: int) -> Decision:
         """Start at g0: τ's start choice for the current belief, strategy 1 without one."""
@@ -207,103 +252,11 @@ class MissionRuntime:
 
     def use_strategy(self, strategy) -> Decision:
         """Play one given strategy from g on, without switching (fixed or re-synthesized)."""
+        if self._library is not None:
+            raise UsageError('use_strategy: a runtime with the strategy library switches')
         self._controller = self._controller.with_fixed(strategy)
         self._goals.clear()        # cached goals belong to the strategies they came from
         return self.reset(self.g)
-
-    # -- inputs ------------------------------------------------------------------------------
-    def _time(self, now) -> None:
-        if now is not None and math.isfinite(float(now)):
-            self.now = float(now)
-
-    def on_belief(self, p, stamp: float | None = None, labels=None) -> Update:
-        """A belief over the candidate rooms: a {room: prob} dict, or values (+ labels)."""
-        self._time(stamp)
-        rejected, notice = self._belief.offer(p, self.now, labels)
-        if rejected is not None:
-            return Update(rejected=rejected)
-        decisions = []
-        if self._started_without_belief and self.steps == 0 and (
-                self.pose is None or self._at(int(self.states.node[self.g]))):
-            # τ's real start choice, while the robot is still where the round starts (it
-            # may be driving to strategy 1's first room already: no step is taken before)
-            decisions.append(self.reset(self.g))
-        decisions += self._advance()
-        return self._update(decisions, notice=notice)
-
-    def on_pose(self, x: float, y: float, now: float | None = None) -> Update:
-        """The robot's position in the map frame (m)."""
-        self._time(now)
-        try:
-            x, y = float(x), float(y)
-        except (TypeError, ValueError):
-            return Update(rejected=f'pose ({x!r}, {y!r}) is not a pair of numbers')
-        if not (math.isfinite(x) and math.isfinite(y)):
-            return Update(rejected=f'pose ({x}, {y}) is not finite')
-        if self.fp.region_of((x, y)) is None:
-            return Update(rejected=f'pose ({x:.2f}, {y:.2f}) m is outside the floor plan')
-        self.pose = (x, y)
-        decisions = self._advance()
-        self._anchoring.check_projection(decisions)
-        return self._update(decisions, self._monitor.progress(self.now, self.pose,
-                                                              self._state_text()))
-
-    def on_battery(self, percent: float, now: float | None = None,
-                   stamp: float | None = None) -> Update:
-        """A battery reading (percent of capacity); ``stamp``: its own time (its header)."""
-        self._time(now)
-        reason = self.gate.offer(percent, self.now, stamp, docked=self._at(self.domain.dock))
-        if reason is not None:
-            return Update(rejected=reason)
-        self.battery = self.gate.last.percent
-        return self._update(self._advance())
-
-    def on_observation(self, room: str, seen: bool, now: float | None = None) -> Update:
-        """A look into ``room``: the human seen there or not (the reveal of the game)."""
-        self._time(now)
-        if room not in self.labels:
-            return Update(rejected=f'unknown room {str(room)[:40]!r} (candidate rooms: '
-                                   f'{", ".join(self.labels)})')
-        phase, searched = self.states.phase[self.g], self.states.searched[self.g]
-        if phase != 'SEARCH':
-            return Update(rejected=f'observation of {room} ignored: not searching '
-                                   f'(phase {phase})')
-        if room in searched:
-            return Update(rejected=f'observation of {room} ignored: already searched '
-                                   f'this round')
-        self._pending[room] = bool(seen)
-        return self._update(self._advance())
-
-    def tick(self, now: float) -> Update:
-        """Advance the clock: beliefs and readings expire, a move may be late."""
-        self._time(now)
-        breaches = self._monitor.progress(self.now, None, self._state_text())
-        expired = self.gate.expiry_warning(self.now)
-        if expired:
-            self._warnings.append(expired)
-        return self._update((), breaches, notice=self._belief.expired(self.now, self.active))
-
-    def feed(self, kind: str, now: float, *args) -> Update:
-        """Dispatch a logged input: ('belief', t, p[, labels]), ('pose', t, x, y),
-        ('battery', t, percent), ('observation', t, room, seen), ('tick', t)."""
-        if kind == 'belief':
-            return self.on_belief(args[0], now, *args[1:])
-        if kind == 'pose':
-            return self.on_pose(*args, now=now)
-        if kind == 'battery':
-            return self.on_battery(args[0], now, *args[1:])
-        if kind == 'observation':
-            return self.on_observation(*args, now=now)
-        if kind == 'tick':
-            return self.tick(now)
-        return Update(rejected=f'unknown input kind {kind!r}')
-
-    def _update(self, decisions, breaches=(), notice=None) -> Update:
-        """An Update with one warning per newly opened breach episode (and the alarm)."""
-        warn = [f'{b.kind} breach: {b.reason}' for b in breaches if b.new_episode]
-        warn += self._warnings
-        self._warnings = []
-        return Update(tuple(decisions), notice=notice, warning='; '.join(warn) or None)
 
     def _state_text(self) -> str:
         if self.recovering is not None:
@@ -329,7 +282,10 @@ class MissionRuntime:
             names.input_names[e] if e >= 0 else '', names.output_names[a] if a >= 0 else '',
             names.state_name(g_next), int(previous), int(self.active), bool(switched), reason,
             self.goal, None if p is None else tuple(float(v) for v in p), self.wait,
-            self.domain.name if kind == 'start' else None)
+            **({'domain': self.domain.name, 'fingerprint': self.bundle['game']['fingerprint'],
+                'bundle_sha256': self.bundle_sha256} if kind == 'start' else {}),
+            library=None if self._library is None else self._library.record(kind, p, previous,
+                                                                            self.active))
 
     def _note(self, kind: str, reason: str, a: int = -1) -> Decision:
         """A record that takes no game step (an alarm, a recovery step) at g."""
@@ -377,6 +333,8 @@ class MissionRuntime:
             g_next, node = int(self.game.delta[g, e, a]), self.goal.node
             if self._waits.blocks(g, a, g_next):
                 break                   # a charge not certified yet, a move not arrived
+            if self._library is not None and not self._library.checkpoint():
+                break                   # deterministic: a requested strategy is due here
             out.append(self._step(g, e))
             if a not in (self._charge, self._stay) and self.states.node[g_next] == node:
                 self._anchoring.check_arrival(out)    # the move to the decision point completed
@@ -397,4 +355,7 @@ class MissionRuntime:
         if self.states.phase[g_next] != 'SEARCH' or g_next == self.domain.round_start:
             self._pending.clear()       # a round ended: no observation carries over
         self._refresh()
-        return self._record('step', g, e, a, g_next, previous, switched, reason, p)
+        decision = self._record('step', g, e, a, g_next, previous, switched, reason, p)
+        if self._library is not None:
+            self._library.after_step()      # recency; a request if V is (still) full
+        return decision

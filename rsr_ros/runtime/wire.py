@@ -72,6 +72,11 @@ MAP_MARKERS = Topic('map_markers', 'visualization_msgs/msg/MarkerArray')
 MARKERS = Topic('markers', 'visualization_msgs/msg/MarkerArray')
 TF = Topic('/tf', 'tf2_msgs/msg/TFMessage')
 TF_STATIC = Topic('/tf_static', 'tf2_msgs/msg/TFMessage')
+#: The strategy library's outcomes (JSON records, :func:`library_record`) and the beliefs that
+#: can hold at the next round start (a c × n array, :func:`forecast_fields`); the ROS wiring
+#: of the library adds them to TOPICS.
+STRATEGY_LIBRARY = Topic('strategy_library', 'std_msgs/msg/String')
+BELIEF_FORECAST = Topic('belief_forecast', 'std_msgs/msg/Float64MultiArray')
 #: Every topic of the loop (README.md "Topics" and docs/ros.md table them; test_names.py
 #: checks the docs and the nodes' endpoints against this table).
 TOPICS = (CLOCK, ODOM, AMCL_POSE, BATTERY_STATE, HUMAN_OBSERVATION, HUMAN_TRUTH, BELIEF,
@@ -97,6 +102,8 @@ LEGACY_INPUT_TOPICS = {AMCL_POSE.absolute: ODOM.absolute, BATTERY_STATE.absolute
 OBSERVATION_KEYS = ('stamp', 'room', 'seen', 'confidence')
 #: Longest observation text parsed (a JSON observation is under 100 characters).
 MAX_OBSERVATION_CHARS = 1024
+#: Longest navigation status parsed (a goal, a status and a navigator's one-line reason).
+MAX_NAVIGATION_CHARS = 4096
 #: A decision record nested deeper than this is rejected (it is flat: depth 3 at most).
 MAX_RECORD_DEPTH = 8
 #: Longest observation / record text quoted in an error message.
@@ -108,6 +115,8 @@ MAX_SEQ_DIGITS = 18
 #: Nodes whose acknowledgements gate the simulator in lock-step, and the counts they carry.
 LOCK_STEP_NODES = ('switcher_node', 'belief_node')
 LOCK_STEP_KEYS = ('pose', 'battery', 'observation', 'belief')
+#: Nanoseconds per second: a header stamp's ``nanosec`` is below it.
+NS_PER_S = 1_000_000_000
 
 
 class WireError(UsageError, ValueError):
@@ -295,6 +304,28 @@ def belief_seq(msg) -> int | None:
     return int(digits)
 
 
+def forecast_fields(points, labels) -> dict:
+    """A forecast's ``Float64MultiArray`` fields: rows "forecast" (one per room found), columns
+    labelled like a belief."""
+    rows = [[float(v) for v in q] for q in points]
+    n = len(room_labels(labels))
+    return {'layout': {'dim': [{'label': 'forecast', 'size': len(rows), 'stride': len(rows) * n},
+                               {'label': encode_layout(labels), 'size': n, 'stride': n}],
+                       'data_offset': 0}, 'data': [v for q in rows for v in q]}
+
+
+def decode_forecast(msg) -> tuple[list, tuple[str, ...]]:
+    """(rows, labels) of a forecast message; WireError when its shape is not c × n."""
+    dims = list(msg.layout.dim)
+    if len(dims) != 2 or dims[0].label != 'forecast':
+        raise WireError('forecast layout must be two dimensions, "forecast" × rooms')
+    labels = decode_layout(dims[1].label, dims[1].size)
+    data, n = [float(x) for x in msg.data], len(labels)
+    if len(data) != dims[0].size * n or msg.layout.data_offset != 0:
+        raise WireError(f'forecast has {len(data)} values for {dims[0].size} × {n}')
+    return [data[k:k + n] for k in range(0, len(data), n)], labels
+
+
 def belief_values(msg) -> list[float]:
     """The raw values of a belief message (for plots of what was published)."""
     return [float(v) for v in msg.data]
@@ -314,12 +345,15 @@ def battery_percent(msg) -> float:
 
 def stamp_ns(msg) -> int:
     """A header stamp in integer nanoseconds."""
-    return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
+    return int(msg.header.stamp.sec) * NS_PER_S + int(msg.header.stamp.nanosec)
 
 
 def battery_stamp(msg) -> float | None:
-    """A ``BatteryState``'s own time (s) for the runtime's charge-rate check; None when
-    unstamped (the runtime then uses the receive time)."""
+    """A ``BatteryState``'s header stamp (s), which the battery gate checks against the
+    receiver's clock; None when unstamped, NaN when it is not a time (nanosec ≥ 10⁹: the
+    gate rejects it, live and in replay alike)."""
+    if not 0 <= int(msg.header.stamp.nanosec) < NS_PER_S:
+        return math.nan
     return stamp_ns(msg) * 1e-9 or None
 
 
@@ -330,13 +364,18 @@ def message_key(kind: str, msg, count: int):
     reading of a fast stream, so counts would not do), observations by their count (a
     reliable low-rate event stream), beliefs by the sequence number belief_node carries
     in them (:func:`belief_seq`; equal values repeat, so values do not identify one),
-    by their values for a belief without one (older logs, other publishers).
+    by their values for a belief without one (older logs, other publishers) or with a
+    malformed one (counted before it is parsed, so it must not raise: decode_belief rejects
+    it).
     """
     if kind in ('pose', 'battery'):
         return stamp_ns(msg)
-    if kind == 'observation':
+    if kind in ('observation', 'forecast'):
         return int(count)
-    seq = belief_seq(msg)
+    try:
+        seq = belief_seq(msg)
+    except WireError:
+        seq = None
     return belief_values(msg) if seq is None else seq
 
 
@@ -368,21 +407,28 @@ def _depth(text: str) -> int:
     return int(np.cumsum(step).max(initial=0))
 
 
-def parse_decision_record(text) -> dict:
-    """A ``/decision`` record as a dict; WireError for text that is not one (bounded:
-    a deeply nested text is refused before ``json`` recurses into it)."""
+def parse_decision_record(text, what: str = 'decision record') -> dict:
+    """A ``/decision`` record (or another JSON record, ``what``) as a dict; WireError for
+    text that is not one (bounded: a deeply nested text is refused before ``json``
+    recurses into it)."""
     if not isinstance(text, str):
-        raise WireError(f'decision record must be a string, got {type(text).__name__}')
+        raise WireError(f'{what} must be a string, got {type(text).__name__}')
     if _depth(text) > MAX_RECORD_DEPTH:
-        raise WireError(f'decision record {text[:QUOTE]!r}… is nested deeper than '
-                        f'{MAX_RECORD_DEPTH}')
+        raise WireError(f'{what} {text[:QUOTE]!r}… is nested deeper than {MAX_RECORD_DEPTH}')
     try:
         rec = json.loads(text)
     except ValueError as exc:
-        raise WireError(f'decision record {text[:QUOTE]!r} is not JSON: {exc}') from None
+        raise WireError(f'{what} {text[:QUOTE]!r} is not JSON: {exc}') from None
     if not isinstance(rec, dict):
-        raise WireError(f'decision record {text[:QUOTE]!r} is not a JSON object')
+        raise WireError(f'{what} {text[:QUOTE]!r} is not a JSON object')
     return rec
+
+
+def library_record(message: dict) -> str:
+    """The JSON text of one strategy library message (``Update.library``: an outcome with
+    its request, the decision ``seq`` it was applied at and, for a strategy, the bundle
+    entry, cost rows and W's hash)."""
+    return json.dumps(message, sort_keys=True, allow_nan=False)
 
 
 # -- navigation status ----------------------------------------------------------------------
@@ -401,22 +447,31 @@ def format_navigation_status(stamp: float, goal_xy, status: str, reason: str = '
                        'reason': str(reason)}, sort_keys=True, allow_nan=False)
 
 
+def _finite(value) -> bool:
+    """A JSON number (not a bool) that is finite (json reads NaN and Infinity)."""
+    return isinstance(value, (int, float)) and not isinstance(value, bool) \
+        and math.isfinite(value)
+
+
 def parse_navigation_status(text) -> dict:
-    """The dict of a ``navigation_status`` text; WireError naming what is wrong."""
-    if not isinstance(text, str) or _depth(text) > MAX_RECORD_DEPTH:
-        raise WireError(f'navigation status {str(text)[:QUOTE]!r} is not a flat JSON text')
+    """The dict of a ``navigation_status`` text; WireError naming what is wrong (a goal or
+    stamp that is not a finite number, a negative stamp, a reason that is not text)."""
+    if not isinstance(text, str) or len(text) > MAX_NAVIGATION_CHARS \
+            or _depth(text) > MAX_RECORD_DEPTH:
+        raise WireError(f'navigation status {str(text)[:QUOTE]!r} is not a flat JSON text '
+                        f'of at most {MAX_NAVIGATION_CHARS} characters')
     try:
         rec = json.loads(text)
     except ValueError as exc:
         raise WireError(f'navigation status {text[:QUOTE]!r} is not JSON: {exc}') from None
     goal = rec.get('goal') if isinstance(rec, dict) else None
     if (not isinstance(rec, dict) or rec.get('status') not in NAVIGATION_STATUSES
-            or not isinstance(goal, dict)
-            or not all(isinstance(goal.get(k), (int, float)) and not isinstance(goal.get(k), bool)
-                       for k in 'xy')
-            or not isinstance(rec.get('stamp'), (int, float))):
-        raise WireError(f'navigation status {text[:QUOTE]!r} needs stamp, goal {{x, y}} '
-                        f'and status in {NAVIGATION_STATUSES}')
+            or not isinstance(goal, dict) or not all(_finite(goal.get(k)) for k in 'xy')
+            or not _finite(rec.get('stamp')) or rec['stamp'] < 0
+            or not isinstance(rec.get('reason', ''), str)):
+        raise WireError(f'navigation status {text[:QUOTE]!r} needs stamp (s >= 0), goal '
+                        f'{{x, y}} (finite m), status in {NAVIGATION_STATUSES} and a text '
+                        f'reason')
     return rec
 
 
