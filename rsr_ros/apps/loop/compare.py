@@ -18,6 +18,7 @@ from rsr_ros.apps.loop import engine as eng
 from rsr_ros.apps.loop import launcher, policies
 from rsr_ros.apps.loop.record import write_run
 from rsr_ros.apps.plots import report
+from rsr_ros.bundle import format as bundles
 
 #: Labels of the comparison table.
 POLICY_NAMES = policies.LABELS

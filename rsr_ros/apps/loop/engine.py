@@ -9,7 +9,11 @@ the simulator as sim_node does (nearest waypoint of the goal position).  The sim
 sim_node's too (``config/sim_node.yaml``: the planner navigator, its time step), so the
 engine runs the loop ``rsr demo`` runs over ROS, less the processes.
 
-The policies (switching, fixed, resynth, oracle) are ``rsr_ros.apps.loop.policies``.  The
+The policies (switching, fixed, resynth, library, oracle) are ``rsr_ros.apps.loop.policies``.
+The library policy's runtime holds (deterministic mode) at the legal switching point a
+requested ρ_p is due at: the engine then blocks on ``wait_library`` until the worker process
+answers, so its decisions do not depend on how fast the worker is.  At every round's start
+the engine feeds the filter's forecast (the c beliefs the next round can start from).  The
 human's room per round is drawn by the simulator's own human generator, which draws once
 per round whatever the robot does, and the k-th look into room j in round r reads the
 seed's common random number u[r, j, k] (``rsr_ros.sim.sensing.LookDraws``): placements and
@@ -97,6 +101,8 @@ class LoopResult:
     navigation: str = ''                              # the simulator's navigator
     synthesis_cpu_s: float = 0.0                      # CPU s the policy spent synthesizing
     syntheses: int = 0
+    library: list = field(default_factory=list)       # (t, library message), library policy
+    library_stats: dict | None = None                 # RuntimeLibrary.stats() at the end
     known_optima: dict = field(default_factory=dict)  # p_key -> C*(p) resynth computed
     sim_time: float = 0.0
     wall_time: float = 0.0
@@ -123,7 +129,9 @@ class LoopResult:
                 'switches': sum(1 for d in self.decisions if d['switched']),
                 'violations': self.violations.as_dict(), 'humans': self.humans,
                 'navigation': self.navigation, 'synthesis_cpu_s': self.synthesis_cpu_s,
-                'syntheses': self.syntheses,
+                'syntheses': self.syntheses, 'library': self.library_stats,
+                'strategies_added': (self.library_stats or {}).get('strategies_added'),
+                'library_size_max': (self.library_stats or {}).get('library_size_max'),
                 'known_optima': [[list(k), v] for k, v in self.known_optima.items()],
                 'sim_time': self.sim_time,
                 'wall_time': self.wall_time, 'cpu_time': self.cpu_time, 'steps': self.steps,
@@ -131,11 +139,14 @@ class LoopResult:
 
 
 class Engine:
-    """One policy on one seed; ``run()`` returns a :class:`LoopResult`."""
+    """One policy on one seed; ``run()`` returns a :class:`LoopResult`.  ``library``: the
+    library policy's :class:`~rsr_ros.runtime.library.LibrarySettings` (tests: a cap, a
+    worker delay)."""
 
     def __init__(self, policy: str = 'switching', seed: int = 1, rounds: int = 30, *,
                  domain=None, bundle=None, config_dir: str | None = None,
-                 sim_overrides: dict | None = None, publish_period: float = PUBLISH_PERIOD):
+                 sim_overrides: dict | None = None, publish_period: float = PUBLISH_PERIOD,
+                 library=None):
         from rsr_ros.bundle import format as bundles
         from rsr_ros.domains.service_robot import ServiceRobot
         from rsr_ros.errors import UsageError
@@ -144,6 +155,11 @@ class Engine:
             raise UsageError(f'rounds must be >= 1, got {rounds}')
         self.policy, self.seed, self.target = policy, int(seed), int(rounds)
         self.fed = policy in policies.BELIEF_FED
+        self.library = policy in policies.LIBRARY_POLICIES
+        if library is not None and not self.library:
+            raise UsageError(f'library settings given to policy {policy!r}: only '
+                             f'{", ".join(policies.LIBRARY_POLICIES)} runs the library')
+        self.library_settings = library or policies.LIBRARY
         self.domain = domain or ServiceRobot.from_config(
             None if config_dir is None else os.path.join(config_dir, 'service_robot.yaml'))
         self.bundle = bundle or bundles.load(bundles.default_path(self.domain.name))
@@ -178,8 +194,11 @@ class Engine:
     def _make_runtime(self):
         """The mission runtime on the bundle.  A policy fed no belief keeps its active
         strategy (θ's "no belief" rule), which it replaces at every round start
-        (policies.RoundStrategies)."""
+        (policies.RoundStrategies).  The library policy's runtime runs the ``library``
+        settings (default ``policies.LIBRARY``; its synthesis worker starts now)."""
         from rsr_ros.runtime.mission import MissionRuntime
+        if self.library:
+            return MissionRuntime(self.bundle, self.domain, library=self.library_settings)
         return MissionRuntime(self.bundle, self.domain)
 
     # -- the loop ----------------------------------------------------------------------------
@@ -206,7 +225,10 @@ class Engine:
         def feed(kind, t, *args):
             nonlocal round_t0
             inputs.append((kind, round(t, 9), *args))
-            new = rt.feed(kind, t, *args).decisions
+            update = rt.feed(kind, t, *args)
+            new = update.decisions
+            if rt.holding or update.library:
+                new = new + library_outcomes(t, update)
             trace.append((len(inputs) - 1, len(new)))
             if new:
                 decisions.extend(new)
@@ -230,8 +252,25 @@ class Engine:
             descr.append(dom.describe(strategy))
             decisions.append(rt.use_strategy(strategy))
 
+        def library_outcomes(t, update):
+            """A hold released (the worker answered; its time limit bounds the wait) and
+            the library messages logged; the decisions the release took."""
+            nonlocal stall
+            more = rt.wait_library() if rt.holding else None
+            if rt.holding:
+                raise RuntimeError(f'the strategy library still holds at t = {t:.2f} s: '
+                                   f'{rt.waiting}')
+            messages = list(update.library) + (list(more.library) if more else [])
+            for m in messages:
+                res.library.append((round(t, 9), m))
+                if m.get('event') == 'adopted' and m.get('worst') is not None:
+                    stall = max(stall, STALL_FACTOR * max(m['worst']) + STALL_SLACK_S)
+            return tuple(more.decisions) if more else ()
+
         def publish_belief(t):
             feed('belief', t, [float(v) for v in filt.p], list(labels))
+            if self.library:    # the c beliefs the next round can start from
+                feed('forecast', t, filt.forecast().tolist(), list(labels))
 
         try:
             res.humans.append(sim.human_room)
@@ -300,29 +339,56 @@ class Engine:
                     break       # violated: counted below from the records
         finally:
             sim.close()
+            if self.library:
+                res.library_stats = rt.library.stats()
+                rt.close()
         res.steps = sim.steps
         res.sim_time, res.wall_time = sim.time, time.perf_counter() - wall0
         res.cpu_time = time.process_time() - cpu0
         if choose is not None:
             res.synthesis_cpu_s, res.syntheses = choose.cpu_seconds, choose.syntheses
             res.known_optima = dict(choose.optima)
+        if res.library_stats is not None:       # the worker process's CPU, per synthesis
+            res.synthesis_cpu_s = res.library_stats['synthesis_cpu_seconds']
+            res.syntheses = res.library_stats['requests']
         res.decisions = [d.as_dict() for d in decisions]
         res.strategies = descr
-        cost_rows = np.vstack(costs)
+        cost_rows, worst_rows = np.vstack(costs), np.vstack(worst)
         eps = self.bundle.get('epsilon') if self.fed else None
         members = rt.switcher.chooser.members if self.fed else None
         row_of = None
         if not self.fed:        # restart k (round k) has cost row k
             row_of = lambda k, active: min(k, len(costs) - 1)   # noqa: E731
+        played = res.decisions
+        if self.library:
+            played, cost_rows, worst_rows, res.strategies = self._by_id(rt.library, worst[0], res)
+            members = None      # the set changed during the run: no Theorem-1 row per round
         res.rounds = rounds_mod.split_rounds(
-            res.decisions, res.observations, res.truths, start_state, cost_rows,
-            dom.labels, members, eps, row_of=row_of, worst=np.vstack(worst),
+            played, res.observations, res.truths, start_state, cost_rows,
+            dom.labels, members, eps, row_of=row_of, worst=worst_rows,
             max_misses=k_misses, beliefs=res.round_beliefs)
         poses = [(i[1], i[2], i[3]) for i in res.inputs if i[0] == 'pose']
         battery = [(i[1], i[2]) for i in res.inputs if i[0] == 'battery']
         res.violations = rounds_mod.violations(res.rounds, battery, poses,
                                                dom.floorplan.region_of, res.sim_time)
         return res
+
+    def _by_id(self, library, offline_worst, res):
+        """The library run's decisions with ``active`` the index of the strategy's id among
+        every strategy held during the run (eviction shifts the set's indices), and the cost
+        rows, worst-case rows and descriptions in that order."""
+        from rsr_ros.core.library import short_id
+        ids = list(library.rows)            # the offline candidates first, then as adopted
+        where = {sid: k for k, sid in enumerate(ids)}
+        costs = np.vstack([library.rows[sid][0] for sid in ids])
+        worst = np.vstack([offline_worst[k] if library.rows[sid][1] is None
+                           else library.rows[sid][1] for k, sid in enumerate(ids)])
+        learned = {short_id(m['id']): m['strategy'].get('describe', '')
+                   for _, m in res.library if m.get('event') == 'adopted'}
+        descr = [s.get('describe', '') for s in self.bundle['strategies']]
+        descr += [learned.get(sid, '') for sid in ids[len(descr):]]
+        played = [{**d, 'active': where[d['library']['to_id']]} for d in res.decisions]
+        return played, costs, worst, descr
 
 
 def compare(seed: int = 1, rounds: int = 30, which=POLICIES, **kw) -> dict:

@@ -7,12 +7,17 @@ All play from the same game-state tracking (``rsr_ros.runtime.mission.MissionRun
   GR(1) strategy the solver extracts without any cost (it ignores p);
 * ``resynth`` — exact re-synthesis ``domain.synthesize(p)`` for the belief p at every round
   start (§III's C*(p); the round start is in every winning region);
+* ``library`` — switching plus the runtime strategy library (``rsr_ros.runtime.library``,
+  :data:`LIBRARY`: deterministic mode, so each requested ρ_p is adopted at the first legal
+  switching point after its request whatever the load); the engine forecasts the beliefs
+  the next round can start from (``BeliefFilter.forecast``) so that they are synthesized
+  while the round runs;
 * ``oracle`` — exact re-synthesis at the round's *true* p (the simulator's schedule), which
   only the simulator knows: the best any belief could do, the yardstick of the ratios.
 
-``switching`` is fed the belief and lets θ/τ choose; the others are fed none (θ keeps the
-active strategy, the runtime's "no belief" rule) and restart their own strategy at every
-round start (:class:`RoundStrategies`).
+``switching`` and ``library`` are fed the belief and let θ/τ choose; the others are fed none
+(θ keeps the active strategy, the runtime's "no belief" rule) and restart their own strategy
+at every round start (:class:`RoundStrategies`).
 """
 from __future__ import annotations
 
@@ -22,16 +27,23 @@ import numpy as np
 
 from rsr_ros.core import gr1
 from rsr_ros.errors import UsageError
+from rsr_ros.runtime.library import DETERMINISTIC, LibrarySettings
 
 #: Policies of the comparison, in table order.
-POLICIES = ('switching', 'fixed', 'resynth', 'oracle')
+POLICIES = ('switching', 'fixed', 'resynth', 'library', 'oracle')
 #: Policies fed the belief filter's p (θ/τ picks their strategy); the rest restart a strategy
 #: of their own at each round start.
-BELIEF_FED = ('switching',)
+BELIEF_FED = ('switching', 'library')
+#: The policies that run the runtime strategy library, and its settings: deterministic (the
+#: comparison must not depend on load), ρ_p requested where the certified gap exceeds 2 %
+#: (issue 17's target for the expected gap), at most 10 strategies held (offline included).
+LIBRARY_POLICIES = ('library',)
+LIBRARY = LibrarySettings(mode=DETERMINISTIC, gap_threshold=0.02, cap=10)
 #: Labels of the comparison table.
 LABELS = {'switching': '(a) switching θ/τ', 'fixed': '(b) fixed uninformed (GR(1))',
           'resynth': '(c) exact re-synthesis per round',
-          'oracle': '(d) oracle: re-synthesis at the true p'}
+          'library': '(d) switching + runtime library',
+          'oracle': '(e) oracle: re-synthesis at the true p'}
 #: Decimal places of p in the synthesis cache key (beliefs equal to this are one synthesis).
 P_KEY_DIGITS = 12
 
