@@ -59,11 +59,16 @@ def test_add_gaps_computes_each_optimum_once_and_takes_resynths():
     assert results['resynth']['expected_gap'] == 0.0
     assert s['ratio_to_oracle'] == pytest.approx(1.3)
     assert results['oracle']['ratio_to_oracle'] == 1.0
-    line = cmp.comparison_table({'switching': {**s, 'rounds': 2, 'switches': 1,
-                                               'synthesis_cpu_s': 0.0, 'wall_time': 3.0,
-                                               'violations': {'total': 0,
-                                                              'assumption_breaches': 1}}})
-    assert '1.300' in line and '0.2000' in line and 'switching' in line
+    row = {**s, 'rounds': 2, 'switches': 1, 'synthesis_cpu_s': 0.0, 'wall_time': 3.0,
+           'cpu_time': 2.5, 'violations': {'total': 0, 'assumption_breaches': 1}}
+    line = cmp.comparison_table({'switching': row})
+    assert '1.300' in line and '0.2000' in line and 'switching' in line and '2.5' in line
+    # the library's columns: strategies added and the most held, '–' for the others
+    table = cmp.comparison_table({'switching': row, 'library': {
+        **row, 'strategies_added': 17, 'library_size_max': 10, 'synthesis_cpu_s': 41.0}})
+    switching, library = table.splitlines()[1:]
+    assert switching.split()[8:10] == ['–', '–']
+    assert '17' in library.split() and '10' in library.split() and '41.0' in library
 
 
 def test_round_strategies_rules():

@@ -1,6 +1,7 @@
 """``rsr demo``: the main job. Synthesize the bundle if stale and print its summary,
 then run the closed loop (sim, belief, switcher, recorder) and the comparison of the policies
-(switching, fixed, re-synthesis, oracle) on the same seed, humans and miss draws.
+(switching, fixed, re-synthesis, switching + runtime library, oracle) on the same seed, humans
+and miss draws.
 """
 from __future__ import annotations
 

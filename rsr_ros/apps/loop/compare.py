@@ -1,6 +1,7 @@
 """``rsr demo``'s closed loop: the ROS multi-process run (or the in-process engine), its
 report from the MCAP, and the comparison of the policies (``rsr_ros.apps.loop.policies``:
-switching / fixed / re-synthesis / oracle) on one seed, with their expected gaps to C*.
+switching / fixed / re-synthesis / library / oracle) on one seed, with their expected gaps to
+C*.
 
 Modules: ``rsr_ros.apps.loop.engine`` (in-process, deterministic), ``rsr_ros.apps.loop.launcher``
 (processes), ``rsr_ros.apps.loop.record`` (in-process run → MCAP), ``rsr_ros.apps.plots.report``.
@@ -23,9 +24,9 @@ from rsr_ros.bundle import format as bundles
 #: Labels of the comparison table.
 POLICY_NAMES = policies.LABELS
 #: The order the comparison hands its runs to the worker processes: longest first (the
-#: uninformed strategy searches longest, and its GR(1) synthesis takes ~25 s), so the
+#: uninformed strategy searches longest; the library waits for its syntheses), so the
 #: processes finish close together.
-RUN_ORDER = ('fixed', 'switching', 'resynth', 'oracle')
+RUN_ORDER = ('fixed', 'library', 'resynth', 'switching', 'oracle')
 #: Two loops' times of one round are the same round played alike within this (s): the
 #: simulated clock's step and the readings' period apart.
 ROUND_MATCH_S = 0.5
@@ -101,21 +102,29 @@ def compare(seed: int, rounds: int, workers: int | None = None,
 
 def comparison_table(results: dict) -> str:
     """One line per policy: rounds, realised mean time to find, its ratio to the oracle's,
-    the expected gap to C*(p_t), switches, synthesis CPU, violations, assumption breaches
-    and the run's wall time."""
-    lines = [f'{"policy":40s} {"rounds":>6s} {"mean find (s)":>13s} {"/ oracle":>8s} '
-             f'{"exp. gap":>8s} {"switches":>8s} {"synth (s)":>9s} {"violations":>10s} '
-             f'{"breaches":>8s} {"wall (s)":>8s}']
+    the expected gap to C*(p_t), switches, strategies added to the library and the most
+    held at once (library policy), synthesis CPU, violations, assumption breaches, the run's
+    CPU and wall time."""
+    lines = [f'{"policy":36s} {"rounds":>6s} {"mean find (s)":>13s} {"/ oracle":>8s} '
+             f'{"exp. gap":>8s} {"switches":>8s} {"added":>5s} {"held":>4s} '
+             f'{"synth (s)":>9s} {"violations":>10s} {"breaches":>8s} {"cpu (s)":>7s} '
+             f'{"wall (s)":>8s}']
+
+    def count(v):
+        return '–' if v is None else f'{v:d}'
     for policy, s in results.items():
         ratio = s.get('ratio_to_oracle')
         gap = s.get('expected_gap')
         gap = None if gap is None else round(gap, 4) + 0.0      # no '-0.0000'
-        lines.append(f'{POLICY_NAMES.get(policy, policy):40s} {s["rounds"]:6d} '
+        lines.append(f'{POLICY_NAMES.get(policy, policy):36s} {s["rounds"]:6d} '
                      f'{s["mean_time_to_find"]:13.2f} '
                      f'{"–" if ratio is None else f"{ratio:.3f}":>8s} '
                      f'{"–" if gap is None else f"{gap:.4f}":>8s} {s["switches"]:8d} '
+                     f'{count(s.get("strategies_added")):>5s} '
+                     f'{count(s.get("library_size_max")):>4s} '
                      f'{s["synthesis_cpu_s"]:9.1f} {s["violations"]["total"]:10d} '
-                     f'{s["violations"]["assumption_breaches"]:8d} {s["wall_time"]:8.1f}')
+                     f'{s["violations"]["assumption_breaches"]:8d} {s["cpu_time"]:7.1f} '
+                     f'{s["wall_time"]:8.1f}')
     return '\n'.join(lines)
 
 
