@@ -43,7 +43,7 @@ LIBRARY = LibrarySettings(mode=DETERMINISTIC, gap_threshold=0.02, cap=10)
 LABELS = {'switching': '(a) switching θ/τ', 'fixed': '(b) fixed uninformed (GR(1))',
           'resynth': '(c) exact re-synthesis per round',
           'library': '(d) switching + runtime library',
-          'oracle': '(e) oracle: re-synthesis at the true p'}
+          'oracle': '(e) oracle: re-synthesis at true p'}
 #: Decimal places of p in the synthesis cache key (beliefs equal to this are one synthesis).
 P_KEY_DIGITS = 12
 
