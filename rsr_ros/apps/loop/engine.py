@@ -238,14 +238,12 @@ class Engine:
 
         def restart():          # the policy's strategy for the round starting now
             nonlocal stall
-            k = len(costs)      # restart k starts round k
-            # the runtime may see the dock (its arrival tolerance) a few steps before the
-            # simulator ends the round there: then the sim is still in round k − 1, found
-            if self.policy == 'oracle' and not (
-                    k == sim.round or (k == sim.round + 1 and sim.found)):
-                raise RuntimeError(f'round {k} starts while the simulator is in round '
-                                   f'{sim.round}: the oracle would read the wrong true p')
-            strategy = choose(k, filt.p)
+            # the simulator's round the strategy plays: the runtime may see the dock (its
+            # arrival tolerance) a few steps before the simulator ends the round there (then
+            # the sim is still in the last round, found), and after a round that broke the
+            # miss assumption the game may return to its start state, docked and full, while
+            # the human is still unfound (then the sim's round goes on: same true p)
+            strategy = choose(sim.round + 1 if sim.found else sim.round, filt.p)
             costs.append(dom.costs(strategy))
             worst.append(dom.worst_costs(strategy))
             stall = max(stall, STALL_FACTOR * float(worst[-1].max()) + STALL_SLACK_S)
