@@ -1,10 +1,11 @@
-"""Lock-step wire formats: beliefs identified by a sequence number, acknowledgements."""
+"""Lock-step wire formats: beliefs identified by a sequence number, the handshake."""
 from types import SimpleNamespace as NS
 
 import pytest
 
 from rsr_ros.logs import replay
-from rsr_ros.runtime import wire
+from rsr_ros.runtime import handshake, wire
+from rsr_ros.runtime.horizon import Horizon
 
 
 def belief(values, seq=None):
@@ -48,12 +49,29 @@ def test_replay_feeds_the_belief_the_decision_names():
 
 
 def test_ack_round_trip_and_refusals():
-    text = wire.format_ack('switcher_node', {'pose': 5, 'observation': 2, 'belief': 3})
-    rec = wire.parse_ack(text)
-    assert rec == {'node': 'switcher_node', 'pose': 5, 'battery': 0, 'observation': 2,
-                   'belief': 3}
-    for bad in ('{"node": "nav2"}', '{"node": "belief_node", "pose": -1}', '[1]', 'x'):
+    text = handshake.format_ack('switcher_node', {'pose': 5, 'observation': 2, 'belief': 3},
+                                goal=(1.0, 3.0, 4), horizon=Horizon(near=((1.0, 3.0, 0.35),)))
+    rec = handshake.parse(text)
+    assert {k: rec[k] for k in ('node', 'pose', 'battery', 'observation', 'belief', 'mark')} \
+        == {'node': 'switcher_node', 'pose': 5, 'battery': 0, 'observation': 2, 'belief': 3,
+            'mark': 0}
+    assert rec['goal'] == (1.0, 3.0, 4)
+    assert rec['horizon'] == Horizon(near=((1.0, 3.0, 0.35),))
+    for bad in ('{"node": "nav2"}', '{"node": "belief_node", "pose": -1}', '[1]', 'x',
+                '{"node": "belief_node", "goal": [1, "a", 2]}',
+                '{"node": "belief_node", "horizon": {"near": [[1, 2]]}}',
+                '{"node": "belief_node", "horizon": {"bogus": 1}}',
+                '{"node": "sim_node", "mark": 1}', '{"node": "sim_node", "time": 1, "for": ["x"]}',
+                '[' * 40 + ']' * 40):
         with pytest.raises(wire.WireError):
-            wire.parse_ack(bad)
+            handshake.parse(bad)
     with pytest.raises(wire.WireError):
-        wire.format_ack('other', {})
+        handshake.format_ack('other', {})
+
+
+def test_mark_round_trip():
+    sent = {'pose': 11, 'battery': 12, 'observation': 2, 'navigation': 3}
+    rec = handshake.parse(handshake.format_mark(7, 1.25, sent, hold=True, belief=True,
+                                                wait_for=('switcher_node',)))
+    assert rec == {'node': 'sim_node', 'mark': 7, 'time': 1.25, 'hold': True, 'belief': True,
+                   'for': ['switcher_node'], **sent}

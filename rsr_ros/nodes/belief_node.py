@@ -16,12 +16,13 @@ from rclpy.node import Node
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension, MultiArrayLayout, String
 
 from rsr_ros.errors import ConfigError
-from rsr_ros.nodes.lock_step import Acker, RESEND_S
+from rsr_ros.nodes.lock_step import BELIEF, Follower, RESEND_S, SWITCHER
 from rsr_ros.nodes.parameters import ParameterTable
-from rsr_ros.nodes.qos import ACK_QOS, OBSERVATION_QOS, publisher, subscription
+from rsr_ros.nodes.qos import OBSERVATION_QOS, publisher, subscription
 from rsr_ros.nodes.qos import STATE_QOS as BELIEF_QOS
 from rsr_ros.nodes.spin import spin_main
-from rsr_ros.runtime import belief, wire
+from rsr_ros.runtime import belief, handshake, wire
+from rsr_ros.runtime.horizon import Horizon
 
 #: Minimum seconds between two warnings about malformed observations.
 WARN_THROTTLE_S = 5.0
@@ -51,9 +52,10 @@ PARAMETERS = {
     'publish_rate': (1.0, ParameterDescriptor(
         description='Hz; periodic republishing of both beliefs (0 = on change only)')),
     'lock_step': (False, ParameterDescriptor(
-        description='acknowledge every observation on /lock_step, and publish the belief a '
-                    'sighting causes only once switcher_node has processed the sighting '
-                    '(the order of the in-process loop; docs/demo.md "Lock-step")',
+        description='acknowledge observations on /lock_step, publish the belief a sighting '
+                    'causes only once switcher_node has processed the sighting, and '
+                    're-publish where sim_node marks a re-publication due (the order of the '
+                    'in-process loop; docs/demo.md "Lock-step")',
         read_only=True)),
 }
 
@@ -103,16 +105,18 @@ class BeliefNode(Node):
         #: Observations received, beliefs published (the last one's sequence number).
         self.received = self.seq = 0
         self._pending = None        # lock-step: the sighting whose belief waits
-        self._acker = Acker(self, 'belief_node') if values['lock_step'] else None
+        self._hold = None           # lock-step: the observation hold to acknowledge
+        self._mark = 0              # lock-step: the last mark acknowledged
+        self._lock = Follower(self, BELIEF, self._on_lock_step) if values['lock_step'] \
+            else None
         self._belief_msg, self._switcher_belief = None, 0
-        self._timer = None
+        self._timer, self._period = None, None
         self._belief_pub = publisher(self, Float64MultiArray, wire.BELIEF.name, BELIEF_QOS)
         self._posterior_pub = publisher(self, Float64MultiArray, wire.BELIEF_POSTERIOR.name,
                                         BELIEF_QOS)
         subscription(self, String, wire.HUMAN_OBSERVATION.name, self._on_observation,
                      OBSERVATION_QOS)
-        if self._acker is not None:
-            subscription(self, String, wire.LOCK_STEP.name, self._on_ack, ACK_QOS)
+        if self._lock is not None:
             self.create_timer(RESEND_S, self._resend,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._set_timer(values['publish_rate'])
@@ -146,7 +150,8 @@ class BeliefNode(Node):
         if self._timer is not None:
             self.destroy_timer(self._timer)
             self._timer = None
-        if rate > 0.0:
+        self._period = 1.0 / rate if rate > 0.0 else None
+        if rate > 0.0 and self._lock is None:     # lock-step: re-published at marks
             # The node clock: with use_sim_time the period is in simulated seconds.
             self._timer = self.create_timer(1.0 / rate, self.publish)
 
@@ -168,7 +173,7 @@ class BeliefNode(Node):
             self.get_logger().info(
                 f'human found in {room} (round {self.filter.rounds}): '
                 f'p = {self._fmt(self.filter.p)}')
-            if self._acker is not None:     # after the switcher has consumed the sighting
+            if self._lock is not None:      # after the switcher has consumed the sighting
                 self._pending = self.received
                 return
             self.publish()
@@ -176,16 +181,21 @@ class BeliefNode(Node):
             self._posterior_pub.publish(to_msg(self.filter.labels, self.filter.posterior))
         self._ack()
 
-    def _on_ack(self, msg: String) -> None:
-        """Lock-step: publish a sighting's belief once the switcher has processed it."""
-        try:
-            ack = wire.parse_ack(msg.data)
-        except wire.WireError:
-            return              # sim_node warns about bad acknowledgements
-        if ack['node'] == 'switcher_node':
-            self._switcher_belief = ack['belief']
-        if (self._pending is not None and ack['node'] == 'switcher_node'
-                and ack['observation'] >= self._pending):
+    def _on_lock_step(self, rec: dict) -> None:
+        """Lock-step: a sim_node mark (a re-publication due, an observation hold to
+        acknowledge) or the switcher's acknowledgement (a sighting's belief may go out)."""
+        if rec['node'] == handshake.SIMULATOR:
+            if rec['belief']:               # a periodic re-publication, at this mark
+                self.publish()
+                self._mark = max(self._mark, rec['mark'])
+            if BELIEF in rec['for']:
+                self._hold = rec
+            self._ack()
+            return
+        if rec['node'] != SWITCHER:
+            return
+        self._switcher_belief = rec['belief']
+        if self._pending is not None and rec['observation'] >= self._pending:
             self._pending = None
             self.publish()
             self._ack()
@@ -198,10 +208,17 @@ class BeliefNode(Node):
             self._belief_pub.publish(self._belief_msg)
 
     def _ack(self) -> None:
-        """Lock-step: observations processed and the last belief's sequence number; a
-        sighting's belief still waiting holds the acknowledgement back."""
-        if self._acker is not None and self._pending is None:
-            self._acker.ack({'observation': self.received, 'belief': self.seq})
+        """Lock-step: the last mark done (an observation hold once its observations are
+        processed), observations processed, the last belief's sequence number and the
+        re-publication schedule; a sighting's belief still waiting holds it back."""
+        if self._lock is None or self._pending is not None:
+            return
+        if self._hold is not None and self.received >= self._hold['observation']:
+            self._mark = max(self._mark, self._hold['mark'])
+            self._hold = None
+        period = self._period
+        self._lock.ack({'mark': self._mark, 'observation': self.received, 'belief': self.seq},
+                       horizon=Horizon(republish=None if period is None else (period, period)))
 
     def publish(self) -> None:
         """Publish p on ``belief`` and the round posterior on ``belief_posterior``."""

@@ -11,6 +11,8 @@ from nav_msgs.msg import OccupancyGrid, Odometry
 from sensor_msgs.msg import BatteryState, LaserScan
 from visualization_msgs.msg import Marker, MarkerArray
 
+from rsr_ros.runtime import wire
+
 try:        # TF is optional: tf2_msgs is not among the pip-installable ROS interfaces
     from geometry_msgs.msg import TransformStamped
     from tf2_msgs.msg import TFMessage
@@ -31,8 +33,8 @@ MAP_FRAME = 'map'
 
 def stamp(seconds: float) -> Time:
     """A ``builtin_interfaces/Time`` of ``seconds`` (simulated time)."""
-    sec = int(math.floor(seconds))
-    return Time(sec=sec, nanosec=min(999_999_999, int(round((seconds - sec) * 1e9))))
+    sec, nanosec = wire.stamp_parts(seconds)
+    return Time(sec=sec, nanosec=nanosec)
 
 
 def odometry(t: Time, frame_id: str, pose, velocity) -> Odometry:

@@ -19,6 +19,7 @@ import time
 
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped, Twist
 from nav_msgs.msg import OccupancyGrid, Odometry
+import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import qos_profile_sensor_data
@@ -29,7 +30,7 @@ from visualization_msgs.msg import MarkerArray
 
 from rsr_ros.errors import UsageError
 from rsr_ros.nodes import sim_messages as messages
-from rsr_ros.nodes.lock_step import Barrier
+from rsr_ros.nodes.lock_step import Barrier, BELIEF, SWITCHER
 from rsr_ros.nodes.parameters import ParameterTable
 from rsr_ros.nodes.qos import (CLOCK_QOS, OBSERVATION_QOS, publisher, STATE_QOS, STATE_SUB_QOS,
                                STREAM_QOS, subscription)
@@ -102,11 +103,10 @@ class SimNode(Node):
         self._anchor = (time.monotonic(), self.sim.time)
         self._warned_empty = False
         self._waits = parse_waits(values['wait_for_subscribers'])
-        #: for the lock-step barrier: the last reading's stamp (ns), observations sent
-        self._sent = {'stamp': None, 'observation': 0}
-        self._lock = Barrier(self, self._lock_tick, self._sent) if values['lock_step'] else None
+        self._lock = Barrier(self, values['lock_step_mode'], self._lock_tick,
+                             self._take_goal) if values['lock_step'] else None
         self._starting = bool(self._waits) or self._lock is not None
-        self._outputs_due = False
+        self._phase = 'state'           # lock-step: the next output group (see _lock_group)
         self._timer = self.create_timer(TICK_S, self._tick,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
         if not self._starting:
@@ -132,6 +132,8 @@ class SimNode(Node):
 
     # -- data flow ----------------------------------------------------------------------
     def _on_goal(self, msg: PoseStamped) -> None:
+        if self._lock is not None:
+            return              # lock-step: goals come with the switcher's acknowledgement
         if msg.header.frame_id not in (messages.MAP_FRAME, ''):
             self.get_logger().warning(f'ignoring goal in frame {msg.header.frame_id!r}: '
                                       'expected map', throttle_duration_sec=WARN_THROTTLE_S)
@@ -140,6 +142,11 @@ class SimNode(Node):
         if not all(math.isfinite(v) for v in xy):
             self.get_logger().warning(f'ignoring goal at non-finite position {xy}')
             return
+        self._take_goal(*xy)
+
+    def _take_goal(self, x: float, y: float) -> None:
+        """A goal (map frame): a new one, or the same again after an abort, is driven to."""
+        xy = [x, y]
         if xy == self._goal_xy and self.sim.nav_status != 'aborted':
             return                      # the switcher re-sent its goal: keep driving
         self._goal_xy = xy
@@ -181,13 +188,13 @@ class SimNode(Node):
         if self._starting:
             self._waits = [(t, k) for t, k in self._waits if self._subscribers(t) < k]
             self._clock_pub.publish(ClockMsg(clock=messages.stamp(self.sim.time)))
-            if self._waits or (self._lock is not None
-                               and set(self._lock.acks) < set(wire.LOCK_STEP_NODES)):
+            if self._waits or (self._lock is not None and not self._lock.started()):
                 return
             self.get_logger().info('all awaited subscribers present: starting')
             self._starting = False
             self._anchor = (time.monotonic(), self.sim.time)
-            self._publish_state()
+            if self._lock is None:
+                self._publish_state()
         if self._lock is not None:
             self._lock_tick()
             return
@@ -204,16 +211,18 @@ class SimNode(Node):
                 self._step()
         self._clock_pub.publish(ClockMsg(clock=messages.stamp(self.sim.time)))
 
-    def _step(self) -> None:
+    def _step(self) -> int:
+        """A physics step and its observations; returns how many went out."""
         self.sim.step()
-        rooms = self.sim.config.candidate_rooms
+        rooms, sent = self.sim.config.candidate_rooms, 0
         for obs in self.sim.pop_observations():
             if obs.room in rooms:    # belief_node knows the candidate rooms only
-                self._sent['observation'] += 1
+                sent += 1
                 self._obs_pub.publish(String(data=wire.format_stamped_observation(
                     obs.room, obs.seen, self.sim.time)))
         if self._lock is None:
             self._publish_outputs()
+        return sent
 
     def _subscribers(self, topic: str) -> int:
         """Subscriptions matched to this node's publisher of ``topic`` (what will really
@@ -224,40 +233,84 @@ class SimNode(Node):
         return self.count_subscribers(topic)
 
     def _lock_tick(self) -> None:
-        """Lock-step: the next phase (a physics step with its observations, then the
-        step's other outputs) whenever every consumer acknowledged the last one."""
-        for _ in range(MAX_STEPS_PER_TICK):
-            if self._starting:
-                return
-            if not self._lock.ready():
-                if self._lock.resend_due():
+        """Lock-step: output groups until a hold, the window or BATCH_WALL_S (then the
+        executor serves the acknowledgements; a releasing one calls this again)."""
+        lock, deadline = self._lock, time.monotonic() + BATCH_WALL_S
+        while not self._starting:
+            if not lock.ready():
+                if lock.resend_due():
                     self._publish_state()       # the same reading again (best effort)
+                    lock.publish_again()
                 return
-            if self._outputs_due:
-                self._outputs_due = False
-                self._publish_outputs()
-            else:
-                self._step()
-                self._outputs_due = True
+            if lock.ahead() or time.monotonic() > deadline:
+                return
+            self._lock_group()
 
-    def _publish_outputs(self) -> None:
-        """A step's outputs after its observations: navigation events, scan, state."""
-        for ev in self.sim.pop_nav_events():
+    def _lock_group(self) -> None:
+        """The next output group, in the order of the in-process loop: a physics step and
+        its observations (a hold for both consumers), its navigation events (a hold when
+        the switcher's horizon wants them), then its scan and, every publish period, /clock,
+        pose and battery (a hold when they meet the switcher's horizon; a mark where a
+        belief re-publication is due).  Each hold comes before any later output."""
+        lock, t = self._lock, self.sim.time
+        if self._phase == 'step':
+            self._phase = 'events'
+            sent = self._step()
+            if sent:
+                lock.sent['observation'] += sent
+                lock.publish_mark(self.sim.time, 'observation', (SWITCHER, BELIEF),
+                                  held=[wire.seconds_ns(self.sim.time)])
+            return
+        if self._phase == 'events':
+            self._phase = 'state'
+            events = self._publish_events()
+            if events and lock.wants('navigation'):
+                lock.publish_mark(t, 'navigation', (SWITCHER,),
+                                  held=[wire.seconds_ns(ev.time) for ev in events])
+            return
+        self._phase = 'step'
+        self._publish_scan_if_new()
+        if self.sim.time + 1e-9 < self._next_publish:
+            return
+        self._next_publish = self.sim.time + self.period
+        self._clock_pub.publish(ClockMsg(clock=messages.stamp(t)))
+        meets = self._publish_state() or ('step' if lock.mode == 'step' else None)
+        due = lock.belief_due(t)
+        hold = meets or ('belief' if due and lock.wants('belief') else None)
+        if hold or due:
+            lock.publish_mark(t, hold, (SWITCHER,) if hold else (), belief=due,
+                              held=[wire.seconds_ns(t)])
+
+    def _publish_events(self) -> list:
+        """The navigation events since the last call, on navigation_status."""
+        events = self.sim.pop_nav_events()
+        for ev in events:
             self._nav_pub.publish(String(data=wire.format_navigation_status(
                 ev.time, ev.goal, ev.status, ev.reason)))
             if ev.status == 'aborted':
                 self.get_logger().warning(f'navigation aborted: {ev.reason}')
+        if self._lock is not None:
+            self._lock.sent['navigation'] += len(events)
+        return events
+
+    def _publish_scan_if_new(self) -> None:
         if self.sim.scan is not None and self.sim.scan is not self._last_scan:
             self._last_scan = self.sim.scan
             self._publish_scan(self.sim.scan)
+
+    def _publish_outputs(self) -> None:
+        """A step's outputs after its observations: navigation events, scan, state."""
+        self._publish_events()
+        self._publish_scan_if_new()
         if self.sim.time + 1e-9 >= self._next_publish:
             self._next_publish = self.sim.time + self.period
             self._clock_pub.publish(ClockMsg(clock=messages.stamp(self.sim.time)))
             self._publish_state()
 
-    def _publish_state(self) -> None:
+    def _publish_state(self) -> str | None:
+        """Pose, battery, TF, markers, the human's room; lock-step: why the pose or the
+        reading meets the switcher's horizon (None: they do not)."""
         sim, t = self.sim, messages.stamp(self.sim.time)
-        self._sent['stamp'] = t.sec * 1_000_000_000 + t.nanosec
         pose, truth = sim.pose, sim.true_pose
         self._odom_pub.publish(messages.odometry(t, self.odom_frame, pose, sim.velocity))
         self._amcl_pub.publish(messages.amcl_pose(t, truth))
@@ -265,7 +318,18 @@ class SimNode(Node):
             self._tf_pub.publish(messages.transforms(t, self.odom_frame, pose, truth))
         self._publish_markers()
         bat = sim.battery
-        self._battery_pub.publish(messages.battery_state(t, bat, sim.docked))
+        battery = messages.battery_state(t, bat, sim.docked)
+        self._battery_pub.publish(battery)
+        meets = None
+        if self._lock is not None:
+            lock, ns = self._lock, t.sec * 1_000_000_000 + t.nanosec
+            lock.sent['pose'] = lock.sent['battery'] = ns + 1
+            percent = 100.0 * float(np.float32(battery.percentage))  # as a subscriber reads it
+            lock.reading(ns, percent)
+            if lock.horizons[SWITCHER].pose.topic == wire.ODOM.name:
+                meets = lock.state_meets(pose.x, pose.y, self.odom_frame, percent)
+            else:
+                meets = lock.state_meets(truth.x, truth.y, messages.MAP_FRAME, percent)
         if bat.empty_at is not None and not self._warned_empty:
             self._warned_empty = True
             self.get_logger().error(f'battery empty at t = {bat.empty_at:.2f} s: '
@@ -273,6 +337,7 @@ class SimNode(Node):
         if sim.human_room != self._truth:
             self._truth = sim.human_room
             self._truth_pub.publish(String(data=self._truth))
+        return meets
 
     # -- something to see -----------------------------------------------------------------
     def _publish_map(self) -> None:
@@ -300,6 +365,14 @@ class SimNode(Node):
             sim.fp, sim.time, shown, path, self._belief, self._strategy)))
 
     def destroy_node(self):
+        if self._lock is not None:
+            lock = self._lock
+            self.get_logger().info(
+                f'lock-step ({lock.mode}): {sum(lock.holds.values())} holds '
+                f'({", ".join(f"{k} {v}" for k, v in sorted(lock.holds.items()))}), '
+                f'{lock.held_s:.1f} s wall in them, {lock.mark} marks, {lock.missed} '
+                f'decisions where it did not hold, over '
+                f'{self.sim.time:.1f} s simulated')
         self.sim.close()
         return super().destroy_node()
 

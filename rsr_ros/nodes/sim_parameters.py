@@ -7,6 +7,7 @@ import math
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 
 from rsr_ros.errors import ConfigError
+from rsr_ros.nodes.lock_step import MODES as LOCK_STEP_MODES
 from rsr_ros.sim.config import NAVIGATION_MODES, SimConfig
 from rsr_ros.sim.simulation import Simulation
 
@@ -58,9 +59,13 @@ PARAMETERS = {
                     'sees the run from its first message; empty = start at once',
         read_only=True)),
     'lock_step': (False, ParameterDescriptor(
-        description='step on only when switcher_node and belief_node have acknowledged '
-                    'the last outputs on /lock_step (decisions independent of CPU load; '
-                    'real_time_factor is then ignored: as fast as the loop consumes)',
+        description='lock-step with switcher_node and belief_node on /lock_step: hold where '
+                    'an output could make them act until they have acknowledged it '
+                    '(decisions independent of CPU load; real_time_factor is then ignored: '
+                    'as fast as the loop consumes)', read_only=True)),
+    'lock_step_mode': ('horizon', ParameterDescriptor(
+        description="horizon: hold only at outputs that meet a consumer's horizon; step: "
+                    'hold at every output (the per-step reference, slower)',
         read_only=True)),
 }
 
@@ -98,6 +103,9 @@ def check_parameters(values: dict) -> None:
     if not values['odom_frame'].strip():
         raise ConfigError('odom_frame must not be empty')
     parse_waits(values['wait_for_subscribers'])
+    if values['lock_step_mode'] not in LOCK_STEP_MODES:
+        raise ConfigError(f'lock_step_mode must be one of {LOCK_STEP_MODES}, got '
+                          f'{values["lock_step_mode"]!r}')
 
 
 def make_sim(values: dict) -> Simulation:

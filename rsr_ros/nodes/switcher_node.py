@@ -33,13 +33,14 @@ from rsr_ros.nodes.consumed import Consumed
 from rsr_ros.nodes.diagnostics import Diagnostics
 from rsr_ros.nodes.goal_output import (ACTION_NAME, ActionGoalOutput, navigate_to_pose,
                                        TopicGoalOutput)
-from rsr_ros.nodes.lock_step import Acker
 from rsr_ros.nodes.parameters import ParameterTable
 from rsr_ros.nodes.qos import (DECISION_QOS, EVENT_QOS, OBSERVATION_QOS, publisher, SENSOR_QOS,
                                STATE_QOS, STATE_SUB_QOS, subscription)
 from rsr_ros.nodes.spin import spin_main
+from rsr_ros.nodes.switcher_inputs import OrderedInputs
 from rsr_ros.nodes.switcher_parameters import check_parameters, PARAMETERS
 from rsr_ros.runtime import wire
+from rsr_ros.runtime.horizon import PoseSource
 from rsr_ros.runtime.mission import MissionRuntime
 
 #: Minimum seconds between two warnings of one kind (belief, odom, battery, observation):
@@ -124,7 +125,14 @@ class SwitcherNode(LifecycleNode):
         self._diagnostics = Diagnostics(self, self._steady)
         self._seq = 0                       # decisions published
         self._consumed = Consumed()         # what each decision record says it consumed
-        self._acker = Acker(self, 'switcher_node')     # lock-step (rsr_ros.nodes.lock_step)
+        #: lock-step: the inputs in the simulator's order (rsr_ros.nodes.switcher_inputs)
+        self._lock = OrderedInputs(self, {
+            'pose': self._on_odom, 'battery': self._on_battery, 'belief': self._on_belief,
+            'observation': self._on_observation, 'navigation': self._on_navigation},
+            self._on_tick, TICK_PERIOD_S, PoseSource(
+                wire.AMCL_POSE.name if self.pose_source == 'amcl' else wire.ODOM.name,
+                self.map_to_odom if self.pose_source == 'odom' else None,
+                self.odom_frame)) if values['lock_step'] else None
         if values['autostart']:
             if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
                 raise self.configure_error or ConfigError('switcher_node: configure failed')
@@ -156,17 +164,25 @@ class SwitcherNode(LifecycleNode):
             return result
         values = self.params.values()
 
-        def sub(kind, topic, callback, qos):
+        lock = self._lock
+
+        def sub(kind, topic, callback, qos, input_kind):
+            if lock is not None:        # buffered, handled in the simulator's order
+                callback = (lock.offer_belief if input_kind == 'belief' else
+                            lambda msg, k=input_kind: lock.offer(k, msg))
             self._inputs.append(subscription(self, kind, topic.name, callback, qos))
-        sub(Float64MultiArray, wire.BELIEF, self._on_belief, STATE_SUB_QOS)
+        sub(Float64MultiArray, wire.BELIEF, self._on_belief, STATE_SUB_QOS, 'belief')
         if self.pose_source == 'amcl':
-            sub(PoseWithCovarianceStamped, wire.AMCL_POSE, self._on_odom, SENSOR_QOS)
+            sub(PoseWithCovarianceStamped, wire.AMCL_POSE, self._on_odom, SENSOR_QOS, 'pose')
         else:
-            sub(Odometry, wire.ODOM, self._on_odom, SENSOR_QOS)
-        sub(BatteryState, wire.BATTERY_STATE, self._on_battery, SENSOR_QOS)
-        sub(String, wire.HUMAN_OBSERVATION, self._on_observation, OBSERVATION_QOS)
-        sub(String, wire.NAVIGATION_STATUS, self._on_navigation, OBSERVATION_QOS)
-        self._timers.append(self.create_timer(TICK_PERIOD_S, self._on_tick))
+            sub(Odometry, wire.ODOM, self._on_odom, SENSOR_QOS, 'pose')
+        sub(BatteryState, wire.BATTERY_STATE, self._on_battery, SENSOR_QOS, 'battery')
+        sub(String, wire.HUMAN_OBSERVATION, self._on_observation, OBSERVATION_QOS,
+            'observation')
+        sub(String, wire.NAVIGATION_STATUS, self._on_navigation, OBSERVATION_QOS,
+            'navigation')
+        if lock is None:                # lock-step: ticked on the inputs' clock
+            self._timers.append(self.create_timer(TICK_PERIOD_S, self._on_tick))
         if values['goal_period'] > 0.0:
             self._timers.append(self.create_timer(
                 values['goal_period'], lambda: self._resend('period'), clock=self._steady))
@@ -182,6 +198,8 @@ class SwitcherNode(LifecycleNode):
         self._published = None          # publish the goal and state again
         self._publish_state()
         self._publish_diagnostics()
+        if lock is not None:
+            lock.ack()                  # the start: goal and horizon (mark 0)
         return result
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -230,6 +248,9 @@ class SwitcherNode(LifecycleNode):
 
     # -- inputs -----------------------------------------------------------------------
     def _now(self) -> float:
+        """The node clock, or under lock-step the simulated time of the inputs handled."""
+        if self._lock is not None:
+            return self._lock.now()
         return self.get_clock().now().nanoseconds * 1e-9
 
     def _on_belief(self, msg: Float64MultiArray) -> None:
@@ -338,15 +359,10 @@ class SwitcherNode(LifecycleNode):
         (``switcher_node.odom``, ...): a flood of bad odometry cannot hide a bad belief.
         """
         self.rejected[kind] += 1
-        self._ack()
         if kind not in self._warn_loggers:
             self._warn_loggers[kind] = self.get_logger().get_child(kind)
         self._warn_loggers[kind].warning(text, throttle_duration_sec=WARN_THROTTLE_S,
                                          throttle_time_source_type=self._steady)
-
-    def _ack(self) -> None:
-        """Lock-step: what was consumed (sent after the goal it caused went out)."""
-        self._acker.ack(self._consumed.ack())
 
     def _publish_decision(self, d) -> None:
         """``/decision``: the runtime's record of one decision, numbered for replay."""
@@ -373,7 +389,8 @@ class SwitcherNode(LifecycleNode):
                 self.get_logger().debug(f'{d.state} --{d.input_name}/{d.output_name}--> '
                                         f'{d.state_next}: {d.reason}')
         self._publish_diagnostics()
-        self._ack()
+        if self._lock is not None:      # after the goal the decisions caused went out
+            self._lock.handled(bool(update.decisions))
 
     def _publish_diagnostics(self) -> None:
         """``/diagnostics``: one status per robot-contract concern (battery input,

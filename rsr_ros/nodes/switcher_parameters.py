@@ -76,6 +76,11 @@ PARAMETERS = {
         description='goals of one room goal that may end aborted or canceled in a row before '
                     'the switcher gives up (ERROR diagnostic, no re-send until the goal '
                     'changes); >= 1', read_only=True)),
+    'lock_step': (False, ParameterDescriptor(
+        description='with a lock-stepped sim_node: handle the inputs in the order of the '
+                    'simulator at their own stamps and acknowledge them on /lock_step with '
+                    'the goal and the horizon of the runtime (docs/demo.md "Lock-step")',
+        read_only=True)),
     'behavior_tree': ('', ParameterDescriptor(
         description="NavigateToPose goal's behavior_tree (goal_output action); empty = "
                     "bt_navigator's default", read_only=True)),

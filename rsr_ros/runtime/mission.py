@@ -26,6 +26,7 @@ from rsr_ros.runtime.anchoring import Anchoring
 from rsr_ros.runtime.battery import BATTERY_TIMEOUT, BatteryGate
 from rsr_ros.runtime.belief_gate import BELIEF_TIMEOUT, BeliefGate
 from rsr_ros.runtime.goals import GoalPlanner
+from rsr_ros.runtime.horizon import Horizon, of_runtime
 from rsr_ros.runtime.monitor import AbstractionMonitor, BREACH_TOLERANCE
 from rsr_ros.runtime.records import Decision, Update, Wait
 from rsr_ros.runtime.recovery_play import RecoveryPlay
@@ -54,14 +55,15 @@ class MissionRuntime:
     * outputs: ``start`` (the start :class:`~rsr_ros.runtime.records.Decision`), ``goal``
       and ``next_waypoint`` (:class:`~rsr_ros.runtime.records.Goal`), :attr:`wait`,
       :attr:`need`, :attr:`waiting`, :meth:`status`, :meth:`diagnostics`, :attr:`counts`,
-      :meth:`bounds`;
+      :meth:`bounds`, :meth:`horizon` (the lock-step's: which inputs could decide);
     * the state (read-only): ``g``, :attr:`state`, :attr:`active`, :attr:`strategies`,
       :attr:`switcher`, ``steps``, ``replans`` (re-anchors and alarms: the navigator must
       replan), ``miss_bound_exceeded``, ``alarm`` (why the safety alarm holds, else None),
       :attr:`recovering`, :attr:`p`, :meth:`current_p`, ``pose``, ``battery`` (%), ``now``;
     * given: ``domain``, ``bundle``, ``game``, ``fp`` (floor plan), ``labels``, ``states``
       (:class:`~rsr_ros.runtime.state_index.StateIndex`), ``epsilon``; settable:
-      :attr:`belief_timeout`, ``arrival_tolerance``, ``gate`` (the battery gate).
+      :attr:`belief_timeout`, ``arrival_tolerance``, ``gate`` (the battery gate),
+      ``hold_requests`` (reasons the very next input must be seen: :meth:`horizon`).
     """
 
     def __init__(self, bundle, domain, *, belief_timeout: float = BELIEF_TIMEOUT,
@@ -97,6 +99,9 @@ class MissionRuntime:
         self._warnings: list[str] = []
         self._records = 0          # decisions recorded so far (keys the move under way)
         self.steps = self.replans = 0
+        #: reasons (any hashable) why the lock-step must hold at the very next input, e.g. a
+        #: strategy adoption pending; while one is set :meth:`horizon` says ``now``
+        self.hold_requests: set = set()
         self.miss_bound_exceeded = 0   # looks the miss assumption forbids (counts reset)
         self._waits = Waits(self)
         self.start: Decision | None = None
@@ -121,6 +126,11 @@ class MissionRuntime:
     def diagnostics(self) -> list[tuple[str, str, str]]:
         """(name, 'OK' | 'WARN' | 'ERROR', why) per concern, for ``/diagnostics``."""
         return diagnostics.statuses(self)
+
+    def horizon(self) -> Horizon:
+        """Which upcoming inputs could make the runtime decide (conservative:
+        :func:`rsr_ros.runtime.horizon.of_runtime`)."""
+        return of_runtime(self)
 
     def status(self) -> dict:
         """What the runtime waits for now, for ``/diagnostics`` (JSON-able)."""

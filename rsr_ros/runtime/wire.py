@@ -105,14 +105,11 @@ QUOTE = 40
 BELIEF_SEQ_PREFIX = 'seq:'
 #: A sequence number has at most this many digits (int64).
 MAX_SEQ_DIGITS = 18
-#: Nodes whose acknowledgements gate the simulator in lock-step, and the counts they carry.
-LOCK_STEP_NODES = ('switcher_node', 'belief_node')
-LOCK_STEP_KEYS = ('pose', 'battery', 'observation', 'belief')
 
 
 class WireError(UsageError, ValueError):
     """A message not in its wire format (observation, belief, decision record, navigation
-    status, lock-step acknowledgement); the message names the problem."""
+    status, lock-step message); the message names the problem."""
 
 
 def room_labels(labels) -> tuple[str, ...]:
@@ -179,7 +176,7 @@ def parse_stamped_observation(text) -> Observation:
                         f'{MAX_OBSERVATION_CHARS} characters')
     if not text.lstrip().startswith('{'):
         return Observation(*parse_observation(text))
-    if _depth(text) > 1:
+    if json_depth(text) > 1:
         raise WireError(f'observation {text[:QUOTE]!r} is not a flat JSON object')
     try:
         rec = json.loads(text)
@@ -317,6 +314,19 @@ def stamp_ns(msg) -> int:
     return int(msg.header.stamp.sec) * 1_000_000_000 + int(msg.header.stamp.nanosec)
 
 
+def stamp_parts(seconds: float) -> tuple[int, int]:
+    """(sec, nanosec) of a ``builtin_interfaces/Time`` for ``seconds`` (the simulator's
+    stamps: a time in a JSON message maps to the same nanoseconds as its header stamp)."""
+    sec = int(math.floor(seconds))
+    return sec, min(999_999_999, int(round((seconds - sec) * 1e9)))
+
+
+def seconds_ns(seconds: float) -> int:
+    """:func:`stamp_parts` as integer nanoseconds."""
+    sec, nanosec = stamp_parts(seconds)
+    return sec * 1_000_000_000 + nanosec
+
+
 def battery_stamp(msg) -> float | None:
     """A ``BatteryState``'s own time (s) for the runtime's charge-rate check; None when
     unstamped (the runtime then uses the receive time)."""
@@ -360,7 +370,7 @@ def decision_record(decision, seq: int, stamp: float | None = None, consumed=Non
     return json.dumps(d, sort_keys=True, allow_nan=False)
 
 
-def _depth(text: str) -> int:
+def json_depth(text: str) -> int:
     """Bracket nesting depth of a JSON text (strings included: an upper bound)."""
     b = np.frombuffer(text.encode('utf-8', 'replace'), dtype=np.uint8)
     step = np.isin(b, (ord('{'), ord('['))).astype(np.int64) \
@@ -373,7 +383,7 @@ def parse_decision_record(text) -> dict:
     a deeply nested text is refused before ``json`` recurses into it)."""
     if not isinstance(text, str):
         raise WireError(f'decision record must be a string, got {type(text).__name__}')
-    if _depth(text) > MAX_RECORD_DEPTH:
+    if json_depth(text) > MAX_RECORD_DEPTH:
         raise WireError(f'decision record {text[:QUOTE]!r}… is nested deeper than '
                         f'{MAX_RECORD_DEPTH}')
     try:
@@ -403,7 +413,7 @@ def format_navigation_status(stamp: float, goal_xy, status: str, reason: str = '
 
 def parse_navigation_status(text) -> dict:
     """The dict of a ``navigation_status`` text; WireError naming what is wrong."""
-    if not isinstance(text, str) or _depth(text) > MAX_RECORD_DEPTH:
+    if not isinstance(text, str) or json_depth(text) > MAX_RECORD_DEPTH:
         raise WireError(f'navigation status {str(text)[:QUOTE]!r} is not a flat JSON text')
     try:
         rec = json.loads(text)
@@ -417,39 +427,4 @@ def parse_navigation_status(text) -> dict:
             or not isinstance(rec.get('stamp'), (int, float))):
         raise WireError(f'navigation status {text[:QUOTE]!r} needs stamp, goal {{x, y}} '
                         f'and status in {NAVIGATION_STATUSES}')
-    return rec
-
-
-# -- lock-step acknowledgements -------------------------------------------------------------
-def format_ack(node: str, counts: dict) -> str:
-    """The JSON text (std_msgs/String.data) of a lock-step acknowledgement: ``{"node",
-    "pose", "battery", "observation", "belief"}`` — the last pose / battery reading
-    ``node`` has processed (1 + its header stamp in ns; 0: none), how many observations,
-    and the sequence number of the last belief it consumed (the switcher) or published
-    (belief_node); absent keys are 0."""
-    if node not in LOCK_STEP_NODES:
-        raise WireError(f'lock-step node {node!r} is not one of {LOCK_STEP_NODES}')
-    rec = {'node': node}
-    for key in LOCK_STEP_KEYS:
-        value = counts.get(key, 0)
-        rec[key] = int(value) if isinstance(value, int) and not isinstance(value, bool) else 0
-    return json.dumps(rec, sort_keys=True)
-
-
-def parse_ack(text) -> dict:
-    """A lock-step acknowledgement as a dict (all LOCK_STEP_KEYS, ints >= 0, and node);
-    WireError naming what is wrong."""
-    if not isinstance(text, str) or len(text) > MAX_OBSERVATION_CHARS or _depth(text) > 1:
-        raise WireError(f'lock-step ack {str(text)[:QUOTE]!r} is not a flat JSON text')
-    try:
-        rec = json.loads(text)
-    except ValueError as exc:
-        raise WireError(f'lock-step ack {text[:QUOTE]!r} is not JSON: {exc}') from None
-    if not isinstance(rec, dict) or rec.get('node') not in LOCK_STEP_NODES:
-        raise WireError(f'lock-step ack {text[:QUOTE]!r} needs "node" in {LOCK_STEP_NODES}')
-    for key in LOCK_STEP_KEYS:
-        value = rec.setdefault(key, 0)
-        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-            raise WireError(f'lock-step ack {text[:QUOTE]!r}: {key} must be an integer '
-                            f'>= 0')
     return rec

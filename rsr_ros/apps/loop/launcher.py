@@ -35,11 +35,31 @@ REAL_TIME_FACTOR = 20.0
 #: ≈ 110 s sim; lock-step runs ≈ 10-30× on an idle-to-busy 2-core machine).
 LOCK_STEP_WALL_PER_ROUND_S = 120.0
 #: In lock-step belief_node holds a sighting's belief until the switcher has processed the
-#: sighting (its periodic re-publication stays: it only refreshes the same p), and the
-#: switcher re-sends its goal on change only (a wall-clock re-send would reach the sim at
-#: load-dependent sim times).
+#: sighting and re-publishes where sim_node marks it due; the switcher handles its inputs in
+#: the simulator's order and re-sends its goal on change only (sim_node takes goals from its
+#: acknowledgements, so a wall-clock re-send would change nothing but the log).
 LOCK_STEP_BELIEF = {'lock_step': True}
-LOCK_STEP_SWITCHER = {'goal_period': 0.0}
+LOCK_STEP_SWITCHER = {'goal_period': 0.0, 'lock_step': True}
+#: History depth of the lock-step's streams (publisher and subscriptions): far more than
+#: the readings sim_node may send ahead of the switcher (lock_step.WINDOW_S at 20 Hz).
+LOCK_STEP_DEPTH = 1000
+#: Lock-step: no reading may be lost, so the switcher's sensor subscriptions (best effort
+#: for robots) are RELIABLE with a deep history, and so are sim_node's publishers and the
+#: recorder's subscriptions of them (the qos_overrides parameters of every node).
+LOCK_STEP_QOS = {
+    'sim_node': {f'qos_overrides./{t.name}.publisher.depth': LOCK_STEP_DEPTH
+                 for t in (wire.AMCL_POSE, wire.ODOM, wire.BATTERY_STATE)},
+    'switcher_node': {
+        **{f'qos_overrides./{t.name}.subscription.{policy}': value
+           for t in (wire.AMCL_POSE, wire.ODOM, wire.BATTERY_STATE, wire.BELIEF)
+           for policy, value in (('reliability', 'reliable'), ('depth', LOCK_STEP_DEPTH))}},
+    'recorder_node': {f'qos_overrides.{topic}.subscription.depth': LOCK_STEP_DEPTH
+                      for topic in (wire.AMCL_POSE.absolute, wire.ODOM.absolute,
+                                    wire.BATTERY_STATE.absolute, wire.CLOCK.absolute,
+                                    wire.DECISION.absolute, wire.BELIEF.absolute,
+                                    wire.HUMAN_OBSERVATION.absolute,
+                                    wire.NAVIGATION_STATUS.absolute)},
+}
 #: Recorded topics (wire.RECORDED_TOPICS) the demo leaves out: /scan (1.4 kB at 5 Hz,
 #: ~20 MB per 30 rounds), TF (tf2_msgs is not pip-installable), the belief posterior, and
 #: cmd_vel (nothing drives the demo's robot but its navigator).
@@ -159,10 +179,11 @@ def game_params(domain) -> dict:
 
 def run(folder: str, rounds: int, seed: int, rtf: float | None = None,
         config_dir: str | None = None, timeout_s: float | None = None,
-        progress=None, game: dict | None = None) -> dict:
+        progress=None, game: dict | None = None, lock_step_mode: str = 'horizon') -> dict:
     """Run the loop until ``rounds`` sightings; returns {mcap, wall_time, exit codes}.
 
-    ``rtf`` None: lock-step (the default); a number: free-running at that real-time factor.
+    ``rtf`` None: lock-step (the default; ``lock_step_mode`` horizon, or step: hold at
+    every output); a number: free-running at that real-time factor.
     """
     lock = rtf is None
     cfg = config_dir or default_dir()
@@ -174,6 +195,7 @@ def run(folder: str, rounds: int, seed: int, rtf: float | None = None,
     specs = [
         ('sim_node', {'seed': seed, 'real_time_factor': 0.0 if lock else float(rtf),
                       'missed_detection': 0.0, 'false_alarm': 0.0, 'lock_step': lock,
+                      'lock_step_mode': lock_step_mode,
                       'wait_for_subscribers': WAIT_FOR_SUBSCRIBERS}),
         ('recorder_node', {'output': mcap, 'use_sim_time': True, 'topics': TOPICS,
                            'flush_period': 0.5}),
@@ -186,7 +208,8 @@ def run(folder: str, rounds: int, seed: int, rtf: float | None = None,
     try:
         for node, params in specs:
             yaml_file = os.path.join(cfg, f'{node}.yaml')
-            params = {**params, **(game or {}).get(node, {})}      # game_params(domain)
+            params = {**params, **(LOCK_STEP_QOS[node] if lock and node in LOCK_STEP_QOS
+                                   else {}), **(game or {}).get(node, {})}  # game_params
             cmd = node_command(node, yaml_file if os.path.exists(yaml_file) else None, params)
             logs[node] = open(os.path.join(folder, f'{node}.log'), 'w', encoding='utf-8')
             procs[node] = subprocess.Popen(cmd, env=env, stdout=logs[node],
@@ -219,7 +242,7 @@ def run(folder: str, rounds: int, seed: int, rtf: float | None = None,
     if bad:
         raise UsageError(f'loop: processes did not exit cleanly: {bad} (see {folder}/*.log)')
     return {'mcap': mcap, 'wall_time': time.monotonic() - wall0, 'exit_codes': codes,
-            'real_time_factor': rtf, 'lock_step': lock,
+            'real_time_factor': rtf, 'lock_step': lock_step_mode if lock else None,
             'domain_id': int(env['ROS_DOMAIN_ID'])}
 
 
