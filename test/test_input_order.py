@@ -123,12 +123,33 @@ def test_every_arrival_order_handles_the_publication_order():
         assert deliver(segments, random.Random(seed), resend=seed % 2 == 0) == want, seed
 
 
-def test_an_observation_waits_for_its_mark_and_readings_for_their_partner():
+def test_the_start_waits_for_belief_node_and_its_first_belief():
     order = InputOrder()
     order.add('pose', 20 * MS, 'p0')
     order.add('battery', 20 * MS, 'b0')
-    assert order.pop() is None                      # belief_node's schedule is not known
+    order.add('pose', 60 * MS, 'p1')
+    assert order.pop() is None                      # nothing from belief_node yet
+    order.add_belief(1, 'belief1')
+    assert order.pop() is None                      # ... nor its acknowledgement
+    order.published(0, 1)
     order.schedule(None, None)
+    assert [order.pop()[2], order.pop()[3], order.pop()[3]] == ['belief1', 'p0', 'b0']
+
+
+def started(at=None, period=None) -> InputOrder:
+    """An order past its start: belief_node's schedule known, its first belief consumed."""
+    order = InputOrder()
+    order.schedule(at, period)
+    order.published(0, 1)
+    order.add_belief(1, 'belief1')
+    assert order.pop() == ('belief', 1, 'belief1')
+    return order
+
+
+def test_an_observation_waits_for_its_mark_and_readings_for_their_partner():
+    order = started()
+    order.add('pose', 20 * MS, 'p0')
+    order.add('battery', 20 * MS, 'b0')
     assert order.pop()[3] == 'p0'
     assert order.pop() is None                      # b0 last? the next pose may be earlier
     order.add('pose', 60 * MS, 'p1')
@@ -146,8 +167,7 @@ def test_an_observation_waits_for_its_mark_and_readings_for_their_partner():
 
 
 def test_a_due_belief_holds_everything_after_its_mark():
-    order = InputOrder()
-    order.schedule(0.05, 1.0)
+    order = started(0.05, 1.0)
     sent = {'pose': 60 * MS + 1, 'battery': 60 * MS + 1, 'observation': 0, 'navigation': 0}
     order.add_mark(mark(1, sent, belief=True))
     for t in (60, 120):

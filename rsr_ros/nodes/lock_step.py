@@ -41,6 +41,8 @@ WINDOW_S = 5.0
 #: WINDOW_S of its input: far fewer holds than this).
 HELD_MEMORY = 4096
 SWITCHER, BELIEF = handshake.CONSUMERS
+#: How a mark names its sender (its own marks come back to the simulator's subscription).
+_SIM_MARK = handshake.node_field(handshake.SIMULATOR)
 
 
 class Barrier:
@@ -77,6 +79,8 @@ class Barrier:
 
     # -- acknowledgements --------------------------------------------------------------------
     def _on_message(self, msg: String) -> None:
+        if _SIM_MARK in msg.data:
+            return                      # this node's own marks
         try:
             rec = handshake.parse(msg.data)
         except wire.WireError as exc:
@@ -85,7 +89,7 @@ class Barrier:
             return
         name = rec['node']
         if name == handshake.SIMULATOR:
-            return                      # this node's own marks
+            return
         self.acks[name] = rec
         if rec['horizon'] is not None:
             self.horizons[name] = rec['horizon']
@@ -215,6 +219,7 @@ class Follower:
 
     def __init__(self, node, name: str, on_message):
         self.name, self._node, self._on_message = name, node, on_message
+        self._own = handshake.node_field(name)
         self._pub = publisher(node, String, wire.LOCK_STEP.name, ACK_QOS)
         subscription(node, String, wire.LOCK_STEP.name, self._receive, ACK_QOS)
 
@@ -223,6 +228,8 @@ class Follower:
         self._pub.publish(String(data=handshake.format_ack(self.name, counts, goal, horizon)))
 
     def _receive(self, msg: String) -> None:
+        if self._own in msg.data:
+            return              # this node's own acknowledgement, back from the topic
         try:
             rec = handshake.parse(msg.data)
         except wire.WireError:

@@ -30,6 +30,12 @@ MAX_CHARS = 32768
 MAX_DEPTH = 5
 
 
+def node_field(node: str) -> str:
+    """The ``"node"`` member as :func:`format_mark` / :func:`format_ack` write it (a sender
+    can skip its own messages without parsing them)."""
+    return json.dumps({'node': node})[1:-1]
+
+
 def _count(rec: dict, key: str, text: str) -> int:
     value = rec.setdefault(key, 0)
     if isinstance(value, bool) or not isinstance(value, int) or value < 0:

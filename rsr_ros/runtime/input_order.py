@@ -15,7 +15,8 @@ battery), which is the order they were published in:
 * a mark once everything it covers has been released; a belief due at a mark (a periodic
   re-publication) right after it, once belief_node has said which sequence number it
   published there (its acknowledgement), and until then nothing after the mark.  A belief
-  belief_node publishes at a hold (a sighting's) is consumed at that hold's mark.
+  belief_node publishes at a hold (a sighting's) is consumed at that hold's mark; the
+  start (mark 0) waits for belief_node's first belief.
 
 The simulator does not hold where a re-publication is due, so a later reading may overtake
 that mark: the order knows belief_node's schedule (:meth:`InputOrder.schedule`, from its
@@ -58,7 +59,8 @@ class InputOrder:
         self.at_mark = 0                        # the last mark released (0: the start)
         self.moved = False                      # an input after that mark was released
         self.now_ns = 0                         # the newest stamp released
-        self._due: int | None = None            # a mark whose belief is not consumed yet
+        self._due: int | None = 0               # a mark whose belief is not consumed yet:
+        #                                         the start's (belief_node's first belief)
         self._next_due = -math.inf              # s; -inf until belief_node's schedule
         self._period = math.inf
 
