@@ -7,6 +7,7 @@ import pytest
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import get_typestore, Stores
 
+from rsr_ros.apps.benchmarks import lock_step as lock_step_bench
 from rsr_ros.apps.loop import engine as eng
 from rsr_ros.apps.loop import launcher
 from rsr_ros.apps.loop.rounds import completed
@@ -84,3 +85,25 @@ def test_ros_multi_process_loop(tmp_path):
     summary = report.analyse(path, optimum=False)
     assert summary['replay']['ok'], summary['replay']['divergence']
     assert summary['rounds'] == 2 and summary['violations']['total'] == 0
+
+
+#: The equality test's seed: its human is in R4, the first room searched, and the first look
+#: finds it: a sighting, a new belief, a return, charging and a miss within UNTIL_S.
+EQUALITY_SEED, UNTIL_S = 7, 80.0
+
+
+def test_horizon_lock_step_decides_as_the_per_step_one(tmp_path):
+    """The same seed in the horizon lock-step and in the per-step one (a hold at every
+    output): every /decision record equal field by field (time, consumed belief numbers
+    and all), read with an independent MCAP reader; no decision where sim_node did not
+    hold; the horizon mode held at a fraction of the outputs."""
+    runs = {mode: lock_step_bench.loop(str(tmp_path / mode), 3, mode, until=UNTIL_S,
+                                       seed=EQUALITY_SEED) for mode in ('horizon', 'step')}
+    records = {mode: lock_step_bench.decision_records(r['mcap']) for mode, r in runs.items()}
+    cmp = lock_step_bench.compare(records['horizon'], records['step'], until=UNTIL_S - 5.0)
+    assert cmp['identical'], cmp['first_differences']
+    assert cmp['compared'] > 15 and {'consumed', 'time', 'wait', 'p'} <= set(cmp['fields'])
+    assert any(r['input_name'] == 'here' for r in records['horizon'])       # the sighting
+    held = {mode: r['lock_step'] for mode, r in runs.items()}
+    assert all(h is not None and h['decisions_outside_holds'] == 0 for h in held.values())
+    assert held['horizon']['holds'] * 10 < held['step']['holds'], held

@@ -3,7 +3,9 @@ may override (``qos_overrides./<topic>.<publisher|subscription>.<policy>``)."""
 from __future__ import annotations
 
 import copy
+import os
 
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.qos import DurabilityPolicy, QoSPolicyKind, QoSProfile, ReliabilityPolicy
 from rclpy.qos_overriding_options import QoSOverridingOptions
 
@@ -53,6 +55,22 @@ OVERRIDABLE_POLICIES = (QoSPolicyKind.HISTORY, QoSPolicyKind.DEPTH, QoSPolicyKin
                         QoSPolicyKind.DURABILITY)
 
 
+#: Environment variable: ``0`` leaves rclpy's default QoS-event handlers (the incompatible
+#: QoS / type warnings) off the endpoints made here.  Each is a waitable that rclpy's
+#: executor polls at every wake-up: in a node with many endpoints they double the cost of
+#: each message.  The lock-stepped loop, whose QoS the launcher sets, runs with it.
+QOS_EVENTS_ENV = 'RSR_ROS_QOS_EVENTS'
+
+
+def _events(kind, kwargs: dict) -> dict:
+    """``kwargs`` with the default event handlers dropped when QOS_EVENTS_ENV is 0."""
+    if os.environ.get(QOS_EVENTS_ENV, '').strip() != '0':
+        return kwargs
+    callbacks = kwargs.get('event_callbacks') or kind()
+    callbacks.use_default_callbacks = False
+    return {**kwargs, 'event_callbacks': callbacks}
+
+
 def qos_overrides(entity_id: str | None = None) -> QoSOverridingOptions:
     """``QoSOverridingOptions`` for an endpoint (``entity_id`` tells two endpoints of one
     topic in one node apart)."""
@@ -69,11 +87,13 @@ def publisher(node, kind, topic: str, qos: QoSProfile, **kwargs):
     ``qos_profile_sensor_data``) for every endpoint made after it.
     """
     create = getattr(node, 'create_lifecycle_publisher', node.create_publisher)
-    return create(kind, topic, copy.copy(qos), qos_overriding_options=qos_overrides(), **kwargs)
+    return create(kind, topic, copy.copy(qos), qos_overriding_options=qos_overrides(),
+                  **_events(PublisherEventCallbacks, kwargs))
 
 
 def subscription(node, kind, topic: str, callback, qos: QoSProfile, **kwargs):
     """``node.create_subscription`` with overridable QoS, on a copy of ``qos`` (as
     :func:`publisher`)."""
     return node.create_subscription(kind, topic, callback, copy.copy(qos),
-                                    qos_overriding_options=qos_overrides(), **kwargs)
+                                    qos_overriding_options=qos_overrides(),
+                                    **_events(SubscriptionEventCallbacks, kwargs))

@@ -47,6 +47,9 @@ TICK_S = 0.01
 BATCH_WALL_S = 0.02
 #: At real_time_factor > 0, at most this many steps per callback (no catch-up spiral).
 MAX_STEPS_PER_TICK = 500
+#: Wall seconds between two /clock messages (time 0) while the simulator waits to start:
+#: the recorder logs each, and the start takes a minute on a loaded machine.
+STARTING_CLOCK_S = 0.1
 #: State markers are rebuilt at most this often (simulated s).
 MARKER_PERIOD = 0.5
 #: Seconds between two warnings about one kind of bad input (goal frame, cmd_vel, belief).
@@ -106,6 +109,7 @@ class SimNode(Node):
         self._lock = Barrier(self, values['lock_step_mode'], self._lock_tick,
                              self._take_goal) if values['lock_step'] else None
         self._starting = bool(self._waits) or self._lock is not None
+        self._clock_due = 0.0           # steady s: the next /clock while starting
         self._phase = 'state'           # lock-step: the next output group (see _lock_group)
         self._timer = self.create_timer(TICK_S, self._tick,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -186,8 +190,11 @@ class SimNode(Node):
     def _tick(self) -> None:
         """Step the simulation (as fast as possible, or to keep real_time_factor)."""
         if self._starting:
-            self._waits = [(t, k) for t, k in self._waits if self._subscribers(t) < k]
-            self._clock_pub.publish(ClockMsg(clock=messages.stamp(self.sim.time)))
+            now = time.monotonic()
+            if now >= self._clock_due:      # time 0 for late joiners, not at every tick
+                self._clock_due = now + STARTING_CLOCK_S
+                self._waits = [(t, k) for t, k in self._waits if self._subscribers(t) < k]
+                self._clock_pub.publish(ClockMsg(clock=messages.stamp(self.sim.time)))
             if self._waits or (self._lock is not None and not self._lock.started()):
                 return
             self.get_logger().info('all awaited subscribers present: starting')

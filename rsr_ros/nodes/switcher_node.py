@@ -19,6 +19,7 @@ import json
 import math
 import sys
 
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rclpy.action import ActionClient
@@ -107,6 +108,7 @@ class SwitcherNode(LifecycleNode):
         self._warn_loggers = {}
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._published = None
+        self._bounds_of = None              # (p, θ/τ, active, bounds) last computed
         self.pose_source, self.odom_frame = values['pose_source'], values['odom_frame']
         self.map_to_odom = tuple(values['map_to_odom'])
         self._goal_msg = None               # the goal last sent (re-sent as it is)
@@ -253,6 +255,13 @@ class SwitcherNode(LifecycleNode):
             return self._lock.now()
         return self.get_clock().now().nanoseconds * 1e-9
 
+    def _stamp(self) -> Time:
+        """A header stamp of :meth:`_now` (the node clock, or the inputs' simulated time)."""
+        if self._lock is None:
+            return self.get_clock().now().to_msg()
+        sec, nanosec = wire.stamp_parts(self._now())
+        return Time(sec=sec, nanosec=nanosec)
+
     def _on_belief(self, msg: Float64MultiArray) -> None:
         self._consumed.count('belief', msg)
         try:
@@ -316,7 +325,7 @@ class SwitcherNode(LifecycleNode):
         """Publish the current goal again, freshly stamped."""
         if self._goal_msg is None or not self.active:
             return
-        self._goal_msg.header.stamp = self.get_clock().now().to_msg()
+        self._goal_msg.header.stamp = self._stamp()
         if self._output.resend(self._goal_msg, reason):
             self.resends[reason] += 1
 
@@ -388,7 +397,9 @@ class SwitcherNode(LifecycleNode):
             else:
                 self.get_logger().debug(f'{d.state} --{d.input_name}/{d.output_name}--> '
                                         f'{d.state_next}: {d.reason}')
-        self._publish_diagnostics()
+        if self._lock is None or update.decisions or update.warning or update.rejected \
+                or kind == 'tick':      # lock-step: a level changes only with these
+            self._publish_diagnostics()
         if self._lock is not None:      # after the goal the decisions caused went out
             self._lock.handled(bool(update.decisions))
 
@@ -402,11 +413,16 @@ class SwitcherNode(LifecycleNode):
     def _publish_state(self) -> None:
         """Publish goal, goal room, active strategy and bounds when any of them changed."""
         rt = self.runtime
-        goal, active, bounds = rt.goal, rt.active, rt.bounds()
+        goal, active, p = rt.goal, rt.active, rt.current_p()
+        cached = self._bounds_of            # Theorem 1 changes only with p, θ/τ and ρ
+        if cached is None or cached[0] is not p or cached[1] is not rt.switcher or \
+                cached[2] != active:
+            self._bounds_of = cached = (p, rt.switcher, active, rt.bounds())
+        bounds = cached[3]
         last = self._published or (None, None, ())
         if goal != last[0]:
             msg = PoseStamped()
-            msg.header.stamp = self.get_clock().now().to_msg()
+            msg.header.stamp = self._stamp()
             msg.header.frame_id = self.frame_id
             msg.pose.position.x, msg.pose.position.y = goal.x, goal.y
             yaw = goal_yaw(rt.fp, goal.node)

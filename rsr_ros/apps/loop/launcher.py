@@ -26,6 +26,9 @@ from rsr_ros.domains.config import config_dir as default_dir
 from rsr_ros.errors import UsageError
 from rsr_ros.runtime import wire
 
+#: nodes.qos.QOS_EVENTS_ENV (not imported: this module needs no rclpy).
+QOS_EVENTS_ENV = 'RSR_ROS_QOS_EVENTS'
+
 #: Simulated seconds per wall second of the free-running loop (``rtf`` given).  The
 #: default is lock-step (rsr_ros.nodes.lock_step): sim_node steps on only when switcher_node
 #: and belief_node have acknowledged its last outputs, so the decisions and the times to
@@ -37,9 +40,12 @@ LOCK_STEP_WALL_PER_ROUND_S = 120.0
 #: In lock-step belief_node holds a sighting's belief until the switcher has processed the
 #: sighting and re-publishes where sim_node marks it due; the switcher handles its inputs in
 #: the simulator's order and re-sends its goal on change only (sim_node takes goals from its
-#: acknowledgements, so a wall-clock re-send would change nothing but the log).
-LOCK_STEP_BELIEF = {'lock_step': True}
-LOCK_STEP_SWITCHER = {'goal_period': 0.0, 'lock_step': True}
+#: acknowledgements, so a wall-clock re-send would change nothing but the log).  Both take
+#: simulated time from the inputs' stamps: they need no /clock (one wake-up less per step).
+LOCK_STEP_BELIEF = {'lock_step': True, 'use_sim_time': False}
+LOCK_STEP_SWITCHER = {'goal_period': 0.0, 'lock_step': True, 'use_sim_time': False}
+#: The lock-stepped processes' environment: no default QoS-event handlers (nodes.qos).
+LOCK_STEP_ENV = {QOS_EVENTS_ENV: '0'}
 #: History depth of the lock-step's streams (publisher and subscriptions): far more than
 #: the readings sim_node may send ahead of the switcher (lock_step.WINDOW_S at 20 Hz).
 LOCK_STEP_DEPTH = 1000
@@ -47,8 +53,8 @@ LOCK_STEP_DEPTH = 1000
 #: for robots) are RELIABLE with a deep history, and so are sim_node's publishers and the
 #: recorder's subscriptions of them (the qos_overrides parameters of every node).
 LOCK_STEP_QOS = {
-    'sim_node': {f'qos_overrides./{t.name}.publisher.depth': LOCK_STEP_DEPTH
-                 for t in (wire.AMCL_POSE, wire.ODOM, wire.BATTERY_STATE)},
+    'sim_node': {f'qos_overrides.{t.absolute}.publisher.depth': LOCK_STEP_DEPTH
+                 for t in (wire.AMCL_POSE, wire.ODOM, wire.BATTERY_STATE, wire.CLOCK)},
     'switcher_node': {
         **{f'qos_overrides./{t.name}.subscription.{policy}': value
            for t in (wire.AMCL_POSE, wire.ODOM, wire.BATTERY_STATE, wire.BELIEF)
@@ -72,8 +78,9 @@ TOPICS = [t for t in wire.RECORDED_TOPICS if t not in {n.absolute for n in NOT_R
 WAIT_FOR_SUBSCRIBERS = ','.join(f'{topic.absolute}:{count}' for topic, count in (
     (wire.AMCL_POSE, 2), (wire.BATTERY_STATE, 2), (wire.HUMAN_OBSERVATION, 3), (wire.BELIEF, 2),
     (wire.GOAL_POSE, 2), (wire.DECISION, 1), (wire.ACTIVE_STRATEGY, 1)))
-#: Wall seconds to wait for a process to be ready / to exit after SIGINT.
-READY_TIMEOUT_S = 60.0
+#: Wall seconds to wait for a process to be ready / to exit after SIGINT (switcher_node
+#: loads and re-checks its bundle: ~10 s idle, over a minute on a loaded 2-core machine).
+READY_TIMEOUT_S = 180.0
 EXIT_TIMEOUT_S = 15.0
 DRAIN_S = 1.0
 #: Largest ROS_DOMAIN_ID (ROS 2's documented range; Fast DDS ports allow up to 232).
@@ -179,8 +186,10 @@ def game_params(domain) -> dict:
 
 def run(folder: str, rounds: int, seed: int, rtf: float | None = None,
         config_dir: str | None = None, timeout_s: float | None = None,
-        progress=None, game: dict | None = None, lock_step_mode: str = 'horizon') -> dict:
-    """Run the loop until ``rounds`` sightings; returns {mcap, wall_time, exit codes}.
+        progress=None, game: dict | None = None, lock_step_mode: str = 'horizon',
+        until: float | None = None) -> dict:
+    """Run the loop until ``rounds`` sightings (or ``until`` simulated seconds are logged);
+    returns {mcap, wall_time, exit codes, sim_time}.
 
     ``rtf`` None: lock-step (the default; ``lock_step_mode`` horizon, or step: hold at
     every output); a number: free-running at that real-time factor.
@@ -191,7 +200,7 @@ def run(folder: str, rounds: int, seed: int, rtf: float | None = None,
     mcap = os.path.join(folder, 'run.mcap')
     if os.path.lexists(mcap):
         raise UsageError(f'{mcap} exists: refusing to overwrite a log (use a new --run-id)')
-    env = loop_env()
+    env = {**loop_env(), **(LOCK_STEP_ENV if lock else {})}
     specs = [
         ('sim_node', {'seed': seed, 'real_time_factor': 0.0 if lock else float(rtf),
                       'missed_detection': 0.0, 'false_alarm': 0.0, 'lock_step': lock,
@@ -221,7 +230,7 @@ def run(folder: str, rounds: int, seed: int, rtf: float | None = None,
               'the first /goal_pose')
         limit = timeout_s or READY_TIMEOUT_S + rounds * (
             LOCK_STEP_WALL_PER_ROUND_S if lock else 600.0 / rtf)
-        while tail.seen < rounds:
+        while tail.seen < rounds and (until is None or tail.sim_time < until):
             _alive(procs)
             if time.monotonic() - wall0 > limit:
                 raise UsageError(f'loop: only {tail.seen} of {rounds} rounds after '
@@ -242,6 +251,7 @@ def run(folder: str, rounds: int, seed: int, rtf: float | None = None,
     if bad:
         raise UsageError(f'loop: processes did not exit cleanly: {bad} (see {folder}/*.log)')
     return {'mcap': mcap, 'wall_time': time.monotonic() - wall0, 'exit_codes': codes,
+            'sim_time': tail.sim_time, 'rounds': tail.seen,
             'real_time_factor': rtf, 'lock_step': lock_step_mode if lock else None,
             'domain_id': int(env['ROS_DOMAIN_ID'])}
 
