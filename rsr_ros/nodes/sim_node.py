@@ -319,9 +319,11 @@ class SimNode(Node):
         reading meets the switcher's horizon (None: they do not)."""
         sim, t = self.sim, messages.stamp(self.sim.time)
         pose, truth = sim.pose, sim.true_pose
-        self._odom_pub.publish(messages.odometry(t, self.odom_frame, pose, sim.velocity))
-        self._amcl_pub.publish(messages.amcl_pose(t, truth))
-        if self._tf_pub is not None:
+        # volatile streams: a message nobody subscribes to is not even built
+        if self._odom_pub.get_subscription_count():
+            self._odom_pub.publish(messages.odometry(t, self.odom_frame, pose, sim.velocity))
+        self._amcl_pub.publish(messages.amcl_pose(t, truth))        # latched: always
+        if self._tf_pub is not None and self._tf_pub.get_subscription_count():
             self._tf_pub.publish(messages.transforms(t, self.odom_frame, pose, truth))
         self._publish_markers()
         bat = sim.battery

@@ -4,9 +4,10 @@ Discovery: the processes get ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (a demo
 this machine) and the user's ``ROS_DOMAIN_ID`` if one is set — never overridden — else one
 of their own (from the pid, 1..100).  The log is never overwritten: a folder that already
 holds ``run.mcap`` is refused.  Order:
-sim_node (its /clock then runs), the recorder (``use_sim_time``: everything it logs has a
-sim-time stamp, so latched messages must arrive after the first /clock), then belief_node
-and switcher_node (``use_sim_time``).  Progress is read from the recorder's own file: it
+sim_node (its /clock then runs at time 0), the recorder (``use_sim_time``: everything it
+logs has a sim-time stamp; the launcher waits until it has logged the sim's latched map),
+then belief_node and switcher_node (``use_sim_time``; under lock-step they take simulated
+time from their inputs' stamps instead).  Progress is read from the recorder's own file: it
 closes a chunk every ``flush_period``, and :class:`LogTail` counts the ``seen`` observations
 in the complete chunks.  After N of them: SIGINT the sim (no new inputs), let the pipeline
 drain, SIGINT belief and switcher, then the recorder (it finalises the file); every process
@@ -54,22 +55,25 @@ LOCK_STEP_DEPTH = 1000
 #: recorder's subscriptions of them (the qos_overrides parameters of every node).
 LOCK_STEP_QOS = {
     'sim_node': {f'qos_overrides.{t.absolute}.publisher.depth': LOCK_STEP_DEPTH
-                 for t in (wire.AMCL_POSE, wire.ODOM, wire.BATTERY_STATE, wire.CLOCK)},
+                 for t in (wire.AMCL_POSE, wire.ODOM, wire.BATTERY_STATE)},
     'switcher_node': {
         **{f'qos_overrides./{t.name}.subscription.{policy}': value
            for t in (wire.AMCL_POSE, wire.ODOM, wire.BATTERY_STATE, wire.BELIEF)
            for policy, value in (('reliability', 'reliable'), ('depth', LOCK_STEP_DEPTH))}},
     'recorder_node': {f'qos_overrides.{topic}.subscription.depth': LOCK_STEP_DEPTH
                       for topic in (wire.AMCL_POSE.absolute, wire.ODOM.absolute,
-                                    wire.BATTERY_STATE.absolute, wire.CLOCK.absolute,
+                                    wire.BATTERY_STATE.absolute,
                                     wire.DECISION.absolute, wire.BELIEF.absolute,
                                     wire.HUMAN_OBSERVATION.absolute,
                                     wire.NAVIGATION_STATUS.absolute)},
 }
 #: Recorded topics (wire.RECORDED_TOPICS) the demo leaves out: /scan (1.4 kB at 5 Hz,
-#: ~20 MB per 30 rounds), TF (tf2_msgs is not pip-installable), the belief posterior, and
-#: cmd_vel (nothing drives the demo's robot but its navigator).
-NOT_RECORDED = (wire.SCAN, wire.TF, wire.TF_STATIC, wire.BELIEF_POSTERIOR, wire.CMD_VEL)
+#: ~20 MB per 30 rounds), TF (tf2_msgs is not pip-installable), the belief posterior,
+#: cmd_vel (nothing drives the demo's robot but its navigator), /odom (the switcher,
+#: replay and calibration read /amcl_pose) and /clock (the log's times are simulated time
+#: already): each stream at 20 Hz is a fifth of the recorder's work.
+NOT_RECORDED = (wire.SCAN, wire.TF, wire.TF_STATIC, wire.BELIEF_POSTERIOR, wire.CMD_VEL,
+                wire.ODOM, wire.CLOCK)
 #: Topics the recorder logs in the demo.
 TOPICS = [t for t in wire.RECORDED_TOPICS if t not in {n.absolute for n in NOT_RECORDED}]
 #: sim_node holds simulated time at 0 until these subscriptions exist: every input of the
@@ -223,9 +227,9 @@ def run(folder: str, rounds: int, seed: int, rtf: float | None = None,
             logs[node] = open(os.path.join(folder, f'{node}.log'), 'w', encoding='utf-8')
             procs[node] = subprocess.Popen(cmd, env=env, stdout=logs[node],
                                            stderr=subprocess.STDOUT)
-            if node == 'recorder_node':     # wait until it logs /clock (it has sim time)
-                _wait(lambda: (tail.poll(), wire.CLOCK.absolute in tail.topics)[1], procs,
-                      'recorder writing /clock')
+            if node == 'recorder_node':     # wait until it logs (the sim's latched map)
+                _wait(lambda: (tail.poll(), wire.MAP.absolute in tail.topics)[1], procs,
+                      'recorder writing /map')
         _wait(lambda: (tail.poll(), wire.GOAL_POSE.absolute in tail.topics)[1], procs,
               'the first /goal_pose')
         limit = timeout_s or READY_TIMEOUT_S + rounds * (
