@@ -28,12 +28,14 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from sensor_msgs.msg import BatteryState
 from std_msgs.msg import Float64MultiArray, Int32, String
 
-from rsr_ros.errors import ConfigError, RsrError
+from rsr_ros.errors import BundleError, ConfigError, RsrError
 from rsr_ros.nodes.belief_node import labelled_array
 from rsr_ros.nodes.consumed import Consumed
 from rsr_ros.nodes.diagnostics import Diagnostics
 from rsr_ros.nodes.goal_output import (ACTION_NAME, ActionGoalOutput, navigate_to_pose,
                                        TopicGoalOutput)
+from rsr_ros.nodes.goal_sources import GoalSources, GRAPH_CHECK_S
+from rsr_ros.nodes.param_paths import input_file
 from rsr_ros.nodes.parameters import ParameterTable
 from rsr_ros.nodes.qos import (DECISION_QOS, EVENT_QOS, OBSERVATION_QOS, publisher, SENSOR_QOS,
                                STATE_QOS, STATE_SUB_QOS, subscription)
@@ -73,6 +75,14 @@ def odom_to_map(tf, x: float, y: float) -> tuple[float, float]:
 def bounds_msg(bounds) -> Float64MultiArray:
     """[lower, upper] labelled "lower|upper"; no data when p is in no S_i (Theorem 1 n/a)."""
     return labelled_array('lower|upper', [] if bounds is None else bounds)
+
+
+def input_files(values: dict) -> tuple[str | None, str | None]:
+    """(bundle, config) of the parameters, resolved and checked (None: the packaged one);
+    at configure, not at start, so a lifecycle manager may configure once they exist."""
+    return (input_file('bundle', values['bundle'], BundleError,
+                       'no such bundle (run `rsr synth` first)') or None,
+            input_file('config', values['config']) or None)
 
 
 class SwitcherNode(LifecycleNode):
@@ -125,6 +135,7 @@ class SwitcherNode(LifecycleNode):
         self._switch_pub = pub(String, wire.SWITCH_EVENT, EVENT_QOS)
         self._decision_pub = pub(String, wire.DECISION, DECISION_QOS)
         self._diagnostics = Diagnostics(self, self._steady)
+        self._goal_sources = GoalSources(self, wire.GOAL_POSE.name)    # a second switcher?
         self._seq = 0                       # decisions published
         self._consumed = Consumed()         # what each decision record says it consumed
         #: lock-step: the inputs in the simulator's order (rsr_ros.nodes.switcher_inputs)
@@ -146,7 +157,7 @@ class SwitcherNode(LifecycleNode):
         values = self.params.values()
         try:
             self.runtime = self._injected or MissionRuntime.from_files(
-                values['bundle'] or None, values['config'] or None, now=self._now(),
+                *input_files(values), now=self._now(),
                 full_reading=values['full_reading'],
                 breach_tolerance=values['breach_tolerance'],
                 restore_on_start=values['restore_on_start'])
@@ -185,6 +196,8 @@ class SwitcherNode(LifecycleNode):
             'navigation')
         if lock is None:                # lock-step: ticked on the inputs' clock
             self._timers.append(self.create_timer(TICK_PERIOD_S, self._on_tick))
+        self._timers.append(self.create_timer(GRAPH_CHECK_S, self._check_goal_sources,
+                                              clock=self._steady))
         if values['goal_period'] > 0.0:
             self._timers.append(self.create_timer(
                 values['goal_period'], lambda: self._resend('period'), clock=self._steady))
@@ -247,6 +260,7 @@ class SwitcherNode(LifecycleNode):
         self.runtime.belief_timeout = float(values['belief_timeout'])
         self.runtime.arrival_tolerance = float(values['arrival_tolerance'])
         self.runtime.gate.timeout = float(values['battery_timeout'])
+        self.runtime.gate.stamp_tolerance = float(values['stamp_tolerance'])
 
     # -- inputs -----------------------------------------------------------------------
     def _now(self) -> float:
@@ -341,9 +355,19 @@ class SwitcherNode(LifecycleNode):
             self._resend('overdue')
 
     def _on_battery(self, msg: BatteryState) -> None:
+        """A reading, judged on the receiver's time: the node clock, and for its rates the
+        clock of :meth:`_rate_clock` (the header stamp is only checked against them)."""
         self._consumed.count('battery', msg)
-        self._handle('battery', self.runtime.on_battery(wire.battery_percent(msg), self._now(),
-                                                        wire.battery_stamp(msg)))
+        self._handle('battery', self.runtime.on_battery(
+            wire.battery_percent(msg), self._now(), wire.battery_stamp(msg), self._rate_clock()))
+
+    def _rate_clock(self) -> float | None:
+        """The receiver's clock for battery charge rates: None (the node clock) under
+        use_sim_time, where /clock is the physics' time; else the steady clock (a robot's
+        system time may step; docs/robot_contract.md)."""
+        if self.get_clock().ros_time_is_active:
+            return None
+        return self._steady.now().nanoseconds * 1e-9
 
     def _on_observation(self, msg: String) -> None:
         self._consumed.count('observation', msg)
@@ -353,6 +377,11 @@ class SwitcherNode(LifecycleNode):
             self._warn('observation', f'ignoring observation: {exc}')
             return
         self._handle('observation', self.runtime.on_observation(room, seen, self._now()))
+
+    def _check_goal_sources(self) -> None:
+        """Another publisher on goal_pose (a second switcher): ERROR on /diagnostics."""
+        if self._goal_sources.check():
+            self._publish_diagnostics()
 
     def _on_tick(self) -> None:
         self._output.poll()
@@ -405,10 +434,12 @@ class SwitcherNode(LifecycleNode):
 
     def _publish_diagnostics(self) -> None:
         """``/diagnostics``: one status per robot-contract concern (battery input,
-        abstraction monitor, safety, wait, navigation) with the runtime's counters."""
+        abstraction monitor, safety, wait, navigation, goal sources) with the runtime's
+        counters."""
         rt = self.runtime
-        self._diagnostics.publish(rt.diagnostics() + [('navigation', *self._output.status())],
-                                  rt.counts, rt.domain.name)
+        self._diagnostics.publish(rt.diagnostics() + [
+            ('navigation', *self._output.status()),
+            ('goal sources', *self._goal_sources.status())], rt.counts, rt.domain.name)
 
     def _publish_state(self) -> None:
         """Publish goal, goal room, active strategy and bounds when any of them changed."""

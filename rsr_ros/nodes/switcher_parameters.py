@@ -8,7 +8,7 @@ from rcl_interfaces.msg import ParameterDescriptor
 
 from rsr_ros.errors import ConfigError
 from rsr_ros.nodes.goal_output import GOAL_ATTEMPTS, GOAL_OUTPUTS
-from rsr_ros.runtime.battery import BATTERY_TIMEOUT
+from rsr_ros.runtime.battery import BATTERY_TIMEOUT, STAMP_TOLERANCE
 from rsr_ros.runtime.belief_gate import BELIEF_TIMEOUT
 from rsr_ros.runtime.mission import ARRIVAL_TOLERANCE
 from rsr_ros.runtime.monitor import BREACH_TOLERANCE
@@ -23,16 +23,20 @@ POSE_SOURCES = ('amcl', 'odom', 'map')
 PARAMETERS = {
     'bundle': ('', ParameterDescriptor(
         description='strategy bundle JSON; empty = share/rsr_ros/strategies/service_robot/'
-                    'bundle.json (rsr_ros.bundle.format.default_path)', read_only=True)),
+                    'bundle.json (rsr_ros.bundle.format.default_path); ~ expanded, relative '
+                    'to the current directory', read_only=True)),
     'config': ('', ParameterDescriptor(
-        description='domain config service_robot.yaml; empty = the packaged one',
-        read_only=True)),
+        description='domain config service_robot.yaml; empty = the packaged one; ~ '
+                    'expanded, relative to the current directory', read_only=True)),
     'belief_timeout': (BELIEF_TIMEOUT, ParameterDescriptor(
         description='s; a belief older than this counts as absent (0 = never)')),
     'arrival_tolerance': (ARRIVAL_TOLERANCE, ParameterDescriptor(
         description='m; the robot is at a waypoint within this distance (> 0)')),
     'battery_timeout': (BATTERY_TIMEOUT, ParameterDescriptor(
         description='s; a battery reading older than this counts as absent (> 0)')),
+    'stamp_tolerance': (STAMP_TOLERANCE, ParameterDescriptor(
+        description="s; a battery reading stamped further ahead of the node's clock is "
+                    'rejected (clock skew, /clock arriving after the reading; >= 0)')),
     'full_reading': (100.0, ParameterDescriptor(
         description='percent a full battery reports (robots that never report 100 %); '
                     'readings at or above it count as full', read_only=True)),
@@ -88,7 +92,8 @@ PARAMETERS = {
 
 
 def check_parameters(values: dict) -> None:
-    """Raise ConfigError naming the parameter when a value is out of range."""
+    """Raise ConfigError naming the parameter when a value is out of range (``bundle``
+    and ``config`` are checked at configure: the switcher's ``input_files``)."""
     t, tol = values['belief_timeout'], values['arrival_tolerance']
     if not 0.0 <= t < math.inf:
         raise ConfigError(f'belief_timeout must be a finite number >= 0 s, got {t!r}')
@@ -97,6 +102,9 @@ def check_parameters(values: dict) -> None:
     if not 0.0 < values['battery_timeout'] < math.inf:
         raise ConfigError(f'battery_timeout must be a finite number > 0 s, got '
                           f'{values["battery_timeout"]!r}')
+    if not 0.0 <= values['stamp_tolerance'] < math.inf:
+        raise ConfigError(f'stamp_tolerance must be a finite number >= 0 s, got '
+                          f'{values["stamp_tolerance"]!r}')
     if not 0.0 < values['full_reading'] <= 100.0:
         raise ConfigError(f'full_reading must be in (0, 100] %, got {values["full_reading"]!r}')
     if not 0.0 <= values['breach_tolerance'] < math.inf:

@@ -7,6 +7,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+#: Fields of a start record only (absent from the others' ``as_dict``).
+START_ONLY = ('domain', 'fingerprint', 'bundle_sha256')
 #: A wait is overdue (a warning) after WAIT_FACTOR × the game's time for it + WAIT_SLACK s.
 WAIT_FACTOR = 1.5
 WAIT_SLACK = 10.0
@@ -67,13 +69,21 @@ class Decision:
     goal: Goal
     p: tuple | None             # the belief θ/τ used (None: absent or stale)
     wait: Wait | None = None    # what the runtime waits for after this decision
-    domain: str | None = None   # start records only: the domain played (for rsr replay)
+    # start records only, what made the log (rsr replay rebuilds it): the domain played,
+    # its bundle's game fingerprint and content digest (bundle.format.content_digest)
+    domain: str | None = None
+    fingerprint: str | None = None
+    bundle_sha256: str | None = None
+    library: dict | None = None     # with the strategy library only (RuntimeLibrary.record)
 
     def as_dict(self) -> dict:
-        """JSON-able record (1-based strategy numbers as in the paper, as ``from``/``to``)."""
+        """JSON-able record (1-based strategy numbers as in the paper, as ``from``/``to``;
+        with the strategy library they index the set as it stands after this decision's
+        adoptions, and ``library`` names the strategies by their stable ids)."""
         d = asdict(self)
-        if d['domain'] is None:
-            del d['domain']
+        for key in (*START_ONLY, 'library'):
+            if d[key] is None:
+                del d[key]
         d['from'], d['to'] = self.previous + 1, self.active + 1
         d['goal'] = asdict(self.goal)
         d['p'] = None if self.p is None else list(self.p)
@@ -88,3 +98,4 @@ class Update:
     rejected: str | None = None     # the input was invalid and ignored (node: warning)
     notice: str | None = None       # something worth an info log (belief absent, ...)
     warning: str | None = None      # a breach episode began or an alarm (node: one warning)
+    library: tuple = ()             # strategy library messages (dicts), one per outcome

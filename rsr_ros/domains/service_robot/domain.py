@@ -19,10 +19,10 @@ from rsr_ros.core.game import Strategy
 from rsr_ros.core.optimal import optimal_strategy
 from rsr_ros.core.simplex import validate_distribution
 from rsr_ros.domains.config import config_dir, load_yaml
-from rsr_ros.domains.protocol import LinearDomain, Progress
+from rsr_ros.domains.protocol import config_digest, game_summary, LinearDomain, Progress
 from rsr_ros.domains.recovery import build_recovery
 from rsr_ros.domains.service_robot.game import HERE, INPUTS, KnowledgeGame, NONE, NOT_HERE
-from rsr_ros.domains.synthesis import config_digest, game_summary, verified_strategy
+from rsr_ros.domains.synthesis import verified_strategy
 
 
 class ServiceRobot(KnowledgeGame, LinearDomain):
@@ -72,8 +72,11 @@ class ServiceRobot(KnowledgeGame, LinearDomain):
         strategy.meta.update({'p': q.tolist(), 'value': float(V[self.round_start])})
         return strategy, V
 
-    def synthesize(self, p) -> Strategy:
-        """The cost-optimal winning strategy for p (memoryless, lowest output on ties)."""
+    def synthesize(self, p, warm=None) -> Strategy:
+        """The cost-optimal winning strategy for p (memoryless, lowest output on ties).
+
+        ``warm`` is ignored: value iteration reaches the same exact fixed point from any start.
+        """
         return self._optimise(p)[0]
 
     def optimum(self, p) -> float:
