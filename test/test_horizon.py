@@ -4,13 +4,21 @@ import math
 
 import pytest
 
+from rsr_ros import domains
 from rsr_ros.apps.loop import engine as eng
 from rsr_ros.apps.loop import fault_episodes
-from rsr_ros.apps.loop.compare import demo_runtime
 from rsr_ros.apps.loop.faults import CLASSES
+from rsr_ros.bundle import format as bundles
 from rsr_ros.runtime import horizon as horizons
 from rsr_ros.runtime.horizon import Horizon, PoseSource
 from rsr_ros.runtime.mission import MissionRuntime
+
+
+def demo_runtime() -> MissionRuntime:
+    """A fresh runtime of the demo's domain and bundle, as switcher_node runs it."""
+    domain = domains.get(eng.DEMO_DOMAIN)
+    return MissionRuntime(bundles.load(bundles.default_path(domain.name)), domain,
+                          restore_on_start=True)
 
 
 @pytest.fixture(scope='module')

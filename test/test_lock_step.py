@@ -75,3 +75,20 @@ def test_mark_round_trip():
                                                 wait_for=('switcher_node',)))
     assert rec == {'node': 'sim_node', 'mark': 7, 'time': 1.25, 'hold': True, 'belief': True,
                    'for': ['switcher_node'], **sent}
+
+
+def test_replay_of_a_lock_step_log_runs_on_the_inputs_stamps():
+    """A lock-stepped switcher's clock is its inputs' stamps, merged in stamp order: replay
+    orders by the stamps (not the recorder's receive times) and feeds each input at the
+    newest stamp so far, a belief at the inputs' time before it."""
+    from rsr_ros.logs.runlog import input_events, retimed, RunLog
+    run = RunLog('x.mcap')
+    run.inputs['battery'] = [(5.0, '/battery_state', 0, 'battery', (50.0, 1.0))]
+    run.inputs['pose'] = [(1.1, '/amcl_pose', 0, 'pose', (0.0, 0.0))]
+    run.inputs['belief'] = [(1.05, '/belief', 0, 'belief', ({'R1': 1.0},))]
+    run.stamps = {('battery', 0): 1.0, ('pose', 0): 2.0}
+    assert [e[3] for e in input_events(run)] == ['belief', 'pose', 'battery']
+    events = input_events(run, at_stamps=True)
+    assert [e[3] for e in events] == ['battery', 'belief', 'pose']
+    assert [e[0] for e in retimed(events, run)] == [1.0, 1.0, 2.0]
+    assert wire.INPUT_CLOCK == 'inputs'

@@ -28,7 +28,7 @@ import math
 
 from rsr_ros.logs import replay_library
 from rsr_ros.logs.reader import LogError
-from rsr_ros.logs.runlog import input_events, OUTPUT_TOPICS, read_run, RunLog
+from rsr_ros.logs.runlog import input_events, OUTPUT_TOPICS, read_run, retimed, RunLog
 from rsr_ros.runtime import wire
 from rsr_ros.runtime.library import merge
 from rsr_ros.runtime.wire import DECISION_TOPIC, INPUT_KINDS
@@ -250,7 +250,11 @@ def replay(path: str, runtime=None, **runtime_kw) -> ReplayResult:
             first.setdefault(seq, rec)
     produced = [runtime.start.as_dict()]
     diverged = not _same_decision(first.get(0), produced[0])
-    events = consumption_order(input_events(run), records, run.keys) if not diverged else []
+    stamped = (first.get(0) or {}).get('clock') == wire.INPUT_CLOCK   # lock-step
+    events = consumption_order(input_events(run, stamped), records, run.keys) \
+        if not diverged else []
+    if stamped:
+        events = retimed(events, run)       # the switcher's clock was the inputs' stamps
     for t, topic, index, kind, args in events:
         update = runtime.feed(kind, t, *args)
         if getattr(runtime, 'holding', False):      # the log's outcome, handed out now

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 from collections import Counter
 from dataclasses import dataclass, field
+import math
 
 from rsr_ros.logs.reader import LogError, open_log
 from rsr_ros.runtime import wire
@@ -50,7 +51,9 @@ class RunLog:
     of ``goal_topic``; ``active``: ``(t, ρ number)``; ``truths``: ``(t, room)``;
     ``beliefs``: ``(t, values)`` of every /belief message; ``library``: ``(t, text)`` of
     the strategy library's messages; ``forecasts``: ``(t, topic, index, 'forecast',
-    (rows, labels))`` input events of the library's forecast.
+    (rows, labels))`` input events of the library's forecast; ``stamps``: {(kind, index):
+    s} the sender's stamp of each pose, battery reading and stamped observation (what a
+    lock-stepped switcher's clock reads, :func:`retimed`).
     """
 
     path: str
@@ -65,6 +68,7 @@ class RunLog:
     beliefs: list = field(default_factory=list)
     library: list = field(default_factory=list)
     forecasts: list = field(default_factory=list)
+    stamps: dict = field(default_factory=dict)
     counts: Counter = field(default_factory=Counter)    # messages read per topic
     last: dict = field(default_factory=dict)            # topic → its last log time
 
@@ -121,6 +125,9 @@ def _take(run: RunLog, topic: str, t: float, msg) -> None:
         args = _input_args(kind, msg, topic, index, t)
         if args is not None:
             run.inputs[kind].append((t, topic, index, kind, args))
+            stamp = _sender_stamp(kind, msg)
+            if stamp is not None:
+                run.stamps[(kind, index)] = stamp
         if kind == 'belief':
             run.beliefs.append((t, tuple(_field(wire.belief_values, msg, topic, index, t))))
     elif topic == DECISION_TOPIC:
@@ -163,11 +170,41 @@ def _input_args(kind: str, msg, topic: str, index: int, t: float):
         return None
 
 
-def input_events(run: RunLog) -> list:
-    """The runtime inputs of a log, in log order: (t, topic, index, kind, args)."""
+def input_events(run: RunLog, at_stamps: bool = False) -> list:
+    """The runtime inputs of a log, in log order: (t, topic, index, kind, args); with
+    ``at_stamps`` each stamped input at its sender's stamp instead (a lock-stepped
+    switcher handled them merged in that order, rsr_ros.runtime.input_order)."""
     events = [ev for kind in INPUT_TOPICS.values() for ev in run.inputs[kind]] + run.forecasts
+    if at_stamps:
+        events = [(run.stamps.get((ev[3], ev[2]), ev[0]), *ev[1:]) for ev in events]
     events.sort(key=lambda e: (e[0], _order(e[1]), e[2]))
     return events
+
+
+def _sender_stamp(kind: str, msg) -> float | None:
+    """The sender's stamp (s) of a pose, battery reading or stamped observation; None for
+    another kind, an unstamped one, or one that is not a time."""
+    try:
+        if kind in ('pose', 'battery'):
+            stamp = wire.stamp_ns(msg) * 1e-9
+        elif kind == 'observation':
+            stamp = wire.parse_stamped_observation(msg.data).stamp
+        else:
+            return None
+    except (AttributeError, TypeError, ValueError):
+        return None
+    return stamp if stamp is not None and math.isfinite(stamp) else None
+
+
+def retimed(events: list, run: RunLog) -> list:
+    """``events`` (in consumption order) at the clock of a lock-stepped switcher: the
+    newest sender stamp handled so far (rsr_ros.runtime.input_order: under lock-step the
+    inputs' own stamps are its clock, a belief at the time of the inputs before it)."""
+    out, now = [], 0.0
+    for t, topic, index, kind, args in events:
+        now = max(now, run.stamps.get((kind, index), now))
+        out.append((now, topic, index, kind, args))
+    return out
 
 
 def _field(read, msg, topic: str, index: int, t: float):

@@ -25,9 +25,11 @@ class Consumed:
         self.keys[kind] = wire.message_key(kind, msg, self.counts[kind])
         self.trigger = kind
 
-    def record(self, decision, seq: int) -> str:
-        """The ``/decision`` record of ``decision``, numbered ``seq``, with what it consumed."""
-        return wire.decision_record(decision, seq, consumed=self.keys, trigger=self.trigger)
+    def record(self, decision, seq: int, clock: str | None = None) -> str:
+        """The ``/decision`` record of ``decision``, numbered ``seq``, with what it consumed
+        (and ``clock``, wire.decision_record)."""
+        return wire.decision_record(decision, seq, consumed=self.keys, trigger=self.trigger,
+                                    clock=clock)
 
     def ack(self) -> dict:
         """The lock-step counts: the last pose and battery reading processed (1 + stamp ns,

@@ -7,8 +7,8 @@ import math
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor
 
 from rsr_ros.errors import ConfigError
-from rsr_ros.nodes.lock_step import MODES as LOCK_STEP_MODES
 from rsr_ros.nodes import param_paths
+from rsr_ros.nodes.lock_step import MODES as LOCK_STEP_MODES
 from rsr_ros.sim.config import NAVIGATION_MODES, SimConfig
 from rsr_ros.sim.simulation import Simulation
 

@@ -362,10 +362,11 @@ class SwitcherNode(LifecycleNode):
             wire.battery_percent(msg), self._now(), wire.battery_stamp(msg), self._rate_clock()))
 
     def _rate_clock(self) -> float | None:
-        """The receiver's clock for battery charge rates: None (the node clock) under
-        use_sim_time, where /clock is the physics' time; else the steady clock (a robot's
-        system time may step; docs/robot_contract.md)."""
-        if self.get_clock().ros_time_is_active:
+        """The receiver's clock for battery charge rates: None (:meth:`_now`) under
+        use_sim_time, where /clock is the physics' time, and under lock-step, where the
+        simulator's time is the inputs' own; else the steady clock (a robot's system time
+        may step; docs/robot_contract.md)."""
+        if self._lock is not None or self.get_clock().ros_time_is_active:
             return None
         return self._steady.now().nanoseconds * 1e-9
 
@@ -403,8 +404,10 @@ class SwitcherNode(LifecycleNode):
                                          throttle_time_source_type=self._steady)
 
     def _publish_decision(self, d) -> None:
-        """``/decision``: the runtime's record of one decision, numbered for replay."""
-        self._decision_pub.publish(String(data=self._consumed.record(d, self._seq)))
+        """``/decision``: the runtime's record of one decision, numbered for replay (the
+        start record says when the clock was the inputs' stamps: lock-step)."""
+        clock = wire.INPUT_CLOCK if self._seq == 0 and self._lock is not None else None
+        self._decision_pub.publish(String(data=self._consumed.record(d, self._seq, clock)))
         self._seq += 1
 
     def _handle(self, kind: str, update) -> None:

@@ -390,8 +390,13 @@ def message_key(kind: str, msg, count: int):
 
 
 # -- decision records -----------------------------------------------------------------------
+#: A start record's ``clock`` when the switcher ran lock-stepped: its clock was the inputs'
+#: own stamps (replay feeds them at those, ``rsr_ros.logs.runlog.retimed``).
+INPUT_CLOCK = 'inputs'
+
+
 def decision_record(decision, seq: int, stamp: float | None = None, consumed=None,
-                    trigger: str | None = None) -> str:
+                    trigger: str | None = None, clock: str | None = None) -> str:
     """The JSON text of ``/decision`` for one runtime ``Decision`` (std_msgs/String.data):
     ``seq`` (0-based count of decisions), ``stamp`` (sim s, the decision's time), and the
     decision's fields (``Decision.as_dict``: kind, g, e, a, g_next, state names, previous,
@@ -399,11 +404,13 @@ def decision_record(decision, seq: int, stamp: float | None = None, consumed=Non
     p (the belief used, or null)).  A node adds ``consumed`` (per input kind, the
     :func:`message_key` of the last message it received) and ``trigger`` (the kind of the
     input being handled), so that replay can feed the inputs in the order the node
-    consumed them."""
+    consumed them; and ``clock`` (a start record's: :data:`INPUT_CLOCK` under lock-step)."""
     d = decision.as_dict() if hasattr(decision, 'as_dict') else dict(decision)
     if consumed is not None:
         d['consumed'] = dict(consumed)
         d['trigger'] = trigger
+    if clock is not None:
+        d['clock'] = str(clock)
     d['seq'] = int(seq)
     d['stamp'] = float(d['time'] if stamp is None else stamp)
     return json.dumps(d, sort_keys=True, allow_nan=False)
