@@ -34,8 +34,10 @@ synth: $(STAMP)
 demo: $(STAMP)
 	$(PY) -m rsr_ros demo
 
+# test workers: one per core (pytest-xdist); TEST_WORKERS=0 runs the suite in one process
+TEST_WORKERS ?= auto
 test: $(STAMP) $(NAV2_STAMP)
-	$(PY) -m pytest -q test
+	$(PY) -m pytest -q -n $(TEST_WORKERS) test
 
 bench: $(STAMP)
 	$(PY) -m rsr_ros bench

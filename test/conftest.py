@@ -9,6 +9,11 @@ import os
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
 # Distinct per test process (pytest-xdist workers, parallel CI jobs); 1..100 are valid ids.
 os.environ.setdefault('ROS_DOMAIN_ID', str(1 + os.getpid() % 100))
+if os.environ.get('PYTEST_XDIST_WORKER', '').startswith('gw'):
+    # an xdist worker inherits its controller's id: each worker gets the next ones
+    os.environ['ROS_DOMAIN_ID'] = str(
+        1 + (int(os.environ['ROS_DOMAIN_ID']) + int(os.environ['PYTEST_XDIST_WORKER'][2:]))
+        % 100)
 os.environ.setdefault('MPLBACKEND', 'Agg')
 
 from pathlib import Path  # noqa: E402
