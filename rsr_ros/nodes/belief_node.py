@@ -4,7 +4,10 @@ Subscribes ``human_observation`` (std_msgs/String, "ROOM:seen" / "ROOM:not_seen"
 ends the round.  Publishes ``belief`` (the habit prior p of the next round) and
 ``belief_posterior`` (this round's posterior) as std_msgs/Float64MultiArray with one
 dimension labelled "R1|R4|R8" (rsr_ros.runtime.wire.encode_layout), RELIABLE + TRANSIENT_LOCAL,
-depth 1.  All filtering lives in rsr_ros.runtime.belief; formats and QoS are in docs/belief.md.
+depth 1, and, before each belief whose values changed, ``belief_forecast``: the beliefs
+each room's find would give at the next round start (BeliefFilter.forecast,
+wire.forecast_fields; the strategy library prefetches them), with the same QoS.
+All filtering lives in rsr_ros.runtime.belief; formats and QoS are in docs/belief.md.
 """
 from __future__ import annotations
 
@@ -82,6 +85,14 @@ def labelled_array(label: str, values) -> Float64MultiArray:
     return Float64MultiArray(layout=MultiArrayLayout(dim=[dim], data_offset=0), data=data)
 
 
+def forecast_message(points, labels) -> dict:
+    """The fields of a ``belief_forecast`` message (wire.forecast_fields) as message objects."""
+    f = wire.forecast_fields(points, labels)
+    dims = [MultiArrayDimension(**d) for d in f['layout']['dim']]
+    return {'layout': MultiArrayLayout(dim=dims, data_offset=f['layout']['data_offset']),
+            'data': f['data']}
+
+
 def to_msg(labels, values, seq: int | None = None) -> Float64MultiArray:
     """A labelled Float64MultiArray: one dimension, label "R1|R4|R8", size = stride = n;
     with ``seq`` a second one, "seq:N" size 1 stride 1, that identifies the message
@@ -114,6 +125,9 @@ class BeliefNode(Node):
         self._belief_pub = publisher(self, Float64MultiArray, wire.BELIEF.name, BELIEF_QOS)
         self._posterior_pub = publisher(self, Float64MultiArray, wire.BELIEF_POSTERIOR.name,
                                         BELIEF_QOS)
+        self._forecast_pub = publisher(self, Float64MultiArray, wire.BELIEF_FORECAST.name,
+                                       BELIEF_QOS)
+        self._published_p = None    # the values of the last belief published
         subscription(self, String, wire.HUMAN_OBSERVATION.name, self._on_observation,
                      OBSERVATION_QOS)
         if self._lock is not None:
@@ -221,8 +235,14 @@ class BeliefNode(Node):
                        horizon=Horizon(republish=None if period is None else (period, period)))
 
     def publish(self) -> None:
-        """Publish p on ``belief`` and the round posterior on ``belief_posterior``."""
+        """Publish p on ``belief`` and the round posterior on ``belief_posterior``; when p
+        changed, its forecast on ``belief_forecast`` before them."""
         labels = self.filter.labels
+        p = (labels, tuple(float(v) for v in self.filter.p))
+        if p != self._published_p:      # first, so the switcher has it with the belief
+            self._published_p = p
+            self._forecast_pub.publish(Float64MultiArray(**forecast_message(
+                self.filter.forecast(), labels)))
         self.seq += 1
         self._belief_msg = to_msg(labels, self.filter.p, self.seq)
         self._belief_pub.publish(self._belief_msg)

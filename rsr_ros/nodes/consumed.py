@@ -14,9 +14,10 @@ from rsr_ros.runtime import wire
 class Consumed:
     """The inputs a node has consumed so far (see the module docstring)."""
 
-    def __init__(self):
-        self.keys = dict.fromkeys(wire.INPUT_KINDS, 0)
-        self.counts = dict.fromkeys(wire.INPUT_KINDS, 0)
+    def __init__(self, extra=()):
+        """``extra``: kinds counted beside the inputs (the library's 'forecast')."""
+        self.keys = dict.fromkeys((*wire.INPUT_KINDS, *extra), 0)
+        self.counts = dict.fromkeys((*wire.INPUT_KINDS, *extra), 0)
         self.trigger = 'start'
 
     def count(self, kind: str, msg) -> None:

@@ -51,6 +51,7 @@ class OrderedInputs:
         self.decided = 0                # 1 + the stamp (ns) of the last deciding input
         self.navigation = 0             # navigation events handled
         self._pumping = False
+        self.paused = lambda: False     # the switcher's: handle nothing while it says so
 
     def now(self) -> float:
         """The simulated time of the inputs handled so far (s)."""
@@ -88,7 +89,7 @@ class OrderedInputs:
             return
         self._pumping = True
         try:
-            while (item := self._order.pop()) is not None:
+            while not self.paused() and (item := self._order.pop()) is not None:
                 if item[0] == 'input':
                     _, kind, self._stamp, msg = item
                     self.navigation += kind == 'navigation'

@@ -28,20 +28,21 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from sensor_msgs.msg import BatteryState
 from std_msgs.msg import Float64MultiArray, Int32, String
 
-from rsr_ros.errors import BundleError, ConfigError, RsrError
+from rsr_ros.errors import ConfigError, RsrError
 from rsr_ros.nodes.belief_node import labelled_array
 from rsr_ros.nodes.consumed import Consumed
 from rsr_ros.nodes.diagnostics import Diagnostics
 from rsr_ros.nodes.goal_output import (ACTION_NAME, ActionGoalOutput, navigate_to_pose,
                                        TopicGoalOutput)
 from rsr_ros.nodes.goal_sources import GoalSources, GRAPH_CHECK_S
-from rsr_ros.nodes.param_paths import input_file
 from rsr_ros.nodes.parameters import ParameterTable
 from rsr_ros.nodes.qos import (DECISION_QOS, EVENT_QOS, OBSERVATION_QOS, publisher, SENSOR_QOS,
                                STATE_QOS, STATE_SUB_QOS, subscription)
 from rsr_ros.nodes.spin import spin_main
 from rsr_ros.nodes.switcher_inputs import OrderedInputs
-from rsr_ros.nodes.switcher_parameters import check_parameters, PARAMETERS
+from rsr_ros.nodes.switcher_library import SwitcherLibrary
+from rsr_ros.nodes.switcher_parameters import (check_parameters, input_files,
+                                               library_settings, PARAMETERS)
 from rsr_ros.runtime import wire
 from rsr_ros.runtime.horizon import PoseSource
 from rsr_ros.runtime.mission import MissionRuntime
@@ -75,14 +76,6 @@ def odom_to_map(tf, x: float, y: float) -> tuple[float, float]:
 def bounds_msg(bounds) -> Float64MultiArray:
     """[lower, upper] labelled "lower|upper"; no data when p is in no S_i (Theorem 1 n/a)."""
     return labelled_array('lower|upper', [] if bounds is None else bounds)
-
-
-def input_files(values: dict) -> tuple[str | None, str | None]:
-    """(bundle, config) of the parameters, resolved and checked (None: the packaged one);
-    at configure, not at start, so a lifecycle manager may configure once they exist."""
-    return (input_file('bundle', values['bundle'], BundleError,
-                       'no such bundle (run `rsr synth` first)') or None,
-            input_file('config', values['config']) or None)
 
 
 class SwitcherNode(LifecycleNode):
@@ -137,7 +130,8 @@ class SwitcherNode(LifecycleNode):
         self._diagnostics = Diagnostics(self, self._steady)
         self._goal_sources = GoalSources(self, wire.GOAL_POSE.name)    # a second switcher?
         self._seq = 0                       # decisions published
-        self._consumed = Consumed()         # what each decision record says it consumed
+        #: what each decision record says it consumed (with the library: forecasts too)
+        self._consumed = Consumed(('forecast',) if values['library'] else ())
         #: lock-step: the inputs in the simulator's order (rsr_ros.nodes.switcher_inputs)
         self._lock = OrderedInputs(self, {
             'pose': self._on_odom, 'battery': self._on_battery, 'belief': self._on_belief,
@@ -146,6 +140,8 @@ class SwitcherNode(LifecycleNode):
                 wire.AMCL_POSE.name if self.pose_source == 'amcl' else wire.ODOM.name,
                 self.map_to_odom if self.pose_source == 'odom' else None,
                 self.odom_frame)) if values['lock_step'] else None
+        #: the runtime strategy library's topics and timer (rsr_ros.nodes.switcher_library)
+        self._library = SwitcherLibrary(self, self._lock) if values['library'] else None
         if values['autostart']:
             if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
                 raise self.configure_error or ConfigError('switcher_node: configure failed')
@@ -160,7 +156,7 @@ class SwitcherNode(LifecycleNode):
                 *input_files(values), now=self._now(),
                 full_reading=values['full_reading'],
                 breach_tolerance=values['breach_tolerance'],
-                restore_on_start=values['restore_on_start'])
+                restore_on_start=values['restore_on_start'], library=library_settings(values))
         except RsrError as exc:
             self.configure_error = exc
             if not values['autostart']:     # else main prints it, once (exit 2)
@@ -198,6 +194,10 @@ class SwitcherNode(LifecycleNode):
             self._timers.append(self.create_timer(TICK_PERIOD_S, self._on_tick))
         self._timers.append(self.create_timer(GRAPH_CHECK_S, self._check_goal_sources,
                                               clock=self._steady))
+        if self._library is not None:     # belief_forecast in, the worker's poll timer
+            sub, timer = self._library.activate()
+            self._inputs.append(sub)
+            self._timers.append(timer)
         if values['goal_period'] > 0.0:
             self._timers.append(self.create_timer(
                 values['goal_period'], lambda: self._resend('period'), clock=self._steady))
@@ -231,7 +231,10 @@ class SwitcherNode(LifecycleNode):
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Drop the runtime (a new configure loads the bundle again)."""
+        """Drop the runtime, ending its library's worker (a new configure loads the bundle
+        again)."""
+        if self.runtime is not None and self.runtime is not self._injected:
+            self.runtime.close()
         self.runtime = None
         return TransitionCallbackReturn.SUCCESS
 
@@ -250,6 +253,8 @@ class SwitcherNode(LifecycleNode):
 
     def destroy_node(self):
         self._output.destroy()
+        if self.runtime is not None:
+            self.runtime.close()        # the library's worker process (nothing without)
         return super().destroy_node()
 
     def _apply(self, values: dict, names=()) -> None:
@@ -284,6 +289,8 @@ class SwitcherNode(LifecycleNode):
             self._warn('belief', f'ignoring belief: {exc}; keeping the last valid one')
             return
         self._handle('belief', self.runtime.on_belief(p, self._now()))
+        if self._library is not None:
+            self._library.on_belief(msg)    # lock-step: its forecast right after it
 
     def _on_odom(self, msg) -> None:
         """A pose (Odometry or PoseWithCovarianceStamped, by ``pose_source``)."""
@@ -429,6 +436,9 @@ class SwitcherNode(LifecycleNode):
             else:
                 self.get_logger().debug(f'{d.state} --{d.input_name}/{d.output_name}--> '
                                         f'{d.state_next}: {d.reason}')
+        if self._library is not None:
+            self._library.publish(update.library)
+            self._library.after_input()     # a hold began: the lock-step's horizon is now
         if self._lock is None or update.decisions or update.warning or update.rejected \
                 or kind == 'tick':      # lock-step: a level changes only with these
             self._publish_diagnostics()

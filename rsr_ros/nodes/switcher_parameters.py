@@ -6,12 +6,21 @@ import math
 
 from rcl_interfaces.msg import ParameterDescriptor
 
-from rsr_ros.errors import ConfigError
+from rsr_ros.errors import BundleError, ConfigError
 from rsr_ros.nodes.goal_output import GOAL_ATTEMPTS, GOAL_OUTPUTS
+from rsr_ros.nodes.param_paths import input_file
 from rsr_ros.runtime.battery import BATTERY_TIMEOUT, STAMP_TOLERANCE
 from rsr_ros.runtime.belief_gate import BELIEF_TIMEOUT
+from rsr_ros.runtime.library import DETERMINISTIC, FREE, LibrarySettings, MODES
 from rsr_ros.runtime.mission import ARRIVAL_TOLERANCE
 from rsr_ros.runtime.monitor import BREACH_TOLERANCE
+from rsr_ros.runtime.worker import DEFAULT_TIME_LIMIT_S
+
+#: The library's defaults (rsr_ros.runtime.library.LibrarySettings).
+_LIBRARY = LibrarySettings()
+#: Steady (wall) seconds between two polls of the library's worker: an outcome is taken at
+#: most this late (a deterministic hold lasts the synthesis plus at most this).
+LIBRARY_POLL_S = 0.05
 
 #: Where the pose comes from (REP 105): ``amcl`` PoseWithCovarianceStamped on ``amcl_pose``
 #: in ``frame_id``; ``odom`` nav_msgs/Odometry on ``odom`` in ``odom_frame`` (moved into
@@ -85,6 +94,27 @@ PARAMETERS = {
                     'simulator at their own stamps and acknowledge them on /lock_step with '
                     'the goal and the horizon of the runtime (docs/demo.md "Lock-step")',
         read_only=True)),
+    'library': (False, ParameterDescriptor(
+        description='the runtime strategy library: request rho_p from a background worker '
+                    'where the certified gap at p exceeds library_gap_threshold, adopt it at '
+                    'a legal switching point (docs/switching.md "The strategy library")',
+        read_only=True)),
+    'library_mode': (FREE, ParameterDescriptor(
+        description=f'{FREE}: a strategy is adopted when it is ready (a robot never waits); '
+                    f'{DETERMINISTIC}: at the first legal switching point after its request, '
+                    'the switcher holding its inputs until the worker answers (needs '
+                    'lock_step)', read_only=True)),
+    'library_gap_threshold': (_LIBRARY.gap_threshold, ParameterDescriptor(
+        description='request rho_p where the certified relative gap (upper - lower) / upper '
+                    'at p exceeds this (>= 0)', read_only=True)),
+    'library_cap': (_LIBRARY.cap, ParameterDescriptor(
+        description='strategies held at most, offline ones included (>= the bundle); '
+                    'over it the least recently active learned one is evicted',
+        read_only=True)),
+    'library_time_limit': (DEFAULT_TIME_LIMIT_S, ParameterDescriptor(
+        description='s one synthesis may take before the worker is killed and the request '
+                    'fails (the robot plays on with the strategies held; > 0)',
+        read_only=True)),
     'behavior_tree': ('', ParameterDescriptor(
         description="NavigateToPose goal's behavior_tree (goal_output action); empty = "
                     "bt_navigator's default", read_only=True)),
@@ -129,3 +159,35 @@ def check_parameters(values: dict) -> None:
     if not 0.0 <= values['action_server_timeout'] < math.inf:
         raise ConfigError(f'action_server_timeout must be a finite number >= 0 s, got '
                           f'{values["action_server_timeout"]!r}')
+    if values['library_mode'] not in MODES:
+        raise ConfigError(f'library_mode must be one of {", ".join(MODES)}, got '
+                          f'{values["library_mode"]!r}')
+    if values['library'] and values['library_mode'] == DETERMINISTIC and not values['lock_step']:
+        raise ConfigError('library_mode deterministic needs lock_step true (the switcher '
+                          'holds its ordered inputs while a strategy is due); use free')
+    if not 0.0 <= values['library_gap_threshold'] < math.inf:
+        raise ConfigError(f'library_gap_threshold must be a finite number >= 0, got '
+                          f'{values["library_gap_threshold"]!r}')
+    if values['library_cap'] < 1:
+        raise ConfigError(f'library_cap must be >= 1, got {values["library_cap"]!r}')
+    if not 0.0 < values['library_time_limit'] < math.inf:
+        raise ConfigError(f'library_time_limit must be a finite number > 0 s, got '
+                          f'{values["library_time_limit"]!r}')
+
+
+def input_files(values: dict) -> tuple[str | None, str | None]:
+    """(bundle, config) of the parameters, resolved and checked (None: the packaged one);
+    at configure, not at start, so a lifecycle manager may configure once they exist."""
+    return (input_file('bundle', values['bundle'], BundleError,
+                       'no such bundle (run `rsr synth` first)') or None,
+            input_file('config', values['config']) or None)
+
+
+def library_settings(values: dict) -> LibrarySettings | None:
+    """The runtime library's settings of the ``library*`` parameters (None: off)."""
+    if not values['library']:
+        return None
+    return LibrarySettings(mode=values['library_mode'],
+                           gap_threshold=float(values['library_gap_threshold']),
+                           cap=int(values['library_cap']),
+                           time_limit=float(values['library_time_limit']))

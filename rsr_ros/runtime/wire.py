@@ -72,9 +72,9 @@ MAP_MARKERS = Topic('map_markers', 'visualization_msgs/msg/MarkerArray')
 MARKERS = Topic('markers', 'visualization_msgs/msg/MarkerArray')
 TF = Topic('/tf', 'tf2_msgs/msg/TFMessage')
 TF_STATIC = Topic('/tf_static', 'tf2_msgs/msg/TFMessage')
-#: The strategy library's outcomes (JSON records, :func:`library_record`) and the beliefs that
-#: can hold at the next round start (a c × n array, :func:`forecast_fields`); the ROS wiring
-#: of the library adds them to TOPICS.
+#: The strategy library's outcomes (JSON records, :func:`library_record`; switcher_node) and
+#: the beliefs that can hold at the next round start (a c × n array, :func:`forecast_fields`;
+#: belief_node): recorded, so that replay re-checks the strategies and feeds the forecasts.
 STRATEGY_LIBRARY = Topic('strategy_library', 'std_msgs/msg/String')
 BELIEF_FORECAST = Topic('belief_forecast', 'std_msgs/msg/Float64MultiArray')
 #: Every topic of the loop (README.md "Topics" and docs/ros.md table them; test_names.py
@@ -82,7 +82,7 @@ BELIEF_FORECAST = Topic('belief_forecast', 'std_msgs/msg/Float64MultiArray')
 TOPICS = (CLOCK, ODOM, AMCL_POSE, BATTERY_STATE, HUMAN_OBSERVATION, HUMAN_TRUTH, BELIEF,
           BELIEF_POSTERIOR, GOAL_POSE, GOAL_ROOM, ACTIVE_STRATEGY, BOUNDS, SWITCH_EVENT,
           DECISION, NAVIGATION_STATUS, DIAGNOSTICS, LOCK_STEP, CMD_VEL, SCAN, MAP, MAP_MARKERS,
-          MARKERS, TF, TF_STATIC)
+          MARKERS, TF, TF_STATIC, STRATEGY_LIBRARY, BELIEF_FORECAST)
 #: What the recorder logs by default (absolute names): every topic of the loop but the
 #: diagnostics and the lock-step acknowledgements.
 RECORDED_TOPICS = tuple(t.absolute for t in TOPICS if t.recorded)

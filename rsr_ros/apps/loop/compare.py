@@ -38,7 +38,7 @@ def run_loop(folder: str, rounds: int, seed: int, in_process: bool = False,
         os.makedirs(folder, exist_ok=True)
         mcap = write_run(result, os.path.join(folder, 'run.mcap'))
         return {'mcap': mcap, 'wall_time': result.wall_time, 'mode': 'in-process'}
-    game = launcher.game_params(domains.get(eng.DEMO_DOMAIN))
+    game = launcher.game_params(domains.get(eng.DEMO_DOMAIN), library=True)
     game['sim_node'] = {**game['sim_node'], **(sim or {})}
     with progress.Progress('closed loop', rounds) as bar:
         info = launcher.run(folder, rounds, seed, rtf, progress=bar,   # rtf None: lock-step

@@ -65,8 +65,15 @@ LOCK_STEP_QOS = {
                                     wire.BATTERY_STATE.absolute,
                                     wire.DECISION.absolute, wire.BELIEF.absolute,
                                     wire.HUMAN_OBSERVATION.absolute,
-                                    wire.NAVIGATION_STATUS.absolute)},
+                                    wire.NAVIGATION_STATUS.absolute,
+                                    wire.STRATEGY_LIBRARY.absolute,
+                                    wire.BELIEF_FORECAST.absolute)},
 }
+#: The runtime strategy library in the loop (switcher_node's ``library`` parameters): under
+#: lock-step deterministic (an adoption at the first legal switching point after its
+#: request, whatever the load), free-running adopted when ready.
+LIBRARY_SWITCHER = {'library': True}
+LIBRARY_MODE = {True: 'deterministic', False: 'free'}      # by lock-step
 #: Recorded topics (wire.RECORDED_TOPICS) the demo leaves out: /scan (1.4 kB at 5 Hz,
 #: ~20 MB per 30 rounds), TF (tf2_msgs is not pip-installable), the belief posterior,
 #: cmd_vel (nothing drives the demo's robot but its navigator), /odom (the switcher,
@@ -177,15 +184,17 @@ class LogTail:
         self.offset += pos
 
 
-def game_params(domain) -> dict:
+def game_params(domain, library: bool = False) -> dict:
     """Per-node parameters that make the loop's nodes play ``domain``'s game: its config
     (floor plan, battery, miss model), its bundle, a simulated sensor that misses as often
-    as the game assumes and a belief filter with p_detect = 1 − missed_detection."""
+    as the game assumes and a belief filter with p_detect = 1 − missed_detection; with
+    ``library`` the switcher's runtime strategy library (LIBRARY_SWITCHER; ``rsr demo``)."""
     missed = float(domain.sensing.missed)
     return {'sim_node': {'config': domain.config_path, 'missed_detection': missed},
             'belief_node': {'p_detect': 1.0 - missed} if missed else {},
             'switcher_node': {'config': domain.config_path,
-                              'bundle': bundles.default_path(domain.name)}}
+                              'bundle': bundles.default_path(domain.name),
+                              **(LIBRARY_SWITCHER if library else {})}}
 
 
 def run(folder: str, rounds: int, seed: int, rtf: float | None = None,
@@ -196,7 +205,9 @@ def run(folder: str, rounds: int, seed: int, rtf: float | None = None,
     returns {mcap, wall_time, exit codes, sim_time}.
 
     ``rtf`` None: lock-step (the default; ``lock_step_mode`` horizon, or step: hold at
-    every output); a number: free-running at that real-time factor.
+    every output); a number: free-running at that real-time factor.  A switcher with the
+    strategy library (``game``'s switcher_node ``library``) runs it in LIBRARY_MODE of the
+    loop unless ``game`` names a ``library_mode``.
     """
     lock = rtf is None
     cfg = config_dir or default_dir()
@@ -205,11 +216,16 @@ def run(folder: str, rounds: int, seed: int, rtf: float | None = None,
     if os.path.lexists(mcap):
         raise UsageError(f'{mcap} exists: refusing to overwrite a log (use a new --run-id)')
     env = {**loop_env(), **(LOCK_STEP_ENV if lock else {})}
+    switcher = dict((game or {}).get('switcher_node', {}))
+    library = bool(switcher.get('library'))
+    if library:
+        game = {**game, 'switcher_node': {'library_mode': LIBRARY_MODE[lock], **switcher}}
+    waits = WAIT_FOR_SUBSCRIBERS + (f',{wire.BELIEF_FORECAST.absolute}:2' if library else '')
     specs = [
         ('sim_node', {'seed': seed, 'real_time_factor': 0.0 if lock else float(rtf),
                       'missed_detection': 0.0, 'false_alarm': 0.0, 'lock_step': lock,
                       'lock_step_mode': lock_step_mode,
-                      'wait_for_subscribers': WAIT_FOR_SUBSCRIBERS}),
+                      'wait_for_subscribers': waits}),
         ('recorder_node', {'output': mcap, 'use_sim_time': True, 'topics': TOPICS,
                            'flush_period': 0.5}),
         ('belief_node', {'use_sim_time': True, **(LOCK_STEP_BELIEF if lock else {})}),
