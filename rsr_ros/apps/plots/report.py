@@ -13,6 +13,7 @@ import os
 import numpy as np
 
 from rsr_ros.apps.loop import rounds as rounds_mod
+from rsr_ros.core.library import short_id, strategy_hash
 from rsr_ros.logs import replay
 
 
@@ -27,11 +28,15 @@ def analyse(path: str, runtime=None, optimum=True, **runtime_kw) -> dict:
     battery = [(t, percent) for t, percent, _ in run.series('battery')]
     poses = run.series('pose')
     dom = runtime.domain
-    worst = [dom.worst_costs(s) for s in runtime.strategies]     # the liveness bounds
-    rounds = rounds_mod.split_rounds(res.decisions, obs, truths, dom.round_start,
-                                     runtime.bundle.C, dom.labels,
-                                     runtime.switcher.chooser.members, runtime.epsilon,
-                                     worst=worst)
+    if runtime.library is None:
+        decisions, costs = res.decisions, runtime.bundle.C
+        worst = [dom.worst_costs(s) for s in runtime.strategies]     # the liveness bounds
+        members = runtime.switcher.chooser.members
+    else:
+        decisions, costs, worst = library_rows(runtime, res.decisions)
+        members = None      # each S_k is relative to the set of its time: no Theorem 1 here
+    rounds = rounds_mod.split_rounds(decisions, obs, truths, dom.round_start, costs,
+                                     dom.labels, members, runtime.epsilon, worst=worst)
     done = rounds_mod.completed(rounds)
     for r in done:
         if r.human is None:
@@ -71,6 +76,23 @@ def analyse(path: str, runtime=None, optimum=True, **runtime_kw) -> dict:
         # switches, alarms, recoveries and rejected battery readings of the replayed run
         'robot_contract': runtime.counts,
     }
+
+
+def library_rows(runtime, decisions) -> tuple[list, np.ndarray, np.ndarray]:
+    """A library run's decisions with ``active`` an index into every strategy the run held
+    (the records' ``library.to_id``: the set's own indices shift as it grows and evicts), and
+    those strategies' cost and worst-case rows (the library's ``rows``; an offline one's
+    worst case from its bundle strategy)."""
+    lib, dom = runtime.library, runtime.domain
+    ids = list(lib.rows)
+    offline = {short_id(strategy_hash(runtime.bundle.strategy(k))): k
+               for k in range(len(runtime.bundle['strategies']))}
+    costs = np.array([lib.rows[i][0] for i in ids], dtype=float)
+    worst = np.array([lib.rows[i][1] if lib.rows[i][1] is not None else
+                      dom.worst_costs(runtime.bundle.strategy(offline[i])) for i in ids],
+                     dtype=float)
+    out = [{**d, 'active': ids.index(d['library']['to_id'])} for d in decisions]
+    return out, costs, worst
 
 
 def _mean(values):
