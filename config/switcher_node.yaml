@@ -14,6 +14,11 @@ switcher_node:
     goal_period: 5.0         # wall s between re-sends of the current goal (0 = on change, new subscriber, abort, overdue only)
     goal_output: topic       # topic: PoseStamped on goal_pose; action: Nav2 NavigateToPose on navigate_to_pose (needs nav2_msgs)
     action_server_timeout: 5.0  # wall s activate waits for the NavigateToPose server (goal_output action)
+    library: false           # the runtime strategy library (docs/ros.md "The strategy library"); off on a robot
+    library_mode: free       # free: adopted when ready; deterministic: at the first legal switch after the request (needs lock_step)
+    library_gap_threshold: 0.02  # request rho_p where the certified relative gap at p exceeds this
+    library_cap: 10          # strategies held at most (offline included); the least recently active learned one is evicted
+    library_time_limit: 120.0  # s per synthesis before the worker is killed (the robot plays on, WARN diagnostic)
     behavior_tree: ""        # NavigateToPose goal's behavior_tree (goal_output action); "" = bt_navigator's default
     # every endpoint's QoS can be overridden, e.g. a reliable battery subscription:
     # qos_overrides./battery_state.subscription.reliability: reliable
