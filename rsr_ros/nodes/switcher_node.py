@@ -253,7 +253,7 @@ class SwitcherNode(LifecycleNode):
 
     def destroy_node(self):
         self._output.destroy()
-        if self.runtime is not None:
+        if self.runtime is not None and self.runtime is not self._injected:
             self.runtime.close()        # the library's worker process (nothing without)
         return super().destroy_node()
 
