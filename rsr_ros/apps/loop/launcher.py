@@ -56,6 +56,9 @@ LOCK_STEP_DEPTH = 1000
 LOCK_STEP_QOS = {
     'sim_node': {f'qos_overrides.{t.absolute}.publisher.depth': LOCK_STEP_DEPTH
                  for t in (wire.AMCL_POSE, wire.ODOM, wire.BATTERY_STATE)},
+    # latched: a recorder that subscribes after belief_node's first beliefs still gets them
+    'belief_node': {f'qos_overrides.{t.absolute}.publisher.depth': LOCK_STEP_DEPTH
+                    for t in (wire.BELIEF, wire.BELIEF_FORECAST)},
     'switcher_node': {
         **{f'qos_overrides./{t.name}.subscription.{policy}': value
            for t in (wire.AMCL_POSE, wire.ODOM, wire.BATTERY_STATE, wire.BELIEF)
