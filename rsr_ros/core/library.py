@@ -18,11 +18,16 @@ corners (e_j, ℓ_j), the offline candidates and every synthesized ρ_p, also on
 deduplicated or evicted) bounds C* from below everywhere; min over held strategies of C_k·p
 bounds it from above.  :meth:`StrategyLibrary.certificate` reports the tighter of both.
 
+Triggers: when is ρ_p requested?  By what the domain offers: with Assumption 2 a
+:class:`GapTrigger` (the certified gap at p exceeds a threshold); without it there is no
+certificate, and a :class:`DistanceTrigger` requests p farther (total variation) than a
+threshold from every held strategy's p (:func:`trigger_for` picks one).
+
 Pure and deterministic: arrays in, arrays out; no I/O.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 import hashlib
 
 import numpy as np
@@ -46,6 +51,9 @@ MAX_ENVELOPE_POINTS = 256
 DEFAULT_CAP = 10
 #: Default certified relative gap (upper − lower)/upper above which ρ_p is requested.
 DEFAULT_GAP_THRESHOLD = 0.02
+#: Default total variation from every held strategy's p above which ρ_p is requested where
+#: there is no certificate (no Assumption 2).
+DEFAULT_DISTANCE_TV = 0.1
 #: Hex digits of a strategy id in texts (the full id is the sha256 content hash).
 SHORT_ID = 8
 #: Certificates kept per library version (beliefs repeat: belief_node republishes p).
@@ -110,6 +118,61 @@ class Certificate:
                 'envelope': self.envelope}
 
 
+@dataclass(frozen=True)
+class GapTrigger:
+    """Request ρ_p where the certified relative gap at p exceeds ``threshold`` (Assumption 2:
+    the library has ℓ and ε), unless p is near a known point (``StrategyLibrary.near``)."""
+
+    threshold: float = DEFAULT_GAP_THRESHOLD
+    kind = 'gap'
+
+    def reason(self, lib: 'StrategyLibrary', p, extra=()) -> str | None:
+        """Why ρ_p should be synthesized, or None.  p in no S_k counts only through the
+        certificate (the envelope may certify p all the same); where there is none (no
+        strategy held wins from the round start) every point not near a known one is."""
+        if lib.near(p, extra):
+            return None
+        cert = lib.certificate(p)
+        if cert is None:
+            return 'no certificate here (the domain has no Assumption 2)'
+        if cert.gap <= self.threshold:
+            return None
+        where = 'in no S_k' if cert.theorem1 is None else 'in an S_k'
+        return f'certified gap {cert.gap:.3f} > {self.threshold:g} ({where})'
+
+
+@dataclass(frozen=True)
+class DistanceTrigger:
+    """Request ρ_p where p is farther than ``threshold`` (total variation) from the p of every
+    held strategy, every point where one was synthesized and every open or failed request: a
+    domain without Assumption 2 has no certificate, only the points its strategies are for."""
+
+    threshold: float = DEFAULT_DISTANCE_TV
+    kind = 'distance'
+
+    def distance(self, lib: 'StrategyLibrary', p, extra=()) -> float:
+        """TV from p to the nearest held, synthesized or ``extra`` point."""
+        known = [h.p for h in lib.held] + [q for q, _, _ in lib._points] + list(extra)
+        return min(total_variation(p, q) for q in known)
+
+    def reason(self, lib: 'StrategyLibrary', p, extra=()) -> str | None:
+        """Why ρ_p should be synthesized, or None."""
+        d = self.distance(lib, p, extra)
+        if d <= self.threshold:
+            return None
+        return f'total variation {d:.3f} to the nearest known point > {self.threshold:g}'
+
+    def covers(self, lib: 'StrategyLibrary', p) -> np.ndarray:
+        """Per held strategy: p within ``threshold`` of its p (where it was made for)."""
+        return np.array([total_variation(p, h.p) <= self.threshold for h in lib.held])
+
+
+def trigger_for(assumption2: bool, gap_threshold: float = DEFAULT_GAP_THRESHOLD,
+                distance_tv: float = DEFAULT_DISTANCE_TV):
+    """The trigger a domain supports: the certified gap with Assumption 2, else the distance."""
+    return GapTrigger(float(gap_threshold)) if assumption2 else DistanceTrigger(float(distance_tv))
+
+
 class LibraryFull(UsageError):
     """Every held strategy is an offline candidate or the active one: none can be evicted."""
 
@@ -117,10 +180,11 @@ class LibraryFull(UsageError):
 class StrategyLibrary:
     """The held strategies (cost rows, points, ids), their S_k, the envelope points and the
     certificate at p.  ``ell`` / ``epsilon`` None: a domain without Assumption 2 (no S_k, no
-    certificate; the set still dedupes, caps and evicts)."""
+    certificate; the set still dedupes, caps and evicts).  ``trigger``: when ρ_p is wanted
+    (default :func:`trigger_for` of whether ℓ and ε are given)."""
 
     def __init__(self, held: list[Held], ell=None, epsilon: float | None = None,
-                 cap: int = DEFAULT_CAP, tol: float = MEMBERSHIP_TOL):
+                 cap: int = DEFAULT_CAP, tol: float = MEMBERSHIP_TOL, trigger=None):
         if not held:
             raise UsageError('a strategy library needs at least one strategy')
         if int(cap) < len(held):
@@ -130,6 +194,7 @@ class StrategyLibrary:
         self.n = len(self.held[0].row)
         self.ell = None if ell is None else np.asarray(ell, dtype=float)
         self.epsilon = None if epsilon is None or self.ell is None else float(epsilon)
+        self.trigger = trigger if trigger is not None else trigger_for(self.epsilon is not None)
         self.version = 0
         self._points: list[tuple[np.ndarray, float, bool]] = []     # (q, C*(q), kept)
         if self.ell is not None:
@@ -161,7 +226,7 @@ class StrategyLibrary:
         self.chooser = (Chooser.from_costs(self._C, self.ell, self.epsilon, self.tol)
                         if self.epsilon is not None else None)
         self._envelope = None
-        if self._points:
+        if self._points and self.ell is not None:
             V = np.array([q for q, _, _ in self._points])
             y = np.array([v for _, v, _ in self._points])
             self._envelope = ConcaveEnvelopeBound(V, y)
@@ -193,11 +258,11 @@ class StrategyLibrary:
     def note(self, p, row) -> None:
         """C*(p) = row·p is known (a strategy optimal at p was synthesized): an envelope
         point, kept whether or not the strategy is added; the oldest learned point goes when
-        there are more than MAX_ENVELOPE_POINTS."""
-        if self.ell is None:
-            return
+        there are more than MAX_ENVELOPE_POINTS.  Without Assumption 2 only the point counts
+        (for ``near`` and the distance trigger), not the value."""
         p, row = np.asarray(p, dtype=float), np.asarray(row, dtype=float)
-        self._points.append((p, float(row @ p), False))
+        value = float(row @ p) if self.ell is not None else float('nan')   # rows: not over p
+        self._points.append((p, value, False))
         while len(self._points) > MAX_ENVELOPE_POINTS:
             drop = next((k for k, (_, _, kept) in enumerate(self._points) if not kept), None)
             if drop is None:
@@ -267,20 +332,12 @@ class StrategyLibrary:
         self._cache[key] = cert
         return cert
 
-    def wanted(self, p, threshold: float, extra=()) -> str | None:
-        """Why ρ_p should be synthesized, or None: a request iff p is not near a known point
-        (``near``) and the certified gap exceeds ``threshold`` — p in no S_k counts only
-        through the certificate (the envelope may certify p all the same); without a
-        certificate (no Assumption 2) every point not near a known one is wanted."""
-        if self.near(p, extra):
-            return None
-        cert = self.certificate(p)
-        if cert is None:
-            return 'no certificate here (the domain has no Assumption 2)'
-        if cert.gap <= threshold:
-            return None
-        where = 'in no S_k' if cert.theorem1 is None else 'in an S_k'
-        return f'certified gap {cert.gap:.3f} > {threshold:g} ({where})'
+    def wanted(self, p, threshold: float | None = None, extra=()) -> str | None:
+        """Why ρ_p should be synthesized, or None: the library's trigger (``threshold``, if
+        given, replaces its threshold), ``extra`` the points of open or failed requests."""
+        trigger = self.trigger if threshold is None else replace(self.trigger,
+                                                                 threshold=float(threshold))
+        return trigger.reason(self, p, extra)
 
 
 def offline_held(C, candidates, ids, starts=None) -> list[Held]:
