@@ -5,17 +5,21 @@ import json
 import numpy as np
 import pytest
 
-from rsr_ros.apps.experiments import uam as ux
+from rsr_ros.apps.experiments import uam as ux, uam_library
 from rsr_ros.core.check import check_strategy
 from rsr_ros.core.game import Strategy
 from rsr_ros.core.verify_switching import switched_loop
 from rsr_ros.domains.uam import HOLD, NONE, UAM
 from rsr_ros.errors import ConfigError
+from rsr_ros.runtime.synthesis_cache import SynthesisCache
+from rsr_ros.runtime.worker import SynthesisWorker, WorkerSpec
 
 #: Monte Carlo cost estimates must match the exact Markov-chain cost this closely (relative).
 MC_TOL = 0.05
 #: Exact costs computed two ways agree to this tolerance.
 EXACT_TOL = 1e-7
+#: Seconds the slowed synthesis worker waits before each request (a loaded machine).
+SLOW_WORKER_S = 0.2
 
 SMALL = """
 hub: {max_requests: 2, max_landings: 1, landing_minutes: 2, age_cap: 2, diversion_minutes: 15}
@@ -178,6 +182,50 @@ def test_theta_never_starves_under_adversarial_switching(small):
     assert np.all(worst <= bound)
 
 
+def test_restart_waits_are_the_longest_unmet_stretches_of_the_reached_loop(small):
+    """restart_waits (reverse topological order on the loop it explores from every restart)
+    equals an iterated relaxation on the nodes found independently by breadth-first search on
+    core.check's whole loop; the switched bound adds the two largest."""
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import breadth_first_order
+    from rsr_ros.core.check import strategy_loop
+    strategies = [small.synthesize(p) for p in small.candidates] + [small.uninformed()]
+    waits = []
+    for st in strategies:
+        ns, src, dst, _bad, nm = strategy_loop(small.game, small.spec, st)
+        n, starts = len(ns), np.flatnonzero(nm == st.initial_memory)
+        g = csr_matrix((np.ones(len(src) + len(starts)), (np.r_[src, np.full(len(starts), n)],
+                                                          np.r_[dst, starts])), (n + 1, n + 1))
+        reach = np.zeros(n + 1, dtype=bool)
+        reach[breadth_first_order(g, n, return_predecessors=False)] = True
+        mine = uam_library.restart_waits(small, st, small.win)
+        ref = []
+        for F in small.spec.guarantees:
+            out = ~F[ns] & reach[:n]
+            e = out[src] & out[dst]
+            length = out.astype(np.int64)
+            for _ in range(n + 1):                      # relaxation until nothing changes
+                nxt = length.copy()
+                np.maximum.at(nxt, src[e], length[dst[e]] + 1)
+                if np.array_equal(nxt, length):
+                    break
+                length = nxt
+            ref.append(int(length.max()))
+        assert mine == ref
+        waits.append(mine)
+    W = np.sort(np.array(waits), axis=0)
+    assert uam_library.switched_bound(waits) == (W[-1] + W[-2]).tolist()
+    assert uam_library.switched_bound(waits[:1]) == waits[0]
+
+
+def test_grid_point_is_a_distribution_inside_the_simplex():
+    for p in ([0.05, 0.5, 0.15, 0.3], [0.0, 0.0, 0.01, 0.99], [0.26, 0.24, 0.25, 0.25]):
+        q = uam_library.grid_point(p, 10)
+        assert abs(q.sum() - 1) < 1e-12 and q.min() >= 0.1 - 1e-12
+        assert np.allclose(q * 10, np.rint(q * 10))
+    assert np.allclose(uam_library.grid_point([0.1, 0.4, 0.1, 0.4], 10), [0.1, 0.4, 0.1, 0.4])
+
+
 def test_estimator_converges():
     p = np.array([0.15, 0.35, 0.1, 0.4])
     rng = np.random.default_rng(5)
@@ -196,14 +244,31 @@ def test_estimator_converges():
 
 
 def test_experiment_is_reproducible_and_violation_free(small, tmp_path):
+    """Every policy, the library's too: the second run's worker is slowed down (a loaded
+    machine), and the numbers, adoptions included, are the same."""
     out = []
     for k in range(2):
-        s = ux.run(small, str(tmp_path / f'f{k}.png'), str(tmp_path / f's{k}.json'),
-                   bundle_path=str(tmp_path / 'bundle.json'))
+        slow = SynthesisCache(SynthesisWorker(WorkerSpec(small.name, small.config_path,
+                                                         delay_s=SLOW_WORKER_S),
+                                              supersede=False)) if k else None
+        try:
+            s = ux.run(small, str(tmp_path / f'f{k}.png'), str(tmp_path / f's{k}.json'),
+                       bundle_path=str(tmp_path / 'bundle.json'), synthesis=slow)
+        finally:
+            if slow is not None:
+                slow.close()
         out.append(s)
         assert (tmp_path / f'f{k}.png').stat().st_size > 10_000
     assert out[0]['violations']['total'] == 0
     assert out[0]['phases'] == out[1]['phases']
+    lib = [{k: v for k, v in s['library'].items() if 'seconds' not in k} for s in out]
+    assert lib[0] == lib[1]
+    assert lib[0]['adopted_by_phase']['during'] > 0, 'the library adopts during the change'
+    assert lib[0]['synthesized_points'] == out[0]['library']['synthesized_strategies'] > 0
+    assert out[0]['library']['synthesis_cpu_seconds'] > 0
+    assert 0 < lib[0]['library_size_max'] <= lib[0]['cap']
+    assert lib[0]['synthesized_points'] < lib[0]['requests'], 'runs share syntheses'
+    assert 'library' in out[0]['violations']['proved_bound_minutes']
     b = json.loads((tmp_path / 'bundle.json').read_text())
     assert b['assumption2'] is False and len(b['costs']) == 3
     C = np.array(b['costs'])

@@ -1,12 +1,14 @@
 """The UAM experiment of paper §V-B (Fig. 4): runtime estimator, τ/θ, simulation.
 
-Three policies run on the same sampled request streams (common random numbers), each
+Four policies run on the same sampled request streams (common random numbers), each
 vectorised over the runs: *switching* (Dirichlet estimate with forgetting → τ picks the
 candidate strategy of least evaluated cost → θ of ``rsr_ros.core.switching`` lets it switch
-only after all three goals were met), *re-synthesis* (the search re-run at the true p at
-every change) and *uninformed* (the p-independent GR(1) strategy).  The cost is not
-linear in p (no Assumption 2), so there are no Theorem-1 bounds here.  The figure is drawn
-by ``rsr_ros.apps.plots.uam``.
+only after all three goals were met), *library* (switching over the candidates and the
+strategies a runtime library synthesizes at the estimate during the run, in a worker
+process: ``rsr_ros.apps.experiments.uam_library``), *re-synthesis* (the search re-run at the
+true p at every change) and *uninformed* (the p-independent GR(1) strategy).  The cost is
+not linear in p (no Assumption 2), so there are no Theorem-1 bounds here.  The figure is
+drawn by ``rsr_ros.apps.plots.uam``.
 """
 from __future__ import annotations
 
@@ -15,6 +17,7 @@ import time
 
 import numpy as np
 
+from rsr_ros.apps.experiments import uam_library
 from rsr_ros.apps.plots.uam import plot
 from rsr_ros.bundle import format as bundles
 from rsr_ros.core.controller import SwitchedController
@@ -25,8 +28,10 @@ from rsr_ros.domains.synthesis import is_stale
 from rsr_ros.domains.uam.bundle import verified
 from rsr_ros.domains.uam.game import HOLD, NONE, probability, VERTIPORTS
 from rsr_ros.errors import ConfigError, VerificationError
+from rsr_ros.runtime.synthesis_cache import SynthesisCache
+from rsr_ros.runtime.worker import SynthesisWorker, WorkerSpec
 
-POLICIES = ('switching', 're-synthesis', 'uninformed')
+POLICIES = ('switching', 'library', 're-synthesis', 'uninformed')
 #: Estimates closer than this to the simplex boundary are clipped into it before rounding.
 GRID_EPS = 1e-12
 #: Vertiports: inputs and outputs 0..N_PORTS-1 name one; input NONE, output HOLD follow.
@@ -292,8 +297,14 @@ def series(sim: dict, P: np.ndarray, window: int) -> np.ndarray:
 
 
 def run(domain, out_png: str, summary_path: str, runs: int | None = None,
-        seed: int | None = None, bundle_path: str | None = None, progress=None) -> dict:
-    """The whole experiment; writes the figure and the summary JSON, returns the summary."""
+        seed: int | None = None, bundle_path: str | None = None, progress=None,
+        library: dict | None = None, synthesis: SynthesisCache | None = None) -> dict:
+    """The whole experiment; writes the figure and the summary JSON, returns the summary.
+
+    ``library``: keywords of the library policy (``uam_library.LibraryPolicy``: distance_tv,
+    grid, cap, adopt_after), default its constants; ``synthesis``: where its strategies come
+    from (default a worker process for the domain, started here and ended at the end).
+    """
     say = progress or (lambda _msg: None)
     t_start = time.perf_counter()
     setup = Setup(domain.experiment_cfg, domain.candidates)
@@ -301,6 +312,28 @@ def run(domain, out_png: str, summary_path: str, runs: int | None = None,
     seed = setup.seed if seed is None else seed
     setup.runs = runs
     b, strategies, uni = load_strategies(domain, bundle_path, say)
+    cache = synthesis or SynthesisCache(SynthesisWorker(WorkerSpec(     # starts now: it builds
+        domain.name, domain.config_path, uam_library.TIME_LIMIT_S), supersede=False))  # the game
+    try:
+        summary = _run(domain, setup, b, strategies, uni, cache, library or {}, runs, seed,
+                       say)
+    finally:
+        if synthesis is None:
+            cache.close()
+    summary['figure'] = out_png
+    plot(out_png, summary.pop('_plot'), runs)
+    summary['wall_seconds'] = round(time.perf_counter() - t_start, 2)
+    with open(summary_path, 'w', encoding='utf-8') as fh:
+        json.dump(summary, fh, indent=2)
+        fh.write('\n')
+    if summary['violations']['total']:
+        raise VerificationError(f'{summary["violations"]["total"]} safety/liveness violations '
+                                f'in the runs (see {summary_path})')
+    return summary
+
+
+def _run(domain, setup, b, strategies, uni, cache, library, runs, seed, say) -> dict:
+    """The policies' simulations and the summary (its ``_plot`` entry: the figure's data)."""
     P = setup.true_p()
     say('re-synthesis: the same search at the true p of each phase')
     t = time.perf_counter()
@@ -319,33 +352,36 @@ def run(domain, out_png: str, summary_path: str, runs: int | None = None,
     arrivals = (u[:, :, None] >= np.cumsum(P, axis=1)[:, None, :N_PORTS]).sum(axis=2)
     costs = CostTable(domain, strategies, domain.search.cost_grid)
     winning = [b.winning(i) for i in range(len(strategies))]
-    sims, sw = {}, None
+    sims, sw, lib = {}, None, None
     for name in POLICIES:
         say(f'simulating {name}: {runs} runs × {setup.minutes} minutes')
         t = time.perf_counter()
         if name == 'switching':
             sw = _Switching(domain, strategies, winning, costs, setup, runs)
             pol = sw
+        elif name == 'library':
+            lib = uam_library.LibraryPolicy(
+                domain, b, strategies, winning, costs,
+                DirichletEstimator(setup.prior, setup.forgetting, runs), cache,
+                uam_library.warmup_minutes(setup.forgetting), **library)
+            pol = lib
         elif name == 're-synthesis':
             pol = _Fixed([re_p0, re_p1], phase_of)
         else:
             pol = _Fixed([uni], lambda _t: 0)
         sims[name] = simulate(domain, pol, arrivals)
         sims[name]['seconds'] = time.perf_counter() - t
+    say(f'liveness bound of the library policy over its {len(lib.strategies)} strategies')
+    bounds['library'] = uam_library.switched_bound(
+        [uam_library.restart_waits(domain, st, w) for st, w in zip(lib.strategies, lib.winning)])
     curves = {name: series(sims[name], P, setup.window) for name in POLICIES}
-    estimate = np.array(sw.estimates)
-    first_run = [s for s in sw.switch_times if s[0] == 0]
-    plot(out_png, P, curves, estimate, first_run, setup.runs)
     summary = _summary(domain, setup, b, sims, bounds, sw, costs, P, seed, re_p0, re_p1, uni,
                        strategies, resynth_seconds)
-    summary['figure'] = out_png
-    summary['wall_seconds'] = round(time.perf_counter() - t_start, 2)
-    with open(summary_path, 'w', encoding='utf-8') as fh:
-        json.dump(summary, fh, indent=2)
-        fh.write('\n')
-    if summary['violations']['total']:
-        raise VerificationError(f'{summary["violations"]["total"]} safety/liveness violations '
-                                f'in the runs (see {summary_path})')
+    summary['library'] = uam_library.summary(domain, lib, cache, setup.phases(),
+                                             setup.changed)
+    summary['_plot'] = {'P': P, 'curves': curves, 'estimate': np.array(sw.estimates),
+                        'switches': [s for s in sw.switch_times if s[0] == 0],
+                        'adoptions': [a[1] for a in lib.adoptions if a[0] == 0]}
     return summary
 
 
