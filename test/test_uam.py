@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from rsr_ros.apps.experiments import uam as ux, uam_library
+from rsr_ros.apps.experiments import uam as ux, uam_library, uam_liveness
 from rsr_ros.core.check import check_strategy
 from rsr_ros.core.game import Strategy
 from rsr_ros.core.verify_switching import switched_loop
@@ -155,7 +155,8 @@ def test_theta_never_starves_under_adversarial_switching(small):
     # ... θ (switch only once all three goals were met) never does, for any region sequence
     loop = switched_loop(small.game, small.spec, mix, [small.win] * 6, rule='theta')
     assert loop.ok, loop.result.message
-    bound = [ux.wait_bound(loop.state, loop.src, loop.dst, F) for F in small.spec.guarantees]
+    bound = [uam_liveness.wait_bound(loop.state, loop.src, loop.dst, F)
+             for F in small.spec.guarantees]
     # a random adversary choosing τ's region every minute stays within the proved bound
     from rsr_ros.core.switching import Tables, theta_many
     tables = Tables([small.win] * 6, small.spec.guarantees)
@@ -198,7 +199,7 @@ def test_restart_waits_are_the_longest_unmet_stretches_of_the_reached_loop(small
                                                           np.r_[dst, starts])), (n + 1, n + 1))
         reach = np.zeros(n + 1, dtype=bool)
         reach[breadth_first_order(g, n, return_predecessors=False)] = True
-        mine = uam_library.restart_waits(small, st, small.win)
+        mine = uam_liveness.restart_waits(small, st, small.win)
         ref = []
         for F in small.spec.guarantees:
             out = ~F[ns] & reach[:n]
@@ -214,8 +215,8 @@ def test_restart_waits_are_the_longest_unmet_stretches_of_the_reached_loop(small
         assert mine == ref
         waits.append(mine)
     W = np.sort(np.array(waits), axis=0)
-    assert uam_library.switched_bound(waits) == (W[-1] + W[-2]).tolist()
-    assert uam_library.switched_bound(waits[:1]) == waits[0]
+    assert uam_liveness.switched_bound(waits) == (W[-1] + W[-2]).tolist()
+    assert uam_liveness.switched_bound(waits[:1]) == waits[0]
 
 
 def test_grid_point_is_a_distribution_inside_the_simplex():

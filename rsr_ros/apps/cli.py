@@ -31,7 +31,7 @@ COMMANDS = {
     'info': 'summarise an MCAP log',
     'calibrate': 'fit the battery model to a recorded run',
     'campaign': 'fault campaign: the runtime under injected faults',
-    'uam': 'UAM hub experiment (Fig. 4): delays of three policies',
+    'uam': 'UAM hub experiment (Fig. 4): delays of four policies',
     'realizable': 'decide realizability of a slugs GR(1) spec',
     'strategy': 'export a checked explicit strategy of a slugs spec',
     'bench': 'run benchmarks into bench/results.json',

@@ -1,4 +1,5 @@
-"""``rsr uam``: the UAM experiment of paper §V-B (Fig. 4): switching, re-synthesis, uninformed."""
+"""``rsr uam``: the UAM experiment of paper §V-B (Fig. 4): switching, library, re-synthesis,
+uninformed."""
 from __future__ import annotations
 
 import argparse
@@ -8,7 +9,7 @@ from rsr_ros.errors import UsageError
 
 
 def register(sub) -> None:
-    p = sub.add_parser('uam', help='UAM hub experiment (Fig. 4): delays of three policies',
+    p = sub.add_parser('uam', help='UAM hub experiment (Fig. 4): delays of four policies',
                        description=__doc__.splitlines()[0])
     p.add_argument('--runs', type=int, help='simulated runs (default: config, 100)')
     p.add_argument('--seed', type=int, help='random seed (default: config)')
@@ -52,5 +53,10 @@ def run(args: argparse.Namespace) -> int:
     per_run = s['switching']['switches_per_run_mean']
     console.print(f'violations: safety {v["safety"]}, liveness {v["liveness"]} '
                   f'(total {v["total"]}); switches per run {per_run}')
+    lib = s['library']
+    console.print(f'library: {lib["strategies_added"]} strategies added over the runs '
+                  f'({lib["strategies_added_per_run_mean"]} per run, at most '
+                  f'{lib["library_size_max"]} held), {lib["synthesized_points"]} syntheses '
+                  f'({lib["synthesis_cpu_seconds"]:.1f} s CPU in the worker)')
     console.print(f'[green]wrote {args.out} and {summary_path}[/] in {s["wall_seconds"]:.0f} s')
     return 0

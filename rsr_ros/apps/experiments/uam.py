@@ -7,8 +7,7 @@ only after all three goals were met), *library* (switching over the candidates a
 strategies a runtime library synthesizes at the estimate during the run, in a worker
 process: ``rsr_ros.apps.experiments.uam_library``), *re-synthesis* (the search re-run at the
 true p at every change) and *uninformed* (the p-independent GR(1) strategy).  The cost is
-not linear in p (no Assumption 2), so there are no Theorem-1 bounds here.  The figure is
-drawn by ``rsr_ros.apps.plots.uam``.
+not linear in p (no Assumption 2): no Theorem-1 bounds here.  Figure: ``apps.plots.uam``.
 """
 from __future__ import annotations
 
@@ -18,6 +17,7 @@ import time
 import numpy as np
 
 from rsr_ros.apps.experiments import uam_library
+from rsr_ros.apps.experiments.uam_liveness import library_bound, loop_bounds
 from rsr_ros.apps.plots.uam import plot
 from rsr_ros.bundle import format as bundles
 from rsr_ros.core.controller import SwitchedController
@@ -143,39 +143,6 @@ class Setup:
     def phases(self) -> dict:
         return {'before': (0, self.change_at), 'during': (self.change_at, self.return_at),
                 'after': (self.return_at, self.minutes)}
-
-
-def wait_bound(node_state: np.ndarray, src: np.ndarray, dst: np.ndarray, F: np.ndarray) -> int:
-    """Longest run of consecutive loop nodes outside F (a goal's worst-case unmet stretch).
-
-    Finite iff the loop, restricted to nodes outside F, is acyclic (which the checker's
-    GF F verdict implies here: the environment has no liveness assumptions).
-    """
-    out = ~F[node_state]
-    keep = out[src] & out[dst]
-    s, d = src[keep], dst[keep]
-    length = out.astype(np.int64)
-    for _ in range(len(node_state) + 1):
-        nxt = length.copy()
-        np.maximum.at(nxt, s, length[d] + 1)
-        if np.array_equal(nxt, length):
-            return int(length.max(initial=0))
-        length = nxt
-    raise VerificationError('a goal can stay unmet forever in this loop')
-
-
-def loop_bounds(domain, strategies, switched: bool) -> list[int]:
-    """Per goal: the worst-case minutes unmet, for θ-switching among ``strategies`` (or one)."""
-    from rsr_ros.core.check import strategy_loop
-    game, spec = domain.game, domain.spec
-    if switched:
-        from rsr_ros.core.verify_switching import switched_loop
-        lp = switched_loop(game, spec, strategies, [domain.win] * len(strategies))
-        if not lp.ok:
-            raise VerificationError(f'switched loop fails: {lp.result.message}')
-        return [wait_bound(lp.state, lp.src, lp.dst, F) for F in spec.guarantees]
-    ns, src, dst, _bad, _m = strategy_loop(game, spec, strategies[0])
-    return [wait_bound(ns, src, dst, F) for F in spec.guarantees]
 
 
 class _Fixed:
@@ -357,14 +324,12 @@ def _run(domain, setup, b, strategies, uni, cache, library, runs, seed, say) -> 
         say(f'simulating {name}: {runs} runs × {setup.minutes} minutes')
         t = time.perf_counter()
         if name == 'switching':
-            sw = _Switching(domain, strategies, winning, costs, setup, runs)
-            pol = sw
+            sw = pol = _Switching(domain, strategies, winning, costs, setup, runs)
         elif name == 'library':
-            lib = uam_library.LibraryPolicy(
+            lib = pol = uam_library.LibraryPolicy(
                 domain, b, strategies, winning, costs,
                 DirichletEstimator(setup.prior, setup.forgetting, runs), cache,
                 uam_library.warmup_minutes(setup.forgetting), **library)
-            pol = lib
         elif name == 're-synthesis':
             pol = _Fixed([re_p0, re_p1], phase_of)
         else:
@@ -372,8 +337,7 @@ def _run(domain, setup, b, strategies, uni, cache, library, runs, seed, say) -> 
         sims[name] = simulate(domain, pol, arrivals)
         sims[name]['seconds'] = time.perf_counter() - t
     say(f'liveness bound of the library policy over its {len(lib.strategies)} strategies')
-    bounds['library'] = uam_library.switched_bound(
-        [uam_library.restart_waits(domain, st, w) for st, w in zip(lib.strategies, lib.winning)])
+    bounds['library'] = library_bound(domain, lib.strategies, lib.winning)
     curves = {name: series(sims[name], P, setup.window) for name in POLICIES}
     summary = _summary(domain, setup, b, sims, bounds, sw, costs, P, seed, re_p0, re_p1, uni,
                        strategies, resynth_seconds)

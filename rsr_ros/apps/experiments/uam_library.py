@@ -27,10 +27,7 @@ Vectorised over the runs like the other policies; each run has its own
 * **θ** and the memory rule: ``core.switching.theta_many`` and
   ``core.controller.restart_on_switch``, unchanged.
 
-Liveness (:func:`switched_bound`): under θ a goal's unmet stretch spans at most one switch
-(between two switches every goal is visited), so it is at most the sum of the two largest
-per-strategy stretches from a restart (initial memory, any state of its W), each proved on
-the strategy's own closed loop (:func:`restart_waits`).
+Its liveness bound is ``uam_liveness.switched_bound`` over every strategy it played.
 """
 from __future__ import annotations
 
@@ -38,13 +35,11 @@ import math
 import time
 
 import numpy as np
-from scipy.sparse import csr_matrix
 
 from rsr_ros.core.controller import restart_on_switch
 from rsr_ros.core.library import (DEFAULT_CAP, DEFAULT_DISTANCE_TV, Held, LibraryFull,
                                   offline_held, strategy_hash, StrategyLibrary, trigger_for)
 from rsr_ros.core.switching import Tables, theta_many
-from rsr_ros.errors import VerificationError
 from rsr_ros.runtime.synthesis_cache import point_key
 from rsr_ros.runtime.worker import OK
 
@@ -266,74 +261,6 @@ class LibraryPolicy:
                 'learned_cost_evaluations': len(self.learned_costs),
                 'waited_for_worker_seconds': round(self.waited_seconds, 2),
                 'adoptions_run1': [[t, k + 1, q] for r, t, k, q in self.adoptions if r == 0]}
-
-
-# -- liveness --------------------------------------------------------------------------------
-def restart_waits(domain, strategy, winning) -> list[int]:
-    """Per goal F_j: the most consecutive states outside F_j on a play of ``strategy`` started
-    in its initial memory at any state of ``winning`` (where θ may switch into it).
-
-    Longest paths in the F_j-free part of the closed loop reached from those starts (explored
-    breadth first on the tables, only the reached nodes), in reverse topological order;
-    VerificationError if a reached node has no legal output or that part has a cycle (the
-    goal could stay unmet forever).
-    """
-    game, spec = domain.game, domain.spec
-    S, E, A = game.delta.shape
-    M = strategy.num_memory
-    seen = np.zeros(M * S, dtype=bool)
-    frontier = strategy.initial_memory * S + np.flatnonzero(np.asarray(winning, dtype=bool))
-    seen[frontier] = True
-    src, dst = [], []
-    while frontier.size:
-        m, s = np.divmod(frontier, S)
-        k, e = np.nonzero(spec.env_safe[s])                # every allowed input
-        m, s = m[k], s[k]
-        a = strategy.action[m, s, e].astype(np.int64)
-        m2 = strategy.memory[m, s, e].astype(np.int64)
-        ok = (a >= 0) & (a < A) & (m2 >= 0) & (m2 < M)
-        if not (ok & spec.sys_safe[s, e, np.clip(a, 0, A - 1)]).all():
-            raise VerificationError('a strategy reaches a node without a legal output')
-        nxt = m2 * S + game.delta[s, e, a]
-        src.append(frontier[k])
-        dst.append(nxt)
-        frontier = np.unique(nxt[~seen[nxt]])
-        seen[frontier] = True
-    nodes = np.flatnonzero(seen)
-    src = np.searchsorted(nodes, np.concatenate(src))
-    dst = np.searchsorted(nodes, np.concatenate(dst))
-    state = nodes % S
-    return [_longest_outside(len(nodes), src, dst, ~np.asarray(F, dtype=bool)[state])
-            for F in spec.guarantees]
-
-
-def _longest_outside(n: int, src, dst, out) -> int:
-    """Most nodes on a path within ``out`` (edges src → dst), which must be acyclic."""
-    keep = out[src] & out[dst]
-    edges = np.unique(src[keep].astype(np.int64) * n + dst[keep])
-    s, d = np.divmod(edges, n)
-    outdeg = np.bincount(s, minlength=n)
-    preds = csr_matrix((np.ones(len(s)), (d, s)), shape=(n, n))    # row v: who points to v
-    length = out.astype(np.int64)
-    frontier = np.flatnonzero(out & (outdeg == 0))
-    done = 0
-    while frontier.size:
-        done += frontier.size
-        rows = preds[frontier]
-        who = rows.indices
-        np.maximum.at(length, who, np.repeat(length[frontier], np.diff(rows.indptr)) + 1)
-        np.subtract.at(outdeg, who, 1)
-        frontier = np.unique(who[outdeg[who] == 0])
-    if done < int(out.sum()):
-        raise VerificationError("a goal can stay unmet forever in a strategy's loop")
-    return int(length.max(initial=0))
-
-
-def switched_bound(waits) -> list[int]:
-    """Per goal: the sum of the two largest per-strategy stretches (one if only one strategy)
-    — a bound on any unmet stretch under θ-switching among them (see the module)."""
-    W = np.sort(np.asarray(waits, dtype=np.int64), axis=0)[::-1]
-    return (W[0] + (W[1] if len(W) > 1 else 0)).tolist()
 
 
 def summary(domain, policy: LibraryPolicy, cache, phases: dict, changed) -> dict:
