@@ -20,6 +20,8 @@ MC_TOL = 0.05
 EXACT_TOL = 1e-7
 #: Seconds the slowed synthesis worker waits before each request (a loaded machine).
 SLOW_WORKER_S = 0.2
+#: A worker time limit every synthesis exceeds (it sleeps HUNG_WORKER_S first).
+TIGHT_LIMIT_S, HUNG_WORKER_S = 0.3, 5.0
 
 SMALL = """
 hub: {max_requests: 2, max_landings: 1, landing_minutes: 2, age_cap: 2, diversion_minutes: 15}
@@ -267,6 +269,10 @@ def test_experiment_is_reproducible_and_violation_free(small, tmp_path):
     assert lib[0]['adopted_by_phase']['during'] > 0, 'the library adopts during the change'
     assert lib[0]['synthesized_points'] == out[0]['library']['synthesized_strategies'] > 0
     assert out[0]['library']['synthesis_cpu_seconds'] > 0
+    # the worker process's own CPU time (reaped at the end) covers what its syntheses report
+    assert out[0]['library']['worker_cpu_seconds'] >= out[0]['library']['synthesis_cpu_seconds']
+    syn = out[0]['library']
+    assert 0 < syn['synthesis_cpu_seconds_max'] <= syn['synthesis_cpu_seconds']
     assert 0 < lib[0]['library_size_max'] <= lib[0]['cap']
     assert lib[0]['synthesized_points'] < lib[0]['requests'], 'runs share syntheses'
     assert 'library' in out[0]['violations']['proved_bound_minutes']
@@ -274,6 +280,45 @@ def test_experiment_is_reproducible_and_violation_free(small, tmp_path):
     assert b['assumption2'] is False and len(b['costs']) == 3
     C = np.array(b['costs'])
     assert np.allclose(C.diagonal(), C.min(axis=0))      # ρ_i is the best candidate at p_i
+
+
+def test_syntheses_past_the_time_limit_leave_the_runs_on_theta_tau(small, tmp_path):
+    """Every synthesis times out: the worker is restarted, every run keeps θ/τ over the
+    candidates (the library policy plays exactly as switching does), nothing is added, the
+    time-outs are counted per point and per request, and no run violates φ."""
+    hung = SynthesisCache(SynthesisWorker(WorkerSpec(small.name, small.config_path,
+                                                     time_limit=TIGHT_LIMIT_S,
+                                                     delay_s=HUNG_WORKER_S), supersede=False))
+    try:
+        s = ux.run(small, str(tmp_path / 'f.png'), str(tmp_path / 's.json'),
+                   bundle_path=str(tmp_path / 'bundle.json'), synthesis=hung, runs=2)
+    finally:
+        hung.close()
+    lib = s['library']
+    assert lib['requests'] > 0 and lib['synthesized_points'] > 0
+    assert lib['synthesis_failures'] == {'timeout': lib['synthesized_points']}
+    assert [st for _p, st in lib['failed_points']] == ['timeout'] * lib['synthesized_points']
+    assert lib['failed_requests'] == {'timeout': lib['synthesized_points']}
+    assert lib['strategies_added'] == 0 and lib['library_size_max'] == 3
+    assert lib['time_limit_seconds'] == TIGHT_LIMIT_S
+    for row in s['phases'].values():
+        assert row['library'] == row['switching']
+    assert s['violations']['total'] == 0
+
+
+def test_rsr_uam_prints_every_policy_and_the_library(small, tmp_path, capsys):
+    """`rsr uam` on the small hub: the four policies per phase and the library's line."""
+    from rsr_ros.apps import cli
+    assert cli.main(['uam', '--config', small.config_path, '--runs', '2',
+                     '--bundle', str(tmp_path / 'b.json'), '--out', str(tmp_path / 'f.png')]) == 0
+    text = ' '.join(capsys.readouterr().out.split())
+    for name in ux.POLICIES:
+        assert text.count(f'{name} ') >= 3, name                # one cell per phase
+    s = json.loads((tmp_path / 'uam_summary.json').read_text())['library']
+    assert f'library: {s["strategies_added"]} strategies added' in text
+    assert f'{s["synthesized_points"]} syntheses' in text
+    assert f'limit {uam_library.TIME_LIMIT_S} s' in text
+    assert s['worker_cpu_seconds'] > 0
 
 
 def test_committed_bundle_is_current_and_verified():

@@ -66,8 +66,9 @@ class SynthesisCache:
             self._done[o.serial] = o
 
     def stats(self) -> dict:
-        """Distinct points requested, strategies returned, failures by status, and the
-        worker's CPU and wall seconds over every synthesis delivered (checks included)."""
+        """Distinct points requested, strategies returned, failures by status (and where), the
+        worker's CPU (total, largest) and wall seconds over every synthesis delivered (checks
+        included; a killed one reports no CPU)."""
         done = list(self._done.values())
         failures: dict[str, int] = {}
         for o in done:
@@ -75,7 +76,9 @@ class SynthesisCache:
                 failures[o.status] = failures.get(o.status, 0) + 1
         return {'points': len(self._serial), 'strategies': sum(o.status == OK for o in done),
                 'failures': failures,
+                'failed_points': [[list(o.p), o.status] for o in done if o.status != OK],
                 'cpu_seconds': round(sum(o.cpu_seconds for o in done), 3),
+                'cpu_seconds_max': round(max((o.cpu_seconds for o in done), default=0.0), 3),
                 'wall_seconds': round(sum(o.seconds for o in done), 3)}
 
     def close(self) -> None:

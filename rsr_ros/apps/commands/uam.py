@@ -57,6 +57,10 @@ def run(args: argparse.Namespace) -> int:
     console.print(f'library: {lib["strategies_added"]} strategies added over the runs '
                   f'({lib["strategies_added_per_run_mean"]} per run, at most '
                   f'{lib["library_size_max"]} held), {lib["synthesized_points"]} syntheses '
-                  f'({lib["synthesis_cpu_seconds"]:.1f} s CPU in the worker)')
+                  f'({lib["synthesis_cpu_seconds"]:.1f} s CPU delivered, the largest '
+                  f'{lib["synthesis_cpu_seconds_max"]:.1f} s; worker processes '
+                  f'{lib.get("worker_cpu_seconds", "?")} s CPU with the time-outs); failed or '
+                  f'timed out (limit {lib["time_limit_seconds"]} s): '
+                  f'{lib["synthesis_failures"] or "none"}')
     console.print(f'[green]wrote {args.out} and {summary_path}[/] in {s["wall_seconds"]:.0f} s')
     return 0

@@ -29,7 +29,6 @@ from rsr_ros.domains.uam.bundle import verified
 from rsr_ros.domains.uam.game import HOLD, NONE, probability, VERTIPORTS
 from rsr_ros.errors import ConfigError, VerificationError
 from rsr_ros.runtime.synthesis_cache import SynthesisCache
-from rsr_ros.runtime.worker import SynthesisWorker, WorkerSpec
 
 POLICIES = ('switching', 'library', 're-synthesis', 'uninformed')
 #: Estimates closer than this to the simplex boundary are clipped into it before rounding.
@@ -275,18 +274,20 @@ def run(domain, out_png: str, summary_path: str, runs: int | None = None,
     say = progress or (lambda _msg: None)
     t_start = time.perf_counter()
     setup = Setup(domain.experiment_cfg, domain.candidates)
-    runs = setup.runs if runs is None else runs
+    setup.runs = runs = setup.runs if runs is None else runs
     seed = setup.seed if seed is None else seed
-    setup.runs = runs
     b, strategies, uni = load_strategies(domain, bundle_path, say)
-    cache = synthesis or SynthesisCache(SynthesisWorker(WorkerSpec(     # starts now: it builds
-        domain.name, domain.config_path, uam_library.TIME_LIMIT_S), supersede=False))  # the game
+    cpu0 = uam_library.ended_children_cpu()
+    cache = synthesis or uam_library.worker_cache(domain)     # starts now: it builds the game
     try:
         summary = _run(domain, setup, b, strategies, uni, cache, library or {}, runs, seed,
                        say)
     finally:
         if synthesis is None:
             cache.close()
+    if synthesis is None:                   # the worker processes, killed ones too
+        summary['library']['worker_cpu_seconds'] = round(
+            uam_library.ended_children_cpu() - cpu0, 2)
     summary['figure'] = out_png
     plot(out_png, summary.pop('_plot'), runs)
     summary['wall_seconds'] = round(time.perf_counter() - t_start, 2)
@@ -308,7 +309,6 @@ def _run(domain, setup, b, strategies, uni, cache, library, runs, seed, say) -> 
     resynth_seconds = (time.perf_counter() - t) / 2
     for st, what in ((re_p0, 're-synthesis at p0'), (re_p1, 're-synthesis at the changed p')):
         verified(domain, st, what)
-    phase_of = lambda tt: int(setup.change_at <= tt < setup.return_at)   # noqa: E731
     say('worst-case unmet stretches of every closed loop (for the run checks)')
     bounds = {'switching': loop_bounds(domain, strategies, switched=True),
               'uninformed': loop_bounds(domain, [uni], switched=False)}
@@ -331,7 +331,7 @@ def _run(domain, setup, b, strategies, uni, cache, library, runs, seed, say) -> 
                 DirichletEstimator(setup.prior, setup.forgetting, runs), cache,
                 uam_library.warmup_minutes(setup.forgetting), **library)
         elif name == 're-synthesis':
-            pol = _Fixed([re_p0, re_p1], phase_of)
+            pol = _Fixed([re_p0, re_p1], lambda tt: int(setup.change_at <= tt < setup.return_at))
         else:
             pol = _Fixed([uni], lambda _t: 0)
         sims[name] = simulate(domain, pol, arrivals)

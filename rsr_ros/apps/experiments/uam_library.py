@@ -20,7 +20,9 @@ Vectorised over the runs like the other policies; each run has its own
   there.  The strategy joins the run's set (a duplicate cost row is not added; over the cap
   the least recently active learned one goes); θ's V and the active memory carry over.  One
   synthesis per distinct point serves every run (:class:`~rsr_ros.runtime.synthesis_cache.
-  SynthesisCache`), so the numbers do not depend on the machine's load.
+  SynthesisCache`), so the numbers do not depend on the machine's load, except where a
+  synthesis takes about the worker's time limit (:data:`TIME_LIMIT_S`): one that exceeds it
+  fails for every run that asks, and those runs keep θ/τ over what they hold.
 * **τ**: among the held strategies winning from g', the least C(ρ, p̂) at τ's grid point
   (exact, cached per point and strategy): the candidates everywhere, as for *switching*, and
   a learned ρ_q where p̂ is within ``distance_tv`` of q (where the trigger counts it as held).
@@ -32,6 +34,7 @@ Its liveness bound is ``uam_liveness.switched_bound`` over every strategy it pla
 from __future__ import annotations
 
 import math
+import resource
 import time
 
 import numpy as np
@@ -40,8 +43,8 @@ from rsr_ros.core.controller import restart_on_switch
 from rsr_ros.core.library import (DEFAULT_CAP, DEFAULT_DISTANCE_TV, Held, LibraryFull,
                                   offline_held, strategy_hash, StrategyLibrary, trigger_for)
 from rsr_ros.core.switching import Tables, theta_many
-from rsr_ros.runtime.synthesis_cache import point_key
-from rsr_ros.runtime.worker import OK
+from rsr_ros.runtime.synthesis_cache import point_key, SynthesisCache
+from rsr_ros.runtime.worker import OK, SynthesisWorker, WorkerSpec
 
 #: Requests are for points of the simplex grid of this step (whatever τ's grid): synthesis
 #: here takes 2–100 s and tables of up to ~200 MB where a vertiport's q is one 0.05-step, so
@@ -52,9 +55,26 @@ GRID = 0.1
 ADOPT_AFTER_MINUTES = 1
 #: Without forgetting (λ = 1) the estimator's memory is unbounded: the warm-up, in minutes.
 WARMUP_MAX_MINUTES = 60
-#: The worker's limit per synthesis in the experiment (s): generous, because a time-out
-#: depends on the machine's load and the experiment's numbers must not.
-TIME_LIMIT_S = 1800.0
+#: The worker's limit per synthesis in the experiment (wall s).  Most grid points take
+#: 2–17 s of CPU time; a few (the search at its d_max, strategies with ~1 850 memory values)
+#: take 67–106 s and cost more at the changed p than the candidates: those time out, the
+#: runs that asked keep θ/τ over what they hold and do not ask near that point again.  A
+#: point near the limit could time out or not depending on the load (docs/uam.md).
+TIME_LIMIT_S = 60.0
+
+
+def worker_cache(domain, time_limit: float = TIME_LIMIT_S) -> SynthesisCache:
+    """The experiment's synthesis source: one worker process for the domain (requests run in
+    submission order, none superseded), each synthesis limited to ``time_limit`` s."""
+    return SynthesisCache(SynthesisWorker(WorkerSpec(domain.name, domain.config_path,
+                                                     time_limit), supersede=False))
+
+
+def ended_children_cpu() -> float:
+    """CPU seconds of this process's ended children: the worker processes once closed or
+    killed (a timed-out synthesis's CPU time, which its outcome cannot report, included)."""
+    r = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return r.ru_utime + r.ru_stime
 
 
 def warmup_minutes(forgetting: float) -> int:
@@ -271,9 +291,11 @@ def summary(domain, policy: LibraryPolicy, cache, phases: dict, changed) -> dict
     out['adopted_by_phase'] = {ph: sum(lo <= t < hi for _r, t, _k, _q in policy.adoptions)
                                for ph, (lo, hi) in phases.items()}
     syn = cache.stats()
+    out['time_limit_seconds'] = getattr(getattr(cache.source, 'spec', None), 'time_limit', None)
     out.update({'synthesized_points': syn['points'], 'synthesized_strategies': syn['strategies'],
-                'synthesis_failures': syn['failures'],
+                'synthesis_failures': syn['failures'], 'failed_points': syn['failed_points'],
                 'synthesis_cpu_seconds': syn['cpu_seconds'],
+                'synthesis_cpu_seconds_max': syn['cpu_seconds_max'],
                 'synthesis_wall_seconds': syn['wall_seconds']})
     learned = policy.strategies[policy.n_offline:]
     at = sorted(domain.evaluate(st, changed) for st in learned)
