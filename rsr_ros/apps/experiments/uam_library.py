@@ -55,12 +55,13 @@ GRID = 0.1
 ADOPT_AFTER_MINUTES = 1
 #: Without forgetting (λ = 1) the estimator's memory is unbounded: the warm-up, in minutes.
 WARMUP_MAX_MINUTES = 60
-#: The worker's limit per synthesis in the experiment (wall s).  Most grid points take
-#: 2–17 s of CPU time; a few (the search at its d_max, strategies with ~1 850 memory values)
-#: take 67–106 s and cost more at the changed p than the candidates: those time out, the
-#: runs that asked keep θ/τ over what they hold and do not ask near that point again.  A
-#: point near the limit could time out or not depending on the load (docs/uam.md).
-TIME_LIMIT_S = 60.0
+#: The worker's limit per synthesis in the experiment (wall s).  The grid points the runs
+#: ask for took at most 5.8 s of CPU time (2026-12-24), except three B-heavy ones (at
+#: [0.1, 0.6, 0.1, 0.2] the search runs to its cap d_max: 67 s CPU, ~1 850 memory values, a
+#: strategy worse at the changed p than the candidates): those time out, the runs that
+#: asked keep θ/τ over what they hold and do not ask near that point again.  A point near
+#: the limit could time out or not depending on the load (docs/uam.md).
+TIME_LIMIT_S = 30.0
 
 
 def worker_cache(domain, time_limit: float = TIME_LIMIT_S) -> SynthesisCache:
