@@ -1,6 +1,7 @@
 """What every rsr_ros node's ``main`` does: init, spin, clean shutdown, one-line errors."""
 from __future__ import annotations
 
+import os
 import signal
 import sys
 import threading
@@ -17,6 +18,11 @@ from rsr_ros.errors import RsrError, UsageError
 MAX_PARAMS_FILE_BYTES = 1024 * 1024
 #: s between two looks at the stop flag when a node handles SIGINT / SIGTERM itself.
 SIGNAL_POLL_S = 0.1
+#: Environment variable: ``events`` spins the node on rclpy's EventsExecutor (C++: no wait
+#: set rebuilt in Python for every callback); else the SingleThreadedExecutor.  rclpy
+#: 7.1's EventsExecutor cannot call a callback with message info (the recorder's), and its
+#: ``spin()`` never fires steady-clock timers: it is spun with ``spin_once`` here.
+EXECUTOR_ENV = 'RSR_ROS_EXECUTOR'
 
 
 def shutdown() -> None:
@@ -123,6 +129,12 @@ def _after_shutdown(step) -> None:
             raise
 
 
+def make_executor():
+    """The EventsExecutor of rclpy (experimental in rclpy 7.1; see :data:`EXECUTOR_ENV`)."""
+    from rclpy.experimental import EventsExecutor
+    return EventsExecutor()
+
+
 def spin_main(name: str, factory, args=None, run=None, own_signals: bool = False) -> int:
     """Run the node ``factory()`` until SIGINT, SIGTERM or external shutdown: the ``main``
     of every node of the package.
@@ -139,12 +151,19 @@ def spin_main(name: str, factory, args=None, run=None, own_signals: bool = False
 
     ``own_signals``: rclpy installs no handlers; SIGINT and SIGTERM set a flag the spin
     looks at every SIGNAL_POLL_S, and the node is destroyed while its context is still up,
-    so it can still talk (switcher_node cancels its NavigateToPose goal).
+    so it can still talk (switcher_node cancels its NavigateToPose goal).  So it is with
+    the EventsExecutor (:data:`EXECUTOR_ENV`), which logs a callback's exception instead of
+    raising it: no callback may meet a dead context there.
     """
     stop = threading.Event()
-    if own_signals:
+    events = run is None and os.environ.get(EXECUTOR_ENV, '').strip() == 'events'
+    own_signals = own_signals or events
+
+    def own_handlers():
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: stop.set())
+    if own_signals:
+        own_handlers()
     try:
         init(args, handle_signals=not own_signals)
     except UsageError as exc:
@@ -154,7 +173,9 @@ def spin_main(name: str, factory, args=None, run=None, own_signals: bool = False
     code = 0
     # the executor exists before the node: a signal while the node starts must not leave a
     # half-made executor (rclpy.spin makes its own), whose __del__ prints a traceback
-    executor = SingleThreadedExecutor()
+    executor = make_executor() if events else SingleThreadedExecutor()
+    if events:
+        own_handlers()                  # the EventsExecutor installs its own (C++) ones
     try:
         node = factory()
         executor.add_node(node)

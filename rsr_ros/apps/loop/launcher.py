@@ -27,8 +27,9 @@ from rsr_ros.domains.config import config_dir as default_dir
 from rsr_ros.errors import UsageError
 from rsr_ros.runtime import wire
 
-#: nodes.qos.QOS_EVENTS_ENV (not imported: this module needs no rclpy).
-QOS_EVENTS_ENV = 'RSR_ROS_QOS_EVENTS'
+#: nodes.qos.QOS_EVENTS_ENV and nodes.spin.EXECUTOR_ENV (not imported: this module needs
+#: no rclpy).
+QOS_EVENTS_ENV, EXECUTOR_ENV = 'RSR_ROS_QOS_EVENTS', 'RSR_ROS_EXECUTOR'
 
 #: Simulated seconds per wall second of the free-running loop (``rtf`` given).  The
 #: default is lock-step (rsr_ros.nodes.lock_step): sim_node steps on only when switcher_node
@@ -47,6 +48,10 @@ LOCK_STEP_BELIEF = {'lock_step': True, 'use_sim_time': False}
 LOCK_STEP_SWITCHER = {'goal_period': 0.0, 'lock_step': True, 'use_sim_time': False}
 #: The lock-stepped processes' environment: no default QoS-event handlers (nodes.qos).
 LOCK_STEP_ENV = {QOS_EVENTS_ENV: '0'}
+#: The lock-stepped nodes spun on rclpy's EventsExecutor (nodes.spin: the
+#: SingleThreadedExecutor rebuilds its wait set for every callback, most of a node's CPU);
+#: not the recorder: it logs each message's info, which that executor cannot pass.
+EVENTS_EXECUTOR_NODES = ('sim_node', 'belief_node', 'switcher_node')
 #: History depth of the lock-step's streams (publisher and subscriptions): far more than
 #: the readings sim_node may send ahead of the switcher (lock_step.WINDOW_S at 20 Hz).
 LOCK_STEP_DEPTH = 1000
@@ -244,7 +249,9 @@ def run(folder: str, rounds: int, seed: int, rtf: float | None = None,
                                    else {}), **(game or {}).get(node, {})}  # game_params
             cmd = node_command(node, yaml_file if os.path.exists(yaml_file) else None, params)
             logs[node] = open(os.path.join(folder, f'{node}.log'), 'w', encoding='utf-8')
-            procs[node] = subprocess.Popen(cmd, env=env, stdout=logs[node],
+            node_env = {**env, EXECUTOR_ENV: 'events'} if lock and \
+                node in EVENTS_EXECUTOR_NODES else env
+            procs[node] = subprocess.Popen(cmd, env=node_env, stdout=logs[node],
                                            stderr=subprocess.STDOUT)
             if node == 'recorder_node':     # wait until it logs (the sim's latched map)
                 _wait(lambda: (tail.poll(), wire.MAP.absolute in tail.topics)[1], procs,
