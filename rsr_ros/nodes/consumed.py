@@ -14,9 +14,10 @@ from rsr_ros.runtime import wire
 class Consumed:
     """The inputs a node has consumed so far (see the module docstring)."""
 
-    def __init__(self):
-        self.keys = dict.fromkeys(wire.INPUT_KINDS, 0)
-        self.counts = dict.fromkeys(wire.INPUT_KINDS, 0)
+    def __init__(self, extra=()):
+        """``extra``: kinds counted beside the inputs (the library's 'forecast')."""
+        self.keys = dict.fromkeys((*wire.INPUT_KINDS, *extra), 0)
+        self.counts = dict.fromkeys((*wire.INPUT_KINDS, *extra), 0)
         self.trigger = 'start'
 
     def count(self, kind: str, msg) -> None:
@@ -25,9 +26,11 @@ class Consumed:
         self.keys[kind] = wire.message_key(kind, msg, self.counts[kind])
         self.trigger = kind
 
-    def record(self, decision, seq: int) -> str:
-        """The ``/decision`` record of ``decision``, numbered ``seq``, with what it consumed."""
-        return wire.decision_record(decision, seq, consumed=self.keys, trigger=self.trigger)
+    def record(self, decision, seq: int, clock: str | None = None) -> str:
+        """The ``/decision`` record of ``decision``, numbered ``seq``, with what it consumed
+        (and ``clock``, wire.decision_record)."""
+        return wire.decision_record(decision, seq, consumed=self.keys, trigger=self.trigger,
+                                    clock=clock)
 
     def ack(self) -> dict:
         """The lock-step counts: the last pose and battery reading processed (1 + stamp ns,

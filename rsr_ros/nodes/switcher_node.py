@@ -19,6 +19,7 @@ import json
 import math
 import sys
 
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, PoseWithCovarianceStamped
 from nav_msgs.msg import Odometry
 from rclpy.action import ActionClient
@@ -27,21 +28,23 @@ from rclpy.lifecycle import LifecycleNode, LifecycleState, TransitionCallbackRet
 from sensor_msgs.msg import BatteryState
 from std_msgs.msg import Float64MultiArray, Int32, String
 
-from rsr_ros.errors import BundleError, ConfigError, RsrError
+from rsr_ros.errors import ConfigError, RsrError
 from rsr_ros.nodes.belief_node import labelled_array
 from rsr_ros.nodes.consumed import Consumed
 from rsr_ros.nodes.diagnostics import Diagnostics
 from rsr_ros.nodes.goal_output import (ACTION_NAME, ActionGoalOutput, navigate_to_pose,
                                        TopicGoalOutput)
 from rsr_ros.nodes.goal_sources import GoalSources, GRAPH_CHECK_S
-from rsr_ros.nodes.lock_step import Acker
-from rsr_ros.nodes.param_paths import input_file
 from rsr_ros.nodes.parameters import ParameterTable
 from rsr_ros.nodes.qos import (DECISION_QOS, EVENT_QOS, OBSERVATION_QOS, publisher, SENSOR_QOS,
                                STATE_QOS, STATE_SUB_QOS, subscription)
 from rsr_ros.nodes.spin import spin_main
-from rsr_ros.nodes.switcher_parameters import check_parameters, PARAMETERS
+from rsr_ros.nodes.switcher_inputs import OrderedInputs
+from rsr_ros.nodes.switcher_library import SwitcherLibrary
+from rsr_ros.nodes.switcher_parameters import (check_parameters, input_files,
+                                               library_settings, PARAMETERS)
 from rsr_ros.runtime import wire
+from rsr_ros.runtime.horizon import PoseSource
 from rsr_ros.runtime.mission import MissionRuntime
 
 #: Minimum seconds between two warnings of one kind (belief, odom, battery, observation):
@@ -73,14 +76,6 @@ def odom_to_map(tf, x: float, y: float) -> tuple[float, float]:
 def bounds_msg(bounds) -> Float64MultiArray:
     """[lower, upper] labelled "lower|upper"; no data when p is in no S_i (Theorem 1 n/a)."""
     return labelled_array('lower|upper', [] if bounds is None else bounds)
-
-
-def input_files(values: dict) -> tuple[str | None, str | None]:
-    """(bundle, config) of the parameters, resolved and checked (None: the packaged one);
-    at configure, not at start, so a lifecycle manager may configure once they exist."""
-    return (input_file('bundle', values['bundle'], BundleError,
-                       'no such bundle (run `rsr synth` first)') or None,
-            input_file('config', values['config']) or None)
 
 
 class SwitcherNode(LifecycleNode):
@@ -116,6 +111,7 @@ class SwitcherNode(LifecycleNode):
         self._warn_loggers = {}
         self._steady = Clock(clock_type=ClockType.STEADY_TIME)
         self._published = None
+        self._bounds_of = None              # (p, θ/τ, active, bounds) last computed
         self.pose_source, self.odom_frame = values['pose_source'], values['odom_frame']
         self.map_to_odom = tuple(values['map_to_odom'])
         self._goal_msg = None               # the goal last sent (re-sent as it is)
@@ -134,8 +130,18 @@ class SwitcherNode(LifecycleNode):
         self._diagnostics = Diagnostics(self, self._steady)
         self._goal_sources = GoalSources(self, wire.GOAL_POSE.name)    # a second switcher?
         self._seq = 0                       # decisions published
-        self._consumed = Consumed()         # what each decision record says it consumed
-        self._acker = Acker(self, 'switcher_node')     # lock-step (rsr_ros.nodes.lock_step)
+        #: what each decision record says it consumed (with the library: forecasts too)
+        self._consumed = Consumed(('forecast',) if values['library'] else ())
+        #: lock-step: the inputs in the simulator's order (rsr_ros.nodes.switcher_inputs)
+        self._lock = OrderedInputs(self, {
+            'pose': self._on_odom, 'battery': self._on_battery, 'belief': self._on_belief,
+            'observation': self._on_observation, 'navigation': self._on_navigation},
+            self._on_tick, TICK_PERIOD_S, PoseSource(
+                wire.AMCL_POSE.name if self.pose_source == 'amcl' else wire.ODOM.name,
+                self.map_to_odom if self.pose_source == 'odom' else None,
+                self.odom_frame)) if values['lock_step'] else None
+        #: the runtime strategy library's topics and timer (rsr_ros.nodes.switcher_library)
+        self._library = SwitcherLibrary(self, self._lock) if values['library'] else None
         if values['autostart']:
             if self.trigger_configure() != TransitionCallbackReturn.SUCCESS:
                 raise self.configure_error or ConfigError('switcher_node: configure failed')
@@ -150,7 +156,7 @@ class SwitcherNode(LifecycleNode):
                 *input_files(values), now=self._now(),
                 full_reading=values['full_reading'],
                 breach_tolerance=values['breach_tolerance'],
-                restore_on_start=values['restore_on_start'])
+                restore_on_start=values['restore_on_start'], library=library_settings(values))
         except RsrError as exc:
             self.configure_error = exc
             if not values['autostart']:     # else main prints it, once (exit 2)
@@ -167,19 +173,31 @@ class SwitcherNode(LifecycleNode):
             return result
         values = self.params.values()
 
-        def sub(kind, topic, callback, qos):
+        lock = self._lock
+
+        def sub(kind, topic, callback, qos, input_kind):
+            if lock is not None:        # buffered, handled in the simulator's order
+                callback = (lock.offer_belief if input_kind == 'belief' else
+                            lambda msg, k=input_kind: lock.offer(k, msg))
             self._inputs.append(subscription(self, kind, topic.name, callback, qos))
-        sub(Float64MultiArray, wire.BELIEF, self._on_belief, STATE_SUB_QOS)
+        sub(Float64MultiArray, wire.BELIEF, self._on_belief, STATE_SUB_QOS, 'belief')
         if self.pose_source == 'amcl':
-            sub(PoseWithCovarianceStamped, wire.AMCL_POSE, self._on_odom, SENSOR_QOS)
+            sub(PoseWithCovarianceStamped, wire.AMCL_POSE, self._on_odom, SENSOR_QOS, 'pose')
         else:
-            sub(Odometry, wire.ODOM, self._on_odom, SENSOR_QOS)
-        sub(BatteryState, wire.BATTERY_STATE, self._on_battery, SENSOR_QOS)
-        sub(String, wire.HUMAN_OBSERVATION, self._on_observation, OBSERVATION_QOS)
-        sub(String, wire.NAVIGATION_STATUS, self._on_navigation, OBSERVATION_QOS)
-        self._timers.append(self.create_timer(TICK_PERIOD_S, self._on_tick))
+            sub(Odometry, wire.ODOM, self._on_odom, SENSOR_QOS, 'pose')
+        sub(BatteryState, wire.BATTERY_STATE, self._on_battery, SENSOR_QOS, 'battery')
+        sub(String, wire.HUMAN_OBSERVATION, self._on_observation, OBSERVATION_QOS,
+            'observation')
+        sub(String, wire.NAVIGATION_STATUS, self._on_navigation, OBSERVATION_QOS,
+            'navigation')
+        if lock is None:                # lock-step: ticked on the inputs' clock
+            self._timers.append(self.create_timer(TICK_PERIOD_S, self._on_tick))
         self._timers.append(self.create_timer(GRAPH_CHECK_S, self._check_goal_sources,
                                               clock=self._steady))
+        if self._library is not None:     # belief_forecast in, the worker's poll timer
+            sub, timer = self._library.activate()
+            self._inputs.append(sub)
+            self._timers.append(timer)
         if values['goal_period'] > 0.0:
             self._timers.append(self.create_timer(
                 values['goal_period'], lambda: self._resend('period'), clock=self._steady))
@@ -195,6 +213,8 @@ class SwitcherNode(LifecycleNode):
         self._published = None          # publish the goal and state again
         self._publish_state()
         self._publish_diagnostics()
+        if lock is not None:
+            lock.ack()                  # the start: goal and horizon (mark 0)
         return result
 
     def on_deactivate(self, state: LifecycleState) -> TransitionCallbackReturn:
@@ -211,7 +231,10 @@ class SwitcherNode(LifecycleNode):
         return super().on_deactivate(state)
 
     def on_cleanup(self, state: LifecycleState) -> TransitionCallbackReturn:
-        """Drop the runtime (a new configure loads the bundle again)."""
+        """Drop the runtime, ending its library's worker (a new configure loads the bundle
+        again)."""
+        if self.runtime is not None and self.runtime is not self._injected:
+            self.runtime.close()
         self.runtime = None
         return TransitionCallbackReturn.SUCCESS
 
@@ -230,6 +253,8 @@ class SwitcherNode(LifecycleNode):
 
     def destroy_node(self):
         self._output.destroy()
+        if self.runtime is not None and self.runtime is not self._injected:
+            self.runtime.close()        # the library's worker process (nothing without)
         return super().destroy_node()
 
     def _apply(self, values: dict, names=()) -> None:
@@ -244,7 +269,17 @@ class SwitcherNode(LifecycleNode):
 
     # -- inputs -----------------------------------------------------------------------
     def _now(self) -> float:
+        """The node clock, or under lock-step the simulated time of the inputs handled."""
+        if self._lock is not None:
+            return self._lock.now()
         return self.get_clock().now().nanoseconds * 1e-9
+
+    def _stamp(self) -> Time:
+        """A header stamp of :meth:`_now` (the node clock, or the inputs' simulated time)."""
+        if self._lock is None:
+            return self.get_clock().now().to_msg()
+        sec, nanosec = wire.stamp_parts(self._now())
+        return Time(sec=sec, nanosec=nanosec)
 
     def _on_belief(self, msg: Float64MultiArray) -> None:
         self._consumed.count('belief', msg)
@@ -254,6 +289,8 @@ class SwitcherNode(LifecycleNode):
             self._warn('belief', f'ignoring belief: {exc}; keeping the last valid one')
             return
         self._handle('belief', self.runtime.on_belief(p, self._now()))
+        if self._library is not None:
+            self._library.on_belief(msg)    # lock-step: its forecast right after it
 
     def _on_odom(self, msg) -> None:
         """A pose (Odometry or PoseWithCovarianceStamped, by ``pose_source``)."""
@@ -309,7 +346,7 @@ class SwitcherNode(LifecycleNode):
         """Publish the current goal again, freshly stamped."""
         if self._goal_msg is None or not self.active:
             return
-        self._goal_msg.header.stamp = self.get_clock().now().to_msg()
+        self._goal_msg.header.stamp = self._stamp()
         if self._output.resend(self._goal_msg, reason):
             self.resends[reason] += 1
 
@@ -332,10 +369,11 @@ class SwitcherNode(LifecycleNode):
             wire.battery_percent(msg), self._now(), wire.battery_stamp(msg), self._rate_clock()))
 
     def _rate_clock(self) -> float | None:
-        """The receiver's clock for battery charge rates: None (the node clock) under
-        use_sim_time, where /clock is the physics' time; else the steady clock (a robot's
-        system time may step; docs/robot_contract.md)."""
-        if self.get_clock().ros_time_is_active:
+        """The receiver's clock for battery charge rates: None (:meth:`_now`) under
+        use_sim_time, where /clock is the physics' time, and under lock-step, where the
+        simulator's time is the inputs' own; else the steady clock (a robot's system time
+        may step; docs/robot_contract.md)."""
+        if self._lock is not None or self.get_clock().ros_time_is_active:
             return None
         return self._steady.now().nanoseconds * 1e-9
 
@@ -367,19 +405,16 @@ class SwitcherNode(LifecycleNode):
         (``switcher_node.odom``, ...): a flood of bad odometry cannot hide a bad belief.
         """
         self.rejected[kind] += 1
-        self._ack()
         if kind not in self._warn_loggers:
             self._warn_loggers[kind] = self.get_logger().get_child(kind)
         self._warn_loggers[kind].warning(text, throttle_duration_sec=WARN_THROTTLE_S,
                                          throttle_time_source_type=self._steady)
 
-    def _ack(self) -> None:
-        """Lock-step: what was consumed (sent after the goal it caused went out)."""
-        self._acker.ack(self._consumed.ack())
-
     def _publish_decision(self, d) -> None:
-        """``/decision``: the runtime's record of one decision, numbered for replay."""
-        self._decision_pub.publish(String(data=self._consumed.record(d, self._seq)))
+        """``/decision``: the runtime's record of one decision, numbered for replay (the
+        start record says when the clock was the inputs' stamps: lock-step)."""
+        clock = wire.INPUT_CLOCK if self._seq == 0 and self._lock is not None else None
+        self._decision_pub.publish(String(data=self._consumed.record(d, self._seq, clock)))
         self._seq += 1
 
     def _handle(self, kind: str, update) -> None:
@@ -401,8 +436,14 @@ class SwitcherNode(LifecycleNode):
             else:
                 self.get_logger().debug(f'{d.state} --{d.input_name}/{d.output_name}--> '
                                         f'{d.state_next}: {d.reason}')
-        self._publish_diagnostics()
-        self._ack()
+        if self._library is not None:
+            self._library.publish(update.library)
+            self._library.after_input()     # a hold began: the lock-step's horizon is now
+        if self._lock is None or update.decisions or update.warning or update.rejected \
+                or kind == 'tick':      # lock-step: a level changes only with these
+            self._publish_diagnostics()
+        if self._lock is not None:      # after the goal the decisions caused went out
+            self._lock.handled(bool(update.decisions))
 
     def _publish_diagnostics(self) -> None:
         """``/diagnostics``: one status per robot-contract concern (battery input,
@@ -416,11 +457,16 @@ class SwitcherNode(LifecycleNode):
     def _publish_state(self) -> None:
         """Publish goal, goal room, active strategy and bounds when any of them changed."""
         rt = self.runtime
-        goal, active, bounds = rt.goal, rt.active, rt.bounds()
+        goal, active, p = rt.goal, rt.active, rt.current_p()
+        cached = self._bounds_of            # Theorem 1 changes only with p, θ/τ and ρ
+        if cached is None or cached[0] is not p or cached[1] is not rt.switcher or \
+                cached[2] != active:
+            self._bounds_of = cached = (p, rt.switcher, active, rt.bounds())
+        bounds = cached[3]
         last = self._published or (None, None, ())
         if goal != last[0]:
             msg = PoseStamped()
-            msg.header.stamp = self.get_clock().now().to_msg()
+            msg.header.stamp = self._stamp()
             msg.header.frame_id = self.frame_id
             msg.pose.position.x, msg.pose.position.y = goal.x, goal.y
             yaw = goal_yaw(rt.fp, goal.node)

@@ -72,9 +72,9 @@ MAP_MARKERS = Topic('map_markers', 'visualization_msgs/msg/MarkerArray')
 MARKERS = Topic('markers', 'visualization_msgs/msg/MarkerArray')
 TF = Topic('/tf', 'tf2_msgs/msg/TFMessage')
 TF_STATIC = Topic('/tf_static', 'tf2_msgs/msg/TFMessage')
-#: The strategy library's outcomes (JSON records, :func:`library_record`) and the beliefs that
-#: can hold at the next round start (a c × n array, :func:`forecast_fields`); the ROS wiring
-#: of the library adds them to TOPICS.
+#: The strategy library's outcomes (JSON records, :func:`library_record`; switcher_node) and
+#: the beliefs that can hold at the next round start (a c × n array, :func:`forecast_fields`;
+#: belief_node): recorded, so that replay re-checks the strategies and feeds the forecasts.
 STRATEGY_LIBRARY = Topic('strategy_library', 'std_msgs/msg/String')
 BELIEF_FORECAST = Topic('belief_forecast', 'std_msgs/msg/Float64MultiArray')
 #: Every topic of the loop (README.md "Topics" and docs/ros.md table them; test_names.py
@@ -82,7 +82,7 @@ BELIEF_FORECAST = Topic('belief_forecast', 'std_msgs/msg/Float64MultiArray')
 TOPICS = (CLOCK, ODOM, AMCL_POSE, BATTERY_STATE, HUMAN_OBSERVATION, HUMAN_TRUTH, BELIEF,
           BELIEF_POSTERIOR, GOAL_POSE, GOAL_ROOM, ACTIVE_STRATEGY, BOUNDS, SWITCH_EVENT,
           DECISION, NAVIGATION_STATUS, DIAGNOSTICS, LOCK_STEP, CMD_VEL, SCAN, MAP, MAP_MARKERS,
-          MARKERS, TF, TF_STATIC)
+          MARKERS, TF, TF_STATIC, STRATEGY_LIBRARY, BELIEF_FORECAST)
 #: What the recorder logs by default (absolute names): every topic of the loop but the
 #: diagnostics and the lock-step acknowledgements.
 RECORDED_TOPICS = tuple(t.absolute for t in TOPICS if t.recorded)
@@ -112,16 +112,13 @@ QUOTE = 40
 BELIEF_SEQ_PREFIX = 'seq:'
 #: A sequence number has at most this many digits (int64).
 MAX_SEQ_DIGITS = 18
-#: Nodes whose acknowledgements gate the simulator in lock-step, and the counts they carry.
-LOCK_STEP_NODES = ('switcher_node', 'belief_node')
-LOCK_STEP_KEYS = ('pose', 'battery', 'observation', 'belief')
 #: Nanoseconds per second: a header stamp's ``nanosec`` is below it.
 NS_PER_S = 1_000_000_000
 
 
 class WireError(UsageError, ValueError):
     """A message not in its wire format (observation, belief, decision record, navigation
-    status, lock-step acknowledgement); the message names the problem."""
+    status, lock-step message); the message names the problem."""
 
 
 def room_labels(labels) -> tuple[str, ...]:
@@ -188,7 +185,7 @@ def parse_stamped_observation(text) -> Observation:
                         f'{MAX_OBSERVATION_CHARS} characters')
     if not text.lstrip().startswith('{'):
         return Observation(*parse_observation(text))
-    if _depth(text) > 1:
+    if json_depth(text) > 1:
         raise WireError(f'observation {text[:QUOTE]!r} is not a flat JSON object')
     try:
         rec = json.loads(text)
@@ -348,6 +345,19 @@ def stamp_ns(msg) -> int:
     return int(msg.header.stamp.sec) * NS_PER_S + int(msg.header.stamp.nanosec)
 
 
+def stamp_parts(seconds: float) -> tuple[int, int]:
+    """(sec, nanosec) of a ``builtin_interfaces/Time`` for ``seconds`` (the simulator's
+    stamps: a time in a JSON message maps to the same nanoseconds as its header stamp)."""
+    sec = int(math.floor(seconds))
+    return sec, min(999_999_999, int(round((seconds - sec) * 1e9)))
+
+
+def seconds_ns(seconds: float) -> int:
+    """:func:`stamp_parts` as integer nanoseconds."""
+    sec, nanosec = stamp_parts(seconds)
+    return sec * NS_PER_S + nanosec
+
+
 def battery_stamp(msg) -> float | None:
     """A ``BatteryState``'s header stamp (s), which the battery gate checks against the
     receiver's clock; None when unstamped, NaN when it is not a time (nanosec ≥ 10⁹: the
@@ -380,8 +390,13 @@ def message_key(kind: str, msg, count: int):
 
 
 # -- decision records -----------------------------------------------------------------------
+#: A start record's ``clock`` when the switcher ran lock-stepped: its clock was the inputs'
+#: own stamps (replay feeds them at those, ``rsr_ros.logs.runlog.retimed``).
+INPUT_CLOCK = 'inputs'
+
+
 def decision_record(decision, seq: int, stamp: float | None = None, consumed=None,
-                    trigger: str | None = None) -> str:
+                    trigger: str | None = None, clock: str | None = None) -> str:
     """The JSON text of ``/decision`` for one runtime ``Decision`` (std_msgs/String.data):
     ``seq`` (0-based count of decisions), ``stamp`` (sim s, the decision's time), and the
     decision's fields (``Decision.as_dict``: kind, g, e, a, g_next, state names, previous,
@@ -389,17 +404,19 @@ def decision_record(decision, seq: int, stamp: float | None = None, consumed=Non
     p (the belief used, or null)).  A node adds ``consumed`` (per input kind, the
     :func:`message_key` of the last message it received) and ``trigger`` (the kind of the
     input being handled), so that replay can feed the inputs in the order the node
-    consumed them."""
+    consumed them; and ``clock`` (a start record's: :data:`INPUT_CLOCK` under lock-step)."""
     d = decision.as_dict() if hasattr(decision, 'as_dict') else dict(decision)
     if consumed is not None:
         d['consumed'] = dict(consumed)
         d['trigger'] = trigger
+    if clock is not None:
+        d['clock'] = str(clock)
     d['seq'] = int(seq)
     d['stamp'] = float(d['time'] if stamp is None else stamp)
     return json.dumps(d, sort_keys=True, allow_nan=False)
 
 
-def _depth(text: str) -> int:
+def json_depth(text: str) -> int:
     """Bracket nesting depth of a JSON text (strings included: an upper bound)."""
     b = np.frombuffer(text.encode('utf-8', 'replace'), dtype=np.uint8)
     step = np.isin(b, (ord('{'), ord('['))).astype(np.int64) \
@@ -413,7 +430,7 @@ def parse_decision_record(text, what: str = 'decision record') -> dict:
     recurses into it)."""
     if not isinstance(text, str):
         raise WireError(f'{what} must be a string, got {type(text).__name__}')
-    if _depth(text) > MAX_RECORD_DEPTH:
+    if json_depth(text) > MAX_RECORD_DEPTH:
         raise WireError(f'{what} {text[:QUOTE]!r}… is nested deeper than {MAX_RECORD_DEPTH}')
     try:
         rec = json.loads(text)
@@ -457,7 +474,7 @@ def parse_navigation_status(text) -> dict:
     """The dict of a ``navigation_status`` text; WireError naming what is wrong (a goal or
     stamp that is not a finite number, a negative stamp, a reason that is not text)."""
     if not isinstance(text, str) or len(text) > MAX_NAVIGATION_CHARS \
-            or _depth(text) > MAX_RECORD_DEPTH:
+            or json_depth(text) > MAX_RECORD_DEPTH:
         raise WireError(f'navigation status {str(text)[:QUOTE]!r} is not a flat JSON text '
                         f'of at most {MAX_NAVIGATION_CHARS} characters')
     try:
@@ -472,39 +489,4 @@ def parse_navigation_status(text) -> dict:
         raise WireError(f'navigation status {text[:QUOTE]!r} needs stamp (s >= 0), goal '
                         f'{{x, y}} (finite m), status in {NAVIGATION_STATUSES} and a text '
                         f'reason')
-    return rec
-
-
-# -- lock-step acknowledgements -------------------------------------------------------------
-def format_ack(node: str, counts: dict) -> str:
-    """The JSON text (std_msgs/String.data) of a lock-step acknowledgement: ``{"node",
-    "pose", "battery", "observation", "belief"}`` — the last pose / battery reading
-    ``node`` has processed (1 + its header stamp in ns; 0: none), how many observations,
-    and the sequence number of the last belief it consumed (the switcher) or published
-    (belief_node); absent keys are 0."""
-    if node not in LOCK_STEP_NODES:
-        raise WireError(f'lock-step node {node!r} is not one of {LOCK_STEP_NODES}')
-    rec = {'node': node}
-    for key in LOCK_STEP_KEYS:
-        value = counts.get(key, 0)
-        rec[key] = int(value) if isinstance(value, int) and not isinstance(value, bool) else 0
-    return json.dumps(rec, sort_keys=True)
-
-
-def parse_ack(text) -> dict:
-    """A lock-step acknowledgement as a dict (all LOCK_STEP_KEYS, ints >= 0, and node);
-    WireError naming what is wrong."""
-    if not isinstance(text, str) or len(text) > MAX_OBSERVATION_CHARS or _depth(text) > 1:
-        raise WireError(f'lock-step ack {str(text)[:QUOTE]!r} is not a flat JSON text')
-    try:
-        rec = json.loads(text)
-    except ValueError as exc:
-        raise WireError(f'lock-step ack {text[:QUOTE]!r} is not JSON: {exc}') from None
-    if not isinstance(rec, dict) or rec.get('node') not in LOCK_STEP_NODES:
-        raise WireError(f'lock-step ack {text[:QUOTE]!r} needs "node" in {LOCK_STEP_NODES}')
-    for key in LOCK_STEP_KEYS:
-        value = rec.setdefault(key, 0)
-        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
-            raise WireError(f'lock-step ack {text[:QUOTE]!r}: {key} must be an integer '
-                            f'>= 0')
     return rec

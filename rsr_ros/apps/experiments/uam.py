@@ -1,12 +1,13 @@
 """The UAM experiment of paper §V-B (Fig. 4): runtime estimator, τ/θ, simulation.
 
-Three policies run on the same sampled request streams (common random numbers), each
+Four policies run on the same sampled request streams (common random numbers), each
 vectorised over the runs: *switching* (Dirichlet estimate with forgetting → τ picks the
 candidate strategy of least evaluated cost → θ of ``rsr_ros.core.switching`` lets it switch
-only after all three goals were met), *re-synthesis* (the search re-run at the true p at
-every change) and *uninformed* (the p-independent GR(1) strategy).  The cost is not
-linear in p (no Assumption 2), so there are no Theorem-1 bounds here.  The figure is drawn
-by ``rsr_ros.apps.plots.uam``.
+only after all three goals were met), *library* (switching over the candidates and the
+strategies a runtime library synthesizes at the estimate during the run, in a worker
+process: ``rsr_ros.apps.experiments.uam_library``), *re-synthesis* (the search re-run at the
+true p at every change) and *uninformed* (the p-independent GR(1) strategy).  The cost is
+not linear in p (no Assumption 2): no Theorem-1 bounds here.  Figure: ``apps.plots.uam``.
 """
 from __future__ import annotations
 
@@ -15,6 +16,8 @@ import time
 
 import numpy as np
 
+from rsr_ros.apps.experiments import uam_library
+from rsr_ros.apps.experiments.uam_liveness import library_bound, loop_bounds
 from rsr_ros.apps.plots.uam import plot
 from rsr_ros.bundle import format as bundles
 from rsr_ros.core.controller import SwitchedController
@@ -25,8 +28,9 @@ from rsr_ros.domains.synthesis import is_stale
 from rsr_ros.domains.uam.bundle import verified
 from rsr_ros.domains.uam.game import HOLD, NONE, probability, VERTIPORTS
 from rsr_ros.errors import ConfigError, VerificationError
+from rsr_ros.runtime.synthesis_cache import SynthesisCache
 
-POLICIES = ('switching', 're-synthesis', 'uninformed')
+POLICIES = ('switching', 'library', 're-synthesis', 'uninformed')
 #: Estimates closer than this to the simplex boundary are clipped into it before rounding.
 GRID_EPS = 1e-12
 #: Vertiports: inputs and outputs 0..N_PORTS-1 name one; input NONE, output HOLD follow.
@@ -138,39 +142,6 @@ class Setup:
     def phases(self) -> dict:
         return {'before': (0, self.change_at), 'during': (self.change_at, self.return_at),
                 'after': (self.return_at, self.minutes)}
-
-
-def wait_bound(node_state: np.ndarray, src: np.ndarray, dst: np.ndarray, F: np.ndarray) -> int:
-    """Longest run of consecutive loop nodes outside F (a goal's worst-case unmet stretch).
-
-    Finite iff the loop, restricted to nodes outside F, is acyclic (which the checker's
-    GF F verdict implies here: the environment has no liveness assumptions).
-    """
-    out = ~F[node_state]
-    keep = out[src] & out[dst]
-    s, d = src[keep], dst[keep]
-    length = out.astype(np.int64)
-    for _ in range(len(node_state) + 1):
-        nxt = length.copy()
-        np.maximum.at(nxt, s, length[d] + 1)
-        if np.array_equal(nxt, length):
-            return int(length.max(initial=0))
-        length = nxt
-    raise VerificationError('a goal can stay unmet forever in this loop')
-
-
-def loop_bounds(domain, strategies, switched: bool) -> list[int]:
-    """Per goal: the worst-case minutes unmet, for θ-switching among ``strategies`` (or one)."""
-    from rsr_ros.core.check import strategy_loop
-    game, spec = domain.game, domain.spec
-    if switched:
-        from rsr_ros.core.verify_switching import switched_loop
-        lp = switched_loop(game, spec, strategies, [domain.win] * len(strategies))
-        if not lp.ok:
-            raise VerificationError(f'switched loop fails: {lp.result.message}')
-        return [wait_bound(lp.state, lp.src, lp.dst, F) for F in spec.guarantees]
-    ns, src, dst, _bad, _m = strategy_loop(game, spec, strategies[0])
-    return [wait_bound(ns, src, dst, F) for F in spec.guarantees]
 
 
 class _Fixed:
@@ -292,15 +263,45 @@ def series(sim: dict, P: np.ndarray, window: int) -> np.ndarray:
 
 
 def run(domain, out_png: str, summary_path: str, runs: int | None = None,
-        seed: int | None = None, bundle_path: str | None = None, progress=None) -> dict:
-    """The whole experiment; writes the figure and the summary JSON, returns the summary."""
+        seed: int | None = None, bundle_path: str | None = None, progress=None,
+        library: dict | None = None, synthesis: SynthesisCache | None = None) -> dict:
+    """The whole experiment; writes the figure and the summary JSON, returns the summary.
+
+    ``library``: keywords of the library policy (``uam_library.LibraryPolicy``: distance_tv,
+    grid, cap, adopt_after), default its constants; ``synthesis``: where its strategies come
+    from (default a worker process for the domain, started here and ended at the end).
+    """
     say = progress or (lambda _msg: None)
     t_start = time.perf_counter()
     setup = Setup(domain.experiment_cfg, domain.candidates)
-    runs = setup.runs if runs is None else runs
+    setup.runs = runs = setup.runs if runs is None else runs
     seed = setup.seed if seed is None else seed
-    setup.runs = runs
     b, strategies, uni = load_strategies(domain, bundle_path, say)
+    cpu0 = uam_library.ended_children_cpu()
+    cache = synthesis or uam_library.worker_cache(domain)     # starts now: it builds the game
+    try:
+        summary = _run(domain, setup, b, strategies, uni, cache, library or {}, runs, seed,
+                       say)
+    finally:
+        if synthesis is None:
+            cache.close()
+    if synthesis is None:                   # the worker processes, killed ones too
+        summary['library']['worker_cpu_seconds'] = round(
+            uam_library.ended_children_cpu() - cpu0, 2)
+    summary['figure'] = out_png
+    plot(out_png, summary.pop('_plot'), runs)
+    summary['wall_seconds'] = round(time.perf_counter() - t_start, 2)
+    with open(summary_path, 'w', encoding='utf-8') as fh:
+        json.dump(summary, fh, indent=2)
+        fh.write('\n')
+    if summary['violations']['total']:
+        raise VerificationError(f'{summary["violations"]["total"]} safety/liveness violations '
+                                f'in the runs (see {summary_path})')
+    return summary
+
+
+def _run(domain, setup, b, strategies, uni, cache, library, runs, seed, say) -> dict:
+    """The policies' simulations and the summary (its ``_plot`` entry: the figure's data)."""
     P = setup.true_p()
     say('re-synthesis: the same search at the true p of each phase')
     t = time.perf_counter()
@@ -308,7 +309,6 @@ def run(domain, out_png: str, summary_path: str, runs: int | None = None,
     resynth_seconds = (time.perf_counter() - t) / 2
     for st, what in ((re_p0, 're-synthesis at p0'), (re_p1, 're-synthesis at the changed p')):
         verified(domain, st, what)
-    phase_of = lambda tt: int(setup.change_at <= tt < setup.return_at)   # noqa: E731
     say('worst-case unmet stretches of every closed loop (for the run checks)')
     bounds = {'switching': loop_bounds(domain, strategies, switched=True),
               'uninformed': loop_bounds(domain, [uni], switched=False)}
@@ -319,33 +319,33 @@ def run(domain, out_png: str, summary_path: str, runs: int | None = None,
     arrivals = (u[:, :, None] >= np.cumsum(P, axis=1)[:, None, :N_PORTS]).sum(axis=2)
     costs = CostTable(domain, strategies, domain.search.cost_grid)
     winning = [b.winning(i) for i in range(len(strategies))]
-    sims, sw = {}, None
+    sims, sw, lib = {}, None, None
     for name in POLICIES:
         say(f'simulating {name}: {runs} runs × {setup.minutes} minutes')
         t = time.perf_counter()
         if name == 'switching':
-            sw = _Switching(domain, strategies, winning, costs, setup, runs)
-            pol = sw
+            sw = pol = _Switching(domain, strategies, winning, costs, setup, runs)
+        elif name == 'library':
+            lib = pol = uam_library.LibraryPolicy(
+                domain, b, strategies, winning, costs,
+                DirichletEstimator(setup.prior, setup.forgetting, runs), cache,
+                uam_library.warmup_minutes(setup.forgetting), **library)
         elif name == 're-synthesis':
-            pol = _Fixed([re_p0, re_p1], phase_of)
+            pol = _Fixed([re_p0, re_p1], lambda tt: int(setup.change_at <= tt < setup.return_at))
         else:
             pol = _Fixed([uni], lambda _t: 0)
         sims[name] = simulate(domain, pol, arrivals)
         sims[name]['seconds'] = time.perf_counter() - t
+    say(f'liveness bound of the library policy over its {len(lib.strategies)} strategies')
+    bounds['library'] = library_bound(domain, lib.strategies, lib.winning)
     curves = {name: series(sims[name], P, setup.window) for name in POLICIES}
-    estimate = np.array(sw.estimates)
-    first_run = [s for s in sw.switch_times if s[0] == 0]
-    plot(out_png, P, curves, estimate, first_run, setup.runs)
     summary = _summary(domain, setup, b, sims, bounds, sw, costs, P, seed, re_p0, re_p1, uni,
                        strategies, resynth_seconds)
-    summary['figure'] = out_png
-    summary['wall_seconds'] = round(time.perf_counter() - t_start, 2)
-    with open(summary_path, 'w', encoding='utf-8') as fh:
-        json.dump(summary, fh, indent=2)
-        fh.write('\n')
-    if summary['violations']['total']:
-        raise VerificationError(f'{summary["violations"]["total"]} safety/liveness violations '
-                                f'in the runs (see {summary_path})')
+    summary['library'] = uam_library.summary(domain, lib, cache, setup.phases(),
+                                             setup.changed)
+    summary['_plot'] = {'P': P, 'curves': curves, 'estimate': np.array(sw.estimates),
+                        'switches': [s for s in sw.switch_times if s[0] == 0],
+                        'adoptions': [a[1] for a in lib.adoptions if a[0] == 0]}
     return summary
 
 

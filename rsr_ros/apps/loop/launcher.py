@@ -4,9 +4,10 @@ Discovery: the processes get ``ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST`` (a demo
 this machine) and the user's ``ROS_DOMAIN_ID`` if one is set — never overridden — else one
 of their own (from the pid, 1..100).  The log is never overwritten: a folder that already
 holds ``run.mcap`` is refused.  Order:
-sim_node (its /clock then runs), the recorder (``use_sim_time``: everything it logs has a
-sim-time stamp, so latched messages must arrive after the first /clock), then belief_node
-and switcher_node (``use_sim_time``).  Progress is read from the recorder's own file: it
+sim_node (its /clock then runs at time 0), the recorder (``use_sim_time``: everything it
+logs has a sim-time stamp; the launcher waits until it has logged the sim's latched map),
+then belief_node and switcher_node (``use_sim_time``; under lock-step they take simulated
+time from their inputs' stamps instead).  Progress is read from the recorder's own file: it
 closes a chunk every ``flush_period``, and :class:`LogTail` counts the ``seen`` observations
 in the complete chunks.  After N of them: SIGINT the sim (no new inputs), let the pipeline
 drain, SIGINT belief and switcher, then the recorder (it finalises the file); every process
@@ -26,6 +27,10 @@ from rsr_ros.domains.config import config_dir as default_dir
 from rsr_ros.errors import UsageError
 from rsr_ros.runtime import wire
 
+#: nodes.qos.QOS_EVENTS_ENV and nodes.spin.EXECUTOR_ENV (not imported: this module needs
+#: no rclpy).
+QOS_EVENTS_ENV, EXECUTOR_ENV = 'RSR_ROS_QOS_EVENTS', 'RSR_ROS_EXECUTOR'
+
 #: Simulated seconds per wall second of the free-running loop (``rtf`` given).  The
 #: default is lock-step (rsr_ros.nodes.lock_step): sim_node steps on only when switcher_node
 #: and belief_node have acknowledged its last outputs, so the decisions and the times to
@@ -35,15 +40,55 @@ REAL_TIME_FACTOR = 20.0
 #: ≈ 110 s sim; lock-step runs ≈ 10-30× on an idle-to-busy 2-core machine).
 LOCK_STEP_WALL_PER_ROUND_S = 120.0
 #: In lock-step belief_node holds a sighting's belief until the switcher has processed the
-#: sighting (its periodic re-publication stays: it only refreshes the same p), and the
-#: switcher re-sends its goal on change only (a wall-clock re-send would reach the sim at
-#: load-dependent sim times).
-LOCK_STEP_BELIEF = {'lock_step': True}
-LOCK_STEP_SWITCHER = {'goal_period': 0.0}
+#: sighting and re-publishes where sim_node marks it due; the switcher handles its inputs in
+#: the simulator's order and re-sends its goal on change only (sim_node takes goals from its
+#: acknowledgements, so a wall-clock re-send would change nothing but the log).  Both take
+#: simulated time from the inputs' stamps: they need no /clock (one wake-up less per step).
+LOCK_STEP_BELIEF = {'lock_step': True, 'use_sim_time': False}
+LOCK_STEP_SWITCHER = {'goal_period': 0.0, 'lock_step': True, 'use_sim_time': False}
+#: The lock-stepped processes' environment: no default QoS-event handlers (nodes.qos).
+LOCK_STEP_ENV = {QOS_EVENTS_ENV: '0'}
+#: The lock-stepped nodes spun on rclpy's EventsExecutor (nodes.spin: the
+#: SingleThreadedExecutor rebuilds its wait set for every callback, most of a node's CPU);
+#: not the recorder: it logs each message's info, which that executor cannot pass.
+EVENTS_EXECUTOR_NODES = ('sim_node', 'belief_node', 'switcher_node')
+#: History depth of the lock-step's streams (publisher and subscriptions): far more than
+#: the readings sim_node may send ahead of the switcher (lock_step.WINDOW_S at 20 Hz).
+LOCK_STEP_DEPTH = 1000
+#: Lock-step: no reading may be lost, so the switcher's sensor subscriptions (best effort
+#: for robots) are RELIABLE with a deep history, and so are sim_node's publishers and the
+#: recorder's subscriptions of them (the qos_overrides parameters of every node).
+LOCK_STEP_QOS = {
+    'sim_node': {f'qos_overrides.{t.absolute}.publisher.depth': LOCK_STEP_DEPTH
+                 for t in (wire.AMCL_POSE, wire.ODOM, wire.BATTERY_STATE)},
+    # latched: a recorder that subscribes after belief_node's first beliefs still gets them
+    'belief_node': {f'qos_overrides.{t.absolute}.publisher.depth': LOCK_STEP_DEPTH
+                    for t in (wire.BELIEF, wire.BELIEF_FORECAST)},
+    'switcher_node': {
+        **{f'qos_overrides./{t.name}.subscription.{policy}': value
+           for t in (wire.AMCL_POSE, wire.ODOM, wire.BATTERY_STATE, wire.BELIEF)
+           for policy, value in (('reliability', 'reliable'), ('depth', LOCK_STEP_DEPTH))}},
+    'recorder_node': {f'qos_overrides.{topic}.subscription.depth': LOCK_STEP_DEPTH
+                      for topic in (wire.AMCL_POSE.absolute, wire.ODOM.absolute,
+                                    wire.BATTERY_STATE.absolute,
+                                    wire.DECISION.absolute, wire.BELIEF.absolute,
+                                    wire.HUMAN_OBSERVATION.absolute,
+                                    wire.NAVIGATION_STATUS.absolute,
+                                    wire.STRATEGY_LIBRARY.absolute,
+                                    wire.BELIEF_FORECAST.absolute)},
+}
+#: The runtime strategy library in the loop (switcher_node's ``library`` parameters): under
+#: lock-step deterministic (an adoption at the first legal switching point after its
+#: request, whatever the load), free-running adopted when ready.
+LIBRARY_SWITCHER = {'library': True}
+LIBRARY_MODE = {True: 'deterministic', False: 'free'}      # by lock-step
 #: Recorded topics (wire.RECORDED_TOPICS) the demo leaves out: /scan (1.4 kB at 5 Hz,
-#: ~20 MB per 30 rounds), TF (tf2_msgs is not pip-installable), the belief posterior, and
-#: cmd_vel (nothing drives the demo's robot but its navigator).
-NOT_RECORDED = (wire.SCAN, wire.TF, wire.TF_STATIC, wire.BELIEF_POSTERIOR, wire.CMD_VEL)
+#: ~20 MB per 30 rounds), TF (tf2_msgs is not pip-installable), the belief posterior,
+#: cmd_vel (nothing drives the demo's robot but its navigator), /odom (the switcher,
+#: replay and calibration read /amcl_pose) and /clock (the log's times are simulated time
+#: already): each stream at 20 Hz is a fifth of the recorder's work.
+NOT_RECORDED = (wire.SCAN, wire.TF, wire.TF_STATIC, wire.BELIEF_POSTERIOR, wire.CMD_VEL,
+                wire.ODOM, wire.CLOCK)
 #: Topics the recorder logs in the demo.
 TOPICS = [t for t in wire.RECORDED_TOPICS if t not in {n.absolute for n in NOT_RECORDED}]
 #: sim_node holds simulated time at 0 until these subscriptions exist: every input of the
@@ -52,8 +97,9 @@ TOPICS = [t for t in wire.RECORDED_TOPICS if t not in {n.absolute for n in NOT_R
 WAIT_FOR_SUBSCRIBERS = ','.join(f'{topic.absolute}:{count}' for topic, count in (
     (wire.AMCL_POSE, 2), (wire.BATTERY_STATE, 2), (wire.HUMAN_OBSERVATION, 3), (wire.BELIEF, 2),
     (wire.GOAL_POSE, 2), (wire.DECISION, 1), (wire.ACTIVE_STRATEGY, 1)))
-#: Wall seconds to wait for a process to be ready / to exit after SIGINT.
-READY_TIMEOUT_S = 60.0
+#: Wall seconds to wait for a process to be ready / to exit after SIGINT (switcher_node
+#: loads and re-checks its bundle: ~10 s idle, over a minute on a loaded 2-core machine).
+READY_TIMEOUT_S = 180.0
 EXIT_TIMEOUT_S = 15.0
 DRAIN_S = 1.0
 #: Largest ROS_DOMAIN_ID (ROS 2's documented range; Fast DDS ports allow up to 232).
@@ -146,23 +192,30 @@ class LogTail:
         self.offset += pos
 
 
-def game_params(domain) -> dict:
+def game_params(domain, library: bool = False) -> dict:
     """Per-node parameters that make the loop's nodes play ``domain``'s game: its config
     (floor plan, battery, miss model), its bundle, a simulated sensor that misses as often
-    as the game assumes and a belief filter with p_detect = 1 − missed_detection."""
+    as the game assumes and a belief filter with p_detect = 1 − missed_detection; with
+    ``library`` the switcher's runtime strategy library (LIBRARY_SWITCHER; ``rsr demo``)."""
     missed = float(domain.sensing.missed)
     return {'sim_node': {'config': domain.config_path, 'missed_detection': missed},
             'belief_node': {'p_detect': 1.0 - missed} if missed else {},
             'switcher_node': {'config': domain.config_path,
-                              'bundle': bundles.default_path(domain.name)}}
+                              'bundle': bundles.default_path(domain.name),
+                              **(LIBRARY_SWITCHER if library else {})}}
 
 
 def run(folder: str, rounds: int, seed: int, rtf: float | None = None,
         config_dir: str | None = None, timeout_s: float | None = None,
-        progress=None, game: dict | None = None) -> dict:
-    """Run the loop until ``rounds`` sightings; returns {mcap, wall_time, exit codes}.
+        progress=None, game: dict | None = None, lock_step_mode: str = 'horizon',
+        until: float | None = None) -> dict:
+    """Run the loop until ``rounds`` sightings (or ``until`` simulated seconds are logged);
+    returns {mcap, wall_time, exit codes, sim_time}.
 
-    ``rtf`` None: lock-step (the default); a number: free-running at that real-time factor.
+    ``rtf`` None: lock-step (the default; ``lock_step_mode`` horizon, or step: hold at
+    every output); a number: free-running at that real-time factor.  A switcher with the
+    strategy library (``game``'s switcher_node ``library``) runs it in LIBRARY_MODE of the
+    loop unless ``game`` names a ``library_mode``.
     """
     lock = rtf is None
     cfg = config_dir or default_dir()
@@ -170,11 +223,17 @@ def run(folder: str, rounds: int, seed: int, rtf: float | None = None,
     mcap = os.path.join(folder, 'run.mcap')
     if os.path.lexists(mcap):
         raise UsageError(f'{mcap} exists: refusing to overwrite a log (use a new --run-id)')
-    env = loop_env()
+    env = {**loop_env(), **(LOCK_STEP_ENV if lock else {})}
+    switcher = dict((game or {}).get('switcher_node', {}))
+    library = bool(switcher.get('library'))
+    if library:
+        game = {**game, 'switcher_node': {'library_mode': LIBRARY_MODE[lock], **switcher}}
+    waits = WAIT_FOR_SUBSCRIBERS + (f',{wire.BELIEF_FORECAST.absolute}:2' if library else '')
     specs = [
         ('sim_node', {'seed': seed, 'real_time_factor': 0.0 if lock else float(rtf),
                       'missed_detection': 0.0, 'false_alarm': 0.0, 'lock_step': lock,
-                      'wait_for_subscribers': WAIT_FOR_SUBSCRIBERS}),
+                      'lock_step_mode': lock_step_mode,
+                      'wait_for_subscribers': waits}),
         ('recorder_node', {'output': mcap, 'use_sim_time': True, 'topics': TOPICS,
                            'flush_period': 0.5}),
         ('belief_node', {'use_sim_time': True, **(LOCK_STEP_BELIEF if lock else {})}),
@@ -186,19 +245,22 @@ def run(folder: str, rounds: int, seed: int, rtf: float | None = None,
     try:
         for node, params in specs:
             yaml_file = os.path.join(cfg, f'{node}.yaml')
-            params = {**params, **(game or {}).get(node, {})}      # game_params(domain)
+            params = {**params, **(LOCK_STEP_QOS[node] if lock and node in LOCK_STEP_QOS
+                                   else {}), **(game or {}).get(node, {})}  # game_params
             cmd = node_command(node, yaml_file if os.path.exists(yaml_file) else None, params)
             logs[node] = open(os.path.join(folder, f'{node}.log'), 'w', encoding='utf-8')
-            procs[node] = subprocess.Popen(cmd, env=env, stdout=logs[node],
+            node_env = {**env, EXECUTOR_ENV: 'events'} if lock and \
+                node in EVENTS_EXECUTOR_NODES else env
+            procs[node] = subprocess.Popen(cmd, env=node_env, stdout=logs[node],
                                            stderr=subprocess.STDOUT)
-            if node == 'recorder_node':     # wait until it logs /clock (it has sim time)
-                _wait(lambda: (tail.poll(), wire.CLOCK.absolute in tail.topics)[1], procs,
-                      'recorder writing /clock')
+            if node == 'recorder_node':     # wait until it logs (the sim's latched map)
+                _wait(lambda: (tail.poll(), wire.MAP.absolute in tail.topics)[1], procs,
+                      'recorder writing /map')
         _wait(lambda: (tail.poll(), wire.GOAL_POSE.absolute in tail.topics)[1], procs,
               'the first /goal_pose')
         limit = timeout_s or READY_TIMEOUT_S + rounds * (
             LOCK_STEP_WALL_PER_ROUND_S if lock else 600.0 / rtf)
-        while tail.seen < rounds:
+        while tail.seen < rounds and (until is None or tail.sim_time < until):
             _alive(procs)
             if time.monotonic() - wall0 > limit:
                 raise UsageError(f'loop: only {tail.seen} of {rounds} rounds after '
@@ -219,7 +281,8 @@ def run(folder: str, rounds: int, seed: int, rtf: float | None = None,
     if bad:
         raise UsageError(f'loop: processes did not exit cleanly: {bad} (see {folder}/*.log)')
     return {'mcap': mcap, 'wall_time': time.monotonic() - wall0, 'exit_codes': codes,
-            'real_time_factor': rtf, 'lock_step': lock,
+            'sim_time': tail.sim_time, 'rounds': tail.seen,
+            'real_time_factor': rtf, 'lock_step': lock_step_mode if lock else None,
             'domain_id': int(env['ROS_DOMAIN_ID'])}
 
 
