@@ -2,6 +2,7 @@
 deterministic under lock-step, adopts strategies that the log carries and replay re-checks
 without synthesizing; a worker that fails leaves switcher_node playing θ/τ with a WARN."""
 import json
+import time
 
 from conftest import RosHarness
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -85,9 +86,9 @@ def test_a_failing_worker_leaves_the_switcher_playing_with_a_warn(files):
         pubs['belief'].publish(to_msg(LABELS, FAR))
         pubs['battery'].publish(battery(1.0))
         ros.spin_until(lambda: rt.p is not None and rt.battery is not None, 'belief, battery')
-        for _ in range(200):
-            if lib.last_failure is not None:
-                break
+        deadline = time.monotonic() + WAIT_S   # the worker process starts meanwhile
+        while lib.last_failure is None:
+            assert time.monotonic() < deadline, f'no failure within {WAIT_S} s: {lib.stats()}'
             need, steps = rt.need, rt.steps
             kind, arg = need
             if kind == 'arrival':
