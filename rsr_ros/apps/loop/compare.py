@@ -196,20 +196,23 @@ def run_demo(args) -> int:
                 console.print(f'{policy}: violations: {s["violations"]["details"]}')
                 code = 1
         if 'loop' in extra:
-            print(loops_line(summary, extra['comparison']))
+            # the ROS loop runs the library (run_loop), the in-process loop switching
+            policy = 'library' if extra['loop'].get('mode') == 'ros' else 'switching'
+            print(loops_line(summary, extra['comparison'], policy))
     return code
 
 
-def loops_line(loop: dict, comparison: dict) -> str:
-    """How close the ROS loop's mean time to find is to the in-process switching run's on
-    the same seed (same navigator, humans and miss draws: they differ only where the
-    processes' timing moved a decision, see docs/demo.md)."""
-    ros, inproc = loop.get('mean_time_to_find'), comparison.get('switching', {})
+def loops_line(loop: dict, comparison: dict, policy: str = 'switching') -> str:
+    """How close the loop's mean time to find is to the in-process run of the ``policy`` it
+    played on the same seed (same navigator, humans and miss draws: they differ only where
+    the processes' timing moved a decision, see docs/demo.md)."""
+    ros, inproc = loop.get('mean_time_to_find'), comparison.get(policy, {})
     if ros is None or not inproc:
-        return 'loops: no switching run to compare the ROS loop with'
+        return f'loops: no {policy} run to compare the loop with'
     rounds = min(loop['rounds'], inproc['rounds'])
     a, b = loop['times_to_find'][:rounds], inproc['times_to_find'][:rounds]
     same = sum(1 for x, y in zip(a, b) if abs(x - y) <= ROUND_MATCH_S)
-    return (f'loops: ROS {ros:.1f} s vs in-process {inproc["mean_time_to_find"]:.1f} s mean '
-            f'time to find ({100 * (ros / inproc["mean_time_to_find"] - 1):+.1f} %); '
+    mean = inproc['mean_time_to_find']
+    return (f'loops: ROS {ros:.1f} s vs in-process {policy} {mean:.1f} s mean '
+            f'time to find ({100 * (ros / mean - 1):+.1f} %); '
             f'{same} of {rounds} rounds within {ROUND_MATCH_S:g} s of each other')
