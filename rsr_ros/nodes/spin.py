@@ -1,6 +1,7 @@
 """What every rsr_ros node's ``main`` does: init, spin, clean shutdown, one-line errors."""
 from __future__ import annotations
 
+import faulthandler
 import os
 import signal
 import sys
@@ -135,37 +136,43 @@ def make_executor():
     return EventsExecutor()
 
 
-def spin_main(name: str, factory, args=None, run=None, own_signals: bool = False) -> int:
+def spin_main(name: str, factory, args=None, run=None) -> int:
     """Run the node ``factory()`` until SIGINT, SIGTERM or external shutdown: the ``main``
     of every node of the package.
 
-    ``run(node, executor)``, if given, does the node's work instead of ``executor.spin()``
-    (the player: a timed schedule, spinning the executor while it waits) and returns when
-    done.  ``node.destroy_node()`` runs on every stop (the recorder finalises its file
-    there).  Returns 0 on a clean stop, 2 (with one line on stderr, no traceback) when the
-    node cannot start: an invalid parameter, bundle or config.  rclpy's signal handlers (SIGINT
-    and SIGTERM, installed even where SIGINT was inherited as ignored, as in a background
-    job of a script) shut the context down from another thread; a callback or the
-    executor that meets the dead context then raises rclpy's RCLError (a RuntimeError):
-    after a shutdown that is the stop asked for, not an error.
+    ``run(node, executor)``, if given, does the node's work instead of spinning (the
+    player: a timed schedule, spinning the executor while it waits) and returns when done.
+    ``node.destroy_node()`` runs on every stop (the recorder finalises its file there).
+    Returns 0 on a clean stop, 2 (with one line on stderr, no traceback) when the node
+    cannot start: an invalid parameter, bundle or config.
 
-    ``own_signals``: rclpy installs no handlers; SIGINT and SIGTERM set a flag the spin
-    looks at every SIGNAL_POLL_S, and the node is destroyed while its context is still up,
-    so it can still talk (switcher_node cancels its NavigateToPose goal).  So it is with
-    the EventsExecutor (:data:`EXECUTOR_ENV`), which logs a callback's exception instead of
-    raising it: no callback may meet a dead context there.
+    A spun node handles SIGINT and SIGTERM itself (installed even where SIGINT was
+    inherited as ignored, as in a background job of a script): a signal sets a flag the
+    spin looks at every SIGNAL_POLL_S, the node is destroyed while its context is still
+    up, so it can still talk (switcher_node cancels its NavigateToPose goal), and only
+    then is the context shut down, from this thread.  rclpy's own handlers shut the
+    context down from another thread while this one may be inside rcl (taking a message,
+    creating a subscription): the recorder died of SIGSEGV that way (CI, stop 21).  The
+    EventsExecutor (:data:`EXECUTOR_ENV`) logs a callback's exception instead of raising
+    it, so there no callback may meet a dead context either.  With ``run`` rclpy's
+    handlers shut the context down and ``run`` sees ``context.ok()`` go false; a callback
+    or the executor that meets the dead context raises rclpy's RCLError (a RuntimeError),
+    which after a shutdown is the stop asked for, not an error.
     """
+    try:    # a crash in the C layers (rcl, the DDS) prints where each Python thread was
+        faulthandler.enable()
+    except (AttributeError, ValueError, OSError):
+        pass    # stderr is no file here (a caller captures it): nothing to print to
     stop = threading.Event()
     events = run is None and os.environ.get(EXECUTOR_ENV, '').strip() == 'events'
-    own_signals = own_signals or events
 
     def own_handlers():
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, lambda *_: stop.set())
-    if own_signals:
+    if run is None:
         own_handlers()
     try:
-        init(args, handle_signals=not own_signals)
+        init(args, handle_signals=run is not None)
     except UsageError as exc:
         print(f'{name}: error: {exc}', file=sys.stderr)
         return exc.exit_code
@@ -179,11 +186,9 @@ def spin_main(name: str, factory, args=None, run=None, own_signals: bool = False
     try:
         node = factory()
         executor.add_node(node)
-        if run is None and own_signals:
+        if run is None:
             while not stop.is_set() and rclpy.ok():
                 executor.spin_once(timeout_sec=SIGNAL_POLL_S)
-        elif run is None:
-            executor.spin()
         else:
             run(node, executor)
     except (RsrError, ParameterException) as exc:

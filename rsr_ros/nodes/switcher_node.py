@@ -490,7 +490,7 @@ class SwitcherNode(LifecycleNode):
 
 def main(args=None) -> int:
     """Entry point ``switcher_node``: spin until SIGINT or shutdown; 2 on bad bundle/params."""
-    return spin_main('switcher_node', SwitcherNode, args, own_signals=True)
+    return spin_main('switcher_node', SwitcherNode, args)
 
 
 if __name__ == '__main__':
