@@ -2,6 +2,7 @@
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from rsr_ros.apps.cli import main as rsr
@@ -225,3 +226,74 @@ def test_inputs_are_fed_in_the_order_the_switcher_consumed_them():
     # without the counts (an in-process log) the log order stands
     assert [e[3] for e in consumption_order(events, [{'seq': 0}])] == \
         ['observation', 'belief', 'pose']
+
+
+def _scanned_order(events, records, keys):
+    """consumption_order as a plain scan of the rest of the log per record (the definition
+    the indexed search must equal)."""
+    from rsr_ros.logs.replay import BELIEF_SLACK_S, STAMPED_KINDS
+    by_kind = {}
+    for ev in events:
+        by_kind.setdefault(ev[3], []).append(ev)
+    pos, out = dict.fromkeys(by_kind, 0), []
+    for rec in sorted(records, key=lambda r: r.get('seq', 0)):
+        batch, last = [], None
+        for kind, evs in by_kind.items():
+            want = rec['consumed'].get(kind)
+            if want in (None, 0):
+                continue
+            key = keys[kind]
+            match = [j for j in range(pos[kind], len(evs)) if key[evs[j][2]] == want]
+            if not match and kind in STAMPED_KINDS:
+                match = [j for j in range(pos[kind], len(evs)) if key[evs[j][2]] < want][-1:]
+            if not match:
+                continue
+            j = match[0]
+            if kind == 'belief' and len(match) > 1:
+                before = [m for m in match if evs[m][0] <= rec.get('stamp', 0.0) + BELIEF_SLACK_S]
+                j = before[-1] if before else j
+            batch += evs[pos[kind]:j + 1]
+            pos[kind] = j + 1
+            if kind == rec.get('trigger'):
+                last = evs[j]
+        batch.sort(key=lambda e: (e is last, e[0]))
+        out += batch
+    tail = [ev for kind, evs in by_kind.items() for ev in evs[pos[kind]:]]
+    return out + sorted(tail, key=lambda e: e[0])
+
+
+@pytest.mark.parametrize('seed', range(40))
+def test_the_indexed_consumption_order_is_the_scan(seed):
+    """Random logs: stamps with readings the recorder missed, observation counts, beliefs
+    keyed by sequence number or (older logs) by repeating values; records naming messages
+    that are, are not, or are not yet in the log."""
+    from rsr_ros.logs.replay import consumption_order
+    rng = np.random.default_rng(seed)
+    events, keys = [], {'pose': [], 'battery': [], 'observation': [], 'belief': []}
+    by_values = bool(seed % 2)
+    for i in range(300):
+        t = 0.05 * i
+        for kind in ('pose', 'battery'):
+            if rng.random() < 0.9:              # the recorder logged this reading
+                keys[kind].append(int(t * 1e9) + 1_700_000_000_000_000_000)
+                events.append((t, f'/{kind}', len(keys[kind]) - 1, kind, ()))
+        if rng.random() < 0.05:
+            keys['observation'].append(len(keys['observation']) + 1)
+            events.append((t, '/obs', len(keys['observation']) - 1, 'observation', ()))
+        if rng.random() < 0.1:
+            n = len(keys['belief'])
+            keys['belief'].append([0.5, 0.25, 0.25] if by_values and rng.random() < 0.5
+                                  else ([0.1 * (n % 3), 0.5, 0.4] if by_values else n + 1))
+            events.append((t, '/belief', n, 'belief', ()))
+    records = []
+    for seq in range(40):
+        consumed = {}
+        for kind, ks in keys.items():
+            if ks and rng.random() < 0.8:
+                k = ks[min(len(ks) - 1, int(len(ks) * (seq + rng.random()) / 40))]
+                consumed[kind] = k + int(rng.integers(0, 3)) if type(k) is int else k
+        records.append({'seq': seq, 'stamp': 0.4 * seq, 'consumed': consumed,
+                        'trigger': rng.choice(list(keys))})
+    got = consumption_order(events, records, keys)
+    want = _scanned_order(events, records, keys)
+    assert len(got) == len(want) and all(a is b for a, b in zip(got, want))

@@ -23,8 +23,11 @@ naming the recorded message (topic, index, log time).
 """
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass, field
 import math
+
+import numpy as np
 
 from rsr_ros.logs import replay_library
 from rsr_ros.logs.reader import LogError
@@ -108,17 +111,13 @@ def consumption_order(events: list, records, keys: dict | None = None) -> list:
     named = {kind for rec in records for kind in rec['consumed']}
     loose = [ev for ev in events if ev[3] not in INPUT_KINDS and ev[3] not in named]
     if loose:       # a kind no record names (a library forecast): at its log time
-        ordered = consumption_order([ev for ev in events if ev not in loose], records, keys)
+        apart = {id(ev) for ev in loose}
+        ordered = consumption_order([ev for ev in events if id(ev) not in apart], records, keys)
         return _merged(ordered, loose)
     by_kind: dict = {}
     for ev in events:
         by_kind.setdefault(ev[3], []).append(ev)
-
-    def key(ev):
-        if keys is None:            # keys are counts when only the events are known
-            return ev[2] + 1
-        return keys[ev[3]][ev[2]]
-
+    found = {kind: _Keyed(evs, keys) for kind, evs in by_kind.items()}
     pos = dict.fromkeys(by_kind, 0)
     out = []
     for rec in sorted(records, key=lambda r: r.get('seq', 0)):
@@ -127,11 +126,11 @@ def consumption_order(events: list, records, keys: dict | None = None) -> list:
             want = rec['consumed'].get(kind)
             if want in (None, 0):
                 continue
-            match = [j for j in range(pos[kind], len(evs)) if key(evs[j]) == want]
+            match = found[kind].equal(want, pos[kind])
             if not match and kind in STAMPED_KINDS:
                 # the recorder missed that reading of a fast stream: the ones logged
                 # before it (stamps rise) were consumed before the decision all the same
-                match = [j for j in range(pos[kind], len(evs)) if key(evs[j]) < want][-1:]
+                match = found[kind].last_below(want, pos[kind])
             if not match:
                 continue            # not in the log (yet): the comparison will tell
             j = match[0]
@@ -147,6 +146,43 @@ def consumption_order(events: list, records, keys: dict | None = None) -> list:
         out += batch
     tail = [ev for kind, evs in by_kind.items() for ev in evs[pos[kind]:]]
     return out + sorted(tail, key=lambda e: e[0])      # what came after the last decision
+
+
+def _hashable(key):
+    """A message key as a dict key with the same equality (belief values are lists)."""
+    return tuple(_hashable(k) for k in key) if isinstance(key, (list, tuple)) else key
+
+
+class _Keyed:
+    """The message keys of one kind's events, indexed so that each decision record finds its
+    messages in O(log n) instead of a scan of the rest of the log (a 30-round log has 10⁵
+    readings and 10³ records: the scans took minutes).  A key is the message key
+    (:attr:`RunLog.keys`) or, without them, the event's count."""
+
+    def __init__(self, evs: list, keys: dict | None):
+        self.keys = [ev[2] + 1 if keys is None else keys[ev[3]][ev[2]] for ev in evs]
+        self.at: dict = {}
+        for j, k in enumerate(self.keys):
+            self.at.setdefault(_hashable(k), []).append(j)
+        self.numbers = None         # the keys as int64 when all are integers (stamps, counts)
+        if self.keys and all(type(k) is int for k in self.keys):
+            self.numbers = np.array(self.keys, dtype=np.int64)
+
+    def equal(self, want, lo: int) -> list:
+        """The indices ≥ ``lo`` whose key equals ``want``, ascending."""
+        try:
+            at = self.at.get(_hashable(want), ())
+        except TypeError:           # an unhashable key in a record: no message has it
+            return []
+        return list(at[bisect.bisect_left(at, lo):])
+
+    def last_below(self, want, lo: int) -> list:
+        """[the last index ≥ ``lo`` whose key is below ``want``], or []."""
+        if self.numbers is not None and type(want) is int and \
+                np.iinfo(np.int64).min <= want <= np.iinfo(np.int64).max:
+            below = np.flatnonzero(self.numbers[lo:] < want)
+            return [lo + int(below[-1])] if below.size else []
+        return [j for j in range(lo, len(self.keys)) if self.keys[j] < want][-1:]
 
 
 def _merged(ordered: list, loose: list) -> list:
