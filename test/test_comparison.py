@@ -131,3 +131,31 @@ def test_expected_gaps_of_a_run_against_a_hand_computation(runs):
     assert results['oracle']['ratio_to_oracle'] == 1.0
     assert results['resynth']['ratio_to_oracle'] == pytest.approx(
         results['resynth']['mean_time_to_find'] / results['oracle']['mean_time_to_find'])
+
+
+#: Summary fields that time the run rather than describe what it did.
+TIMING_FIELDS = ('wall_time', 'cpu_time', 'real_time_factor', 'synthesis_cpu_s')
+
+
+def test_a_comparison_run_beside_other_work_gives_what_it_gives_alone():
+    """``rsr demo`` forks the comparison's workers, runs its loop, and collects them in a
+    thread: the same summaries as one process running the policies in turn."""
+    import multiprocessing
+    which = ('switching', 'oracle')
+    alone = cmp.Comparison(5, 1, workers=1, which=which)
+    assert not alone.background
+    ahead = alone.wait()
+    beside = cmp.Comparison(5, 1, workers=2, which=which)
+    assert beside.background
+    behind = cmp._waiting(beside)()
+    assert list(behind) == list(which)
+
+    def what(out):
+        return {p: {k: v for k, v in s.items() if k not in TIMING_FIELDS}
+                for p, s in out.items()}
+    assert what(behind) == what(ahead)
+    stopped = cmp.Comparison(5, 3, workers=2, which=which)     # the loop failed: cancel
+    stopped.cancel()
+    for proc in multiprocessing.active_children():
+        proc.join(timeout=30)
+    assert not multiprocessing.active_children()

@@ -67,35 +67,59 @@ def _in_process(fn, tasks, progress, done) -> list:
 
 
 def _in_processes(fn, tasks, n, progress, done) -> list:
-    ctx = multiprocessing.get_context('fork')   # workers share what the parent loaded
-    reports = ctx.SimpleQueue()                  # no feeder thread: safe to fork beside
+    return Batch(fn, tasks, n, progress, done).wait()
 
-    def relay():
-        while not reports.empty():
-            key, count, sim = reports.get()
-            if progress is not None:
-                progress.update(count, sim, key)
 
-    out = [None] * len(tasks)
-    pool = ProcessPoolExecutor(n, mp_context=ctx, initializer=progress_mod.install,
-                               initargs=(reports.put,))
-    try:
-        index = {pool.submit(fn, task): i for i, task in enumerate(tasks)}
-        pending = set(index)
-        while pending:
-            finished, pending = wait(pending, timeout=POLL_S, return_when=FIRST_COMPLETED)
-            relay()
-            for future in finished:
-                i = index[future]
-                out[i] = future.result()
-                if done:
-                    done(i, out[i])
-            if progress is not None:
-                progress.show()
-        relay()
-    finally:
-        pool.shutdown(cancel_futures=True)
-    return out
+class Batch:
+    """``tasks`` running in ``n`` forked processes, forked here and now; ``wait()`` collects
+    the results (in task order), relaying progress, and may run in another thread: the
+    forks happen in the thread that made the batch, before it goes on (``rsr demo`` starts
+    the comparison, then runs its ROS loop while a thread waits for the comparison)."""
+
+    def __init__(self, fn, tasks, n, progress=None, done=None):
+        ctx = multiprocessing.get_context('fork')   # workers share what the parent loaded
+        self.reports = ctx.SimpleQueue()             # no feeder thread: safe to fork beside
+        self.progress, self.done = progress, done
+        self.out = [None] * len(tasks)
+        self.pool = ProcessPoolExecutor(n, mp_context=ctx, initializer=progress_mod.install,
+                                        initargs=(self.reports.put,))
+        try:    # with the fork context the first submit forks every worker
+            self.index = {self.pool.submit(fn, task): i for i, task in enumerate(tasks)}
+        except BaseException:
+            self.pool.shutdown(cancel_futures=True)
+            raise
+
+    def _relay(self):
+        while not self.reports.empty():
+            key, count, sim = self.reports.get()
+            if self.progress is not None:
+                self.progress.update(count, sim, key)
+
+    def cancel(self) -> None:
+        """Stop now: pending tasks are dropped, running workers terminated (the caller
+        failed and will not wait; a running task would otherwise hold the exit)."""
+        for proc in list((getattr(self.pool, '_processes', None) or {}).values()):
+            proc.terminate()
+        self.pool.shutdown(wait=False, cancel_futures=True)
+
+    def wait(self) -> list:
+        """The results in task order, once every task is done (a task's error raises)."""
+        try:
+            pending = set(self.index)
+            while pending:
+                finished, pending = wait(pending, timeout=POLL_S, return_when=FIRST_COMPLETED)
+                self._relay()
+                for future in finished:
+                    i = self.index[future]
+                    self.out[i] = future.result()
+                    if self.done:
+                        self.done(i, self.out[i])
+                if self.progress is not None:
+                    self.progress.show()
+            self._relay()
+        finally:
+            self.pool.shutdown(cancel_futures=True)
+        return self.out
 
 
 def _on_cluster(fn, tasks, scheduler, progress, done) -> Ran:

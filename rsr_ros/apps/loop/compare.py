@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import os
+import threading
 import time
 
 from rsr_ros import domains
@@ -82,22 +83,62 @@ def compare(seed: int, rounds: int, workers: int | None = None,
             which=policies.POLICIES) -> dict:
     """The policies ``which`` on the same seed (same human placements and miss draws), in
     parallel processes; each summary gains its expected gap and ratio to the oracle."""
-    workers = workers or min(len(which), os.cpu_count() or 1)
-    order = [p for p in RUN_ORDER if p in which] + [p for p in which if p not in RUN_ORDER]
-    jobs = [(p, seed, rounds) for p in order]
-    if workers > 1:
-        preload()
-    with progress.Progress('comparison', rounds * len(jobs)) as bar:
-        done = dict(executor.run(_one, jobs, jobs=workers, progress=bar).results)
-    out = {p: done[p] for p in which}
-    # a policy that stops early (a stall or a violation ends its run) met fewer rounds:
-    # the placements must agree on the rounds every policy played (the table says how many)
-    common = min(len(s['humans'][:rounds]) for s in out.values())
-    humans = {tuple(s['humans'][:common]) for s in out.values()}
-    if len(humans) != 1:
-        raise RuntimeError(f'policies met different human placements: {humans}')
-    policies.add_gaps(out, domains.get(eng.DEMO_DOMAIN))
-    return out
+    return Comparison(seed, rounds, workers, which).wait()
+
+
+class Comparison:
+    """:func:`compare` started: its worker processes are forked when it is made (one per
+    CPU, at most one per policy), and ``wait()`` gives the results.  ``rsr demo`` makes it
+    before its ROS loop and waits in a thread while the loop runs: the lock-stepped loop's
+    processes mostly wait on each other, so the comparison uses what they leave of the
+    cores.  With one worker nothing runs until ``wait()`` (in the calling thread)."""
+
+    def __init__(self, seed: int, rounds: int, workers: int | None = None,
+                 which=policies.POLICIES):
+        self.which, self.rounds = tuple(which), rounds
+        self.workers = workers or min(len(self.which), os.cpu_count() or 1)
+        order = [p for p in RUN_ORDER if p in which] + [p for p in which if p not in RUN_ORDER]
+        self.jobs = [(p, seed, rounds) for p in order]
+        self.bar = progress.Progress('comparison', rounds * len(self.jobs))
+        self.batch = None
+        if self.workers > 1:
+            try:
+                preload()
+                self.batch = executor.Batch(_one, self.jobs, min(self.workers, len(self.jobs)),
+                                            progress=self.bar)
+            except BaseException:
+                self.bar.close()
+                raise
+
+    def cancel(self) -> None:
+        """Stop the running policies (the loop failed: nobody will wait for them)."""
+        if self.batch is not None:
+            self.batch.cancel()
+        self.bar.close()
+
+    @property
+    def background(self) -> bool:
+        """Whether the policies are running already (in worker processes)."""
+        return self.batch is not None
+
+    def wait(self) -> dict:
+        """Every policy's summary, with expected gaps and ratios to the oracle."""
+        with self.bar:
+            if self.batch is not None:
+                ran = self.batch.wait()
+            else:
+                ran = executor.run(_one, self.jobs, jobs=1, progress=self.bar).results
+        done = dict(ran)
+        out = {p: done[p] for p in self.which}
+        # a policy that stops early (a stall or a violation ends its run) met fewer rounds:
+        # the placements must agree on the rounds every policy played (the table says how
+        # many)
+        common = min(len(s['humans'][:self.rounds]) for s in out.values())
+        humans = {tuple(s['humans'][:common]) for s in out.values()}
+        if len(humans) != 1:
+            raise RuntimeError(f'policies met different human placements: {humans}')
+        policies.add_gaps(out, domains.get(eng.DEMO_DOMAIN))
+        return out
 
 
 def comparison_table(results: dict) -> str:
@@ -154,21 +195,31 @@ def run_demo(args) -> int:
     extra = {'seed': args.seed}
     if args.only != 'compare':
         mode = 'in-process engine' if args.in_process else 'ROS processes'
-        console.print(f'[bold]closed loop[/] ({mode}): {args.rounds} rounds, seed '
-                      f'{args.seed} → {folder}')
         faults = nav_faults(args)
+        # the comparison first: its workers fork before the loop starts anything, and run
+        # beside the loop, whose lock-stepped processes leave most of a core idle
+        cmp = Comparison(args.seed, args.rounds) if args.only != 'loop' else None
+        waiting = _waiting(cmp) if cmp is not None and cmp.background else None
+        console.print(f'[bold]closed loop[/] ({mode}): {args.rounds} rounds, seed '
+                      f'{args.seed} → {folder}' + (' (the comparison runs beside it)'
+                                                   if waiting else ''))
         if faults:
             console.print('injected navigation failures (sim_node, planner mode): ' +
                           ', '.join(f'{k} {v:g}' for k, v in faults.items()))
-        info = run_loop(folder, args.rounds, args.seed, args.in_process, args.rtf, faults)
+        try:
+            info = run_loop(folder, args.rounds, args.seed, args.in_process, args.rtf,
+                            faults)
+        except BaseException:
+            if cmp is not None:
+                cmp.cancel()
+            raise
         extra['nav_faults'] = faults
         console.print(f'loop finished in {info["wall_time"]:.1f} s wall; replaying the log')
         # the plain `rsr replay LOG`: the runtime its start record names (replay.runtime_for)
         summary = report.analyse(info['mcap'])
         extra['loop'] = {k: v for k, v in info.items() if k != 'mcap'}
-        if args.only != 'loop':
-            cmp = compare(args.seed, args.rounds)
-            extra['comparison'] = cmp
+        if cmp is not None:
+            extra['comparison'] = waiting() if waiting else cmp.wait()
         js, png = report.write(summary, folder, extra)
         print(report.table(summary))
         console.print(f'wrote {info["mcap"]}, {js}, {png}')
@@ -200,6 +251,28 @@ def run_demo(args) -> int:
             policy = 'library' if extra['loop'].get('mode') == 'ros' else 'switching'
             print(loops_line(summary, extra['comparison'], policy))
     return code
+
+
+def _waiting(cmp: Comparison):
+    """``cmp.wait()`` in a thread from now on; the returned call joins it and gives the
+    results (or raises the comparison's error) — the thread only collects what the worker
+    processes send."""
+    box = {}
+
+    def collect():
+        try:
+            box['out'] = cmp.wait()
+        except BaseException as exc:          # re-raised in the caller's thread
+            box['error'] = exc
+    thread = threading.Thread(target=collect, name='comparison', daemon=True)
+    thread.start()
+
+    def join() -> dict:
+        thread.join()
+        if 'error' in box:
+            raise box['error']
+        return box['out']
+    return join
 
 
 def loops_line(loop: dict, comparison: dict, policy: str = 'switching') -> str:
