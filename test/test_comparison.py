@@ -159,3 +159,14 @@ def test_a_comparison_run_beside_other_work_gives_what_it_gives_alone():
     for proc in multiprocessing.active_children():
         proc.join(timeout=30)
     assert not multiprocessing.active_children()
+
+
+def test_the_reports_optima_in_worker_processes_are_the_exact_ones():
+    """``report.optima`` (C*(p) per round of a run's report) forks workers for a registered
+    domain: the same floats as one synthesis after another, each distinct p once."""
+    from rsr_ros.apps.plots import report
+    dom = domains.get(eng.DEMO_DOMAIN)
+    assert domains.key_of(dom) == (eng.DEMO_DOMAIN, None)
+    ps = [[0.7, 0.1, 0.2], [0.1, 0.7, 0.2], [0.7, 0.1, 0.2]]
+    got = report.optima(dom, ps)
+    assert got == {(0.7, 0.1, 0.2): dom.optimum(ps[0]), (0.1, 0.7, 0.2): dom.optimum(ps[1])}

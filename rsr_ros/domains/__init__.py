@@ -35,3 +35,9 @@ def get(name: str, config: str | None = None) -> Domain:
         module, cls = REGISTRY[name]
         _cache[key] = getattr(importlib.import_module(module), cls).from_config(config)
     return _cache[key]
+
+
+def key_of(domain) -> tuple | None:
+    """The ``(name, config)`` that :func:`get` built ``domain`` from, or None if it did not
+    (worker processes forked from this one get the same instance from the cache)."""
+    return next((key for key, held in _cache.items() if held is domain), None)

@@ -12,9 +12,32 @@ import os
 
 import numpy as np
 
+from rsr_ros import domains
+from rsr_ros.apps import executor
 from rsr_ros.apps.loop import rounds as rounds_mod
 from rsr_ros.core.library import short_id, strategy_hash
 from rsr_ros.logs import replay
+
+
+def _p_key(p) -> tuple:
+    return tuple(float(x) for x in p)
+
+
+def _optimum(task) -> float:
+    name, config, p = task
+    return domains.get(name, config).optimum(p)
+
+
+def optima(dom, ps) -> dict:
+    """{tuple(p): C*(p)} for the distinct ``ps``: one exact synthesis each (~0.5 s on the
+    demo game), in worker processes (one per CPU) when ``dom`` is a registered domain's
+    cached instance, which the forked workers share."""
+    distinct = list(dict.fromkeys(_p_key(p) for p in ps))
+    key = domains.key_of(dom)
+    if key is None or len(distinct) < 2:
+        return {p: dom.optimum(list(p)) for p in distinct}
+    ran = executor.run(_optimum, [(*key, list(p)) for p in distinct])
+    return dict(zip(distinct, ran.results))
 
 
 def analyse(path: str, runtime=None, optimum=True, **runtime_kw) -> dict:
@@ -42,8 +65,11 @@ def analyse(path: str, runtime=None, optimum=True, **runtime_kw) -> dict:
     for r in done:
         if r.human is None:
             r.human = r.found_room      # perfect sensing: the sighting is the truth
-        if optimum and r.p is not None:
-            r.optimum = dom.optimum(r.p)
+    if optimum:
+        known = optima(dom, [r.p for r in done if r.p is not None])
+        for r in done:
+            if r.p is not None:
+                r.optimum = known[_p_key(r.p)]
     end = run.end
     viol = rounds_mod.violations(rounds, battery, poses, dom.floorplan.region_of, end)
     times = [r.time_to_find for r in done]
