@@ -131,3 +131,64 @@ def test_face_holds_the_mixture_and_both_roundings_are_valid(seed):
         pol, ev, _mixed = how(mdp, sol, 10, 1e-9)
         assert mdp.valid(pol) and sol.value - TOL <= ev.cost.max() <= used + TOL
         assert np.allclose(ev.cost, mdp.evaluate(pol).cost)
+
+
+def chain_mdp(transient_cycle: bool):
+    """One action per input: {0, 1, 2} recurrent (0 the start); 3 → 4 → 5 transient, 5 with a
+    self-loop (and 4 → 3 with ``transient_cycle``), each also leaking to the recurrent part."""
+    succ = np.array([[1, 2], [0, 2], [0, 1], [4, 0], [3 if transient_cycle else 5, 1],
+                     [5, 2]])[:, :, None]
+    q = np.tile([0.6, 0.4], (6, 1))
+    cost = np.random.default_rng(3).random((6, 2))
+    return cmdp.InputMDP(succ, np.ones(succ.shape, dtype=bool), q, cost,
+                         np.ones(6, dtype=bool), 0), succ[:, :, 0], q, cost
+
+
+@pytest.mark.parametrize('transient_cycle', [False, True])
+def test_block_triangular_evaluation_solves_the_poisson_equation(transient_cycle):
+    """The recurrent class is solved alone and the acyclic transient rest by a triangular
+    solve (``_chain_blocks``); a transient cycle takes the whole-chain solve.  Either way the
+    mass is the chain's stationary distribution and the bias solves g + h = C + P h."""
+    mdp, succ, q, cost = chain_mdp(transient_cycle)
+    pol = np.zeros(q.shape, dtype=np.int64)
+    N = len(succ)
+    src, dst = mdp.index[mdp.vv], mdp.index[succ[mdp.vv, mdp.ee]]
+    blocks = cmdp._chain_blocks(N, src, dst, mdp.w, 0)
+    if transient_cycle:
+        assert blocks is None
+    else:
+        rec, order = blocks
+        assert rec.tolist() == [0, 1, 2] and order.tolist() == [5, 4, 3]   # successors first
+    P = np.zeros((N, N))
+    np.add.at(P, (np.repeat(np.arange(N), 2), succ.ravel()), q.ravel())
+    pi = np.linalg.matrix_power(P, 4096)[0]
+    ev = mdp.evaluate(pol)
+    assert np.abs(ev.mass - pi).max() < TOL and np.abs(ev.cost - pi @ cost).max() < TOL
+    assert np.abs(ev.mass[3:]).max() == 0.0 and ev.bias[0].tolist() == [0.0, 0.0]
+    assert np.abs(ev.cost + ev.bias - cost - P @ ev.bias).max() < TOL
+
+
+def test_block_and_whole_solves_agree_on_random_policies(monkeypatch):
+    """On random MDPs whose policies keep the cycle 0-3 recurrent and leave the rest an
+    acyclic transient part, the block-triangular evaluation and the one LU on the whole chain
+    give the same gain, biases and mass."""
+    split = 0
+    for seed in range(6):
+        succ, allowed, q, cost = random_mdp(seed, V=40)
+        succ[4:] %= np.arange(4, len(succ))[:, None, None]  # nodes 4+ lead to lower ones
+        succ[:4, :, 0] = (np.arange(4)[:, None] + 1) % 4    # action 0 cycles through 0-3
+        mdp = cmdp.InputMDP(succ, allowed, q, cost, np.ones(len(succ), dtype=bool), 0)
+        rng = np.random.default_rng(seed)
+        pol = np.array([[rng.choice(np.flatnonzero(allowed[v, e])) for e in range(3)]
+                        for v in range(len(succ))])
+        pol[:4] = 0
+        src, dst = mdp.index[mdp.vv], mdp.index[succ[mdp.vv, mdp.ee, pol[mdp.vv, mdp.ee]]]
+        split += cmdp._chain_blocks(len(succ), src, dst, mdp.w, 0) is not None
+        ev = mdp.evaluate(pol)
+        with monkeypatch.context() as m:
+            m.setattr(cmdp, '_chain_blocks', lambda *args: None)
+            whole = mdp.evaluate(pol)
+        assert np.abs(ev.cost - whole.cost).max() < TOL
+        assert np.abs(ev.bias - whole.bias).max() < TOL
+        assert np.abs(ev.mass - whole.mass).max() < TOL
+    assert split == 6                                        # the block path was taken

@@ -6,9 +6,10 @@ stationary measures x (Puterman 1994 §8.8; Altman 1999 for the max of expectati
 by Dantzig–Wolfe column generation: its feasible set is the convex hull of the deterministic
 policies' measures, so the master is an LP over policies' cost vectors (K rows), and its
 pricing problem, min over policies of λ·c at the master's duals λ, is an average-cost MDP
-solved exactly by policy iteration (one sparse LU per step).  Both sides are certified: the
-master value is the cost of a mixture of evaluated policies (an upper bound), and any bias h
-gives the lower bound min_v (λ·C(v) + Σ_e q(e|v) min_a h(succ) − h(v)) (LP duality), so the
+solved exactly by policy iteration (one sparse LU per step, on the policy's recurrent class,
+its acyclic transient rest by a triangular solve).  Both sides are certified: the master
+value is the cost of a mixture of evaluated policies (an upper bound), and any bias h gives
+the lower bound min_v (λ·C(v) + Σ_e q(e|v) min_a h(succ) − h(v)) (LP duality), so the
 loop stops when they meet.  The master can be seeded with policies known to be good (the
 optimal mixture of a related problem, ``warm``): they change where the search starts, never
 what it certifies.  The optimal mixture is rounded to one deterministic policy by
@@ -19,11 +20,13 @@ so that a caller can fall back to a general LP solver.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from functools import reduce
 
 import numpy as np
 from scipy.optimize import linprog
-from scipy.sparse import csc_matrix
-from scipy.sparse.linalg import splu
+from scipy.sparse import csc_matrix, csr_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.sparse.linalg import splu, spsolve_triangular
 
 #: Column generation stops when the certified upper and lower bounds agree to this (relative).
 CG_TOL = 1e-11
@@ -43,6 +46,12 @@ MAX_COLUMNS, MAX_PI_STEPS = 200, 500
 CG_SMOOTHING = 0.5
 #: HiGHS's tightest feasibility tolerances for the (tiny) master LP.
 MASTER_OPTIONS = {'primal_feasibility_tolerance': 1e-10, 'dual_feasibility_tolerance': 1e-10}
+
+
+def row_min(Q) -> np.ndarray:
+    """Q.min(axis=1) of a [slots, A] array, column by column: the same numbers, several times
+    faster than numpy's reduction along a short last axis."""
+    return reduce(np.minimum, Q.T)
 
 
 class MultichainError(ValueError):
@@ -94,34 +103,47 @@ class InputMDP:
             raise ValueError('internal: the start node is not live')
 
     def evaluate(self, policy) -> Evaluation:
-        """Gain, biases and stationary distribution of a deterministic policy [V, E]."""
+        """Gain, biases and stationary distribution of a deterministic policy [V, E].
+
+        Solved block-triangularly where the chain allows it (``_chain_blocks``): one sparse LU
+        on the recurrent class of ``start``, then the transient nodes, an acyclic rest, by a
+        triangular solve; otherwise one sparse LU on the whole chain.  The same equations
+        either way (direct solves, no iteration).
+        """
         N, j0 = len(self.nodes), self.index[self.start]
         dst = self.index[self.succ[self.vv, self.ee, policy[self.vv, self.ee]]]
         src = self.index[self.vv]
-        # (I − P) with the start's column replaced by ones: [h without h(start), g] solves it
-        rows = np.concatenate([np.arange(N), src])
-        cols = np.concatenate([np.arange(N), dst])
-        vals = np.concatenate([np.ones(N), -self.w])
-        keep = cols != j0
-        M = csc_matrix((np.concatenate([vals[keep], np.ones(N)]),
-                        (np.concatenate([rows[keep], np.arange(N)]),
-                         np.concatenate([cols[keep], np.full(N, j0)]))), shape=(N, N))
-        try:
-            lu = splu(M)
-        except RuntimeError as exc:                                  # exactly singular
-            raise MultichainError(f'policy chain is not unichain ({exc})') from None
-        sol = lu.solve(self.cost[self.nodes])
-        gain = sol[j0].copy()
-        e0 = np.zeros(N)
-        e0[j0] = 1.0
-        pi = lu.solve(e0, trans='T')                                  # π M = e_start
+        blocks = _chain_blocks(N, src, dst, self.w, j0)
+        rec, order = blocks if blocks is not None else (np.arange(N), np.zeros(0, np.int64))
+        n = len(rec)
+        pos = np.empty(N, dtype=np.int64)                            # node -> block position
+        pos[np.r_[rec, order]] = np.arange(N)
+        s, t = pos[src], pos[dst]
+        cost = self.cost[self.nodes]
+        inner = s < n                                                # slots of the recurrent class
+        sol, pi_r = _bordered_solve(n, s[inner], t[inner], self.w[inner], pos[j0], cost[rec])
+        gain = sol[pos[j0]].copy()
+        h_rec = sol.copy()
+        h_rec[pos[j0]] = 0.0
+        bias = np.zeros((len(self.succ), self.cost.shape[1]))
+        bias[self.nodes[rec]] = h_rec
+        if len(order):      # (I − P_TT) h_T = c_T − g + P_TR h_R, lower triangular in ``order``
+            s2, t2, w2 = s[~inner] - n, t[~inner], self.w[~inner]
+            out = t2 < n
+            rhs = cost[order] - gain + csr_matrix(
+                (w2[out], (s2[out], t2[out])), shape=(len(order), n)) @ h_rec
+            m = len(order)
+            tri = csr_matrix((np.r_[np.ones(m), -w2[~out]],
+                              (np.r_[np.arange(m), s2[~out]], np.r_[np.arange(m), t2[~out] - n])),
+                             shape=(m, m))
+            bias[self.nodes[order]] = spsolve_triangular(tri, rhs, lower=True)
+        pi = np.zeros(N)
+        pi[rec] = pi_r
         if (not np.all(np.isfinite(pi)) or pi.min() < -CHAIN_TOL
                 or np.abs(np.bincount(dst, self.w * pi[src], N) - pi).max() > CHAIN_TOL):
             raise MultichainError('policy chain is not unichain (inconsistent stationary '
                                   'distribution)')
         pi = np.maximum(pi, 0.0)
-        bias = np.zeros((len(self.succ), self.cost.shape[1]))
-        bias[self.nodes] = sol
         bias[self.start] = 0.0
         mass = np.zeros(len(self.succ))
         mass[self.nodes] = pi / pi.sum()
@@ -141,7 +163,7 @@ class InputMDP:
         Q = self.lookahead(h) if Q is None else Q
         vv, ee = self.vv, self.ee
         cur = Q[np.arange(len(vv)), policy[vv, ee]]
-        best = Q.min(axis=1)
+        best = row_min(Q)
         better = best < cur - PI_TOL * (1.0 + np.abs(cur))
         new = policy.copy()
         new[vv[better], ee[better]] = Q[better].argmin(axis=1)
@@ -151,7 +173,7 @@ class InputMDP:
         """min_v (λ·C(v) + Σ_e q(e|v) min_a h(succ) − h(v)): a dual-feasible gain (LP duality).
 
         ``Q``: the ``lookahead`` of h if known."""
-        Q = (self.lookahead(h) if Q is None else Q).min(axis=1)
+        Q = row_min(self.lookahead(h) if Q is None else Q)
         Th = self.cost @ lam
         np.add.at(Th, self.vv, self.w * Q)
         return float((Th - h)[self.nodes].min())
@@ -174,6 +196,61 @@ class InputMDP:
     def valid(self, policy) -> bool:
         """Every random slot plays an allowed action."""
         return bool(self.allowed[self.vv, self.ee, policy[self.vv, self.ee]].all())
+
+
+def _bordered_solve(n, src, dst, w, j0, cost):
+    """Solve (I − P) h + g = cost with h(j0) = 0 on a chain of n nodes (slots src → dst of
+    probability w) by one sparse LU: (I − P) with column j0 replaced by ones; returns
+    ([h without h(j0), with g at j0] [n, K], π [n] with π (I − P) = 0, π(j0) scaled 1)."""
+    rows = np.concatenate([np.arange(n), src])
+    cols = np.concatenate([np.arange(n), dst])
+    vals = np.concatenate([np.ones(n), -w])
+    keep = cols != j0
+    M = csc_matrix((np.concatenate([vals[keep], np.ones(n)]),
+                    (np.concatenate([rows[keep], np.arange(n)]),
+                     np.concatenate([cols[keep], np.full(n, j0)]))), shape=(n, n))
+    try:
+        lu = splu(M)
+    except RuntimeError as exc:                                      # exactly singular
+        raise MultichainError(f'policy chain is not unichain ({exc})') from None
+    e0 = np.zeros(n)
+    e0[j0] = 1.0
+    return lu.solve(cost), lu.solve(e0, trans='T')                    # π M = e_start
+
+
+def _chain_blocks(N, src, dst, w, j0):
+    """(recurrent nodes, transient nodes with successors first) where the class of ``j0``
+    is closed and every other strongly connected component is one node that leaves itself
+    (the rest is acyclic: a triangular solve); None where not (then one solve on all).
+
+    A deterministic policy of a large product game visits a fraction of its nodes from
+    ``start``; the LU then factorises only those, the sparse LU's fill being the cost.
+    """
+    graph = csr_matrix((np.ones(len(src)), (src, dst)), shape=(N, N))
+    n_comp, label = connected_components(graph, directed=True, connection='strong')
+    rec = label == label[j0]
+    n_rec = int(rec.sum())
+    loop = src == dst
+    stay = np.bincount(src[loop], w[loop], N)                       # self-loop probability
+    if (n_comp != N - n_rec + 1 or (rec[src] & ~rec[dst]).any()
+            or (stay[~rec] >= 1.0 - CHAIN_TOL).any()):
+        return None
+    inner = ~rec[src] & ~rec[dst] & ~loop                           # transient → transient
+    left = np.bincount(src[inner], minlength=N)                     # successors unsolved
+    preds = csr_matrix((np.ones(int(inner.sum()), dtype=np.int64), (dst[inner], src[inner])),
+                       shape=(N, N))
+    front = np.flatnonzero(~rec & (left == 0))
+    order = []
+    while len(front):                                               # Kahn, by levels
+        order.append(front)
+        sub = preds[front]
+        left -= np.bincount(sub.indices, sub.data, N).astype(np.int64)
+        cand = np.unique(sub.indices)
+        front = cand[left[cand] == 0]
+    order = np.concatenate(order) if order else np.zeros(0, dtype=np.int64)
+    if len(order) != N - n_rec:
+        raise ValueError('internal: the transient part of a chain is not acyclic')
+    return np.flatnonzero(rec), order
 
 
 def _master(columns):

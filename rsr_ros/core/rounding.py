@@ -26,7 +26,7 @@ import numpy as np
 from scipy.optimize import Bounds, LinearConstraint, linprog, milp
 from scipy.sparse import coo_matrix, hstack, vstack
 
-from rsr_ros.core.cmdp import Evaluation, InputMDP, MultichainError, PI_TOL, Solution
+from rsr_ros.core.cmdp import Evaluation, InputMDP, MultichainError, PI_TOL, row_min, Solution
 
 #: Occupation below this (relative to the slot's mass) counts as "not played".
 SUPPORT_TOL = 1e-10
@@ -82,7 +82,7 @@ def face(mdp: InputMDP, sol: Solution):
     except MultichainError:                 # then the heaviest policy's own bias
         base, ev = sol.policies[j].copy(), sol.evaluations[j]
     Q = mdp.lookahead(ev.bias @ sol.lam)                              # [slots, A]
-    least = Q.min(axis=1, keepdims=True)
+    least = row_min(Q)[:, None]
     return Q <= least + FACE_TOL * (1.0 + np.abs(least)), base
 
 
