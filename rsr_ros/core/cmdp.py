@@ -224,7 +224,9 @@ def _chain_blocks(N, src, dst, w, j0):
     (the rest is acyclic: a triangular solve); None where not (then one solve on all).
 
     A deterministic policy of a large product game visits a fraction of its nodes from
-    ``start``; the LU then factorises only those, the sparse LU's fill being the cost.
+    ``start``; the LU then factorises only those, the sparse LU's fill being the cost.  The
+    order is that of the components' labels (scipy's Pearce algorithm numbers them as they
+    complete, successors first), checked on every edge (else None as well).
     """
     graph = csr_matrix((np.ones(len(src)), (src, dst)), shape=(N, N))
     n_comp, label = connected_components(graph, directed=True, connection='strong')
@@ -232,25 +234,13 @@ def _chain_blocks(N, src, dst, w, j0):
     n_rec = int(rec.sum())
     loop = src == dst
     stay = np.bincount(src[loop], w[loop], N)                       # self-loop probability
+    inner = ~rec[src] & ~loop                                       # out of transient nodes
     if (n_comp != N - n_rec + 1 or (rec[src] & ~rec[dst]).any()
-            or (stay[~rec] >= 1.0 - CHAIN_TOL).any()):
+            or (stay[~rec] >= 1.0 - CHAIN_TOL).any()
+            or (label[dst[inner]] >= label[src[inner]]).any()):
         return None
-    inner = ~rec[src] & ~rec[dst] & ~loop                           # transient → transient
-    left = np.bincount(src[inner], minlength=N)                     # successors unsolved
-    preds = csr_matrix((np.ones(int(inner.sum()), dtype=np.int64), (dst[inner], src[inner])),
-                       shape=(N, N))
-    front = np.flatnonzero(~rec & (left == 0))
-    order = []
-    while len(front):                                               # Kahn, by levels
-        order.append(front)
-        sub = preds[front]
-        left -= np.bincount(sub.indices, sub.data, N).astype(np.int64)
-        cand = np.unique(sub.indices)
-        front = cand[left[cand] == 0]
-    order = np.concatenate(order) if order else np.zeros(0, dtype=np.int64)
-    if len(order) != N - n_rec:
-        raise ValueError('internal: the transient part of a chain is not acyclic')
-    return np.flatnonzero(rec), order
+    rest = np.flatnonzero(~rec)
+    return np.flatnonzero(rec), rest[np.argsort(label[rest], kind='stable')]
 
 
 def _master(columns):
