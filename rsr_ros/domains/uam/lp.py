@@ -30,8 +30,9 @@ from rsr_ros.domains.uam.game import HOLD, NONE
 #: LP occupation below this counts as "the LP never goes there".
 SUPPORT_TOL = 1e-10
 #: Rounding of the optimal mixture: at most this many linearised switch steps, stopped once
-#: the deterministic policy is within ROUND_TOL (relative) of the LP value.
-ROUND_STEPS, ROUND_TOL = 30, 1e-6
+#: the deterministic policy is within ROUND_TOL (relative) of the LP value (the first policy
+#: below 1e-6 lands anywhere in 1e-9..1e-6 as the last bits of the evaluations move).
+ROUND_STEPS, ROUND_TOL = 30, 1e-7
 #: The bound search raises d_i for each vertiport whose counter the LP optimum drives to its
 #: bound with at least this fraction of the largest such mass (``bound_mass``).
 BIND_FRACTION = 0.1
