@@ -206,20 +206,22 @@ def run_demo(args) -> int:
         if faults:
             console.print('injected navigation failures (sim_node, planner mode): ' +
                           ', '.join(f'{k} {v:g}' for k, v in faults.items()))
-        try:
+        try:        # a failure here stops the comparison too: nobody would wait for it
             info = run_loop(folder, args.rounds, args.seed, args.in_process, args.rtf,
                             faults)
+            extra['nav_faults'] = faults
+            console.print(f'loop finished in {info["wall_time"]:.1f} s wall; replaying the '
+                          'log')
+            # the plain `rsr replay LOG`: the runtime its start record names
+            # (replay.runtime_for)
+            summary = report.analyse(info['mcap'])
+            extra['loop'] = {k: v for k, v in info.items() if k != 'mcap'}
+            if cmp is not None:
+                extra['comparison'] = waiting() if waiting else cmp.wait()
         except BaseException:
             if cmp is not None:
                 cmp.cancel()
             raise
-        extra['nav_faults'] = faults
-        console.print(f'loop finished in {info["wall_time"]:.1f} s wall; replaying the log')
-        # the plain `rsr replay LOG`: the runtime its start record names (replay.runtime_for)
-        summary = report.analyse(info['mcap'])
-        extra['loop'] = {k: v for k, v in info.items() if k != 'mcap'}
-        if cmp is not None:
-            extra['comparison'] = waiting() if waiting else cmp.wait()
         js, png = report.write(summary, folder, extra)
         print(report.table(summary))
         console.print(f'wrote {info["mcap"]}, {js}, {png}')
