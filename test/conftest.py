@@ -248,6 +248,38 @@ def files(tmp_path_factory):
     return write_files(tmp_path_factory.mktemp('service_robot'))
 
 
+# -- runs several test modules read (each once per session; xdist_group keeps them on one
+# worker under pytest.ini's --dist loadgroup) ------------------------------------------------
+#: ``rsr demo --only loop``'s seed in the tests: its first round is short (the human is in
+#: R4, the first room searched) and the library adopts strategies at its first switching point.
+DEMO_LOOP_SEED = 7
+#: The in-process comparison the tests share: this seed, two rounds, the true p changing at
+#: round 1 (so the oracle synthesizes twice).
+POLICY_SEED, POLICY_ROUNDS = 6, 2
+POLICY_SCHEDULE = '[{from_round: 0, p: [0.7, 0.1, 0.2]}, {from_round: 1, p: [0.2, 0.1, 0.7]}]'
+
+
+@pytest.fixture(scope='session')
+def demo_loop(tmp_path_factory):
+    """``rsr demo --rounds 1 --seed DEMO_LOOP_SEED --only loop`` (four ROS processes, the
+    robust game, the strategy library on): (its exit code, its run folder)."""
+    from rsr_ros.apps.cli import main as rsr
+    runs = tmp_path_factory.mktemp('demo_runs')
+    code = rsr(['demo', '--rounds', '1', '--seed', str(DEMO_LOOP_SEED), '--only', 'loop',
+                '--runs-dir', str(runs), '--run-id', 'demo'])
+    return code, runs / 'demo'
+
+
+@pytest.fixture(scope='session')
+def demo_policies():
+    """(the demo's domain, every policy's in-process LoopResult) on POLICY_SEED, POLICY_ROUNDS
+    rounds, POLICY_SCHEDULE: ``engine.compare``, one policy after the other."""
+    from rsr_ros.apps.loop import engine as eng
+    dom = domains.get(eng.DEMO_DOMAIN)
+    return dom, eng.compare(POLICY_SEED, POLICY_ROUNDS, domain=dom,
+                            sim_overrides={'schedule': POLICY_SCHEDULE})
+
+
 @pytest.fixture(scope='module')
 def loaded(files):
     """(bundle, domain) of the test service robot."""

@@ -27,8 +27,8 @@ def test_same_seed_identical_record_sequence():
     assert a.inputs == b.inputs
     assert a.decisions == b.decisions
     assert a.humans == b.humans
-    c = eng.Engine('switching', seed=8, rounds=2).run()
-    assert c.inputs != a.inputs
+    c = eng.Engine('switching', seed=8, rounds=1).run()     # another seed: from round 0 on
+    assert c.inputs != a.inputs[:len(c.inputs)]
 
 
 def test_battery_never_empties_over_five_rounds(five_rounds):
@@ -56,8 +56,10 @@ def test_rounds_follow_theorem_one(five_rounds):
                for prev, r in zip(rounds, rounds[1:]))
 
 
-def test_policies_meet_the_same_humans():
-    out = eng.compare(seed=5, rounds=2)
+@pytest.mark.xdist_group('demo_policies')
+def test_policies_meet_the_same_humans(demo_policies):
+    """Every policy on the demo's game, one seed, two rounds (conftest's demo_policies)."""
+    _, out = demo_policies
     assert set(out) == set(eng.POLICIES)
     humans = {tuple(r.humans[:2]) for r in out.values()}
     assert len(humans) == 1

@@ -1,6 +1,7 @@
 """Common random numbers for the looks (issue 17, item 4): the k-th look into room j in round r
 misses iff u[r, j, k] < the miss probability, u drawn once per seed, in the pybullet
 simulator, the kinematic robot, and so in every policy of the comparison."""
+from conftest import POLICY_SEED
 import pytest
 
 from rsr_ros.sim.config import SimConfig
@@ -45,14 +46,14 @@ def test_pybullet_and_kinematic_robots_share_humans_and_draws():
 
 
 @pytest.fixture(scope='module')
-def two_policies():
-    """The switching and fixed policies on one seed, two rounds each (in-process)."""
-    from rsr_ros import domains
-    from rsr_ros.apps.loop import engine as eng
-    dom = domains.get(eng.DEMO_DOMAIN)
-    return dom, {p: eng.Engine(p, 4, 2, domain=dom).run() for p in ('switching', 'fixed')}
+def two_policies(demo_policies):
+    """The switching and fixed policies on one seed (POLICY_SEED), two rounds each
+    (in-process: conftest's demo_policies, which test_closed_loop and test_comparison read)."""
+    dom, runs = demo_policies
+    return dom, {p: runs[p] for p in ('switching', 'fixed')}
 
 
+@pytest.mark.xdist_group('demo_policies')
 def test_two_policies_see_the_same_outcome_of_the_same_look(two_policies):
     def keyed(res):
         count, out = {}, {}
@@ -66,7 +67,7 @@ def test_two_policies_see_the_same_outcome_of_the_same_look(two_policies):
     assert len(common) >= 2 and set(a) != set(b)    # different searches, some looks shared
     assert all(a[key] == b[key] for key in common)
     assert runs['switching'].humans[:2] == runs['fixed'].humans[:2]
-    draws = LookDraws(4, SimConfig.load().floorplan.rooms)
+    draws = LookDraws(POLICY_SEED, SimConfig.load().floorplan.rooms)
     for res in runs.values():       # each outcome is the seed's draw through the model
         for (r, room, k), seen in keyed(res).items():
             assert seen == detected(draws.u(r, room, k), room == res.humans[r],

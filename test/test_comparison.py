@@ -1,5 +1,6 @@
 """The comparison's policies and measures (issue 17, item 4): the oracle, the expected gap
 to C*(p_t) against a hand computation, the ratio to the oracle, and the table."""
+from conftest import POLICY_SCHEDULE
 import numpy as np
 import pytest
 
@@ -92,16 +93,16 @@ def test_round_strategies_rules():
 
 
 @pytest.fixture(scope='module')
-def runs():
-    """switching, resynth and oracle, two rounds on seed 6, the true p changing at round 1."""
-    dom = domains.get(eng.DEMO_DOMAIN)
-    schedule = ('[{from_round: 0, p: [0.7, 0.1, 0.2]}, '
-                '{from_round: 1, p: [0.2, 0.1, 0.7]}]')
-    out = {p: eng.Engine(p, 6, 2, domain=dom, sim_overrides={'schedule': schedule}).run()
-           for p in ('switching', 'resynth', 'oracle')}
-    return dom, parse_schedule(schedule, 3), out
+def runs(demo_policies):
+    """switching, resynth and oracle, POLICY_ROUNDS (2) rounds on POLICY_SEED, the true p
+    changing at round 1 (POLICY_SCHEDULE): conftest's demo_policies, which test_closed_loop
+    and test_common_random_numbers read too."""
+    dom, every = demo_policies
+    out = {p: every[p] for p in ('switching', 'resynth', 'oracle')}
+    return dom, parse_schedule(POLICY_SCHEDULE, 3), out
 
 
+@pytest.mark.xdist_group('demo_policies')
 def test_the_oracle_plays_the_optimum_of_each_rounds_true_p(runs):
     dom, schedule, out = runs
     oracle = out['oracle']
@@ -115,6 +116,7 @@ def test_the_oracle_plays_the_optimum_of_each_rounds_true_p(runs):
     assert oracle.summary()['navigation'] == 'planner'
 
 
+@pytest.mark.xdist_group('demo_policies')
 def test_expected_gaps_of_a_run_against_a_hand_computation(runs):
     dom, _, out = runs
     bundle = bundles.load(bundles.default_path(dom.name))

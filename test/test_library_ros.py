@@ -12,8 +12,6 @@ from sensor_msgs.msg import BatteryState
 from std_msgs.msg import Float64MultiArray, String
 from test_switcher_node import odom
 
-from rsr_ros import domains
-from rsr_ros.apps.loop import launcher
 from rsr_ros.apps.plots import report
 from rsr_ros.core.library import short_id
 from rsr_ros.errors import ConfigError
@@ -25,21 +23,30 @@ from rsr_ros.nodes.switcher_parameters import check_parameters, PARAMETERS
 from rsr_ros.runtime import wire
 from rsr_ros.runtime.worker import ReplaySource
 
-#: The loop's seed and how much simulated time it runs: the robust game's first legal
-#: switching point comes ~15 s in, with the uniform start belief in no S_i (a request) and
-#: the start's forecast requested too: both adopted there.
-SEED, UNTIL_S = 4, 25.0
+#: The loop's rounds: conftest's demo_loop (`rsr demo --only loop`, the robust game with the
+#: library, one round on DEMO_LOOP_SEED) runs 16 s of simulated time; the robust game's first
+#: legal switching point comes ~15 s in, with the uniform start belief in no S_i (a request)
+#: and the start's forecast requested too: both adopted there.
+ROUNDS = 1
 #: A belief the test bundle's candidates serve badly (certified gap > 0.5): ρ_p is wanted.
 FAR = [0.45, 0.45, 0.1]
 LABELS = ['R1', 'R4', 'R8']
 WAIT_S = 30.0
 
 
-def test_ros_loop_adopts_logged_strategies_and_replays_them_exactly(tmp_path):
-    game = launcher.game_params(domains.get('service_robot_robust'), library=True)
-    info = launcher.run(str(tmp_path), rounds=1, seed=SEED, until=UNTIL_S, timeout_s=300.0,
-                        game=game)
-    assert set(info['exit_codes'].values()) == {0}
+@pytest.mark.xdist_group('demo_loop')
+def test_ros_loop_adopts_logged_strategies_and_replays_them_exactly(demo_loop):
+    """The demo's ROS loop (launcher.game_params of the robust game, library on), shared with
+    test_replay_provenance: the processes exit 0 (the demo's summary.json keeps the
+    launcher's exit codes), the adoptions are in the log and replay re-checks them."""
+    code, folder = demo_loop
+    with open(folder / 'summary.json', encoding='utf-8') as f:
+        loop = json.load(f)['loop']
+    assert code == 0 and loop['mode'] == 'ros' and loop['rounds'] == ROUNDS
+    assert set(loop['exit_codes']) == {'sim_node', 'recorder_node', 'belief_node',
+                                       'switcher_node'}
+    assert set(loop['exit_codes'].values()) == {0}
+    info = {'mcap': str(folder / 'run.mcap')}
     run, _ = read_run(info['mcap'])
     assert run.forecasts, 'belief_node forecast not recorded'
     messages = [m for _, m in replay_library.messages(run)]

@@ -21,8 +21,6 @@ from rsr_ros.logs.writer import McapWriter
 from rsr_ros.runtime.mission import MissionRuntime
 
 ROBUST = 'service_robot_robust'
-#: The demo's seed in the test: its first round is short (the human is in the first room).
-DEMO_SEED = 7
 
 
 def start_record(path) -> dict:
@@ -36,14 +34,16 @@ def file_sha256(path) -> str:
         return hashlib.sha256(f.read()).hexdigest()
 
 
-def test_plain_replay_of_the_demos_own_log(tmp_path, capsys):
+@pytest.mark.xdist_group('demo_loop')
+def test_plain_replay_of_the_demos_own_log(demo_loop, capsys):
     """`rsr demo` (the ROS loop, one round) then the documented `rsr replay runs/<id>/run.mcap`
     with no other argument: the start record names the robust game and its bundle, and every
     decision is reproduced (the perfect-sensing runtime the old start record named would
-    not reproduce them).  Seed 7 finds the human in the first room: a short round."""
-    assert rsr(['demo', '--rounds', '1', '--seed', str(DEMO_SEED), '--only', 'loop',
-                '--runs-dir', str(tmp_path), '--run-id', 'demo']) == 0
-    log = tmp_path / 'demo' / 'run.mcap'
+    not reproduce them).  conftest's demo_loop runs the demo once for this test and
+    test_library_ros; its seed (DEMO_LOOP_SEED) finds the human in the first room."""
+    code, folder = demo_loop
+    assert code == 0
+    log = folder / 'run.mcap'
     path = bundles.default_path(ROBUST)
     start = start_record(log)
     assert start['kind'] == 'start' and start['domain'] == ROBUST
