@@ -40,6 +40,8 @@ from rsr_ros.domains.protocol import game_fingerprint, game_summary  # noqa: E40
 from rsr_ros.domains.service_robot import ServiceRobot  # noqa: E402
 from rsr_ros.nodes.switcher_node import SwitcherNode  # noqa: E402
 
+from ordering import pytest_collection_modifyitems  # noqa: E402,F401,I100  (the xdist order)
+
 REPO = Path(__file__).resolve().parents[1]
 #: Files and folders of the source tree that make up the ROS package.
 PACKAGE_PARTS = ('package.xml', 'setup.py', 'setup.cfg', 'resource', 'rsr_ros', 'config',
@@ -248,8 +250,8 @@ def files(tmp_path_factory):
     return write_files(tmp_path_factory.mktemp('service_robot'))
 
 
-# -- runs several test modules read (each once per session; xdist_group keeps them on one
-# worker under pytest.ini's --dist loadgroup) ------------------------------------------------
+# -- runs several test modules read: each once per session (ordering.py keeps their tests on
+# one xdist worker) ---------------------------------------------------------------------------
 #: ``rsr demo --only loop``'s seed in the tests: its first round is short (the human is in
 #: R4, the first room searched) and the library adopts strategies at its first switching point.
 DEMO_LOOP_SEED = 7

@@ -56,7 +56,6 @@ def test_rounds_follow_theorem_one(five_rounds):
                for prev, r in zip(rounds, rounds[1:]))
 
 
-@pytest.mark.xdist_group('demo_policies')
 def test_policies_meet_the_same_humans(demo_policies):
     """Every policy on the demo's game, one seed, two rounds (conftest's demo_policies)."""
     _, out = demo_policies

@@ -53,7 +53,6 @@ def two_policies(demo_policies):
     return dom, {p: runs[p] for p in ('switching', 'fixed')}
 
 
-@pytest.mark.xdist_group('demo_policies')
 def test_two_policies_see_the_same_outcome_of_the_same_look(two_policies):
     def keyed(res):
         count, out = {}, {}

@@ -102,7 +102,6 @@ def runs(demo_policies):
     return dom, parse_schedule(POLICY_SCHEDULE, 3), out
 
 
-@pytest.mark.xdist_group('demo_policies')
 def test_the_oracle_plays_the_optimum_of_each_rounds_true_p(runs):
     dom, schedule, out = runs
     oracle = out['oracle']
@@ -116,7 +115,6 @@ def test_the_oracle_plays_the_optimum_of_each_rounds_true_p(runs):
     assert oracle.summary()['navigation'] == 'planner'
 
 
-@pytest.mark.xdist_group('demo_policies')
 def test_expected_gaps_of_a_run_against_a_hand_computation(runs):
     dom, _, out = runs
     bundle = bundles.load(bundles.default_path(dom.name))

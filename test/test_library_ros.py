@@ -34,7 +34,6 @@ LABELS = ['R1', 'R4', 'R8']
 WAIT_S = 30.0
 
 
-@pytest.mark.xdist_group('demo_loop')
 def test_ros_loop_adopts_logged_strategies_and_replays_them_exactly(demo_loop):
     """The demo's ROS loop (launcher.game_params of the robust game, library on), shared with
     test_replay_provenance: the processes exit 0 (the demo's summary.json keeps the

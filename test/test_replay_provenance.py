@@ -34,7 +34,6 @@ def file_sha256(path) -> str:
         return hashlib.sha256(f.read()).hexdigest()
 
 
-@pytest.mark.xdist_group('demo_loop')
 def test_plain_replay_of_the_demos_own_log(demo_loop, capsys):
     """`rsr demo` (the ROS loop, one round) then the documented `rsr replay runs/<id>/run.mcap`
     with no other argument: the start record names the robust game and its bundle, and every

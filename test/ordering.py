@@ -1,0 +1,107 @@
+"""The suite's order for pytest-xdist (pytest.ini: ``--dist loadgroup --no-loadscope-reorder``).
+
+Tests that share a module-scoped fixture, or one of SHARED_SESSION_FIXTURES, go to one
+worker as one unit (an xdist group), so each such fixture is built once, not once per
+worker; then the units run longest first by RECORDED_S, so that the two workers finish
+together instead of one starting a minute-long loop when the other is done.  The order
+changes no test: a unit keeps its tests in collection order, and a test outside every
+unit reads no module-scoped fixture.  conftest.py imports the hook.
+"""
+import pytest
+
+#: Session-scoped fixtures (conftest.py) that take seconds to minutes: their tests share a
+#: worker.  The cheap ones (``files``) are built on each worker instead.
+SHARED_SESSION_FIXTURES = ('colcon_install', 'demo_loop', 'demo_policies')
+#: Seconds of the slowest tests, fixtures built in them included (``pytest --durations`` with
+#: two workers on the 2-core machine, 2026-12-24).  Only the ranking matters; a test not
+#: named here counts DEFAULT_S.
+RECORDED_S = {
+    'test/test_closed_loop.py::test_horizon_lock_step_decides_as_the_per_step_one': 69.0,
+    'test/test_common_random_numbers.py::test_two_policies_see_the_same_outcome_of_the_same_look':
+        80.0,
+    'test/test_lint.py::test_flake8': 56.0,
+    'test/test_replay_provenance.py::test_plain_replay_of_the_demos_own_log': 50.0,
+    'test/test_uam.py::test_experiment_is_reproducible_and_violation_free': 40.0,
+    'test/test_closed_loop.py::test_ros_multi_process_loop': 37.0,
+    'test/test_campaign.py::test_cli_writes_json_and_rejects_bad_input': 26.0,
+    'test/test_uam.py::test_syntheses_past_the_time_limit_leave_the_runs_on_theta_tau': 26.0,
+    'test/test_nodes_multiprocess.py::test_belief_and_switcher_processes_follow_the_core': 25.0,
+    'test/test_shutdown.py::test_every_node_exits_0_on_sigint_and_sigterm[direct]': 26.0,
+    'test/test_shutdown.py::test_every_node_exits_0_on_sigint_and_sigterm[background]': 19.0,
+    'test/test_package.py::test_colcon_build_installs_index_marker_and_executables': 7.0,
+    'test/test_library_engine.py::'
+    'test_a_held_strategy_is_adopted_at_the_decision_its_message_names': 22.0,
+    'test/test_library_engine.py::test_stats_count_the_adoptions_and_the_cap_bounds_the_set':
+        14.0,
+    'test/test_library_engine.py::test_a_slow_worker_changes_no_decision': 12.0,
+    'test/test_replay_provenance.py::test_from_files_plays_the_domain_its_bundle_was_made_for':
+        22.0,
+    'test/test_replay.py::test_replay_plays_the_domain_the_log_names': 21.0,
+    'test/test_replay.py::test_log_opens_with_rosbags_and_mcap_ros2': 10.0,
+    'test/test_closed_loop.py::test_same_seed_identical_record_sequence': 17.0,
+    'test/test_closed_loop.py::test_battery_never_empties_over_five_rounds': 16.0,
+    'test/test_uam.py::test_each_candidate_optimal_at_its_own_p': 20.0,
+    'test/test_switcher_node.py::test_bad_bundle_exits_with_one_line': 17.0,
+    'test/test_horizon.py::test_no_decision_outside_the_horizon_in_the_engine': 17.0,
+    'test/test_campaign.py::test_campaign_rows_are_safe_and_see_every_injected_breach': 17.0,
+    'test/test_robot_runtime_information.py::'
+    'test_theorem1_bounds_hold_against_exact_resynthesis': 14.0,
+    'test/test_robot_runtime_information.py::'
+    'test_assumption2_holds_numerically_for_each_strategy': 14.0,
+    'test/test_library_worker.py::'
+    'test_deterministic_decisions_do_not_depend_on_the_workers_speed': 18.0,
+    'test/test_verify_switching.py::test_random_games_theta_always_verifies': 10.0,
+    'test/test_liveness_bound.py::'
+    'test_a_round_with_the_misses_the_game_allows_is_no_liveness_violation': 10.0,
+    'test/test_campaign.py::test_a_dask_cluster_gives_the_local_rows': 9.0,
+    'test/test_lint.py::test_pep257': 7.5,
+}
+#: Seconds counted for a test RECORDED_S does not name (most take well under a second).
+DEFAULT_S = 0.3
+
+
+def _root(parent: dict, key: str) -> str:
+    while parent.setdefault(key, key) != key:
+        key = parent[key]
+    return key
+
+
+def units(items) -> dict:
+    """Group name → the items that share a module-scoped fixture or a
+    SHARED_SESSION_FIXTURES one, directly or through another item (union-find)."""
+    parent, keys = {}, {}
+    for item in items:
+        defs = getattr(getattr(item, '_fixtureinfo', None), 'name2fixturedefs', {})
+        module = getattr(getattr(item, 'module', None), '__name__', item.nodeid)
+        own = [f'{module}.{name}' if fds[-1].scope == 'module' else name
+               for name, fds in defs.items() if fds and (
+                   fds[-1].scope == 'module' or
+                   (fds[-1].scope == 'session' and name in SHARED_SESSION_FIXTURES))]
+        keys[item] = own
+        for key in own[1:]:
+            parent[_root(parent, key)] = _root(parent, own[0])
+    out = {}
+    for item in items:
+        if keys[item]:
+            out.setdefault(_root(parent, keys[item][0]), []).append(item)
+    return out
+
+
+@pytest.hookimpl(tryfirst=True)     # before xdist reads the xdist_group marks
+def pytest_collection_modifyitems(config, items):
+    """Mark each unit with its xdist group; order the units longest first."""
+    grouped = units(items)
+    for name, members in grouped.items():
+        for item in members:
+            item.add_marker(pytest.mark.xdist_group(name))
+    unit_of = {item: name for name, members in grouped.items() for item in members}
+    order, seen = [], set()
+    for item in items:
+        name = unit_of.get(item)
+        if name is None:
+            order.append([item])
+        elif name not in seen:
+            seen.add(name)
+            order.append(grouped[name])
+    order.sort(key=lambda unit: -sum(RECORDED_S.get(i.nodeid, DEFAULT_S) for i in unit))
+    items[:] = [item for unit in order for item in unit]
