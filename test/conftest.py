@@ -40,7 +40,7 @@ from rsr_ros.domains.protocol import game_fingerprint, game_summary  # noqa: E40
 from rsr_ros.domains.service_robot import ServiceRobot  # noqa: E402
 from rsr_ros.nodes.switcher_node import SwitcherNode  # noqa: E402
 
-from ordering import pytest_collection_modifyitems  # noqa: E402,F401,I100  (the xdist order)
+from ordering import once, pytest_collection_modifyitems  # noqa: E402,F401,I100  (xdist)
 
 REPO = Path(__file__).resolve().parents[1]
 #: Files and folders of the source tree that make up the ROS package.
@@ -81,6 +81,10 @@ def colcon_install(tmp_path_factory):
     Returns the workspace's ``install`` folder: ``install/rsr_ros/lib/rsr_ros/<exe>`` is
     what ``ros2 run rsr_ros <exe>`` executes on a full ROS 2 install.
     """
+    return once(tmp_path_factory, 'colcon_install', lambda: _colcon_build(tmp_path_factory))
+
+
+def _colcon_build(tmp_path_factory) -> Path:
     ws = tmp_path_factory.mktemp('ws')
     src = ws / 'src' / 'rsr_ros'
     src.mkdir(parents=True)
@@ -250,8 +254,8 @@ def files(tmp_path_factory):
     return write_files(tmp_path_factory.mktemp('service_robot'))
 
 
-# -- runs several test modules read: each once per session (ordering.py keeps their tests on
-# one xdist worker) ---------------------------------------------------------------------------
+# -- runs several test modules read: each once per run, on whichever xdist worker asks first
+# (ordering.once) -------------------------------------------------------------------------------
 #: ``rsr demo --only loop``'s seed in the tests: its first round is short (the human is in
 #: R4, the first room searched) and the library adopts strategies at its first switching point.
 DEMO_LOOP_SEED = 7
@@ -266,20 +270,23 @@ def demo_loop(tmp_path_factory):
     """``rsr demo --rounds 1 --seed DEMO_LOOP_SEED --only loop`` (four ROS processes, the
     robust game, the strategy library on): (its exit code, its run folder)."""
     from rsr_ros.apps.cli import main as rsr
-    runs = tmp_path_factory.mktemp('demo_runs')
-    code = rsr(['demo', '--rounds', '1', '--seed', str(DEMO_LOOP_SEED), '--only', 'loop',
-                '--runs-dir', str(runs), '--run-id', 'demo'])
-    return code, runs / 'demo'
+
+    def build():
+        runs = tmp_path_factory.mktemp('demo_runs')
+        code = rsr(['demo', '--rounds', '1', '--seed', str(DEMO_LOOP_SEED), '--only', 'loop',
+                    '--runs-dir', str(runs), '--run-id', 'demo'])
+        return code, runs / 'demo'
+    return once(tmp_path_factory, 'demo_loop', build)
 
 
 @pytest.fixture(scope='session')
-def demo_policies():
+def demo_policies(tmp_path_factory):
     """(the demo's domain, every policy's in-process LoopResult) on POLICY_SEED, POLICY_ROUNDS
     rounds, POLICY_SCHEDULE: ``engine.compare``, one policy after the other."""
     from rsr_ros.apps.loop import engine as eng
     dom = domains.get(eng.DEMO_DOMAIN)
-    return dom, eng.compare(POLICY_SEED, POLICY_ROUNDS, domain=dom,
-                            sim_overrides={'schedule': POLICY_SCHEDULE})
+    return dom, once(tmp_path_factory, 'demo_policies', lambda: eng.compare(
+        POLICY_SEED, POLICY_ROUNDS, domain=dom, sim_overrides={'schedule': POLICY_SCHEDULE}))
 
 
 @pytest.fixture(scope='module')

@@ -1,16 +1,22 @@
-"""The suite's order for pytest-xdist (pytest.ini: ``--dist loadgroup --no-loadscope-reorder``).
+"""The suite under pytest-xdist (pytest.ini: ``--dist loadfile --no-loadscope-reorder``).
 
-Tests that share a module-scoped fixture, or one of SHARED_SESSION_FIXTURES, go to one
-worker as one unit (an xdist group), so each such fixture is built once, not once per
-worker; then the units run longest first by RECORDED_S, so that the two workers finish
-together instead of one starting a minute-long loop when the other is done.  The order
-changes no test: a unit keeps its tests in collection order, and a test outside every
-unit reads no module-scoped fixture.  conftest.py imports the hook.
+Each test module goes to one worker as a whole, so its module-scoped fixtures are built
+once, and the modules run longest first by RECORDED_S, so that the two workers finish
+together instead of one starting a minute-long loop when the other is done.  ``once``
+builds a session fixture that tests in several modules read (SHARED_SESSION_FIXTURES) once
+per run, whichever worker asks first; the others wait for it and read it.  The order
+changes no test: a module keeps its tests in collection order.  (xdist_group marks would
+not do: xdist 3.8's loadgroup suffix is lost under pytest 9, whose items have no _nodeid.)
+conftest.py imports the hook.
 """
+import fcntl
+import os
+import pickle
+
 import pytest
 
-#: Session-scoped fixtures (conftest.py) that take seconds to minutes: their tests share a
-#: worker.  The cheap ones (``files``) are built on each worker instead.
+#: Session-scoped fixtures (conftest.py) that take seconds to minutes, built through ``once``.
+#: The cheap ones (``files``) are built on each worker instead.
 SHARED_SESSION_FIXTURES = ('colcon_install', 'demo_loop', 'demo_policies')
 #: Seconds of the slowest tests, fixtures built in them included (``pytest --durations`` with
 #: two workers on the 2-core machine, 2026-12-24).  Only the ranking matters; a test not
@@ -60,48 +66,29 @@ RECORDED_S = {
 DEFAULT_S = 0.3
 
 
-def _root(parent: dict, key: str) -> str:
-    while parent.setdefault(key, key) != key:
-        key = parent[key]
-    return key
+def once(tmp_path_factory, name: str, build):
+    """``build()`` once per test run, shared by the xdist workers through a pickle in the
+    run's base temporary folder (an flock serializes them); without xdist, just ``build()``."""
+    assert name in SHARED_SESSION_FIXTURES, name
+    if not os.environ.get('PYTEST_XDIST_WORKER'):
+        return build()
+    root = tmp_path_factory.getbasetemp().parent       # the run's, above popen-gwN
+    path = root / f'{name}.pickle'
+    with open(root / f'{name}.lock', 'w') as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if path.exists():
+            return pickle.loads(path.read_bytes())
+        value = build()
+        path.write_bytes(pickle.dumps(value))
+        return value
 
 
-def units(items) -> dict:
-    """Group name → the items that share a module-scoped fixture or a
-    SHARED_SESSION_FIXTURES one, directly or through another item (union-find)."""
-    parent, keys = {}, {}
-    for item in items:
-        defs = getattr(getattr(item, '_fixtureinfo', None), 'name2fixturedefs', {})
-        module = getattr(getattr(item, 'module', None), '__name__', item.nodeid)
-        own = [f'{module}.{name}' if fds[-1].scope == 'module' else name
-               for name, fds in defs.items() if fds and (
-                   fds[-1].scope == 'module' or
-                   (fds[-1].scope == 'session' and name in SHARED_SESSION_FIXTURES))]
-        keys[item] = own
-        for key in own[1:]:
-            parent[_root(parent, key)] = _root(parent, own[0])
-    out = {}
-    for item in items:
-        if keys[item]:
-            out.setdefault(_root(parent, keys[item][0]), []).append(item)
-    return out
-
-
-@pytest.hookimpl(tryfirst=True)     # before xdist reads the xdist_group marks
+@pytest.hookimpl(tryfirst=True)
 def pytest_collection_modifyitems(config, items):
-    """Mark each unit with its xdist group; order the units longest first."""
-    grouped = units(items)
-    for name, members in grouped.items():
-        for item in members:
-            item.add_marker(pytest.mark.xdist_group(name))
-    unit_of = {item: name for name, members in grouped.items() for item in members}
-    order, seen = [], set()
+    """Order the modules longest first (RECORDED_S), each keeping its tests' order."""
+    modules = {}
     for item in items:
-        name = unit_of.get(item)
-        if name is None:
-            order.append([item])
-        elif name not in seen:
-            seen.add(name)
-            order.append(grouped[name])
-    order.sort(key=lambda unit: -sum(RECORDED_S.get(i.nodeid, DEFAULT_S) for i in unit))
+        modules.setdefault(item.nodeid.split('::')[0], []).append(item)
+    order = sorted(modules.values(),
+                   key=lambda unit: -sum(RECORDED_S.get(i.nodeid, DEFAULT_S) for i in unit))
     items[:] = [item for unit in order for item in unit]
