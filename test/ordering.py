@@ -23,8 +23,9 @@ SHARED_SESSION_FIXTURES = ('colcon_install', 'demo_loop', 'demo_policies')
 #: named here counts DEFAULT_S.
 RECORDED_S = {
     'test/test_closed_loop.py::test_horizon_lock_step_decides_as_the_per_step_one': 69.0,
-    'test/test_common_random_numbers.py::test_two_policies_see_the_same_outcome_of_the_same_look':
-        80.0,
+    # demo_policies: built where its first reader runs; list only that one, so the other
+    # readers (test_common_random_numbers, test_comparison) come later and find it built
+    'test/test_closed_loop.py::test_policies_meet_the_same_humans': 62.0,
     'test/test_lint.py::test_flake8': 56.0,
     'test/test_replay_provenance.py::test_plain_replay_of_the_demos_own_log': 50.0,
     'test/test_uam.py::test_experiment_is_reproducible_and_violation_free': 40.0,
