@@ -141,6 +141,7 @@ def test_a_comparison_run_beside_other_work_gives_what_it_gives_alone():
     """``rsr demo`` forks the comparison's workers, runs its loop, and collects them in a
     thread: the same summaries as one process running the policies in turn."""
     import multiprocessing
+    import signal
     which = ('switching', 'oracle')
     alone = cmp.Comparison(5, 1, workers=1, which=which)
     assert not alone.background
@@ -155,10 +156,12 @@ def test_a_comparison_run_beside_other_work_gives_what_it_gives_alone():
                 for p, s in out.items()}
     assert what(behind) == what(ahead)
     stopped = cmp.Comparison(5, 3, workers=2, which=which)     # the loop failed: cancel
+    workers = stopped.batch.processes()
+    assert len(workers) == 2
     stopped.cancel()
-    for proc in multiprocessing.active_children():
-        proc.join(timeout=30)
-    assert not multiprocessing.active_children()
+    # cancel returns with every worker reaped: nothing left to join, exit codes known
+    assert [proc.exitcode for proc in workers] == [-signal.SIGTERM] * 2
+    assert not set(workers) & set(multiprocessing.active_children())
 
 
 def test_the_reports_optima_in_worker_processes_are_the_exact_ones():

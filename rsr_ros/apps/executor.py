@@ -95,12 +95,25 @@ class Batch:
             if self.progress is not None:
                 self.progress.update(count, sim, key)
 
+    def processes(self) -> list:
+        """The worker processes (``multiprocessing.Process``), while the pool holds them."""
+        return list((getattr(self.pool, '_processes', None) or {}).values())
+
     def cancel(self) -> None:
         """Stop now: pending tasks are dropped, running workers terminated (the caller
-        failed and will not wait; a running task would otherwise hold the exit)."""
-        for proc in list((getattr(self.pool, '_processes', None) or {}).values()):
-            proc.terminate()
-        self.pool.shutdown(wait=False, cancel_futures=True)
+        failed and will not wait; a running task would otherwise hold the exit).  Returns
+        once every worker has exited and been reaped."""
+        terminate = getattr(self.pool, 'terminate_workers', None)   # Python 3.14+
+        if terminate is not None:
+            terminate()
+        else:
+            for proc in self.processes():
+                proc.terminate()
+        # One reaper only: the pool's manager thread joins the dead workers, and we wait for
+        # it.  Joining them here too races it for the same pid: the loser's waitpid meets
+        # ECHILD, and multiprocessing may then never learn the exit code, so the process
+        # stays in active_children() for good (CI, stop 22).
+        self.pool.shutdown(wait=True, cancel_futures=True)
 
     def wait(self) -> list:
         """The results in task order, once every task is done (a task's error raises)."""
