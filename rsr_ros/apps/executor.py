@@ -112,7 +112,7 @@ class Batch:
         # One reaper only: the pool's manager thread joins the dead workers, and we wait for
         # it.  Joining them here too races it for the same pid: the loser's waitpid meets
         # ECHILD, and multiprocessing may then never learn the exit code, so the process
-        # stays in active_children() for good (CI, stop 22).
+        # stays in active_children() for good (CI, stop 21, second try).
         self.pool.shutdown(wait=True, cancel_futures=True)
 
     def wait(self) -> list:
