@@ -233,3 +233,18 @@ def test_schedule_frequencies(config):
 def test_bad_schedule(bad):
     with pytest.raises(ConfigError):
         parse_schedule(bad, 3)
+
+
+def test_substeps_follow_the_odometry_source_unless_set(config):
+    """One bullet sub-step with ground-truth odometry, two with wheel encoders (their dead
+    reckoning drifts at 50 Hz), and an explicit ``physics_substeps`` wins either way; the
+    pybullet client runs what ``substeps`` says."""
+    from rsr_ros.sim.config import SUBSTEPS_ENCODERS, SUBSTEPS_TRUTH
+    assert config.sim.substeps == SUBSTEPS_TRUTH == 1
+    assert config.with_sim(encoder_noise=0.01).sim.substeps == SUBSTEPS_ENCODERS == 2
+    assert config.with_sim(physics_substeps=4).sim.substeps == 4
+    assert config.with_sim(physics_substeps=3, encoder_noise=0.01).sim.substeps == 3
+    for cfg in (config, config.with_sim(encoder_noise=0.01)):
+        with Simulation(cfg, 0) as sim:
+            got = p.getPhysicsEngineParameters(physicsClientId=sim.client)['numSubSteps']
+            assert got == cfg.sim.substeps

@@ -79,12 +79,16 @@ class BatteryParams:
     charge_per_second: float
 
 
+#: Bullet sub-steps per step by default, with ground-truth odometry and with encoders.
+SUBSTEPS_TRUTH, SUBSTEPS_ENCODERS = 1, 2
+
+
 @dataclass(frozen=True)
 class SimParams:
     """Simulator-only parameters (``config/sim_node.yaml``); defaults are the documented ones."""
 
     time_step: float = 0.02          # s of simulated time per Simulation.step()
-    physics_substeps: int = 2        # bullet sub-steps per step (contact stability)
+    physics_substeps: int | None = None     # bullet sub-steps per step; None: see substeps
     missed_detection: float = 0.0    # P(not seen | human visible)
     false_alarm: float = 0.0         # P(seen | human not visible)
     sensing_range: float = 4.0       # m
@@ -102,14 +106,25 @@ class SimParams:
     scan_range: float = 3.5          # m, laser range_max
 
     @property
+    def substeps(self) -> int:
+        """Bullet sub-steps per step: ``physics_substeps`` if set, else one with ground-truth
+        odometry (travel times within 0.2 s of two sub-steps, at ~2/3 of the CPU) and two
+        with wheel-encoder dead reckoning (at 50 Hz the wheels slip more: it drifts
+        metres; docs/sim.md)."""
+        if self.physics_substeps is not None:
+            return self.physics_substeps
+        return SUBSTEPS_TRUTH if self.encoder_noise == 0.0 else SUBSTEPS_ENCODERS
+
+    @property
     def failures(self) -> FailureRates:
         return FailureRates(self.fail_abort, self.fail_detour, self.fail_stall,
                             self.stall_duration)
 
     def validate(self, n_rooms: int) -> 'SimParams':
         checks = [('time_step', 0 < self.time_step <= 0.1),
-                  ('physics_substeps', isinstance(self.physics_substeps, int)
-                   and 1 <= self.physics_substeps <= 50),
+                  ('physics_substeps', self.physics_substeps is None or (
+                      isinstance(self.physics_substeps, int)
+                      and 1 <= self.physics_substeps <= 50)),
                   ('missed_detection', 0 <= self.missed_detection <= 1),
                   ('false_alarm', 0 <= self.false_alarm <= 1),
                   ('sensing_range', self.sensing_range > 0),

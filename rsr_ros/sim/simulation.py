@@ -1,7 +1,7 @@
 """The headless service-robot simulator: world + robot + navigation + battery + human + sensing.
 
 ``Simulation(config, seed)`` owns one pybullet DIRECT client.  ``step()`` advances simulated
-time by the fixed ``time_step`` (bullet sub-steps it ``physics_substeps`` times).  Everything
+time by the fixed ``time_step`` (bullet sub-steps it ``SimParams.substeps`` times).  Everything
 random (the human's rooms, detections, encoder noise) draws from generators spawned from
 ``seed``, so a seed fixes the whole run; the detections are common random numbers, the same
 for every robot that looks into the same room as often in a round (``sensing.LookDraws``).
@@ -84,7 +84,7 @@ class Simulation:
         p.resetSimulation(**c)
         p.setGravity(0, 0, -GRAVITY, **c)
         p.setTimeStep(sp.time_step, **c)
-        p.setPhysicsEngineParameter(numSubSteps=sp.physics_substeps,
+        p.setPhysicsEngineParameter(numSubSteps=sp.substeps,
                                     deterministicOverlappingPairs=1, **c)
         self.fp = self.config.floorplan
         self.world = World(self.client, self.fp)

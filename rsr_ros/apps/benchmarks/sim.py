@@ -53,7 +53,7 @@ def run(quick: bool = False) -> dict:
     out = {
         'episode': list(goals),
         'time_step_s': base.sim.time_step,
-        'physics_substeps': base.sim.physics_substeps,
+        'physics_substeps': base.sim.substeps,
         'default': default,
         'repeats': repeats,
         'target_rtf': TARGET_RTF,
