@@ -248,3 +248,24 @@ def test_substeps_follow_the_odometry_source_unless_set(config):
         with Simulation(cfg, 0) as sim:
             got = p.getPhysicsEngineParameters(physicsClientId=sim.client)['numSubSteps']
             assert got == cfg.sim.substeps
+
+
+def test_a_robot_at_rest_is_not_stepped_until_it_is_commanded_to_move(config, monkeypatch):
+    """Standing still (no goal, on the dock), the body comes to rest and physics stops being
+    stepped, the simulated time and the battery going on; a goal steps it again."""
+    from rsr_ros.sim.simulation import REST_SPEED
+    with Simulation(config, 0) as sim:
+        for _ in range(100):
+            sim.step()
+        calls, real = [], p.stepSimulation
+        monkeypatch.setattr(p, 'stepSimulation', lambda **kw: (calls.append(1), real(**kw))[1])
+        before, t0, level = sim.true_pose, sim.time, sim.battery.level
+        for _ in range(100):
+            sim.step()
+        assert not calls and sim.true_pose == before
+        assert abs(sim.velocity[0]) < REST_SPEED and sim.docked
+        assert sim.time == pytest.approx(t0 + 100 * sim.dt) and sim.battery.level >= level
+        sim.set_goal('R4_look')
+        for _ in range(50):
+            sim.step()
+        assert len(calls) == 50 and sim.true_pose != before

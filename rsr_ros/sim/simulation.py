@@ -37,6 +37,11 @@ SETTLE_STEPS = 10
 DECISION_TOLERANCE = 0.25
 #: Goals closer than this (m) to the active one are the same goal.
 SAME_GOAL = 1e-3
+#: At rest: a robot commanded to stand still whose speed (m/s) and yaw rate (rad/s) are below
+#: these.  Physics is not stepped then until a command moves it: Bullet would leave the body
+#: where it is, and a standing step costs as much as a moving one (the demo's robot stands,
+#: charging, in ~1/4 of its steps).
+REST_SPEED, REST_TURN = 1e-4, 1e-3
 
 
 @dataclass(frozen=True)
@@ -121,7 +126,8 @@ class Simulation:
         self._unread = 0
         for _ in range(SETTLE_STEPS):   # before t = 0: let the body settle on its wheels
             p.stepSimulation(**c)
-        self._last_xy, _ = self.robot.true_pose()
+        self._state = self.robot.state()      # the body's truth after the last physics step
+        self._last_xy = self._state[0]
         self.odometry = Odometry(self.robot, sp.encoder_noise, rng_odom)
 
     # -- lifecycle --------------------------------------------------------------------
@@ -227,9 +233,12 @@ class Simulation:
         if self.battery.empty_at is not None:
             v, w = 0.0, 0.0         # an empty battery stops the motors for good
         self.robot.command(v, w)
-        p.stepSimulation(physicsClientId=self.client)
+        state = self._state
+        if not (v == 0.0 and w == 0.0 and abs(state[2]) < REST_SPEED
+                and abs(state[3]) < REST_TURN):
+            p.stepSimulation(physicsClientId=self.client)
+            state = self._state = self.robot.state()
         self.steps += 1
-        state = self.robot.state()
         odometry.update(self.dt, state)
         xy = state[0]
         ds = float(np.hypot(*(xy - self._last_xy)))
