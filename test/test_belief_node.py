@@ -178,3 +178,22 @@ def test_publish_timer_runs_on_sim_time(ros):
     ros.spin_until(lambda: len(got['belief']) - before >= 10, 'beliefs at 1 Hz of sim time')
     assert time.monotonic() - start < 5.0  # at 1 Hz of wall time 10 beliefs take 10 s
     assert node.get_clock().now().nanoseconds >= 1010 * 10**9
+
+
+def test_a_mark_sent_again_republishes_the_belief_once(ros):
+    """Lock-step: sim_node sends a hold's mark again when its acknowledgement is late (every
+    RESEND_S wall seconds, so more often on a busy machine).  A mark with a re-publication
+    due re-publishes once, whatever the copies: the belief's sequence numbers, which the
+    switcher's decision records name, must not depend on the load."""
+    from rsr_ros.runtime import handshake
+    node = ros.add(BeliefNode(context=ros.context, parameter_overrides=[
+        Parameter('lock_step', value=True), Parameter('publish_rate', value=1.0)]))
+    first = node.seq
+    mark = handshake.parse(handshake.format_mark(7, 12.0, {}, hold=True, belief=True,
+                                                 wait_for=('switcher_node',)))
+    for _ in range(3):                  # the mark and two re-sent copies
+        node._on_lock_step(mark)
+    assert node.seq == first + 1
+    later = handshake.parse(handshake.format_mark(8, 13.0, {}, belief=True))
+    node._on_lock_step(later)
+    assert node.seq == first + 2

@@ -118,6 +118,7 @@ class BeliefNode(Node):
         self._pending = None        # lock-step: the sighting whose belief waits
         self._hold = None           # lock-step: the observation hold to acknowledge
         self._mark = 0              # lock-step: the last mark acknowledged
+        self._republished = 0       # lock-step: the last mark re-published at
         self._lock = Follower(self, BELIEF, self._on_lock_step) if values['lock_step'] \
             else None
         self._belief_msg, self._switcher_belief = None, 0
@@ -199,7 +200,11 @@ class BeliefNode(Node):
         """Lock-step: a sim_node mark (a re-publication due, an observation hold to
         acknowledge) or the switcher's acknowledgement (a sighting's belief may go out)."""
         if rec['node'] == handshake.SIMULATOR:
-            if rec['belief']:               # a periodic re-publication, at this mark
+            # a periodic re-publication, at this mark: once, however often sim_node sends
+            # the mark again (a late acknowledgement re-sends a hold's mark every RESEND_S
+            # wall seconds, so a busy machine gets more copies)
+            if rec['belief'] and rec['mark'] > self._republished:
+                self._republished = rec['mark']
                 self.publish()
                 self._mark = max(self._mark, rec['mark'])
             if BELIEF in rec['for']:
