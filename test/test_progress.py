@@ -157,3 +157,33 @@ def test_an_unreachable_scheduler_is_a_usage_error(monkeypatch):
     monkeypatch.setattr(executor, 'CONNECT_TIMEOUT_S', 1)
     with pytest.raises(executor.UsageError, match='--scheduler tcp://127.0.0.1:9: cannot'):
         executor.run(_count_to, [1], scheduler='tcp://127.0.0.1:9')
+
+
+def _deaf(path):
+    """A task that, if ``path`` ends in 'deaf', ignores SIGTERM; it says it started in
+    ``path`` and works on."""
+    import signal
+    import time
+    if path.endswith('deaf'):
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    with open(path, 'w') as f:
+        f.write('started')
+    time.sleep(120)
+
+
+def test_cancel_kills_a_worker_that_outlives_sigterm(tmp_path, monkeypatch):
+    """``Batch.cancel`` returns with every worker gone: one that ignores SIGTERM is killed
+    after CANCEL_GRACE_S, the others end on SIGTERM, and each exit code is known."""
+    import signal
+    import time
+    monkeypatch.setattr(executor, 'CANCEL_GRACE_S', 0.5)
+    flags = [tmp_path / 'deaf', tmp_path / 'plain']
+    batch = executor.Batch(_deaf, [str(f) for f in flags], 2)
+    workers = batch.processes()
+    t0 = time.monotonic()
+    while not all(f.exists() for f in flags):
+        assert time.monotonic() - t0 < 30, 'the tasks never started'
+        time.sleep(0.05)
+    batch.cancel()
+    codes = sorted(proc.exitcode for proc in workers)
+    assert codes == sorted([-signal.SIGKILL, -signal.SIGTERM])

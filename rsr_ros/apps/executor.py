@@ -15,13 +15,18 @@ from __future__ import annotations
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 import multiprocessing
+from multiprocessing import connection
 import os
+import signal
+import time
 
 from rsr_ros.apps import progress as progress_mod
 from rsr_ros.errors import UsageError
 
 #: How often (s) the parent looks for finished tasks and relayed progress.
 POLL_S = 0.5
+#: Seconds a cancelled worker has to exit after SIGTERM before it is killed.
+CANCEL_GRACE_S = 5.0
 #: Seconds to wait for a Dask scheduler to answer before ``--scheduler`` is a usage error.
 CONNECT_TIMEOUT_S = 30
 
@@ -103,16 +108,28 @@ class Batch:
         """Stop now: pending tasks are dropped, running workers terminated (the caller
         failed and will not wait; a running task would otherwise hold the exit).  Returns
         once every worker has exited and been reaped."""
+        procs = self.processes()
         terminate = getattr(self.pool, 'terminate_workers', None)   # Python 3.14+
         if terminate is not None:
             terminate()
         else:
-            for proc in self.processes():
+            for proc in procs:
                 proc.terminate()
         # One reaper only: the pool's manager thread joins the dead workers, and we wait for
         # it.  Joining them here too races it for the same pid: the loser's waitpid meets
         # ECHILD, and multiprocessing may then never learn the exit code, so the process
-        # stays in active_children() for good (CI, stop 21, second try).
+        # stays in active_children() for good (CI, stop 21, second try).  So a worker that
+        # outlives SIGTERM is found by its sentinel (which reaps nothing) and killed.
+        deadline = time.monotonic() + CANCEL_GRACE_S
+        left = {proc.sentinel: proc for proc in procs}
+        while left and time.monotonic() < deadline:
+            for sentinel in connection.wait(list(left), deadline - time.monotonic()):
+                del left[sentinel]
+        for proc in left.values():
+            try:
+                os.kill(proc.pid, signal.SIGKILL)   # not reaped yet: the pid is still its
+            except ProcessLookupError:
+                pass                                # it exited just now
         self.pool.shutdown(wait=True, cancel_futures=True)
 
     def wait(self) -> list:

@@ -37,10 +37,10 @@ SETTLE_STEPS = 10
 DECISION_TOLERANCE = 0.25
 #: Goals closer than this (m) to the active one are the same goal.
 SAME_GOAL = 1e-3
-#: At rest: a robot commanded to stand still whose speed (m/s) and yaw rate (rad/s) are below
-#: these.  Physics is not stepped then until a command moves it: Bullet would leave the body
-#: where it is, and a standing step costs as much as a moving one (the demo's robot stands,
-#: charging, in ~1/4 of its steps).
+#: At rest: a robot commanded to stand still whose forward speed (m/s) and yaw rate (rad/s)
+#: are below these.  Physics is not stepped then until a command moves it: Bullet would
+#: leave the body where it is, and a standing step costs as much as a moving one (the demo's
+#: robot stands, charging, in ~1/4 of its steps).
 REST_SPEED, REST_TURN = 1e-4, 1e-3
 
 
