@@ -108,3 +108,4 @@ def test_horizon_lock_step_decides_as_the_per_step_one(tmp_path):
     held = {mode: r['lock_step'] for mode, r in runs.items()}
     assert all(h is not None and h['decisions_outside_holds'] == 0 for h in held.values())
     assert held['horizon']['holds'] * 10 < held['step']['holds'], held
+    assert held['horizon']['free_charge_steps'] > 3, held      # charges held at their end

@@ -11,7 +11,9 @@ from rsr_ros.apps.loop.faults import CLASSES
 from rsr_ros.bundle import format as bundles
 from rsr_ros.runtime import horizon as horizons
 from rsr_ros.runtime.horizon import Horizon, PoseSource
+from rsr_ros.runtime.library import LibrarySettings
 from rsr_ros.runtime.mission import MissionRuntime
+from rsr_ros.runtime.worker import ReplaySource
 
 
 def demo_runtime() -> MissionRuntime:
@@ -42,23 +44,34 @@ def meets(h: Horizon, kind: str, args) -> bool:
     return False
 
 
-@pytest.fixture
-def checked(monkeypatch):
-    """Every MissionRuntime.feed checks its input against the horizon before it."""
-    seen = {'inputs': 0, 'deciding': 0, 'missed': []}
+def watch(mp: pytest.MonkeyPatch) -> dict:
+    """Make every MissionRuntime.feed check its input against the horizon before it: a
+    deciding input meets it, or its decisions are free steps that kept the goal (counts)."""
+    seen = {'inputs': 0, 'deciding': 0, 'free': 0, 'missed': []}
     feed = MissionRuntime.feed
 
     def checking(self, kind, now, *args):
         h = self.horizon()
+        goal, replans = self.goal, self.replans
         update = feed(self, kind, now, *args)
         seen['inputs'] += 1
         if update.decisions:
             seen['deciding'] += 1
-            if not meets(h, kind, args):
+            if meets(h, kind, args):
+                pass
+            elif h.frees(update.decisions) and (self.goal, self.replans) == (goal, replans):
+                seen['free'] += len(update.decisions)       # a charge the sim need not hold
+            else:
                 seen['missed'].append((kind, now, args, h, update.decisions[0].kind))
         return update
-    monkeypatch.setattr(MissionRuntime, 'feed', checking)
+    mp.setattr(MissionRuntime, 'feed', checking)
     return seen
+
+
+@pytest.fixture
+def checked(monkeypatch):
+    """Every MissionRuntime.feed checks its input against the horizon before it."""
+    return watch(monkeypatch)
 
 
 def test_start_restore_and_hold_requests_say_now(runtime):
@@ -78,6 +91,67 @@ def test_start_restore_and_hold_requests_say_now(runtime):
     assert rt.horizon().now
     rt.hold_requests.clear()
     assert not rt.horizon().now
+
+
+def docked_low(library=None) -> MissionRuntime:
+    """The demo runtime re-anchored at the dock with 30 %: it charges (θ's V is full at the
+    round start)."""
+    domain = domains.get(eng.DEMO_DOMAIN)
+    rt = MissionRuntime(bundles.load(bundles.default_path(domain.name)), domain,
+                        restore_on_start=True, library=library,
+                        library_source=None if library is None else ReplaySource([]))
+    rt.on_pose(*rt.fp.positions[rt.domain.dock], now=0.0)
+    rt.on_battery(30.0, 0.0, 0.0)
+    assert rt.need[0] == 'battery'
+    return rt
+
+
+def test_free_charges_hold_only_where_the_goal_or_the_strategy_can_change():
+    rt = docked_low()
+    sw = rt._controller.switcher
+    assert sw.state.visited == sw.tables.full
+    h = rt.horizon()            # V full and no belief: a re-publication could bring one
+    assert h.free == () and h.battery_at_least == horizons.lowest_reading(rt.gate, rt.need[1])
+    rt.on_belief({'R1': 0.1, 'R4': 0.1, 'R8': 0.8}, 0.0)
+    h, goal = rt.horizon(), rt.goal
+    assert len(h.free) > 3 and h.free[0] == rt.g
+    assert h.battery_at_least > horizons.lowest_reading(rt.gate, rt.need[1]) + 10.0
+    # readings rising on the dock: every decision below the hold level is a free step
+    t, free, held = 0.0, 0, 0
+    while rt.goal == goal and t < 200.0:
+        t += 0.05
+        before = rt.horizon()
+        update = rt.on_battery(min(30.0 + 0.5 * t, 100.0), t, t)
+        if update.decisions:
+            if before.battery_meets(rt.battery):
+                held += 1
+            else:
+                assert before.frees(update.decisions) and rt.goal == goal, update.decisions
+                free += len(update.decisions)
+    assert rt.goal != goal and held >= 1 and free == len(h.free)
+    # a step where θ would switch ends the chain before it
+    rt = docked_low()
+    rt.on_belief({'R1': 0.1, 'R4': 0.1, 'R8': 0.8}, 0.0)
+    chain = rt.horizon().free
+    g2 = int(rt.game.delta[chain[2], horizons.NONE, rt._charge])
+    other = next(j for j in range(sw.tables.N) if j != rt.active and sw.tables.winning[j, g2])
+    region = rt._controller.switcher.region
+    rt._controller.switcher.region = lambda g, p: (other, 'region') if g == g2 else region(g, p)
+    assert rt.horizon().free == chain[:2]
+
+
+def test_free_charges_wait_for_the_library_to_settle():
+    rt = docked_low(LibrarySettings())
+    rt.on_belief({'R1': 0.1, 'R4': 0.1, 'R8': 0.8}, 0.0)
+    lib = rt.library
+    assert list(lib.open) == [0]        # p is wanted: a checkpoint may adopt ρ_p
+    assert not lib.settled(rt.p) and rt.horizon().free == ()
+    lib._failed.append(lib.open.pop(0).p)       # as a failed outcome is applied
+    assert not lib.settled(rt.p)        # the library changed since p was considered
+    lib.consider(rt.p)                  # (as the next step does): p is known, no request
+    assert not lib.open and lib.settled(rt.p) and len(rt.horizon().free) > 3
+    lib._considered = None              # p not considered yet: the next step may request
+    assert not lib.settled(rt.p) and rt.horizon().free == ()
 
 
 def test_lowest_reading_is_the_level_threshold(runtime):
@@ -114,6 +188,7 @@ def test_no_decision_outside_the_horizon_in_the_engine(checked):
     eng.Engine('switching', seed=1, rounds=2, domain=demo_runtime().domain).run()
     assert checked['inputs'] > 1000 and checked['deciding'] > 20
     assert checked['missed'] == []
+    assert checked['free'] > 20         # most charge steps are free: the sim holds at few
 
 
 @pytest.mark.parametrize('fault', sorted(CLASSES))

@@ -6,6 +6,7 @@ rounds request and adopt several strategies in seconds.
 """
 import numpy as np
 import pytest
+from test_horizon import watch
 
 from rsr_ros.apps.loop import engine as eng
 from rsr_ros.apps.loop import policies
@@ -26,8 +27,25 @@ def settings(**kw):
 
 
 @pytest.fixture(scope='module')
-def run():
-    return eng.Engine('library', SEED, ROUNDS).run()
+def watched():
+    """The library run, every input checked against the lock-step horizon before it."""
+    with pytest.MonkeyPatch.context() as mp:
+        seen = watch(mp)
+        return eng.Engine('library', SEED, ROUNDS).run(), seen
+
+
+@pytest.fixture(scope='module')
+def run(watched):
+    return watched[0]
+
+
+def test_free_charge_steps_only_where_the_library_has_settled(watched):
+    """Adoptions at legal switching points: every deciding input met the horizon, or was a
+    free charge step (the library had nothing to apply or request there)."""
+    result, seen = watched
+    assert any(m['event'] == 'adopted' for _, m in result.library)
+    assert seen['deciding'] > 20 and seen['free'] > 5
+    assert seen['missed'] == [], seen['missed'][:3]
 
 
 def decided(result):

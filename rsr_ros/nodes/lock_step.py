@@ -9,8 +9,10 @@ they have processed, and their :class:`~rsr_ros.runtime.horizon.Horizon`).  The
 and horizon, holds at a mark until the consumers it names have acknowledged it (and the
 switcher has consumed belief_node's latest belief), takes the switcher's goal from its
 acknowledgement, and checks that every decision fell where it held (else an ERROR: the
-horizon missed a case).  ``mode`` ``step`` holds at every output (the per-step reference);
-``horizon`` only where a horizon is met.  :class:`Follower` is a consumer's side.
+horizon missed a case), except the free steps the switcher's horizon declared (a charge
+that neither switches nor changes the goal: ``Horizon.free``).  ``mode`` ``step`` holds at
+every output (the per-step reference); ``horizon`` only where a horizon is met.
+:class:`Follower` is a consumer's side.
 
 Acknowledgements are RELIABLE + TRANSIENT_LOCAL (``nodes.qos.ACK_QOS``): a late subscriber
 gets each node's latest.  A hold not acknowledged within RESEND_S wall seconds re-sends
@@ -63,6 +65,7 @@ class Barrier:
         self.mark = 0
         self.hold: tuple | None = None          # (mark, the nodes it waits for, its text)
         self.rejected = self.missed = 0
+        self.free = 0                           # the switcher's free steps (not held)
         self.holds: Counter[str] = Counter()    # holds per reason (docs/demo.md tables them)
         self.held_s = 0.0                       # wall seconds spent in holds
         self._goal_sent = 0
@@ -102,6 +105,7 @@ class Barrier:
             self._on_ready()
 
     def _from_switcher(self, rec: dict) -> None:
+        self.free = max(self.free, rec['free'])
         if rec['goal'] is not None and rec['goal'][2] > self._goal_sent:
             self._goal_sent = rec['goal'][2]
             self._on_goal(rec['goal'][0], rec['goal'][1])

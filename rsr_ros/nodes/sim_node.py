@@ -419,7 +419,7 @@ class SimNode(Node):
                 f'lock-step ({lock.mode}): {sum(lock.holds.values())} holds '
                 f'({", ".join(f"{k} {v}" for k, v in sorted(lock.holds.items()))}), '
                 f'{lock.held_s:.1f} s wall in them, {lock.mark} marks, {lock.missed} '
-                f'decisions where it did not hold, over '
+                f'decisions where it did not hold, {lock.free} free charge steps, over '
                 f'{self.sim.time:.1f} s simulated')
         self.sim.close()
         return super().destroy_node()

@@ -7,7 +7,10 @@ own stamp (its simulated time, whatever the load), and the runtime's tick every
 ``/lock_step`` (:class:`~rsr_ros.nodes.lock_step.Follower`) after each mark it holds at,
 after each belief, right after any input that made a decision (sim_node checks that it held
 there), and every ACK_EVERY_S of simulated time (sim_node's window).  Each acknowledgement
-carries the goal (sim_node drives to it) and the runtime's horizon.
+carries the goal (sim_node drives to it) and the runtime's horizon.  Decisions that are
+free steps of the horizon last acknowledged (``Horizon.free``: a charge that neither
+switches nor changes the goal) are taken where sim_node need not hold: they are neither
+acknowledged at once nor reported as ``decided``.
 """
 from __future__ import annotations
 
@@ -49,6 +52,9 @@ class OrderedInputs:
         self._stamp = 0                 # ns of the input being handled
         self._acked_ns = 0
         self.decided = 0                # 1 + the stamp (ns) of the last deciding input
+        self.free = 0                   # decisions taken as free steps (not held)
+        self._horizon = None            # the horizon last acknowledged
+        self._goals = 0                 # goals sent before the input being handled
         self.navigation = 0             # navigation events handled
         self._pumping = False
         self.paused = lambda: False     # the switcher's: handle nothing while it says so
@@ -93,6 +99,7 @@ class OrderedInputs:
                 if item[0] == 'input':
                     _, kind, self._stamp, msg = item
                     self.navigation += kind == 'navigation'
+                    self._goals = self._node._output.goals
                     self._handlers[kind](msg)
                     self._ticks()
                     if self._order.now_ns - self._acked_ns >= ACK_EVERY_S * 1e9:
@@ -112,19 +119,27 @@ class OrderedInputs:
             self._next_tick = (math.floor(now / self._period + 1e-9) + 1) * self._period
             self._tick()
 
-    def handled(self, decided: bool) -> None:
-        """An input was handled (``decided``: it made a decision: acknowledged at once)."""
-        if decided:
-            self.decided = self._stamp + 1
-            self.ack()
+    def handled(self, decisions) -> None:
+        """An input was handled; one that made ``decisions`` is acknowledged at once, unless
+        they are all free steps of the horizon last acknowledged and sent no goal."""
+        if not decisions:
+            return
+        if self._horizon is not None and self._horizon.frees(decisions) and \
+                self._node._output.goals == self._goals:
+            self.free += len(decisions)
+            return
+        self.decided = self._stamp + 1
+        self.ack()
 
     def ack(self) -> None:
         """What the switcher has consumed, its goal and its horizon, on /lock_step."""
         node = self._node
         counts = dict(node._consumed.ack(), mark=self._order.at_mark,
-                      navigation=self.navigation, decisions=node._seq, decided=self.decided)
+                      navigation=self.navigation, decisions=node._seq, decided=self.decided,
+                      free=self.free)
         goal = node._goal_msg
         goal = None if goal is None else (goal.pose.position.x, goal.pose.position.y,
                                           node._output.goals)
         self._acked_ns = self._order.now_ns
-        self._follower.ack(counts, goal, replace(node.runtime.horizon(), pose=self.pose))
+        self._horizon = replace(node.runtime.horizon(), pose=self.pose)
+        self._follower.ack(counts, goal, self._horizon)

@@ -443,7 +443,7 @@ class SwitcherNode(LifecycleNode):
                 or kind == 'tick':      # lock-step: a level changes only with these
             self._publish_diagnostics()
         if self._lock is not None:      # after the goal the decisions caused went out
-            self._lock.handled(bool(update.decisions))
+            self._lock.handled(update.decisions)
 
     def _publish_diagnostics(self) -> None:
         """``/diagnostics``: one status per robot-contract concern (battery input,

@@ -8,7 +8,8 @@ sent so far: the last pose and battery reading (1 + header stamp in ns, 0: none)
 many observations and navigation events.  An **acknowledgement** (a consumer) says what it
 has processed: the last mark, the same positions and counts, the belief sequence number
 consumed (switcher_node) or published (belief_node), how many decisions it made and the
-input of the last one (``decided``, 1 + stamp in ns), its goal ``[x, y, goals sent]``
+input of the last one that was not a free step of its horizon (``decided``, 1 + stamp in
+ns), how many were free steps (``free``), its goal ``[x, y, goals sent]``
 and its :class:`~rsr_ros.runtime.horizon.Horizon`.  Absent counts are 0.
 """
 from __future__ import annotations
@@ -24,7 +25,7 @@ SIMULATOR = 'sim_node'
 CONSUMERS = ('switcher_node', 'belief_node')
 #: Position and count keys of marks and acknowledgements (integers >= 0).
 POSITION_KEYS = ('pose', 'battery', 'observation', 'navigation')
-ACK_KEYS = POSITION_KEYS + ('mark', 'belief', 'decisions', 'decided')
+ACK_KEYS = POSITION_KEYS + ('mark', 'belief', 'decisions', 'decided', 'free')
 #: Longest handshake text parsed (a horizon with a long path is ~2 kB) and its nesting.
 MAX_CHARS = 32768
 MAX_DEPTH = 5

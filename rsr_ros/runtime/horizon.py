@@ -12,12 +12,17 @@ consumer's state:
 * ``belief``: the next belief could decide (τ's start choice): hold where one is due;
 * ``near``: hold at a pose within r m of (x, y) (an arrival);
 * ``battery_at_least``: hold at a battery reading of at least this many percent (a charge);
+* ``free``: game states whose charge step is *free*: taken at a reading that need not be
+  held, because it can neither switch strategy nor change the goal (the charge goes on at
+  the dock); ``battery_at_least`` is then the level of the first step that is not free;
 * ``projection``: hold at a pose where a battery lower bound minus the drain of the rest of
   the move along ``path`` falls below ``below`` percent (the runtime's mid-move check);
 * ``republish``: belief_node's periodic re-publications (``at`` s, then every ``period`` s).
 
 The mission runtime's horizon (:func:`of_runtime`) must be *conservative*: an input that
-could lead to a decision, a goal change or a re-anchor must meet it.  Poses are tested in
+could lead to a decision, a goal change or a re-anchor must meet it, unless every decision
+it leads to is a free charge step (the simulator only needs to hold where the goal it
+drives to, or the horizon itself, could change).  Poses are tested in
 the map frame; ``pose`` says how the consumer reads them (topic, odom transform).
 """
 from __future__ import annotations
@@ -94,6 +99,13 @@ class Horizon:
     projection: Projection | None = None
     republish: tuple | None = None          # (at s, period s)
     pose: PoseSource = field(default_factory=PoseSource)
+    free: tuple = ()                        # game states whose charge step is free
+
+    def frees(self, decisions) -> bool:
+        """Every one of ``decisions`` (runtime records) is a free step of this horizon: a
+        step from a state in ``free`` that did not switch."""
+        return bool(decisions) and all(d.kind == 'step' and not d.switched and d.g in self.free
+                                       for d in decisions)
 
     # -- the simulator's tests ----------------------------------------------------------------
     def pose_meets(self, x: float, y: float, low: float = math.inf) -> str | None:
@@ -133,6 +145,8 @@ class Horizon:
                                  'below': p.below, 'accepted': p.accepted}
         if self.republish is not None:
             out['republish'] = {'at': self.republish[0], 'period': self.republish[1]}
+        if self.free:
+            out['free'] = list(self.free)
         return out
 
 
@@ -162,7 +176,7 @@ def parse(obj) -> Horizon:
     if not isinstance(obj, dict):
         raise HorizonError(f'horizon must be a JSON object, got {type(obj).__name__}')
     known = {'now', 'observation', 'navigation', 'belief', 'near', 'battery_at_least',
-             'projection', 'republish', 'pose'}
+             'projection', 'republish', 'pose', 'free'}
     unknown = sorted(set(obj) - known)
     if unknown:
         raise HorizonError(f'horizon: unknown key {unknown[0][:20]!r}')
@@ -193,7 +207,16 @@ def parse(obj) -> Horizon:
             raise HorizonError('horizon: republish period must be > 0 s')
     return Horizon(**flags, near=near, battery_at_least=_num(
         obj.get('battery_at_least'), 'battery_at_least', optional=True),
-        projection=proj, republish=rep, pose=_pose_source(obj.get('pose')))
+        projection=proj, republish=rep, pose=_pose_source(obj.get('pose')),
+        free=_states(obj.get('free', [])))
+
+
+def _states(value) -> tuple:
+    if not isinstance(value, list) or len(value) > MAX_POINTS or not all(
+            isinstance(v, int) and not isinstance(v, bool) and v >= 0 for v in value):
+        raise HorizonError(f'horizon: free must be a list of at most {MAX_POINTS} game state '
+                           f'indices (integers >= 0)')
+    return tuple(value)
 
 
 def _pose_source(obj) -> PoseSource:
@@ -218,7 +241,8 @@ def of_runtime(rt) -> Horizon:
     Decisions are taken only in ``_advance`` (and τ's start choice on the first belief):
     a move steps on arrival within ``arrival_tolerance`` of the goal (``near``) and a pose
     mid-move may fail the projection (``projection``); a charge steps on certified readings
-    of its level (``battery_at_least``); a reveal on an observation (always held).  Where
+    of its level (``battery_at_least``, the level of the first charge step that is not
+    free: :func:`free_charges`); a reveal on an observation (always held).  Where
     the step from g is a self-loop (one step per input), the runtime is restoring,
     recovering, alarmed, stuck or has not stopped yet, and while a ``hold_requests`` reason
     is set, the horizon is ``now``.
@@ -234,8 +258,49 @@ def of_runtime(rt) -> Horizon:
         return replace(base, near=((x, y, float(rt.arrival_tolerance)),),
                        projection=_projection(rt, node))
     if need[0] == 'battery':
-        return replace(base, battery_at_least=lowest_reading(rt.gate, int(need[1])))
+        free, level = free_charges(rt)
+        return replace(base, battery_at_least=lowest_reading(rt.gate, level), free=free)
     return base                         # an observation: every one is held
+
+
+def free_charges(rt) -> tuple[tuple, int]:
+    """The charge steps from g on that are free, and the level of the first that is not.
+
+    Rolled forward with input none (a charge never waits for the environment), the step
+    from s (memory m, θ state q) is free when (1) θ cannot switch at it: V is not full
+    (θ's second bullet), or the controller is fixed, or — V full — θ keeps ρ_i for the last
+    accepted belief at s' (a belief changes only with an observation, which is held; a
+    re-publication only refreshes it, and a stale one keeps ρ_i too) and the library, if
+    any, has no request open and has considered that belief already; (2) the step from s'
+    is again a charge that moves on (no self-loop, no reveal) under the same goal.  Then
+    the goal the simulator drives to, and the horizon's hold level, are the same whether
+    the simulator holds at the step or not.  The chain ends at the first step that is not
+    free: its level is ``battery_at_least``.
+    """
+    ctl, game, charge = rt._controller, rt.game, rt._charge
+    sw, lib, p = ctl.switcher, rt._library, rt.p
+    state = None if ctl.fixed or sw is None else sw.state
+    i, m, g = ctl.active, ctl.memory, rt.g
+    free = []
+    for _ in range(MAX_POINTS):
+        g2 = int(game.delta[g, NONE, charge])
+        if not ctl.fixed:
+            if state is None:
+                break
+            if state.visited == ctl.tables.full and (
+                    p is None or (lib is not None and not lib.settled(p))
+                    or sw.theta(state, (g, NONE, charge, g2), sw.region(g2, p)[0]).active != i):
+                break                   # (1): θ may switch at this step
+        m2 = int(ctl.mem[i, m, g, NONE])
+        a2 = int(ctl.act[i, m2, g2, NONE])
+        if a2 != charge or int(game.delta[g2, NONE, a2]) == g2 or int(rt._reveal_room[g2]) >= 0 \
+                or rt._goals.plan(ctl.strategies[i], i, g2, m2)[0] != rt.goal:
+            break                       # (2): the goal or the kind of wait changes after it
+        free.append(g)
+        if state is not None:
+            state = sw.theta(state, (g, NONE, charge, g2), None)     # records g's goals
+        g, m = g2, m2
+    return tuple(free), int(rt.states.level[int(game.delta[g, NONE, charge])])
 
 
 def _self_loop(rt) -> bool:

@@ -183,12 +183,21 @@ class RuntimeLibrary:
     def _known(self) -> list:
         return [r.p for r in self.open.values()] + self._failed
 
+    def _key(self, p) -> tuple:
+        return (np.asarray(p, dtype=float).tobytes(), self.set.version, self._serial,
+                len(self._failed))
+
+    def settled(self, p) -> bool:
+        """No request is open and ``p`` was considered with this library already: a step at
+        a legal switching point applies nothing and requests nothing (the lock-step's free
+        charges, :func:`rsr_ros.runtime.horizon.free_charges`)."""
+        return not self.open and not self._arrived and self._considered == self._key(p)
+
     def consider(self, p) -> None:
         """At a legal switching point, request ρ_p when the library wants p."""
         if p is None or self._rt._controller.fixed or not self.legal():
             return
-        key = (np.asarray(p, dtype=float).tobytes(), self.set.version, self._serial,
-               len(self._failed))
+        key = self._key(p)
         if key == self._considered:
             return                  # the same p and library as last time: nothing new
         self._considered = key

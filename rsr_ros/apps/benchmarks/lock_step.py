@@ -30,7 +30,8 @@ LOAD_PROCESSES = 2
 SEED = 1
 #: sim_node's closing summary line (rsr_ros.nodes.sim_node.SimNode.destroy_node).
 SUMMARY = re.compile(r'lock-step \((\w+)\): (\d+) holds \(([^)]*)\), ([\d.]+) s wall in them, '
-                     r'(\d+) marks, (\d+) decisions where it did not hold')
+                     r'(\d+) marks, (\d+) decisions where it did not hold(?:, (\d+) free '
+                     r'charge steps)?')
 
 
 def decision_records(path: str) -> list[dict]:
@@ -71,9 +72,10 @@ def holds(folder: str) -> dict | None:
         return None
     if match is None:
         return None
-    mode, total, by_reason, held_s, marks, missed = match.groups()
+    mode, total, by_reason, held_s, marks, missed, free = match.groups()
     return {'mode': mode, 'holds': int(total), 'wall_s_in_holds': float(held_s),
             'marks': int(marks), 'decisions_outside_holds': int(missed),
+            'free_charge_steps': int(free or 0),
             'by_reason': {k: int(v) for k, v in (item.rsplit(' ', 1) for item in
                                                  by_reason.split(', ') if item)}}
 
