@@ -87,6 +87,12 @@ class KnowledgeGame:
         self.dock = fp.node('dock')
         self.look = [fp.node(f'{r}_look') for r in self.labels]
         self.nbrs = [fp.neighbours(i) for i in range(len(fp.node_names))]
+        # per waypoint, its moves (k, neighbour, metres, levels): once, not once per state
+        self._moves = []
+        for i, nbrs in enumerate(self.nbrs):
+            metres = [fp.edge_length(i, nb) for nb in nbrs]
+            self._moves.append([(k, nb, d, self.battery.edge_levels(d))
+                                for k, (nb, d) in enumerate(zip(nbrs, metres))])
         self.degree = max(len(n) for n in self.nbrs)
         self.check_premise()
         if build:
@@ -164,7 +170,7 @@ class KnowledgeGame:
         the counts reset: the runtime follows it when the miss bound is exceeded.
         """
         node, b, n, phase, reveal = key
-        bat, fp, D = self.battery, self.floorplan, self.degree
+        bat, D = self.battery, self.degree
         j = self._reveal_room(key)
         if j >= 0:
             out = [(HERE, D + 1, (node, b, n, FOUND, 'here'), 0.0)]
@@ -176,9 +182,8 @@ class KnowledgeGame:
             return out
         out = []
         nxt_phase = SEARCH if phase == SEARCH else RETURN
-        for k, nb in enumerate(self.nbrs[node]):
-            d = fp.edge_length(node, nb)
-            b2 = b - bat.edge_levels(d)
+        for k, nb, d, levels in self._moves[node]:
+            b2 = b - levels
             if b2 > bat.empty:                                   # G(battery > reserve)
                 out.append((NONE, k, self._canon(nb, b2, n, nxt_phase, 'none'),
                             d / self.nav_speed))
