@@ -22,14 +22,14 @@ SHARED_SESSION_FIXTURES = ('colcon_install', 'demo_loop', 'demo_policies')
 #: two workers on the 2-core machine, 2026-12-24).  Only the ranking matters; a test not
 #: named here counts DEFAULT_S.
 RECORDED_S = {
-    'test/test_closed_loop.py::test_horizon_lock_step_decides_as_the_per_step_one': 69.0,
     # demo_policies: built where its first reader runs; list only that one, so the other
     # readers (test_common_random_numbers, test_comparison) come later and find it built
     'test/test_closed_loop.py::test_policies_meet_the_same_humans': 62.0,
     'test/test_lint.py::test_flake8': 56.0,
     'test/test_replay_provenance.py::test_plain_replay_of_the_demos_own_log': 50.0,
     'test/test_uam.py::test_experiment_is_reproducible_and_violation_free': 40.0,
-    'test/test_closed_loop.py::test_ros_multi_process_loop': 37.0,
+    # builds lock_step_runs (the horizon and the per-step loop) that the equality test reads
+    'test/test_closed_loop.py::test_ros_multi_process_loop': 72.0,
     'test/test_campaign.py::test_cli_writes_json_and_rejects_bad_input': 26.0,
     'test/test_uam.py::test_syntheses_past_the_time_limit_leave_the_runs_on_theta_tau': 26.0,
     'test/test_nodes_multiprocess.py::test_belief_and_switcher_processes_follow_the_core': 25.0,

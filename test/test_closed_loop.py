@@ -9,7 +9,6 @@ from rosbags.typesys import get_typestore, Stores
 
 from rsr_ros.apps.benchmarks import lock_step as lock_step_bench
 from rsr_ros.apps.loop import engine as eng
-from rsr_ros.apps.loop import launcher
 from rsr_ros.apps.loop.rounds import completed
 from rsr_ros.apps.plots import report
 from rsr_ros.errors import UsageError
@@ -74,32 +73,42 @@ def test_bad_policy_is_a_usage_error():
         eng.Engine('greedy')
 
 
-def test_ros_multi_process_loop(tmp_path):
-    """Four processes, two rounds: clean exits, an MCAP every reader decodes, replay exact."""
-    info = launcher.run(str(tmp_path), rounds=2, seed=4, timeout_s=240.0)   # lock-step
-    assert set(info['exit_codes'].values()) == {0}
-    path = info['mcap']
+#: The equality test's seed: its human is in R4, the first room searched, and the first look
+#: finds it: a sighting, a new belief, a return, charging and a miss within UNTIL_S.
+EQUALITY_SEED, UNTIL_S = 7, 80.0
+#: Rounds the runs complete before UNTIL_S (the sighting's; the next round's looks miss).
+UNTIL_ROUNDS = 1
+
+
+@pytest.fixture(scope='module')
+def lock_step_runs(tmp_path_factory):
+    """Four processes (lock_step_bench.loop: the demo's robust game) on EQUALITY_SEED until
+    UNTIL_S simulated seconds, in the horizon lock-step and in the per-step one (a hold at
+    every output); the launcher fails unless every process exits 0."""
+    tmp = tmp_path_factory.mktemp('lock_step')
+    return {mode: lock_step_bench.loop(str(tmp / mode), 3, mode, until=UNTIL_S,
+                                       seed=EQUALITY_SEED) for mode in ('horizon', 'step')}
+
+
+def test_ros_multi_process_loop(lock_step_runs):
+    """The horizon run of the four processes: an MCAP every reader decodes, replay exact,
+    no violation (the launcher's clean exits: lock_step_runs; its rounds: test_library_ros)."""
+    path = lock_step_runs['horizon']['mcap']
     with AnyReader([Path(path)], default_typestore=get_typestore(Stores.ROS2_JAZZY)) as r:
         n = sum(1 for c, _, raw in r.messages() if r.deserialize(raw, c.msgtype) is not None)
     assert n > 100
     assert sum(1 for m in read_ros2_messages(path) if m.ros_msg is not None) == n
     summary = report.analyse(path, optimum=False)
     assert summary['replay']['ok'], summary['replay']['divergence']
-    assert summary['rounds'] == 2 and summary['violations']['total'] == 0
+    assert summary['rounds'] == UNTIL_ROUNDS and summary['violations']['total'] == 0
 
 
-#: The equality test's seed: its human is in R4, the first room searched, and the first look
-#: finds it: a sighting, a new belief, a return, charging and a miss within UNTIL_S.
-EQUALITY_SEED, UNTIL_S = 7, 80.0
-
-
-def test_horizon_lock_step_decides_as_the_per_step_one(tmp_path):
+def test_horizon_lock_step_decides_as_the_per_step_one(lock_step_runs):
     """The same seed in the horizon lock-step and in the per-step one (a hold at every
     output): every /decision record equal field by field (time, consumed belief numbers
     and all), read with an independent MCAP reader; no decision where sim_node did not
     hold; the horizon mode held at a fraction of the outputs."""
-    runs = {mode: lock_step_bench.loop(str(tmp_path / mode), 3, mode, until=UNTIL_S,
-                                       seed=EQUALITY_SEED) for mode in ('horizon', 'step')}
+    runs = lock_step_runs
     records = {mode: lock_step_bench.decision_records(r['mcap']) for mode, r in runs.items()}
     cmp = lock_step_bench.compare(records['horizon'], records['step'], until=UNTIL_S - 5.0)
     assert cmp['identical'], cmp['first_differences']
