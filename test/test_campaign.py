@@ -13,6 +13,7 @@ import sys
 import numpy as np
 import pytest
 
+from rsr_ros.apps.cli import main as rsr
 from rsr_ros.apps.commands import campaign
 from rsr_ros.apps.loop import fault_episodes, faults
 from rsr_ros.runtime.battery import BatteryGate
@@ -160,7 +161,9 @@ def test_campaign_rows_are_safe_and_see_every_injected_breach():
     assert res['rows']['none'].breaches == 0
 
 
-def test_cli_writes_json_and_rejects_bad_input(tmp_path):
+def test_cli_writes_json_and_rejects_bad_input(tmp_path, capsys):
+    """``python -m rsr_ros campaign`` as a process writes its JSON; bad arguments exit 2 in one
+    line (``rsr`` in this process: the same main, without a Python start-up each)."""
     out = tmp_path / 'c.json'
     r = subprocess.run([sys.executable, '-m', 'rsr_ros', 'campaign', '--rounds', '4',
                         '--faults', 'none,belief_nan', '--jobs', '1', '--json', str(out)],
@@ -177,10 +180,10 @@ def test_cli_writes_json_and_rejects_bad_input(tmp_path):
     assert 'empty battery: 0 in 4 rounds → p < 5.3·10⁻¹ at 95 %' in r.stdout
     for bad in (['--faults', 'bogus'], ['--rounds', '0'], ['--jobs', '0'],
                 ['--jobs', '2', '--scheduler', 'tcp://127.0.0.1:8786']):
-        r = subprocess.run([sys.executable, '-m', 'rsr_ros', 'campaign', *bad],
-                           capture_output=True, text=True, timeout=120)
-        assert r.returncode == 2 and 'Traceback' not in r.stderr, bad
-        assert len(r.stderr.strip().splitlines()) == 1, r.stderr
+        capsys.readouterr()
+        assert rsr(['campaign', *bad]) == 2, bad
+        err = capsys.readouterr().err
+        assert 'Traceback' not in err and len(err.strip().splitlines()) == 1, err
 
 
 def test_a_dask_cluster_gives_the_local_rows():
