@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import math
 
-from filterpy.discrete_bayes import update as bayes_update
 import numpy as np
 
 from rsr_ros.errors import ConfigError
@@ -180,6 +179,9 @@ class BeliefFilter:
             raise InconsistentObservation(
                 f'{format_observation(room, seen)} is impossible under the current posterior '
                 f'(p_detect={self.p_detect}, p_false_alarm={self.p_false_alarm})')
+        # imported here: filterpy's package imports scipy.stats (~0.4 s of CPU), which a
+        # node process that never updates (switcher_node, a failed start) need not pay
+        from filterpy.discrete_bayes import update as bayes_update
         self._posterior = bayes_update(likelihood, prior)
         self.looks += 1
         return self._posterior.copy()
