@@ -30,7 +30,7 @@ RECORDED_S = {
     'test/test_uam.py::test_experiment_is_reproducible_and_violation_free': 40.0,
     # builds lock_step_runs (the horizon and the per-step loop) that the equality test reads
     'test/test_closed_loop.py::test_ros_multi_process_loop': 72.0,
-    'test/test_campaign.py::test_cli_writes_json_and_rejects_bad_input': 26.0,
+    'test/test_campaign.py::test_cli_writes_json_and_rejects_bad_input': 12.0,
     'test/test_uam.py::test_syntheses_past_the_time_limit_leave_the_runs_on_theta_tau': 26.0,
     'test/test_nodes_multiprocess.py::test_belief_and_switcher_processes_follow_the_core': 25.0,
     'test/test_shutdown.py::test_every_node_exits_0_on_sigint_and_sigterm[direct]': 26.0,
