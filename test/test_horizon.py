@@ -9,6 +9,7 @@ from rsr_ros.apps.loop import engine as eng
 from rsr_ros.apps.loop import fault_episodes
 from rsr_ros.apps.loop.faults import CLASSES
 from rsr_ros.bundle import format as bundles
+from rsr_ros.domains.service_robot import NONE
 from rsr_ros.runtime import horizon as horizons
 from rsr_ros.runtime.horizon import Horizon, PoseSource
 from rsr_ros.runtime.library import LibrarySettings
@@ -133,7 +134,7 @@ def test_free_charges_hold_only_where_the_goal_or_the_strategy_can_change():
     rt = docked_low()
     rt.on_belief({'R1': 0.1, 'R4': 0.1, 'R8': 0.8}, 0.0)
     chain = rt.horizon().free
-    g2 = int(rt.game.delta[chain[2], horizons.NONE, rt._charge])
+    g2 = int(rt.game.delta[chain[2], NONE, rt._charge])
     other = next(j for j in range(sw.tables.N) if j != rt.active and sw.tables.winning[j, g2])
     region = rt._controller.switcher.region
     rt._controller.switcher.region = lambda g, p: (other, 'region') if g == g2 else region(g, p)

@@ -31,7 +31,6 @@ from dataclasses import dataclass, field, replace
 import math
 
 from rsr_ros.core.game import NO_ACTION
-from rsr_ros.domains.service_robot import NONE
 from rsr_ros.errors import UsageError
 from rsr_ros.runtime.monitor import remaining_distance
 
@@ -277,6 +276,7 @@ def free_charges(rt) -> tuple[tuple, int]:
     the simulator holds at the step or not.  The chain ends at the first step that is not
     free: its level is ``battery_at_least``.
     """
+    from rsr_ros.domains.service_robot import NONE   # here: sim_node imports this module
     ctl, game, charge = rt._controller, rt.game, rt._charge
     sw, lib, p = ctl.switcher, rt._library, rt.p
     state = None if ctl.fixed or sw is None else sw.state
@@ -307,6 +307,7 @@ def _self_loop(rt) -> bool:
     """The active strategy's step from g (input none) returns to g: one step per input."""
     if int(rt._reveal_room[rt.g]) >= 0:
         return False                    # the step waits for an observation
+    from rsr_ros.domains.service_robot import NONE   # (the runtime has imported it)
     a, _ = rt._controller.peek(rt.g, NONE)
     return a != NO_ACTION and int(rt.game.delta[rt.g, NONE, a]) == rt.g
 
