@@ -22,8 +22,14 @@ class StateIndex:
     def __init__(self, domain):
         info = [domain.decode(s) for s in range(domain.game.num_states)]
         self._anchor: dict = {}     # (node, rest of the state) -> {level: s}
-        for s, d in enumerate(info):
-            self._anchor.setdefault(self.rest(d, d['node_index']), {})[d['battery_level']] = s
+        rests: dict = {}            # the states of one rest differ in their level only:
+        for s, d in enumerate(info):    # rest() once per rest, on a cheap key of its fields
+            key = tuple(tuple(v.items()) if isinstance(v, dict) else v for k, v in d.items()
+                        if k != 'battery_level')
+            rest = rests.get(key)
+            if rest is None:
+                rest = rests[key] = self.rest(d, d['node_index'])
+            self._anchor.setdefault(rest, {})[d['battery_level']] = s
         self.node = np.array([d['node_index'] for d in info])
         self.level = np.array([d['battery_level'] for d in info])
         self.phase = [d['phase'] for d in info]
