@@ -168,3 +168,51 @@ def test_boundary_strategies_find_the_human_everywhere(robot):
 def test_candidate_strategies_visit_in_likelihood_order(robot):
     orders = [robot.visit_order(robot.synthesize(p)) for p in robot.candidates]
     assert [o[0] for o in orders] == ['R1', 'R4', 'R8']
+
+
+def _plain_sweep(S, E, win, target, succ, c, starts, p_state, prob, live, V):
+    """The Bellman sweep in its plain form (segment minima, then contributions summed in
+    node order): what ``_Sweep`` must reproduce float for float."""
+    U = np.minimum.reduceat(c + np.where(target[succ], 0.0, V[succ]), starts)
+    contrib = np.where(live, prob * np.where(live, U, 0.0), 0.0)
+    V_new = np.full(S, np.inf)
+    V_new[win] = 0.0
+    np.add.at(V_new, p_state, contrib)
+    return V_new
+
+
+@pytest.mark.parametrize('game_of', ['toy', 'robust'])
+def test_sweep_is_the_plain_bellman_sweep_bit_for_bit(game_of):
+    """The laid-out sweep gives the plain sweep's floats exactly, from random values (∞
+    included) and with inputs of probability 0, so value iteration's fixed point, its
+    sweep count and the strategy do not change."""
+    from rsr_ros import domains
+    from rsr_ros.core.optimal import _legal_triples, _Sweep
+    if game_of == 'toy':
+        game, spec, cost, F = toy()
+        win = winning_region(game, spec)
+        probs = [np.where(spec.env_safe, 1.0 / spec.env_safe.sum(axis=1, keepdims=True), 0.0),
+                 np.where(spec.env_safe, [1.0, 0.0], 0.0)]
+    else:
+        domain = domains.get('service_robot_robust')
+        game, spec, cost, F, win = domain.game, domain.spec, domain.cost, domain.found, \
+            domain.win
+        probs = [domain.env_probabilities(np.array(p)) for p in ([0.5, 0.3, 0.2], [1, 0, 0])]
+    S, E, _ = game.delta.shape
+    s_i, e_i, a_i = _legal_triples(game, spec, win)
+    succ = game.delta[s_i, e_i, a_i].astype(np.int64)
+    c = cost[s_i, e_i, a_i]
+    pair = s_i.astype(np.int64) * E + e_i
+    starts = np.flatnonzero(np.r_[True, pair[1:] != pair[:-1]])
+    p_state, p_input = pair[starts] // E, pair[starts] % E
+    rng = np.random.default_rng(3)
+    assert not (probs[-1][p_state, p_input] > 0).all()     # the dead inputs' branch runs
+    for env_prob in probs:
+        prob = env_prob[p_state, p_input]
+        live = prob > 0
+        sweep = _Sweep(S, E, win, F, succ, c, starts, p_state, p_input, prob, live)
+        for _ in range(4):
+            V = np.where(rng.random(S) < 0.2, np.inf, rng.random(S) * 100.0)
+            V[~win] = np.inf
+            want = _plain_sweep(S, E, win, F, succ, c, starts, p_state, prob, live, V)
+            assert sweep(V).tobytes() == want.tobytes()

@@ -98,13 +98,10 @@ def optimal_strategy(game: Game, spec: GR1, win: np.ndarray, cost: np.ndarray,
     V = np.full(S, np.inf)
     has_input = spec.env_safe.any(axis=1)
     V[win & ~has_input] = 0.0                                 # G S_E already violated
+    sweep = _Sweep(S, E, win, target, succ, c, starts, p_state, p_input, prob, live)
     while True:
         sweeps += 1
-        U = np.minimum.reduceat(c + np.where(target[succ], 0.0, V[succ]), starts)
-        contrib = np.where(live, prob * np.where(live, U, 0.0), 0.0)
-        V_new = np.full(S, np.inf)
-        V_new[win] = 0.0
-        np.add.at(V_new, p_state, contrib)
+        V_new = sweep(V)
         if np.array_equal(V_new, V):
             break
         V = V_new
@@ -136,6 +133,50 @@ def optimal_strategy(game: Game, spec: GR1, win: np.ndarray, cost: np.ndarray,
     meta = {'kind': 'ssp-optimal', 'sweeps': sweeps,
             'value': float(V[init[0]]) if init.size else float('nan')}
     return Strategy.memoryless(action, meta=meta), V
+
+
+class _Sweep:
+    """One Bellman sweep V -> V_new on fixed arrays, laid out for speed: the decision nodes'
+    outputs as columns (the k-th legal output of every node; a node with fewer points at a
+    state of value ∞) and the nodes' contributions as a dense [E, S] table.  The floats are
+    those of the plain form — min over the outputs of cost + W(successor), then
+    V_new(s) = ((0 + P·U(s, e_0)) + P·U(s, e_1)) + … in input order — as min is exact and
+    adding an absent input's 0.0 changes no sum."""
+
+    def __init__(self, S, E, win, target, succ, c, starts, p_state, p_input, prob, live):
+        counts = np.diff(np.r_[starts, len(succ)])
+        self.S = S
+        self.targets = np.flatnonzero(target)
+        self.losing = np.flatnonzero(~win)
+        self.cols = []              # (successor or S, cost or 0.0) of each node's k-th output
+        for k in range(int(counts.max()) if counts.size else 0):
+            has = counts > k
+            at = np.where(has, starts + k, 0)
+            self.cols.append((np.where(has, succ[at], S), np.where(has, c[at], 0.0)))
+        self.nodes, self.p_state, self.p_input = len(starts), p_state, p_input
+        # prob · U where the input is live, 0 elsewhere (prob = 0 there: no 0 · ∞)
+        self.prob, self.dead = prob, (None if live.all() else ~live)
+        self.table = np.zeros((E, S))        # contributions by input: rows contiguous
+        self.W = np.empty(S + 1)
+        self.W[S] = np.inf          # the padding's successor: never the minimum
+
+    def __call__(self, V: np.ndarray) -> np.ndarray:
+        W = self.W
+        W[:self.S] = V
+        W[self.targets] = 0.0       # W(t) = 0 at the target, V(t) elsewhere
+        U = np.full(self.nodes, np.inf) if not self.cols else None
+        for succ, cost in self.cols:
+            q = cost + W[succ]
+            U = q if U is None else np.minimum(U, q, out=U)
+        if self.dead is not None:
+            U[self.dead] = 0.0
+        U *= self.prob
+        self.table[self.p_input, self.p_state] = U
+        V_new = self.table[0].copy()
+        for row in self.table[1:]:
+            V_new += row
+        V_new[self.losing] = np.inf
+        return V_new
 
 
 def _check_probabilities(spec: GR1, env_prob: np.ndarray, win: np.ndarray) -> None:

@@ -57,9 +57,15 @@ class ServiceRobot(KnowledgeGame, LinearDomain):
         S = self.game.num_states
         P = np.zeros((S, len(INPUTS)))
         P[:, NONE] = 1.0
+        # p_here depends on the state only through (miss counts, room): ~10⁴ reveal states
+        # share a few dozen, so each is computed once (the same call, the same float)
+        known: dict = {}
         for s in np.flatnonzero(self.reveal_room >= 0):
-            ph = sense.p_here(q, self._keys[s][2], self.reveal_room[s])
-            P[s] = (0.0, ph, 1.0 - ph)
+            key = (self._keys[s][2], self.reveal_room[s])
+            if key not in known:
+                ph = sense.p_here(q, *key)
+                known[key] = (0.0, ph, 1.0 - ph)
+            P[s] = known[key]
         return P
 
     def _validate(self, p) -> np.ndarray:
