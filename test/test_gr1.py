@@ -6,7 +6,7 @@ import pytest
 
 from rsr_ros.core.check import check_strategy, strategy_region
 from rsr_ros.core.game import Game, GR1, NO_ACTION, play, Strategy
-from rsr_ros.core.gr1 import attractor, cpre, solve, synthesize, winning_region
+from rsr_ros.core.gr1 import attractor, cpre, Predecessor, solve, synthesize, winning_region
 from rsr_ros.errors import Unrealizable
 
 
@@ -206,3 +206,20 @@ def test_validate_shapes():
                guarantees=(np.ones(2, bool),))
     with pytest.raises(ValueError, match='env_safe'):
         solve(game, spec)
+
+
+def test_predecessor_equals_cpre():
+    """The fixpoint's laid-out Cpre gives cpre's sets: random games (inputs with no legal
+    output, states with no allowed input included) and the robust service robot's game."""
+    from rsr_ros import domains
+    rng = np.random.default_rng(11)
+    cases = [random_game(rng, int(rng.integers(1, 16)), int(rng.integers(1, 4)),
+                         int(rng.integers(1, 4)), 0, 1, env_density=rng.uniform(0.0, 1.0),
+                         sys_density=rng.uniform(0.0, 1.0)) for _ in range(200)]
+    robot = domains.get('service_robot_robust')
+    cases.append((robot.game, robot.spec))
+    for game, spec in cases:
+        pre = Predecessor(game, spec)
+        for density in (0.0, 0.3, 0.9, 1.0):
+            X = rng.random(game.num_states) < density
+            assert np.array_equal(pre(X), cpre(game, spec, X))

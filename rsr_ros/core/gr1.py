@@ -34,6 +34,44 @@ def cpre(game: Game, spec: GR1, X: np.ndarray) -> np.ndarray:
     return out
 
 
+class Predecessor:
+    """:func:`cpre` of one game and spec, laid out once for the fixpoint's many calls: the
+    allowed inputs' decision nodes (s, e) and, column by column, the successor of each
+    node's k-th legal output (a node with fewer points at a sentinel outside X).  The same
+    sets as :func:`cpre`, from a gather of the legal moves only (~6× fewer entries on the
+    service robot's game)."""
+
+    def __init__(self, game: Game, spec: GR1):
+        S, E, A = game.delta.shape
+        self.S = S
+        self.p_state, self.p_input = np.nonzero(spec.env_safe)     # (s, e) lexicographic
+        legal = spec.sys_safe[self.p_state, self.p_input]          # [N, A]
+        succ = game.delta[self.p_state, self.p_input]
+        rank = np.cumsum(legal, axis=1) - 1                        # k of each legal output
+        self.cols = []
+        for k in range(int(legal.sum(axis=1).max()) if legal.size else 0):
+            at = legal & (rank == k)
+            col = np.full(len(self.p_state), S, dtype=np.int64)
+            rows, outs = np.nonzero(at)
+            col[rows] = succ[rows, outs]
+            self.cols.append(col)
+        self.X = np.zeros(S + 1, dtype=bool)      # X[S]: the sentinel, never in X
+        self.table = np.ones((E, S), dtype=bool)  # ∃a per input; True where e is disallowed
+
+    def __call__(self, X: np.ndarray) -> np.ndarray:
+        """Cpre(X), as :func:`cpre` computes it."""
+        ext = self.X
+        ext[:self.S] = X
+        ok = np.zeros(len(self.p_state), dtype=bool)
+        for col in self.cols:
+            ok |= ext[col]
+        self.table[self.p_input, self.p_state] = ok
+        out = self.table[0].copy()
+        for row in self.table[1:]:
+            out &= row
+        return out
+
+
 def attractor(game: Game, spec: GR1, target: np.ndarray,
               within: np.ndarray | None = None) -> np.ndarray:
     """μY. target ∨ (within ∧ Cpre(Y)): states from which the agent forces a visit to target.
@@ -72,19 +110,21 @@ def _assumption_sets(game: Game, spec: GR1) -> tuple[np.ndarray, ...]:
 
 
 def _goal_rings(game: Game, spec: GR1, Z: np.ndarray, F: np.ndarray,
-                assumptions: tuple[np.ndarray, ...]):
-    """μY. ⋁_i νX. (F ∧ Cpre(Z)) ∨ Cpre(Y) ∨ (¬E_i ∧ Cpre(X)) with all rings and X sets."""
+                assumptions: tuple[np.ndarray, ...], pre: Predecessor | None = None):
+    """μY. ⋁_i νX. (F ∧ Cpre(Z)) ∨ Cpre(Y) ∨ (¬E_i ∧ Cpre(X)) with all rings and X sets
+    (``pre``: the game's :class:`Predecessor`, built here if not given)."""
     S = game.num_states
-    reach = F & cpre(game, spec, Z)
+    pre = pre or Predecessor(game, spec)
+    reach = F & pre(Z)
     Y = np.zeros(S, dtype=bool)
     rings, xs = [Y], [[]]
     while True:
-        base = reach | cpre(game, spec, Y)
+        base = reach | pre(Y)
         ring_x = []
         for E in assumptions:
             X = np.ones(S, dtype=bool)
             while True:
-                X_next = base | (~E & cpre(game, spec, X))
+                X_next = base | (~E & pre(X))
                 if np.array_equal(X_next, X):
                     break
                 X = X_next
@@ -101,6 +141,7 @@ def solve(game: Game, spec: GR1) -> Solution:
     """Compute Z and the per-goal rings/X sets (for extraction) of the final iteration."""
     spec.validate(game)
     assumptions = _assumption_sets(game, spec)
+    pre = Predecessor(game, spec)
     Z = np.ones(game.num_states, dtype=bool)
     iterations = 0
     while True:
@@ -108,7 +149,7 @@ def solve(game: Game, spec: GR1) -> Solution:
         all_rings, all_xs = [], []
         Z_next = Z.copy()
         for F in spec.guarantees:
-            rings, xs = _goal_rings(game, spec, Z, F, assumptions)
+            rings, xs = _goal_rings(game, spec, Z, F, assumptions, pre)
             all_rings.append(rings)
             all_xs.append(xs)
             Z_next &= rings[-1]
