@@ -120,11 +120,13 @@ def follow(points, index: int, xy, yaw: float, max_speed: float,
     Vertex ``index`` is the current target; an intermediate vertex counts as passed within
     WAYPOINT_TOLERANCE, the last one is reached within ``arrival``.
     """
-    xy = np.asarray(xy, float)
+    # plain floats (the simulator's every step): the same differences, np.hypot's float
+    x, y = (float(v) for v in np.asarray(xy, float))
     last = index == len(points) - 1
     while True:
-        delta = np.asarray(points[index], float) - xy
-        dist = float(np.hypot(*delta))
+        px, py = points[index]
+        dx, dy = float(px) - x, float(py) - y
+        dist = float(np.hypot(dx, dy))
         if last and dist < arrival:
             return 0.0, 0.0, index, True
         if not last and dist < WAYPOINT_TOLERANCE:
@@ -132,7 +134,7 @@ def follow(points, index: int, xy, yaw: float, max_speed: float,
             last = index == len(points) - 1
             continue
         break
-    err = wrap(math.atan2(delta[1], delta[0]) - yaw)
+    err = wrap(math.atan2(dy, dx) - yaw)
     w = max(-MAX_TURN, min(MAX_TURN, K_HEADING * err))
     if abs(err) > TURN_IN_PLACE:
         return 0.0, w, index, False

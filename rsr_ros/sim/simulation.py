@@ -128,6 +128,8 @@ class Simulation:
             p.stepSimulation(**c)
         self._state = self.robot.state()      # the body's truth after the last physics step
         self._last_xy = self._state[0]
+        # the state whose dock test is known (a step without physics keeps the state)
+        self._rest_of, self._rest_docked = None, False
         self.odometry = Odometry(self.robot, sp.encoder_noise, rng_odom)
 
     # -- lifecycle --------------------------------------------------------------------
@@ -241,9 +243,15 @@ class Simulation:
         self.steps += 1
         odometry.update(self.dt, state)
         xy = state[0]
-        ds = float(np.hypot(*(xy - self._last_xy)))
+        if state is self._rest_of:      # at rest: the body has not moved since the last step
+            ds, docked = 0.0, self._rest_docked
+        else:       # np.hypot on the components: the float of np.hypot(*(xy - last))
+            last = self._last_xy
+            ds = float(np.hypot(xy[0] - last[0], xy[1] - last[1]))
+            docked = self._rest_docked = self._docked(*state)
+            self._rest_of = state
         self._last_xy = xy
-        self.battery.update(self.dt, ds, self._docked(*state), self.time)
+        self.battery.update(self.dt, ds, docked, self.time)
         sp = self.config.sim
         if sp.scan_rate > 0 and (self.scan is None
                                  or self.time + 1e-9 >= self.scan.time + 1.0 / sp.scan_rate):
@@ -359,8 +367,11 @@ class Simulation:
         return self._docked(*self.robot.state())
 
     def _docked(self, xy, yaw, v, w) -> bool:
-        return (float(np.hypot(*(xy - self.fp.dock))) <= self.config.sim.dock_radius
-                and abs(v) < STOPPED_SPEED and abs(w) < 10 * STOPPED_SPEED)
+        # stopped first: a moving robot (most steps) needs no distance
+        if not (abs(v) < STOPPED_SPEED and abs(w) < 10 * STOPPED_SPEED):
+            return False
+        dock = self.fp.dock
+        return float(np.hypot(xy[0] - dock[0], xy[1] - dock[1])) <= self.config.sim.dock_radius
 
     @property
     def arrived(self) -> bool:
