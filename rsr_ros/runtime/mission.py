@@ -92,6 +92,7 @@ class MissionRuntime(RuntimeInputs):
                               f'candidate rooms {domain.labels}')
         self.domain, self.bundle = domain, bundle
         self.game, self.fp = domain.game, domain.floorplan
+        self._positions = [(float(x), float(y)) for x, y in self.fp.positions]
         self.labels = tuple(domain.labels)
         # reset_on_stay: θ's literal j = i reset (paper); default V stays full until a switch
         self._controller = SwitchedController.from_bundle(bundle, self.game, goal_names=tuple(
@@ -307,7 +308,8 @@ class MissionRuntime(RuntimeInputs):
         """The pose is within ``arrival_tolerance`` of waypoint ``node``, nearest or not."""
         if self.pose is None:
             return False
-        return float(np.hypot(*(self.fp.positions[node] - self.pose))) <= self.arrival_tolerance
+        (px, py), (x, y) = self._positions[node], self.pose     # plain floats: every input
+        return float(np.hypot(px - x, py - y)) <= self.arrival_tolerance
 
     def _advance(self) -> list[Decision]:
         """Take every step the inputs so far allow; return their decisions."""
