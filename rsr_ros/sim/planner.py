@@ -36,6 +36,7 @@ class GridPlanner:
         self.grid, self.radius = grid, float(robot_radius)
         self.hard = self.radius + HARD_MARGIN
         self._graph = None
+        self._trees: dict = {}      # goal cell -> its shortest-path tree on this graph
 
     def _build(self) -> None:
         g = self.grid
@@ -57,10 +58,12 @@ class GridPlanner:
         src, dst, weight = (np.concatenate(x) for x in (src, dst, weight))
         self._graph = csr_matrix((weight, (src, dst)), shape=(h * w, h * w))
         self._free = free
+        self._trees = {}
 
     def invalidate(self) -> None:
         """Forget the graph (call after the map's clearance changed)."""
         self._graph = None
+        self._trees = {}
 
     def _snap(self, xy) -> int | None:
         """Index of the traversable cell for point xy: its own, else the nearest within
@@ -89,7 +92,11 @@ class GridPlanner:
         s, t = self._snap(start), self._snap(goal)
         if s is None or t is None:
             return None
-        _, pred = dijkstra(self._graph, directed=False, indices=t, return_predecessors=True)
+        pred = self._trees.get(t)
+        if pred is None:        # the goals are a few waypoints: one tree each per graph
+            _, pred = dijkstra(self._graph, directed=False, indices=t,
+                               return_predecessors=True)
+            self._trees[t] = pred
         cells = [s]
         while cells[-1] != t:
             prev = int(pred[cells[-1]])
