@@ -19,7 +19,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from rsr_ros.runtime.monitor import remaining_distance
+from rsr_ros.runtime.monitor import remaining_along
 from rsr_ros.runtime.state_index import StateIndex
 
 
@@ -29,6 +29,7 @@ class Anchoring:
 
     def __init__(self, rt, restore_on_start: bool = False):
         self._rt = rt
+        self._paths: dict = {}      # (from, to) waypoint -> the path's points, [x, y] floats
         #: a (re)started runtime anchors g to the first measurements (:meth:`restore`)
         self.restore_pending = bool(restore_on_start)
 
@@ -67,8 +68,11 @@ class Anchoring:
         if rt.alarm or rt._goal_state is None:
             return
         src, goal = int(rt.states.node[rt.g]), int(need[1])
-        path = rt.fp.positions[rt.fp.path(src, goal)]
-        rest = rt.domain.battery.drain(remaining_distance(rt.pose, path))
+        path = self._paths.get((src, goal))
+        if path is None:        # every pose of a move checks the same path
+            path = self._paths[src, goal] = rt.fp.positions[rt.fp.path(src, goal)].tolist()
+        x, y = rt.pose
+        rest = rt.domain.battery.drain(remaining_along(float(x), float(y), path))
         game = float(rt.states.level[rt._goal_state]) * rt.domain.battery.resolution
         b = rt._monitor.projected(rt.now, rt.game.state_name(rt._goal_state), game,
                                   r.percent, rest)

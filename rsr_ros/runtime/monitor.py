@@ -24,7 +24,7 @@ the episode closes when a check of that kind passes.  What the runtime does on a
 from __future__ import annotations
 
 from collections import Counter
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 import math
 
 import numpy as np
@@ -61,12 +61,17 @@ class _Move:
     expected: float
     late: bool = False
     off: bool = False
+    points: list = field(default_factory=list)     # path as [x, y] floats (every pose's check)
 
 
 def path_distance(p, path) -> float:
     """Distance (m) from point p to a polyline of waypoints ([K, 2], K >= 1)."""
-    pts = np.asarray(path, dtype=float).reshape(-1, 2).tolist()
-    px, py = float(p[0]), float(p[1])
+    return distance_to(float(p[0]), float(p[1]),
+                       np.asarray(path, dtype=float).reshape(-1, 2).tolist())
+
+
+def distance_to(px: float, py: float, pts: list) -> float:
+    """:func:`path_distance` from (px, py) to ``pts``, a polyline as [x, y] floats."""
     if len(pts) == 1:
         return math.hypot(px - pts[0][0], py - pts[0][1])
     return min(_segment(px, py, a, b) for a, b in zip(pts[:-1], pts[1:]))
@@ -75,8 +80,13 @@ def path_distance(p, path) -> float:
 def remaining_distance(p, path) -> float:
     """Metres still to drive from point p along a polyline of waypoints to its end: onto
     the nearest point of some segment, then along the path (the shortest such way)."""
-    pts = np.asarray(path, dtype=float).reshape(-1, 2).tolist()
-    px, py = float(p[0]), float(p[1])
+    return remaining_along(float(p[0]), float(p[1]),
+                           np.asarray(path, dtype=float).reshape(-1, 2).tolist())
+
+
+def remaining_along(px: float, py: float, pts: list) -> float:
+    """:func:`remaining_distance` from (px, py) along ``pts``, the polyline as a list of
+    [x, y] floats (a caller that checks every pose against one path converts it once)."""
     best, after = math.hypot(px - pts[-1][0], py - pts[-1][1]), 0.0     # K = 1: to it
     for k in range(len(pts) - 2, -1, -1):       # segment k = pts[k] → pts[k + 1]
         (ax, ay), (bx, by) = pts[k], pts[k + 1]
@@ -162,7 +172,8 @@ class AbstractionMonitor:
     def begin_move(self, time: float, path, expected: float) -> None:
         """A move along ``path`` (waypoint positions, [K, 2]) with the game's time
         ``expected`` s for it starts."""
-        self.move = _Move(float(time), np.asarray(path, float).reshape(-1, 2), float(expected))
+        path = np.asarray(path, float).reshape(-1, 2)
+        self.move = _Move(float(time), path, float(expected), points=path.tolist())
 
     def end_move(self) -> None:
         """No move is under way (charging, waiting for an observation, recovery at rest)."""
@@ -189,7 +200,7 @@ class AbstractionMonitor:
                 f'{time - m.start:.1f} s (game edge time {m.expected:.1f} s × '
                 f'{self.factor:g} + {self.slack:g} s)')))
         if pose is not None and not m.off:
-            d = path_distance(pose, m.path)
+            d = distance_to(float(pose[0]), float(pose[1]), m.points)
             if d > self.path_tolerance:
                 m.off = True
                 out.append(self._breach('path', time, state, (
