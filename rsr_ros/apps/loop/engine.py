@@ -236,6 +236,8 @@ class Engine:
                     round_t0 = max(round_t0, new[-1].time)
             return new
 
+        rows: dict = {}         # id(strategy) -> its cost row, worst row, description
+
         def restart():          # the policy's strategy for the round starting now
             nonlocal stall
             # the simulator's round the strategy plays: the runtime may see the dock (its
@@ -244,10 +246,14 @@ class Engine:
             # miss assumption the game may return to its start state, docked and full, while
             # the human is still unfound (then the sim's round goes on: same true p)
             strategy = choose(sim.round + 1 if sim.found else sim.round, filt.p)
-            costs.append(dom.costs(strategy))
-            worst.append(dom.worst_costs(strategy))
+            if id(strategy) not in rows:    # choose keeps its strategies: ids stay theirs
+                rows[id(strategy)] = (dom.costs(strategy), dom.worst_costs(strategy),
+                                      dom.describe(strategy))
+            row, worst_row, text = rows[id(strategy)]
+            costs.append(row)
+            worst.append(worst_row)
             stall = max(stall, STALL_FACTOR * float(worst[-1].max()) + STALL_SLACK_S)
-            descr.append(dom.describe(strategy))
+            descr.append(text)
             decisions.append(rt.use_strategy(strategy))
 
         def library_outcomes(t, update):
