@@ -72,6 +72,32 @@ def test_add_gaps_computes_each_optimum_once_and_takes_resynths():
     assert '17' in library.split() and '10' in library.split() and '41.0' in library
 
 
+def test_add_gaps_does_not_solve_the_beliefs_it_is_given():
+    """C*(p) given to add_gaps (by p_key) is used as it is: no domain.optimum for those."""
+    p0, p1 = [1.0, 0.0, 0.0], [0.5, 0.5, 0.0]
+    results = {'switching': {'round_beliefs': [p0, p1, p0], 'expected': [120.0, 180.0, 110.0],
+                             'mean_time_to_find': 130.0}}
+    dom = Linear()
+    given = {policies.p_key(p0): 100.0, policies.p_key(p1): 150.0}
+    assert policies.add_gaps(results, dom, given) == given and dom.calls == 0
+    assert results['switching']['optima'] == [100.0, 150.0, 100.0]
+
+
+def test_the_report_reuses_the_optima_it_is_given():
+    """``report.optima`` with ``known`` (C*(p) by exact p, the comparison's re-synthesis)
+    solves only the other beliefs, each once; a p known only approximately is solved."""
+    from rsr_ros.apps.plots import report
+    dom = Linear()
+    p0, p1, p2 = (1.0, 0.0, 0.0), (0.5, 0.5, 0.0), (0.2, 0.3, 0.5)
+    near = (0.5 + 1e-15, 0.5 - 1e-15, 0.0)     # the same p_key, not the same floats
+    got = report.optima(dom, [list(p0), list(p1), list(p0), list(p2)],
+                        known={p0: 1.5, p1: 2.5, near: 9.0})
+    assert got == {p0: 1.5, p1: 2.5, p2: float(np.asarray(p2) @ Linear.OPT)}
+    assert dom.calls == 1
+    assert report.optima(dom, [list(near)], known={p1: 2.5}) == {
+        near: float(np.asarray(near) @ Linear.OPT)} and dom.calls == 2
+
+
 def test_round_strategies_rules():
     dom = domains.get(eng.DEMO_DOMAIN)
     with pytest.raises(UsageError, match='belief-fed'):
@@ -90,6 +116,10 @@ def test_round_strategies_rules():
     assert resynth(5, [0.5, 0.3, 0.2]) is s and resynth.syntheses == 1
     assert resynth.optima[policies.p_key([0.5, 0.3, 0.2])] == pytest.approx(
         dom.optimum([0.5, 0.3, 0.2]), rel=COST_TOL)
+    # by the exact p it synthesized at, the float of domain.optimum there (a report reuses
+    # it); the oracle's syntheses are at true p, not at beliefs: none
+    assert resynth.exact == {(0.5, 0.3, 0.2): dom.optimum([0.5, 0.3, 0.2])}
+    assert oracle.exact == {}
 
 
 @pytest.fixture(scope='module')
@@ -155,6 +185,10 @@ def test_a_comparison_run_beside_other_work_gives_what_it_gives_alone():
         return {p: {k: v for k, v in s.items() if k not in TIMING_FIELDS}
                 for p, s in out.items()}
     assert what(behind) == what(ahead)
+    # the C*(p) by exact p ride along to the parent and leave the summaries (none here:
+    # no resynth), so the results are the summaries, as written to comparison.json
+    assert alone.exact_optima == beside.exact_optima == {}
+    assert all(cmp.EXACT_OPTIMA not in s for s in (*ahead.values(), *behind.values()))
     stopped = cmp.Comparison(5, 3, workers=2, which=which)     # the loop failed: cancel
     workers = stopped.batch.processes()
     assert len(workers) == 2
@@ -173,3 +207,12 @@ def test_the_reports_optima_in_worker_processes_are_the_exact_ones():
     ps = [[0.7, 0.1, 0.2], [0.1, 0.7, 0.2], [0.7, 0.1, 0.2]]
     got = report.optima(dom, ps)
     assert got == {(0.7, 0.1, 0.2): dom.optimum(ps[0]), (0.1, 0.7, 0.2): dom.optimum(ps[1])}
+
+
+def test_a_comparison_hands_over_resynths_optima_by_exact_p():
+    """What ``rsr demo`` gives its loop's report: resynth's C*(p_t) keyed by the exact
+    belief, the same floats as the optima of its expected gap."""
+    run = cmp.Comparison(5, 1, workers=1, which=('resynth',))
+    s = run.wait()['resynth']
+    assert cmp.EXACT_OPTIMA not in s and s['rounds'] == 1
+    assert run.exact_optima[tuple(s['round_beliefs'][0])] == s['optima'][0]

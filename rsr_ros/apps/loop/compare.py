@@ -73,10 +73,15 @@ def preload() -> None:
     demo_engine('switching', 0, 1)._make_runtime()      # StateIndex.of(domain), cached
 
 
+#: The key under which a worker's summary brings its C*(p) by exact p (taken out again by
+#: :meth:`Comparison.wait`: the results are the summaries).
+EXACT_OPTIMA = '_exact_optima'
+
+
 def _one(args):
     policy, seed, rounds = args
     r = demo_engine(policy, seed, rounds).run(progress=progress.report(policy))
-    return policy, r.summary()
+    return policy, {**r.summary(), EXACT_OPTIMA: list(r.exact_optima.items())}
 
 
 def compare(seed: int, rounds: int, workers: int | None = None,
@@ -101,6 +106,9 @@ class Comparison:
         self.jobs = [(p, seed, rounds) for p in order]
         self.bar = progress.Progress('comparison', rounds * len(self.jobs))
         self.batch = None
+        #: C*(p) the policies computed, by exact p (tuple of floats), once ``wait()`` ran:
+        #: the loop's report reuses them (``report.analyse``'s ``known_optima``)
+        self.exact_optima: dict = {}
         if self.workers > 1:
             try:
                 preload()
@@ -130,6 +138,8 @@ class Comparison:
                 ran = executor.run(_one, self.jobs, jobs=1, progress=self.bar).results
         done = dict(ran)
         out = {p: done[p] for p in self.which}
+        for s in out.values():
+            self.exact_optima.update(dict(s.pop(EXACT_OPTIMA, ())))
         # a policy that stops early (a stall or a violation ends its run) met fewer rounds:
         # the placements must agree on the rounds every policy played (the table says how
         # many)
@@ -212,12 +222,13 @@ def run_demo(args) -> int:
             extra['nav_faults'] = faults
             console.print(f'loop finished in {info["wall_time"]:.1f} s wall; replaying the '
                           'log')
+            if cmp is not None:     # first: the report reuses its C*(p) (resynth's)
+                extra['comparison'] = waiting() if waiting else cmp.wait()
             # the plain `rsr replay LOG`: the runtime its start record names
             # (replay.runtime_for)
-            summary = report.analyse(info['mcap'])
+            summary = report.analyse(info['mcap'], known_optima=(
+                cmp.exact_optima if cmp is not None else None))
             extra['loop'] = {k: v for k, v in info.items() if k != 'mcap'}
-            if cmp is not None:
-                extra['comparison'] = waiting() if waiting else cmp.wait()
         except BaseException:
             if cmp is not None:
                 cmp.cancel()

@@ -104,6 +104,7 @@ class LoopResult:
     library: list = field(default_factory=list)       # (t, library message), library policy
     library_stats: dict | None = None                 # RuntimeLibrary.stats() at the end
     known_optima: dict = field(default_factory=dict)  # p_key -> C*(p) resynth computed
+    exact_optima: dict = field(default_factory=dict)  # the same by exact p (tuple)
     sim_time: float = 0.0
     wall_time: float = 0.0
     cpu_time: float = 0.0                             # CPU s of the run (its process)
@@ -351,7 +352,7 @@ class Engine:
         res.cpu_time = time.process_time() - cpu0
         if choose is not None:
             res.synthesis_cpu_s, res.syntheses = choose.cpu_seconds, choose.syntheses
-            res.known_optima = dict(choose.optima)
+            res.known_optima, res.exact_optima = dict(choose.optima), dict(choose.exact)
         if res.library_stats is not None:       # the worker process's CPU, per synthesis
             res.synthesis_cpu_s = res.library_stats['synthesis_cpu_seconds']
             res.syntheses = res.library_stats['requests']

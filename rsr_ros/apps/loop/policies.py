@@ -77,6 +77,9 @@ class RoundStrategies:
         self.cpu_seconds = 0.0
         self.syntheses = 0
         self.optima: dict = {}      # p_key -> C*(p) of each belief resynth synthesized at
+        #: C*(p) by the exact p resynth synthesized at (tuple of floats): what a report of
+        #: the same beliefs can reuse float for float (``report.optima``'s ``known``)
+        self.exact: dict = {}
         self._cache: dict = {}
 
     def __call__(self, round_index: int, belief) -> object:
@@ -85,9 +88,15 @@ class RoundStrategies:
             return self._cached('fixed', self._uninformed)
         p = (np.asarray(self.true_p(round_index), float) if self.policy == 'oracle'
              else np.asarray(belief, float))
-        strategy = self._cached(p_key(p), lambda: self.domain.synthesize(p))
+        strategy = self._cached(p_key(p), lambda: self._at(p))
         if self.policy == 'resynth':        # synthesized at the belief: its value is C*(p_t)
             self.optima[p_key(p)] = float(strategy.meta['value'])
+        return strategy
+
+    def _at(self, p):
+        strategy = self.domain.synthesize(p)
+        if self.policy == 'resynth':
+            self.exact[tuple(float(v) for v in p)] = float(strategy.meta['value'])
         return strategy
 
     def _uninformed(self):

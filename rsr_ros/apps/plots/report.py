@@ -28,20 +28,28 @@ def _optimum(task) -> float:
     return domains.get(name, config).optimum(p)
 
 
-def optima(dom, ps) -> dict:
+def optima(dom, ps, known: dict | None = None) -> dict:
     """{tuple(p): C*(p)} for the distinct ``ps``: one exact synthesis each (~0.5 s on the
     demo game), in worker processes (one per CPU) when ``dom`` is a registered domain's
-    cached instance, which the forked workers share."""
+    cached instance, which the forked workers share.  ``known``: C*(p) already computed
+    at exactly these p, {tuple(p): C*} (the comparison's re-synthesis), not solved again."""
+    known = known or {}
     distinct = list(dict.fromkeys(_p_key(p) for p in ps))
+    out = {p: known[p] for p in distinct if p in known}
+    todo = [p for p in distinct if p not in out]
     key = domains.key_of(dom)
-    if key is None or len(distinct) < 2:
-        return {p: dom.optimum(list(p)) for p in distinct}
-    ran = executor.run(_optimum, [(*key, list(p)) for p in distinct])
-    return dict(zip(distinct, ran.results))
+    if key is None or len(todo) < 2:
+        out.update({p: dom.optimum(list(p)) for p in todo})
+    else:
+        ran = executor.run(_optimum, [(*key, list(p)) for p in todo])
+        out.update(zip(todo, ran.results))
+    return {p: out[p] for p in distinct}
 
 
-def analyse(path: str, runtime=None, optimum=True, **runtime_kw) -> dict:
-    """Replay ``path`` and summarise it (JSON-able).  ``optimum``: also C*(p) per round."""
+def analyse(path: str, runtime=None, optimum=True, known_optima: dict | None = None,
+            **runtime_kw) -> dict:
+    """Replay ``path`` and summarise it (JSON-able).  ``optimum``: also C*(p) per round,
+    those in ``known_optima`` ({tuple(p): C*}, exact p) taken from there."""
     res = replay.replay(path, runtime, restore_on_start=True,     # as switcher_node runs it
                         **runtime_kw)
     runtime = res.runtime
@@ -66,7 +74,7 @@ def analyse(path: str, runtime=None, optimum=True, **runtime_kw) -> dict:
         if r.human is None:
             r.human = r.found_room      # perfect sensing: the sighting is the truth
     if optimum:
-        known = optima(dom, [r.p for r in done if r.p is not None])
+        known = optima(dom, [r.p for r in done if r.p is not None], known_optima)
         for r in done:
             if r.p is not None:
                 r.optimum = known[_p_key(r.p)]
