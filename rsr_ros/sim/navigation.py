@@ -121,7 +121,7 @@ def follow(points, index: int, xy, yaw: float, max_speed: float,
     WAYPOINT_TOLERANCE, the last one is reached within ``arrival``.
     """
     # plain floats (the simulator's every step): the same differences, np.hypot's float
-    x, y = (float(v) for v in np.asarray(xy, float))
+    x, y = float(xy[0]), float(xy[1])
     last = index == len(points) - 1
     while True:
         px, py = points[index]
