@@ -104,6 +104,7 @@ class LoopResult:
     library: list = field(default_factory=list)       # (t, library message), library policy
     library_stats: dict | None = None                 # RuntimeLibrary.stats() at the end
     known_optima: dict = field(default_factory=dict)  # p_key -> C*(p) resynth computed
+    exact_optima: dict = field(default_factory=dict)  # the same by exact p (tuple)
     sim_time: float = 0.0
     wall_time: float = 0.0
     cpu_time: float = 0.0                             # CPU s of the run (its process)
@@ -236,6 +237,8 @@ class Engine:
                     round_t0 = max(round_t0, new[-1].time)
             return new
 
+        rows: dict = {}         # id(strategy) -> its cost row, worst row, description
+
         def restart():          # the policy's strategy for the round starting now
             nonlocal stall
             # the simulator's round the strategy plays: the runtime may see the dock (its
@@ -244,10 +247,14 @@ class Engine:
             # miss assumption the game may return to its start state, docked and full, while
             # the human is still unfound (then the sim's round goes on: same true p)
             strategy = choose(sim.round + 1 if sim.found else sim.round, filt.p)
-            costs.append(dom.costs(strategy))
-            worst.append(dom.worst_costs(strategy))
+            if id(strategy) not in rows:    # choose keeps its strategies: ids stay theirs
+                rows[id(strategy)] = (dom.costs(strategy), dom.worst_costs(strategy),
+                                      dom.describe(strategy))
+            row, worst_row, text = rows[id(strategy)]
+            costs.append(row)
+            worst.append(worst_row)
             stall = max(stall, STALL_FACTOR * float(worst[-1].max()) + STALL_SLACK_S)
-            descr.append(dom.describe(strategy))
+            descr.append(text)
             decisions.append(rt.use_strategy(strategy))
 
         def library_outcomes(t, update):
@@ -345,7 +352,7 @@ class Engine:
         res.cpu_time = time.process_time() - cpu0
         if choose is not None:
             res.synthesis_cpu_s, res.syntheses = choose.cpu_seconds, choose.syntheses
-            res.known_optima = dict(choose.optima)
+            res.known_optima, res.exact_optima = dict(choose.optima), dict(choose.exact)
         if res.library_stats is not None:       # the worker process's CPU, per synthesis
             res.synthesis_cpu_s = res.library_stats['synthesis_cpu_seconds']
             res.syntheses = res.library_stats['requests']
