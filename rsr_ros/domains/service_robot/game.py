@@ -288,6 +288,20 @@ class KnowledgeGame:
                 'misses': {r: c for r, c in zip(self.labels, n) if 0 < c <= k},
                 'phase': phase, 'reveal': reveal}
 
+    def decode_all(self) -> list[dict]:
+        """``decode(s)`` of every state, in order (read-only: states that differ in their
+        battery level only share the decoded fields' objects; ~5× faster than one by one)."""
+        out, parts = [], {}
+        for node, b, n, phase, reveal in self._keys:
+            part = parts.get((node, n, phase, reveal))
+            if part is None:
+                d = self.decode(len(out))
+                part = parts[node, n, phase, reveal] = (d['searched'], d['misses'])
+            out.append({'node': self.floorplan.node_names[node], 'node_index': node,
+                        'battery_level': b, 'searched': part[0], 'misses': part[1],
+                        'phase': phase, 'reveal': reveal})
+        return out
+
     def battery_level(self, percent: float) -> int:
         """The game level of a real battery reading: floor, so the game is conservative."""
         return self.battery.level(percent)
