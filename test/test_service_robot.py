@@ -21,8 +21,11 @@ def test_game_well_formed(robot):
     assert np.array_equal(spec.guarantees[0], robot.found)
     cfg = packaged_config()
     D = robot.degree
+    decoded = robot.decode_all()
+    assert len(decoded) == S
     for s in range(S):
         st = robot.decode(s)
+        assert decoded[s] == st
         assert robot.encode(st['node_index'], st['battery_level'], st['searched'],
                             st['phase'], st['reveal']) == s
         assert 1 <= st['battery_level'] <= B                 # G(battery > 0)
