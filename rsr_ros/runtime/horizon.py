@@ -284,12 +284,14 @@ def free_charges(rt) -> tuple[tuple, int]:
     free = []
     for _ in range(MAX_POINTS):
         g2 = int(game.delta[g, NONE, charge])
+        step = (g, NONE, charge, g2)
         if not ctl.fixed:
             if state is None:
                 break
+            j = None if p is None else sw.region(g2, p)[0]     # τ's region for p at g'
             if state.visited == ctl.tables.full and (
                     p is None or (lib is not None and not lib.settled(p))
-                    or sw.theta(state, (g, NONE, charge, g2), sw.region(g2, p)[0]).active != i):
+                    or sw.theta(state, step, j).active != i):
                 break                   # (1): θ may switch at this step
         m2 = int(ctl.mem[i, m, g, NONE])
         a2 = int(ctl.act[i, m2, g2, NONE])
@@ -298,7 +300,7 @@ def free_charges(rt) -> tuple[tuple, int]:
             break                       # (2): the goal or the kind of wait changes after it
         free.append(g)
         if state is not None:
-            state = sw.theta(state, (g, NONE, charge, g2), None)     # records g's goals
+            state = sw.theta(state, step, j)        # θ as the step will take it
         g, m = g2, m2
     return tuple(free), int(rt.states.level[int(game.delta[g, NONE, charge])])
 
