@@ -97,14 +97,19 @@ class ServiceRobot(KnowledgeGame, LinearDomain):
         return e
 
     def env_distribution(self, j: int) -> np.ndarray:
-        """P(input | state) with the human in room j: a look there sees w.p. ``see(n_j)``."""
-        P = np.zeros((self.game.num_states, len(INPUTS)))
-        P[self.reveal_room < 0, NONE] = 1.0
-        P[self.reveal_room >= 0, NOT_HERE] = 1.0
-        for s in np.flatnonzero(self.reveal_room == j):
-            ph = self.sensing.see(self._keys[s][2][j])
-            P[s] = (0.0, ph, 1.0 - ph)
-        return P
+        """P(input | state) with the human in room j: a look there sees w.p. ``see(n_j)``
+        (read-only, built once per room: every strategy's costs read it)."""
+        cache = self.__dict__.setdefault('_env_distributions', {})
+        if j not in cache:
+            P = np.zeros((self.game.num_states, len(INPUTS)))
+            P[self.reveal_room < 0, NONE] = 1.0
+            P[self.reveal_room >= 0, NOT_HERE] = 1.0
+            for s in np.flatnonzero(self.reveal_room == j):
+                ph = self.sensing.see(self._keys[s][2][j])
+                P[s] = (0.0, ph, 1.0 - ph)
+            P.setflags(write=False)
+            cache[j] = P
+        return cache[j]
 
     def costs(self, strategy: Strategy) -> np.ndarray:
         """C(ρ, e_j): time from the round start until the human in room j is found.
