@@ -216,3 +216,17 @@ def test_a_comparison_hands_over_resynths_optima_by_exact_p():
     s = run.wait()['resynth']
     assert cmp.EXACT_OPTIMA not in s and s['rounds'] == 1
     assert run.exact_optima[tuple(s['round_beliefs'][0])] == s['optima'][0]
+
+
+def test_the_reports_optima_wait_for_the_comparison_only_when_asked():
+    """``rsr demo``'s report replays its log first and waits for the comparison's C*(p)
+    only when it looks them up (the replay runs beside the comparison's last rounds)."""
+    from rsr_ros.apps.plots import report
+    dom = domains.get(eng.DEMO_DOMAIN)
+    p = (0.7, 0.1, 0.2)
+    calls = []
+    later = cmp.AfterReplay(lambda: calls.append(1) or {p: 12.5})
+    assert calls == []                      # nothing waited for yet
+    assert report.optima(dom, [list(p), list(p)], later) == {p: 12.5}
+    assert p in later and later[p] == 12.5 and dict(later) == {p: 12.5}
+    assert calls == [1]                     # waited once

@@ -8,6 +8,7 @@ Modules: ``rsr_ros.apps.loop.engine`` (in-process, deterministic), ``rsr_ros.app
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 import json
 import os
 import threading
@@ -198,6 +199,29 @@ def nav_faults(args) -> dict:
     return out
 
 
+class AfterReplay(Mapping):
+    """C*(p) by exact p from ``wait()``, called on the first look: the report's replay
+    runs before it, beside the comparison's last rounds."""
+
+    def __init__(self, wait):
+        self._wait, self._optima = wait, None
+
+    def optima(self) -> dict:
+        """The optima (waits once)."""
+        if self._optima is None:
+            self._optima = self._wait()
+        return self._optima
+
+    def __getitem__(self, p):
+        return self.optima()[p]
+
+    def __iter__(self):
+        return iter(self.optima())
+
+    def __len__(self) -> int:
+        return len(self.optima())
+
+
 def run_demo(args) -> int:
     """The demo: loop + report, and the comparison; exit 1 on a divergence or violation."""
     code = 0
@@ -222,12 +246,17 @@ def run_demo(args) -> int:
             extra['nav_faults'] = faults
             console.print(f'loop finished in {info["wall_time"]:.1f} s wall; replaying the '
                           'log')
-            if cmp is not None:     # first: the report reuses its C*(p) (resynth's)
-                extra['comparison'] = waiting() if waiting else cmp.wait()
+            known = None
+            if cmp is not None:     # the report reuses its C*(p) (resynth's): waited for
+                def finish():       # after the replay, which runs beside its last rounds
+                    extra['comparison'] = waiting() if waiting else cmp.wait()
+                    return cmp.exact_optima
+                known = AfterReplay(finish)
             # the plain `rsr replay LOG`: the runtime its start record names
             # (replay.runtime_for)
-            summary = report.analyse(info['mcap'], known_optima=(
-                cmp.exact_optima if cmp is not None else None))
+            summary = report.analyse(info['mcap'], known_optima=known)
+            if known is not None:
+                known.optima()      # the comparison, if the report did not ask for it
             extra['loop'] = {k: v for k, v in info.items() if k != 'mcap'}
         except BaseException:
             if cmp is not None:
