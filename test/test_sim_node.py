@@ -250,3 +250,28 @@ def test_wait_for_subscribers_parses_topic_counts():
     assert parse_waits('') == []
     with pytest.raises(ConfigError, match='wait_for_subscribers'):
         parse_waits('/odom')
+
+
+def test_a_late_hold_sends_the_last_readings_again_not_the_state_now(ros):
+    """A hold not acknowledged within RESEND_S re-sends the last published readings with
+    their stamps.  At an observation's hold the physics is a step ahead of them: sending
+    the state now would put a reading after the hold's mark, which the switcher takes
+    before the sighting's belief, and the loop stalled waiting for that belief."""
+    from rsr_ros.nodes import lock_step
+    context, add, _ = ros
+    node = add(SimNode(context=context, parameter_overrides=[
+        Parameter('lock_step', value=True), Parameter('seed', value=1)]))
+    node._publish_state()                                   # a publish step's readings
+    stamps = [seconds(msg.header.stamp) for _, msg in node._readings]
+    sent = []
+    for pub, _ in node._readings:
+        pub.publish = sent.append
+    node.sim.step()                                         # the physics a step ahead
+    assert node.sim.time > max(stamps)
+    lock = node._lock
+    lock.hold = (lock.mark, (lock_step.SWITCHER,), '{}', time.monotonic())
+    lock._waiting_since = time.monotonic() - 2 * lock_step.RESEND_S
+    node._starting = False
+    node._lock_tick()                                       # held, unacknowledged: resend
+    assert len(sent) == len(stamps) >= 2
+    assert [seconds(msg.header.stamp) for msg in sent] == stamps

@@ -133,6 +133,7 @@ class SimNode(Node):
         self._markers_shown = None
         self._markers_t = -math.inf
         self._last_scan = None
+        self._readings: list = []       # (publisher, message) of the last publish step
         self._publish_map()
         self._next_publish = 0.0
         self._truth = None
@@ -285,7 +286,11 @@ class SimNode(Node):
         while not self._starting:
             if not lock.ready():
                 if lock.resend_due():
-                    self._publish_state()       # the same reading again (best effort)
+                    # the last readings again, same stamps (best effort may have lost
+                    # them): not the state now, which at an observation's hold is a step
+                    # ahead, a reading after the hold's mark that the switcher would take
+                    for pub, msg in self._readings:
+                        pub.publish(msg)
                     lock.publish_again()
                 return
             if lock.ahead() or time.monotonic() > deadline:
@@ -359,15 +364,20 @@ class SimNode(Node):
         sim, t = self.sim, messages.stamp(self.sim.time)
         pose, truth = sim.pose, sim.true_pose
         # volatile streams: a message nobody subscribes to is not even built
+        self._readings = []
         if self._odom_pub.get_subscription_count():
-            self._odom_pub.publish(messages.odometry(t, self.odom_frame, pose, sim.velocity))
-        self._amcl_pub.publish(messages.amcl_pose(t, truth))        # latched: always
+            self._readings.append((self._odom_pub, messages.odometry(t, self.odom_frame, pose,
+                                                                     sim.velocity)))
+        self._readings.append((self._amcl_pub, messages.amcl_pose(t, truth)))  # latched
+        for pub, msg in self._readings:
+            pub.publish(msg)
         if self._tf_pub is not None and self._tf_pub.get_subscription_count():
             self._tf_pub.publish(messages.transforms(t, self.odom_frame, pose, truth))
         self._publish_markers()
         bat = sim.battery
         battery = messages.battery_state(t, bat, sim.docked)
         self._battery_pub.publish(battery)
+        self._readings.append((self._battery_pub, battery))
         meets = None
         if self._lock is not None:
             lock, ns = self._lock, t.sec * 1_000_000_000 + t.nanosec
