@@ -284,15 +284,16 @@ def free_charges(rt) -> tuple[tuple, int]:
     free = []
     for _ in range(MAX_POINTS):
         g2 = int(game.delta[g, NONE, charge])
-        step = (g, NONE, charge, g2)
+        step, j = (g, NONE, charge, g2), None   # j: τ's region, read by θ only at full V
         if not ctl.fixed:
             if state is None:
                 break
-            j = None if p is None else sw.region(g2, p)[0]     # τ's region for p at g'
-            if state.visited == ctl.tables.full and (
-                    p is None or (lib is not None and not lib.settled(p))
-                    or sw.theta(state, step, j).active != i):
-                break                   # (1): θ may switch at this step
+            if state.visited == ctl.tables.full:
+                if p is None or (lib is not None and not lib.settled(p)):
+                    break               # (1): θ may switch at this step
+                j = sw.region(g2, p)[0]
+                if sw.theta(state, step, j).active != i:
+                    break               # (1)
         m2 = int(ctl.mem[i, m, g, NONE])
         a2 = int(ctl.act[i, m2, g2, NONE])
         if a2 != charge or int(game.delta[g2, NONE, a2]) == g2 or int(rt._reveal_room[g2]) >= 0 \

@@ -20,8 +20,7 @@ class StateIndex:
     ``phase[s]``, ``searched[s]``; and the state with a given rest at a given level."""
 
     def __init__(self, domain):
-        info = domain.decode_all() if hasattr(domain, 'decode_all') else [
-            domain.decode(s) for s in range(domain.game.num_states)]
+        info = domain.decode_all()
         self._anchor: dict = {}     # (node, rest of the state) -> {level: s}
         rests: dict = {}            # the states of one rest differ in their level only:
         for s, d in enumerate(info):    # rest() once per rest, on a cheap key of its fields
