@@ -184,8 +184,9 @@ def _plain_sweep(S, E, win, target, succ, c, starts, p_state, prob, live, V):
 @pytest.mark.parametrize('game_of', ['toy', 'robust'])
 def test_sweep_is_the_plain_bellman_sweep_bit_for_bit(game_of):
     """The laid-out sweep gives the plain sweep's floats exactly, from random values (∞
-    included) and with inputs of probability 0, so value iteration's fixed point, its
-    sweep count and the strategy do not change."""
+    included) and with inputs of probability 0, and so does its frontier form (only where
+    the last sweep changed V), so value iteration's fixed point, its sweep count and the
+    strategy do not change."""
     from rsr_ros import domains
     from rsr_ros.core.optimal import _legal_triples, _Sweep
     if game_of == 'toy':
@@ -216,3 +217,19 @@ def test_sweep_is_the_plain_bellman_sweep_bit_for_bit(game_of):
             V[~win] = np.inf
             want = _plain_sweep(S, E, win, F, succ, c, starts, p_state, prob, live, V)
             assert sweep(V).tobytes() == want.tobytes()
+        # the frontier form: each sweep from the last one's output, given where that output
+        # differs from its input, gives the plain sweep's floats, from random values and
+        # from value iteration's start (∞, the shapes of frontier it really meets)
+        for V in (np.where(rng.random(S) < 0.2, np.inf, rng.random(S) * 100.0),
+                  np.where(win & ~spec.env_safe.any(axis=1), 0.0, np.inf)):
+            V[~win] = np.inf
+            out = sweep(V)
+            sizes = []
+            for _ in range(12):
+                changed = np.flatnonzero(out != V)
+                sizes.append(changed.size)
+                V, want = out, _plain_sweep(S, E, win, F, succ, c, starts, p_state, prob,
+                                            live, out)
+                out = sweep.update(V, changed)
+                assert out.tobytes() == want.tobytes()
+            assert any(0 < n < win.sum() for n in sizes)    # a frontier, not all of S

@@ -93,20 +93,19 @@ def optimal_strategy(game: Game, spec: GR1, win: np.ndarray, cost: np.ndarray,
     prob = env_prob[p_state, p_input]
     live = prob > 0
 
-    sweeps = 0
     limit = max_sweeps if max_sweeps is not None else SWEEPS_PER_STATE * S + EXTRA_SWEEPS
     V = np.full(S, np.inf)
     has_input = spec.env_safe.any(axis=1)
     V[win & ~has_input] = 0.0                                 # G S_E already violated
     sweep = _Sweep(S, E, win, target, succ, c, starts, p_state, p_input, prob, live)
-    while True:
-        sweeps += 1
-        V_new = sweep(V)
-        if np.array_equal(V_new, V):
-            break
+    V_new = sweep(V)                # the first sweep in full, then only where it can change
+    sweeps = 1
+    while (changed := np.flatnonzero(V_new != V)).size:
         V = V_new
         if sweeps > limit:
             raise RuntimeError(f'value iteration did not converge within {limit} sweeps')
+        sweeps += 1
+        V_new = sweep.update(V, changed)
     bad = np.flatnonzero(win & ~np.isfinite(V))
     if bad.size:
         raise ValueError(f'optimal_strategy: target unreachable from winning state '
@@ -141,7 +140,12 @@ class _Sweep:
     state of value ∞) and the nodes' contributions as a dense [E, S] table.  The floats are
     those of the plain form — min over the outputs of cost + W(successor), then
     V_new(s) = ((0 + P·U(s, e_0)) + P·U(s, e_1)) + … in input order — as min is exact and
-    adding an absent input's 0.0 changes no sum."""
+    adding an absent input's 0.0 changes no sum.
+
+    :meth:`update` is the same sweep where only the states ``changed`` since the last one
+    can make a difference: it recomputes the nodes with such a successor (a reverse index)
+    and the states of those nodes, with the same floats, and copies every other value
+    (Bellman–Ford's frontier: late sweeps touch a few states, not all of S)."""
 
     def __init__(self, S, E, win, target, succ, c, starts, p_state, p_input, prob, live):
         counts = np.diff(np.r_[starts, len(succ)])
@@ -159,6 +163,16 @@ class _Sweep:
         self.table = np.zeros((E, S))        # contributions by input: rows contiguous
         self.W = np.empty(S + 1)
         self.W[S] = np.inf          # the padding's successor: never the minimum
+        # reverse index: the nodes with an output into state t are
+        # rev_nodes[rev_ptr[t]:rev_ptr[t + 1]] (a node once per output: marked, not summed)
+        to = np.concatenate([col for col, _ in self.cols]) if self.cols else \
+            np.zeros(0, dtype=np.int64)
+        node = np.tile(np.arange(self.nodes), len(self.cols))
+        order = np.argsort(to, kind='stable')
+        self.rev_nodes = node[order]
+        self.rev_ptr = np.searchsorted(to[order], np.arange(S + 2))
+        self.is_target = np.asarray(target, dtype=bool)
+        self._mark = np.zeros(self.nodes, dtype=bool)
 
     def __call__(self, V: np.ndarray) -> np.ndarray:
         W = self.W
@@ -176,6 +190,41 @@ class _Sweep:
         for row in self.table[1:]:
             V_new += row
         V_new[self.losing] = np.inf
+        return V_new
+
+    def update(self, V: np.ndarray, changed: np.ndarray) -> np.ndarray:
+        """``self(V)`` when the last sweep (``self`` or ``update``) returned ``V`` and
+        changed only the states ``changed`` (sorted indices)."""
+        V_new = V.copy()
+        moved = changed[~self.is_target[changed]]       # W(t) = 0 at a target: no change
+        if not moved.size:
+            return V_new
+        W = self.W
+        W[moved] = V[moved]
+        lo, hi = self.rev_ptr[moved], self.rev_ptr[moved + 1]
+        lengths = hi - lo
+        total = int(lengths.sum())
+        if not total:
+            return V_new
+        # the concatenation of rev_nodes[lo:hi] for every moved state, without a loop
+        offsets = np.repeat(lo - np.cumsum(lengths) + lengths, lengths) + np.arange(total)
+        self._mark[self.rev_nodes[offsets]] = True
+        nodes = np.flatnonzero(self._mark)
+        self._mark[nodes] = False
+        U = None
+        for succ, cost in self.cols:
+            q = cost[nodes] + W[succ[nodes]]
+            U = q if U is None else np.minimum(U, q, out=U)
+        if self.dead is not None:
+            U[self.dead[nodes]] = 0.0
+        U *= self.prob[nodes]
+        self.table[self.p_input[nodes], self.p_state[nodes]] = U
+        states = self.p_state[nodes]                    # non-decreasing: nodes are (s, e)
+        states = states[np.r_[True, states[1:] != states[:-1]]]
+        values = self.table[0, states]                  # a copy (fancy indexing)
+        for row in self.table[1:]:
+            values += row[states]
+        V_new[states] = values
         return V_new
 
 
