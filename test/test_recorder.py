@@ -5,6 +5,7 @@ import subprocess
 import sys
 import time
 
+from builtin_interfaces.msg import Time
 from conftest import assert_stops, read_until
 from nav_msgs.msg import Odometry
 import pytest
@@ -13,6 +14,7 @@ import rclpy.context
 import rclpy.executors
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosbags.highlevel import AnyReader
+from rosgraph_msgs.msg import Clock as ClockMsg
 from std_msgs.msg import String
 
 from rsr_ros.logs import reader
@@ -121,6 +123,33 @@ def test_sigkill_keeps_everything_before_the_last_flush(tmp_path, ros):
     assert len(xs) >= 25 and log.intact_messages == len(xs)
     assert xs == [float(i) for i in range(len(xs))]
     assert reader.main([str(out)]) == 0
+
+
+def test_readings_between_clocks_are_logged_at_the_clock_before_them_whole(tmp_path, ros):
+    """With use_sim_time the recorder takes messages in batches (recorder_node.BATCH_S),
+    yet logs each at the /clock it was received after, not at the batch's clock, and
+    records every one (its own /clock subscription keeps every /clock of a batch; rclpy's
+    keeps only the last)."""
+    node, executor = ros
+    clock = node.create_publisher(ClockMsg, '/clock', QoSProfile(depth=100))
+    odom = node.create_publisher(Odometry, '/odom', STREAM_KEPT)
+    out = tmp_path / 'run.mcap'
+    proc = start_recorder(out, 'use_sim_time:=true', 'flush_period:=0.1')
+    wait_for_subscribers(executor, [clock, odom], proc)
+    n = 60
+    for i in range(1, n + 1):
+        clock.publish(ClockMsg(clock=Time(sec=i)))
+        time.sleep(0.004)               # received after its /clock; a batch holds several
+        msg = Odometry()
+        msg.pose.pose.position.x = float(i)
+        odom.publish(msg)
+        time.sleep(0.001)
+    wait_for_flushed(executor, out, n, proc)
+    assert_stops(proc, signal.SIGINT, 'recorder_node')
+    rows = [(m.log_time_ns, m.message.pose.pose.position.x)
+            for m in reader.open_log(str(out)).decoded() if m.topic == '/odom']
+    assert [x for _, x in rows] == [float(i) for i in range(1, n + 1)]
+    assert [t for t, _ in rows] == [i * 1_000_000_000 for i in range(1, n + 1)]
 
 
 def run_recorder(*params, cwd=None):

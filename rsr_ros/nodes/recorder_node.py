@@ -9,6 +9,13 @@ the recorder started).  The publishers' offered QoS goes into the channel metada
 Timestamps, as rosbag2: log time is the receive time on the node clock (system time, or
 /clock time with ``use_sim_time:=true``, in which case messages received before the first
 /clock are kept with log time 0); publish time is the DDS source timestamp.
+
+Messages are taken in batches: a wake-up waits BATCH_S, then takes every message waiting on
+every subscription (the node clock's /clock too) and writes them in the order they were
+received.  Each message's log time is its own DDS receive timestamp, on /clock time the
+/clock message received last before it: exact, however late the batch runs.  rclpy's
+executor costs about as much per wake-up as everything else per message, and the loop's
+readings come one at a time, three per publish step.
 SIGINT/SIGTERM finalise the file (summary, footer) and exit; chunks are flushed every
 ``flush_period`` s so a SIGKILL loses at most that much.
 
@@ -23,16 +30,20 @@ must not destroy the recoverable log.
 """
 from __future__ import annotations
 
+from bisect import bisect_right
+from collections import deque
 import functools
 import importlib
 import math
 import sys
+import time
 
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
+from rosgraph_msgs.msg import Clock as ClockMsg
 
 from rsr_ros.errors import ConfigError, RsrError
 from rsr_ros.logs import msgdefs
@@ -45,8 +56,22 @@ from rsr_ros.runtime import wire
 
 #: Depth of the recorder's subscriptions (rosbag2's default request QoS depth).
 SUBSCRIPTION_DEPTH = 10
-#: Parameters that cannot change once the file is open.
-FIXED_AFTER_START = ('output', 'chunk_size', 'compression', 'flush_period', 'discovery_period')
+#: Parameters that cannot change once the file is open (``use_sim_time``: the node clock's
+#: /clock subscription is the recorder's from the start).
+FIXED_AFTER_START = ('output', 'chunk_size', 'compression', 'flush_period', 'discovery_period',
+                     'use_sim_time')
+#: Wall seconds a wake-up waits for more messages before it takes every waiting one (a
+#: batch: one executor wake-up for several messages).  The readings' depth (10, rosbag2's)
+#: holds 2 ms of a 5 kHz topic.
+BATCH_S = 0.002
+#: The node clock's topic, and the recorder's subscription of it: best effort (it matches
+#: every publisher), deep enough for the /clock messages of a batch.
+CLOCK_TOPIC = '/clock'
+CLOCK_SUB_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.BEST_EFFORT,
+                           durability=DurabilityPolicy.VOLATILE)
+#: /clock messages remembered to time the messages of a batch by their receive timestamps
+#: (a batch holds a few).
+CLOCK_HISTORY = 256
 
 
 def type_name_of(msg) -> str:
@@ -154,6 +179,22 @@ class RecorderNode(Node):
             if reason:
                 raise ConfigError(reason)
         self.add_on_set_parameters_callback(self._on_set)
+        self._sim_time = bool(self.get_parameter('use_sim_time').value)
+        self._clock_sub = self._clock_callback = None
+        self._clocks: deque = deque(maxlen=CLOCK_HISTORY)  # (receive ns, /clock ns)
+        self._batch: list = []
+        self._taking = False
+        if self._sim_time:
+            # rclpy's TimeSource takes /clock best effort at depth 1: between two batches
+            # every /clock but the last would be lost, and the messages received between
+            # them timed by an older one.  The recorder subscribes /clock itself, deep
+            # enough for a batch, and feeds each message to the node clock.
+            for sub in [s for s in self.subscriptions if s.topic_name == CLOCK_TOPIC]:
+                self._clock_callback = sub.callback
+                self.destroy_subscription(sub)
+            if self._clock_callback is not None:
+                self._clock_sub = self.create_subscription(ClockMsg, CLOCK_TOPIC, self._on_clock,
+                                                           CLOCK_SUB_QOS)
         self.writer = McapWriter(param_paths.output_path('output', values['output'])
                                  or default_output(),
                                  chunk_size=values['chunk_size'],
@@ -226,16 +267,63 @@ class RecorderNode(Node):
             self.get_logger().warning(text)
 
     def _on_message(self, topic: str, data: bytes, info: dict) -> None:
-        # With use_sim_time, messages that arrive while simulated time is still 0 (before
-        # the first /clock, or while the simulator holds time at 0 for its subscribers)
-        # are kept with log time 0: latched start-up state (belief, goal, the switcher's
-        # start decision) is exactly what a replay needs first.
-        now = self.get_clock().now().nanoseconds
-        self.writer.write(topic, data, now, info.get('source_timestamp') or now,
-                          info.get('publication_sequence_number'))
+        self._batch.append((_received(info), topic, data, info))
+        self._take_all()
+
+    def _on_clock(self, msg, info: dict) -> None:
+        self._take_clock(msg, info)
+        self._take_all()
+
+    def _take_clock(self, msg, info: dict) -> None:
+        self._clocks.append((_received(info), msg.clock.sec * 1_000_000_000 + msg.clock.nanosec))
+        self._clock_callback(msg)           # the node clock (rclpy's TimeSource)
+
+    def _take_all(self) -> None:
+        """After BATCH_S, every waiting message of every subscription, written in the order
+        they were received (see the module docstring)."""
+        if self._taking:
+            return
+        self._taking = True
+        try:
+            if BATCH_S > 0:
+                time.sleep(BATCH_S)
+            if self._clock_sub is not None:
+                while (got := _take(self._clock_sub)) is not None:
+                    self._take_clock(*got)
+            for topic, sub in self._subscriptions_by_topic.items():
+                while (got := _take(sub)) is not None:
+                    self._batch.append((_received(got[1]), topic, got[0], got[1]))
+            batch, self._batch = self._batch, []
+            batch.sort(key=lambda item: item[0])
+            for received, topic, data, info in batch:
+                log = self._log_time(received)
+                self.writer.write(topic, data, log, info.get('source_timestamp') or log,
+                                  info.get('publication_sequence_number'))
+        finally:
+            self._taking = False
+
+    def _log_time(self, received: int) -> int:
+        """The node clock at a receive timestamp: system time, or the /clock received last
+        before it.  With use_sim_time, messages that arrive while simulated time is still 0
+        (before the first /clock, or while the simulator holds time at 0 for its
+        subscribers) are kept with log time 0: latched start-up state (belief, goal, the
+        switcher's start decision) is exactly what a replay needs first."""
+        if not self._sim_time:
+            return received
+        k = bisect_right(self._clocks, (received, math.inf))
+        if k:
+            return self._clocks[k - 1][1]
+        # before every /clock remembered: the first one's time if older ones were forgotten
+        return self._clocks[0][1] if len(self._clocks) == self._clocks.maxlen else 0
 
     def close(self) -> None:
-        """Finalise the file (summary, footer); safe to call twice."""
+        """Take what is waiting, then finalise the file (summary, footer); safe to call
+        twice."""
+        if not self.writer.closed and hasattr(self, '_subscriptions_by_topic'):
+            try:
+                self._take_all()
+            except Exception:  # noqa: BLE001 - a stop must finalise the file whatever fails
+                pass
         self.writer.close()
 
     def destroy_node(self):
@@ -248,6 +336,17 @@ class RecorderNode(Node):
             if closing:
                 self.get_logger().info(
                     f'wrote {self.writer.message_count} messages to {self.writer.path}')
+
+
+def _received(info: dict) -> int:
+    """A message's receive timestamp (ns, system time); now where the middleware gives none."""
+    return info.get('received_timestamp') or time.time_ns()
+
+
+def _take(sub):
+    """The next waiting message of ``sub`` as (message, info), None when none waits."""
+    with sub.handle:
+        return sub.handle.take_message(sub.msg_type, sub.raw)
 
 
 def main(args=None) -> int:
