@@ -65,6 +65,14 @@ def test_decision_record_round_trip_and_bombs():
         wire.parse_decision_record('{"a": ')
 
 
+@pytest.mark.parametrize('text, depth', [
+    ('', 0), ('3', 0), ('[]', 1), ('{"a": [1, {"b": []}]}', 4), ('[[]][[[]]]', 3),
+    ('"[[["', 3), (']]', 0), ('{"é": "ü[" }', 2)])
+def test_json_depth_counts_brackets(text, depth):
+    """The nesting bound parsers check before json recurses (brackets in strings count)."""
+    assert wire.json_depth(text) == depth
+
+
 def test_message_keys():
     stamp = NS(header=NS(stamp=NS(sec=2, nanosec=5)))
     assert wire.message_key('pose', stamp, 9) == 2_000_000_005

@@ -416,12 +416,16 @@ def decision_record(decision, seq: int, stamp: float | None = None, consumed=Non
     return json.dumps(d, sort_keys=True, allow_nan=False)
 
 
+#: json_depth's step per byte: +1 opens a bracket, -1 closes one.
+_BRACKET_STEP = np.zeros(256, dtype=np.int64)
+_BRACKET_STEP[[ord('{'), ord('[')]] = 1
+_BRACKET_STEP[[ord('}'), ord(']')]] = -1
+
+
 def json_depth(text: str) -> int:
     """Bracket nesting depth of a JSON text (strings included: an upper bound)."""
     b = np.frombuffer(text.encode('utf-8', 'replace'), dtype=np.uint8)
-    step = np.isin(b, (ord('{'), ord('['))).astype(np.int64) \
-        - np.isin(b, (ord('}'), ord(']'))).astype(np.int64)
-    return int(np.cumsum(step).max(initial=0))
+    return int(np.cumsum(_BRACKET_STEP[b]).max(initial=0))
 
 
 def parse_decision_record(text, what: str = 'decision record') -> dict:
