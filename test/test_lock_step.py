@@ -57,6 +57,10 @@ def test_ack_round_trip_and_refusals():
             'mark': 0}
     assert rec['goal'] == (1.0, 3.0, 4)
     assert rec['horizon'] == Horizon(near=((1.0, 3.0, 0.35),))
+    # a reader of the counts only (belief_node) skips the horizon, counts and goal the same
+    light = handshake.parse(text, horizon=False)
+    assert light['horizon'] is None and {k: v for k, v in light.items() if k != 'horizon'} \
+        == {k: v for k, v in rec.items() if k != 'horizon'}
     for bad in ('{"node": "nav2"}', '{"node": "belief_node", "pose": -1}', '[1]', 'x',
                 '{"node": "belief_node", "goal": [1, "a", 2]}',
                 '{"node": "belief_node", "horizon": {"near": [[1, 2]]}}',

@@ -119,8 +119,9 @@ class BeliefNode(Node):
         self._hold = None           # lock-step: the observation hold to acknowledge
         self._mark = 0              # lock-step: the last mark acknowledged
         self._republished = 0       # lock-step: the last mark re-published at
-        self._lock = Follower(self, BELIEF, self._on_lock_step) if values['lock_step'] \
-            else None
+        # the switcher's acknowledgements matter for their counts only: horizons unparsed
+        self._lock = Follower(self, BELIEF, self._on_lock_step, horizons=False) \
+            if values['lock_step'] else None
         self._belief_msg, self._switcher_belief = None, 0
         self._timer, self._period = None, None
         self._belief_pub = publisher(self, Float64MultiArray, wire.BELIEF.name, BELIEF_QOS)

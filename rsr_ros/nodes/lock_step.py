@@ -219,10 +219,12 @@ class Barrier:
 
 class Follower:
     """A consumer's side: its acknowledgements out, the marks and the other consumer's
-    acknowledgements in (``on_message(rec)``, handshake.parse records)."""
+    acknowledgements in (``on_message(rec)``, handshake.parse records; their horizons
+    only with ``horizons``)."""
 
-    def __init__(self, node, name: str, on_message):
+    def __init__(self, node, name: str, on_message, horizons: bool = True):
         self.name, self._node, self._on_message = name, node, on_message
+        self._horizons = horizons
         self._own = handshake.node_field(name)
         self._pub = publisher(node, String, wire.LOCK_STEP.name, ACK_QOS)
         subscription(node, String, wire.LOCK_STEP.name, self._receive, ACK_QOS)
@@ -235,7 +237,7 @@ class Follower:
         if self._own in msg.data:
             return              # this node's own acknowledgement, back from the topic
         try:
-            rec = handshake.parse(msg.data)
+            rec = handshake.parse(msg.data, horizon=self._horizons)
         except wire.WireError:
             return              # sim_node warns about bad handshake messages
         if rec['node'] != self.name:

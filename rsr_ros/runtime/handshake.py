@@ -69,10 +69,12 @@ def format_ack(node: str, counts: dict, goal=None, horizon=None) -> str:
     return json.dumps(rec, sort_keys=True, allow_nan=False)
 
 
-def parse(text) -> dict:
+def parse(text, horizon: bool = True) -> dict:
     """A mark or an acknowledgement as a dict (``node`` tells which); every count an
     integer >= 0, an acknowledgement's ``goal`` a (x, y, sent) tuple or None and its
-    ``horizon`` a Horizon or None; WireError naming what is wrong."""
+    ``horizon`` a Horizon or None (not parsed, None, without ``horizon``: a reader that
+    needs only the counts skips the switcher's longest part); WireError naming what is
+    wrong."""
     if not isinstance(text, str) or len(text) > MAX_CHARS or json_depth(text) > MAX_DEPTH:
         raise WireError(f'lock-step message {str(text)[:QUOTE]!r} is not a short JSON text')
     try:
@@ -93,6 +95,9 @@ def parse(text) -> dict:
                 for v in goal) and isinstance(goal[2], int) and goal[2] >= 0):
             raise WireError(f'lock-step ack {text[:QUOTE]!r}: goal must be [x, y, sent]')
         rec['goal'] = (float(goal[0]), float(goal[1]), goal[2])
+    if not horizon:
+        rec['horizon'] = None
+        return rec
     try:
         rec['horizon'] = None if rec.get('horizon') is None else \
             horizons.parse(rec['horizon'])
