@@ -21,6 +21,7 @@ from rsr_ros.errors import ConfigError
 from rsr_ros.nodes.sim_node import (CLOCK_QOS, OBSERVATION_QOS, parse_waits, SimNode, STATE_QOS,
                                     STATE_SUB_QOS, STREAM_QOS)
 from rsr_ros.runtime import wire
+from rsr_ros.sim.sensing import Observation
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 PARAMS_FILE = os.path.join(REPO, 'config', 'sim_node.yaml')
@@ -207,6 +208,26 @@ def test_parameters_validated(ros):
     assert not sim.set_parameters([Parameter('seed', value=4)])[0].successful  # read-only
     assert sim.set_parameters([Parameter('missed_detection', value=0.3)])[0].successful
     assert sim.sim.sensor.missed == 0.3
+
+
+def test_stop_after_sightings_ends_the_run_at_that_sighting(ros):
+    """A run of N rounds ends at its N-th sighting's step however fast it ran: no step, no
+    output after it (the launcher stops the loop only when the log shows it)."""
+    context, add, spin_until = ros
+    sim = add(SimNode(context=context, parameter_overrides=[
+        Parameter('stop_after_sightings', value=2)]))
+    room, real = sim.sim.config.candidate_rooms[0], sim.sim.pop_observations
+
+    def sightings():            # a sighting at every 10th step
+        seen = [Observation(sim.sim.time, room, True, True, room, 0)] \
+            if sim.sim.steps % 10 == 0 else []
+        return real() + seen
+    sim.sim.pop_observations = sightings
+    spin_until(lambda: sim.stopped, 'the second sighting')
+    steps, t = sim.sim.steps, sim.sim.time
+    start = time.monotonic()
+    spin_until(lambda: time.monotonic() - start > 0.3, 'a while')
+    assert (sim.sightings, steps, sim.sim.steps, sim.sim.time) == (2, 20, 20, t)
 
 
 def test_real_time_factor_limits_speed(ros):

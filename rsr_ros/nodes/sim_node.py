@@ -143,6 +143,8 @@ class SimNode(Node):
         self._lock = Barrier(self, values['lock_step_mode'], self._lock_tick,
                              self._take_goal) if values['lock_step'] else None
         self._starting = bool(self._waits) or self._lock is not None
+        self._stop_after, self.sightings = values['stop_after_sightings'], 0
+        self.stopped = False            # stop_after_sightings reached: no further steps
         self._clock_due = 0.0           # steady s: the next /clock while starting
         self._phase = 'state'           # lock-step: the next output group (see _lock_group)
         self._timer = self.create_timer(TICK_S, self._tick,
@@ -245,16 +247,18 @@ class SimNode(Node):
         if self._lock is not None:
             self._lock_tick()
             return
+        if self.stopped:
+            return
         now = time.monotonic()
         if self.rtf > 0.0:
             target = self._anchor[1] + self.rtf * (now - self._anchor[0])
             for _ in range(MAX_STEPS_PER_TICK):
-                if self.sim.time + 0.5 * self.sim.dt > target:
+                if self.sim.time + 0.5 * self.sim.dt > target or self.stopped:
                     break
                 self._step()
         else:
             deadline = now + BATCH_WALL_S
-            while time.monotonic() < deadline:
+            while time.monotonic() < deadline and not self.stopped:
                 self._step()
         self._clock_pub.publish(ClockMsg(clock=messages.stamp(self.sim.time)))
 
@@ -267,6 +271,11 @@ class SimNode(Node):
                 sent += 1
                 self._obs_pub.publish(String(data=wire.format_stamped_observation(
                     obs.room, obs.seen, self.sim.time)))
+                self.sightings += bool(obs.seen)
+        if self._stop_after and self.sightings >= self._stop_after and not self.stopped:
+            self.stopped = True
+            self.get_logger().info(f'{self.sightings} sightings at t = {self.sim.time:.2f} s: '
+                                   f'the simulation stops (stop_after_sightings)')
         if self._lock is None:
             self._publish_outputs()
         return sent
@@ -293,8 +302,8 @@ class SimNode(Node):
                         pub.publish(msg)
                     lock.publish_again()
                 return
-            if lock.ahead() or time.monotonic() > deadline:
-                return
+            if self.stopped or lock.ahead() or time.monotonic() > deadline:
+                return      # stopped: once the sighting's hold is released, nothing more
             self._lock_group()
 
     def _lock_group(self) -> None:

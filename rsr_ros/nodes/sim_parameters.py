@@ -65,6 +65,11 @@ PARAMETERS = {
                     'an output could make them act until they have acknowledged it '
                     '(decisions independent of CPU load; real_time_factor is then ignored: '
                     'as fast as the loop consumes)', read_only=True)),
+    'stop_after_sightings': (0, ParameterDescriptor(
+        description='stop the simulation (no further steps or outputs) once this many '
+                    'sightings of the human were published, so that a run of N rounds '
+                    'ends at the same step however fast it ran; 0 = never',
+        read_only=True)),
     'lock_step_mode': ('horizon', ParameterDescriptor(
         description="horizon: hold only at outputs that meet a consumer's horizon; step: "
                     'hold at every output (the per-step reference, slower)',
@@ -107,6 +112,9 @@ def check_parameters(values: dict) -> None:
     if not values['odom_frame'].strip():
         raise ConfigError('odom_frame must not be empty')
     parse_waits(values['wait_for_subscribers'])
+    if values['stop_after_sightings'] < 0:
+        raise ConfigError(f'stop_after_sightings must be >= 0, got '
+                          f'{values["stop_after_sightings"]!r}')
     if values['lock_step_mode'] not in LOCK_STEP_MODES:
         raise ConfigError(f'lock_step_mode must be one of {LOCK_STEP_MODES}, got '
                           f'{values["lock_step_mode"]!r}')
