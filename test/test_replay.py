@@ -74,6 +74,22 @@ def test_replay_keeps_compact_tuples_not_messages(run_log):
     assert run.end == max(run.last.values()) > 0.0
 
 
+def test_series_at_stamps_times_each_look_when_it_was_made():
+    """The report times a sighting by the simulator's stamp of the look, not by when the
+    recorder received it (load moves the latter): stamp order, log time where no stamp."""
+    from rsr_ros.logs.runlog import RunLog
+    run = RunLog('x.mcap')
+    run.inputs['observation'] = [(10.3, '/human_observation', 0, 'observation', ('R1', False)),
+                                 (10.25, '/human_observation', 1, 'observation', ('R4', True)),
+                                 (11.0, '/human_observation', 2, 'observation', ('R8', True))]
+    run.stamps = {('observation', 0): 10.2, ('observation', 1): 10.1}
+    assert run.series('observation') == [(10.3, 'R1', False), (10.25, 'R4', True),
+                                         (11.0, 'R8', True)]
+    assert run.series('observation', at_stamps=True) == [(10.1, 'R4', True),
+                                                         (10.2, 'R1', False),
+                                                         (11.0, 'R8', True)]
+
+
 def _rewrite(src, dst, change):
     """Copy a log, letting change(topic, index, data) alter a message's CDR bytes."""
     from rsr_ros.logs.reader import open_log

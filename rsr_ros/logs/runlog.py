@@ -77,10 +77,14 @@ class RunLog:
         """The latest of the topics' last log times (0 for an empty log)."""
         return max(self.last.values(), default=0.0)
 
-    def series(self, kind: str) -> list:
+    def series(self, kind: str, at_stamps: bool = False) -> list:
         """``(t, *args)`` of every ``kind`` input (pose: t, x, y; battery: t, percent,
-        stamp; observation: t, room, seen; belief: t, p)."""
-        return [(ev[0], *ev[4]) for ev in self.inputs[kind]]
+        stamp; observation: t, room, seen; belief: t, p); t the log time, or with
+        ``at_stamps`` the sender's stamp where the message has one (in stamp order)."""
+        if not at_stamps:
+            return [(ev[0], *ev[4]) for ev in self.inputs[kind]]
+        out = [(self.stamps.get((kind, ev[2]), ev[0]), *ev[4]) for ev in self.inputs[kind]]
+        return sorted(out, key=lambda row: row[0])
 
 
 #: Input kind of each input topic, current names and LEGACY_INPUT_TOPICS alike.

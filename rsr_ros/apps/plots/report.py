@@ -54,7 +54,9 @@ def analyse(path: str, runtime=None, optimum=True, known_optima: dict | None = N
                         **runtime_kw)
     runtime = res.runtime
     run = res.run                   # compact tuples, streamed from the log (bounded memory)
-    obs = run.series('observation')     # (t, room, seen): those the switcher could parse
+    # (t, room, seen): those the switcher could parse, at the simulator's stamp of each
+    # look (a sighting's time, whatever the load; the log time is when it was received)
+    obs = run.series('observation', at_stamps=True)
     truths = run.truths
     battery = [(t, percent) for t, percent, _ in run.series('battery')]
     poses = run.series('pose')
