@@ -152,6 +152,29 @@ def test_readings_between_clocks_are_logged_at_the_clock_before_them_whole(tmp_p
     assert [t for t, _ in rows] == [i * 1_000_000_000 for i in range(1, n + 1)]
 
 
+def test_the_node_clock_is_the_recorders_own_deep_clock_subscription(tmp_path):
+    """With use_sim_time the recorder has one /clock subscription, its own (depth 100, not
+    rclpy's depth 1), and it still drives the node clock; use_sim_time and the file's
+    parameters cannot change while recording."""
+    from rclpy.parameter import Parameter
+    context = rclpy.context.Context()
+    rclpy.init(context=context)
+    node = recorder_node.RecorderNode(context=context, parameter_overrides=[
+        Parameter('output', value=str(tmp_path / 'run.mcap')),
+        Parameter('use_sim_time', value=True)])
+    try:
+        clocks = [s for s in node.subscriptions if s.topic_name == '/clock']
+        assert clocks == [node._clock_sub] and clocks[0].qos_profile.depth == 100
+        node._on_clock(ClockMsg(clock=Time(sec=7, nanosec=5)), {'received_timestamp': 10})
+        assert node.get_clock().now().nanoseconds == 7_000_000_005
+        assert node._log_time(11) == 7_000_000_005 and node._log_time(9) == 0
+        for name, value in (('use_sim_time', False), ('output', 'other.mcap')):
+            assert not node.set_parameters([Parameter(name, value=value)])[0].successful
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown(context=context)
+
+
 def run_recorder(*params, cwd=None):
     args = [sys.executable, '-m', 'rsr_ros.nodes.recorder_node', '--ros-args']
     for param in params:

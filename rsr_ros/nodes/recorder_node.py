@@ -16,6 +16,7 @@ received.  Each message's log time is its own DDS receive timestamp, on /clock t
 /clock message received last before it: exact, however late the batch runs.  rclpy's
 executor costs about as much per wake-up as everything else per message, and the loop's
 readings come one at a time, three per publish step.
+
 SIGINT/SIGTERM finalise the file (summary, footer) and exit; chunks are flushed every
 ``flush_period`` s so a SIGKILL loses at most that much.
 
@@ -310,6 +311,8 @@ class RecorderNode(Node):
         switcher's start decision) is exactly what a replay needs first."""
         if not self._sim_time:
             return received
+        if self._clock_sub is None:     # no /clock subscription found to take over
+            return self.get_clock().now().nanoseconds
         k = bisect_right(self._clocks, (received, math.inf))
         if k:
             return self._clocks[k - 1][1]
