@@ -152,3 +152,14 @@ def test_a_move_that_does_not_arrive_is_flagged_once(loaded):
     assert rt.counts['progress_breaches'] == 1
     off = rt.on_pose(dock[0], dock[1] + 2.5, now=401.0)         # inside a room, off the path
     assert 'path breach' in off.warning and rt.counts['path_breaches'] == 1
+
+
+def test_path_points_are_the_paths_waypoints_as_floats_kept_per_pair(loaded):
+    """One polyline per waypoint pair for every pose's check (projection, horizon, monitor):
+    the positions of fp.path as plain floats, the same object each time."""
+    fp = MissionRuntime(*loaded, belief_timeout=0.0).fp
+    pts = fp.path_points(0, len(fp.node_names) - 1)
+    assert pts == tuple((float(x), float(y))
+                        for x, y in fp.positions[fp.path(0, len(fp.node_names) - 1)])
+    assert all(type(v) is float for xy in pts for v in xy) and len(pts) >= 2
+    assert fp.path_points(0, len(fp.node_names) - 1) is pts

@@ -29,7 +29,6 @@ class Anchoring:
 
     def __init__(self, rt, restore_on_start: bool = False):
         self._rt = rt
-        self._paths: dict = {}      # (from, to) waypoint -> the path's points, [x, y] floats
         #: a (re)started runtime anchors g to the first measurements (:meth:`restore`)
         self.restore_pending = bool(restore_on_start)
 
@@ -68,11 +67,9 @@ class Anchoring:
         if rt.alarm or rt._goal_state is None:
             return
         src, goal = int(rt.states.node[rt.g]), int(need[1])
-        path = self._paths.get((src, goal))
-        if path is None:        # every pose of a move checks the same path
-            path = self._paths[src, goal] = rt.fp.positions[rt.fp.path(src, goal)].tolist()
         x, y = rt.pose
-        rest = rt.domain.battery.drain(remaining_along(float(x), float(y), path))
+        rest = rt.domain.battery.drain(remaining_along(float(x), float(y),
+                                                       rt.fp.path_points(src, goal)))
         game = float(rt.states.level[rt._goal_state]) * rt.domain.battery.resolution
         b = rt._monitor.projected(rt.now, rt.game.state_name(rt._goal_state), game,
                                   r.percent, rest)

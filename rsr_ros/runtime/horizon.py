@@ -320,7 +320,7 @@ def _projection(rt, goal: int) -> Projection | None:
     if rt._goal_state is None:
         return None
     src = int(rt.states.node[rt.g])
-    path = tuple((float(x), float(y)) for x, y in rt.fp.positions[rt.fp.path(src, goal)])
+    path = rt.fp.path_points(src, goal)
     game = float(rt.states.level[rt._goal_state]) * rt.domain.battery.resolution
     last = rt.gate.last
     return Projection(path, float(rt.domain.battery.drain(1.0)),

@@ -57,7 +57,7 @@ class Waits:
         key = (rt._records, target)
         if key != self._move_key:
             self._move_key = key
-            rt._monitor.begin_move(rt.now, rt.fp.positions[rt.fp.path(src, target)], expected)
+            rt._monitor.begin_move(rt.now, rt.fp.path_points(src, target), expected)
 
     def blocks(self, g: int, a: int, g_next: int) -> bool:
         """The step (g, a, g') must wait, and what for is stored: a charge until certified

@@ -140,6 +140,7 @@ class FloorPlan:
         n = len(names)
         self.adjacency = csr_matrix((np.concatenate([length, length]), (src, dst)), shape=(n, n))
         self.distance, self._pred = dijkstra(self.adjacency, return_predecessors=True)
+        self._points: dict = {}     # (i, j) -> path_points(i, j)
 
     def node(self, name: str) -> int:
         try:
@@ -163,6 +164,15 @@ class FloorPlan:
                 raise ValueError(f'no path from {self.node_names[i]} to {self.node_names[j]}')
             out.append(prev)
         return out[::-1]
+
+    def path_points(self, i: int, j: int) -> tuple:
+        """The waypoints of :meth:`path` as ((x, y), …) floats, kept per pair: the runtime
+        checks every pose of a move against it (projection, horizon, monitor)."""
+        pts = self._points.get((i, j))
+        if pts is None:
+            pts = self._points[i, j] = tuple(
+                (float(x), float(y)) for x, y in self.positions[self.path(i, j)])
+        return pts
 
     def nearest_node(self, p) -> int | None:
         """Waypoint nearest to p among those in p's region, None outside the plan."""
