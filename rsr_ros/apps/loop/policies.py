@@ -76,7 +76,6 @@ class RoundStrategies:
         self.policy, self.domain, self.true_p = policy, domain, true_p
         self.cpu_seconds = 0.0
         self.syntheses = 0
-        self.optima: dict = {}      # p_key -> C*(p) of each belief resynth synthesized at
         #: C*(p) by the exact p resynth synthesized at (tuple of floats): what a report of
         #: the same beliefs can reuse float for float (``report.optima``'s ``known``)
         self.exact: dict = {}
@@ -88,14 +87,16 @@ class RoundStrategies:
             return self._cached('fixed', self._uninformed)
         p = (np.asarray(self.true_p(round_index), float) if self.policy == 'oracle'
              else np.asarray(belief, float))
-        strategy = self._cached(p_key(p), lambda: self._at(p))
-        if self.policy == 'resynth':        # synthesized at the belief: its value is C*(p_t)
-            self.optima[p_key(p)] = float(strategy.meta['value'])
-        return strategy
+        return self._cached(p_key(p), lambda: self._at(p))
+
+    @property
+    def optima(self) -> dict:
+        """p_key -> C*(p) of each belief resynth synthesized at (its strategy's value)."""
+        return {p_key(p): v for p, v in self.exact.items()}
 
     def _at(self, p):
         strategy = self.domain.synthesize(p)
-        if self.policy == 'resynth':
+        if self.policy == 'resynth':        # synthesized at the belief: its value is C*(p_t)
             self.exact[tuple(float(v) for v in p)] = float(strategy.meta['value'])
         return strategy
 
